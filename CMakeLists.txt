@@ -1,0 +1,28 @@
+cmake_minimum_required(VERSION 3.25)
+project(braccio_twin VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(BRACCIO_BUILD_TESTS "Build the test suites" ON)
+option(BRACCIO_BUILD_BENCHMARKS "Build the benchmark executables" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(BraccioWarnings)
+
+# The single source of the arm's numbers; every executable and test reads it from here
+# unless told otherwise.
+set(BRACCIO_ASSETS_DIR ${CMAKE_CURRENT_SOURCE_DIR}/assets)
+
+if(BRACCIO_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+endif()
+
+add_subdirectory(twin)
+if(BRACCIO_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()

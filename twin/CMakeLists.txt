@@ -1,0 +1,28 @@
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(urdfdom REQUIRED)
+
+# braccio_model: the arm from the URDF, kinematics, workspace and floor guard.
+add_library(braccio_model
+  src/model/arm_model.cpp
+  src/model/servo_calibration.cpp
+  src/model/forward_kinematics.cpp
+  src/model/law_of_cosines.cpp
+  src/model/inverse_kinematics.cpp
+  src/model/workspace.cpp
+  src/model/floor_guard.cpp
+  src/model/seed_convention.cpp)
+add_library(braccio::model ALIAS braccio_model)
+target_include_directories(braccio_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(braccio_model SYSTEM PRIVATE ${urdfdom_INCLUDE_DIRS})
+target_link_libraries(braccio_model PUBLIC Eigen3::Eigen PRIVATE ${urdfdom_LIBRARIES} tinyxml)
+target_compile_definitions(braccio_model PUBLIC
+  BRACCIO_DEFAULT_URDF="${BRACCIO_ASSETS_DIR}/braccio.urdf")
+braccio_warnings(braccio_model)
+
+add_executable(braccio-kinematics-demo apps/kinematics_demo.cpp)
+target_link_libraries(braccio-kinematics-demo PRIVATE braccio::model)
+braccio_warnings(braccio-kinematics-demo)
+
+if(BRACCIO_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

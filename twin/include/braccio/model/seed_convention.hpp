@@ -1,0 +1,20 @@
+#pragma once
+// The seed's "logical" joint degrees (its IK's output, chapter 4.4.2, and the input of its DH
+// table): base, shoulder, elbow, wrist pitch. DH angle = logical + the table's theta offset
+// (-90, 0, -90, -90 degrees). In logical degrees 90 on every joint is the arm straight up, and
+// AD's write block turns them into servo degrees as 180 - b, 177 - s, 180 - e, 180 - w (177
+// is that arm's shoulder calibration; this project's calibration lives in the URDF).
+
+#include <array>
+
+#include "braccio/model/arm_model.hpp"
+
+namespace braccio::model {
+
+using SeedDegrees = std::array<double, 4>;
+
+SeedDegrees to_seed_degrees(const ArmModel& model, const JointPositions& q);
+/// Joint positions for the seed's logical degrees; wrist roll and gripper at 0.
+JointPositions from_seed_degrees(const ArmModel& model, const SeedDegrees& logical);
+
+}  // namespace braccio::model

@@ -1,0 +1,23 @@
+#pragma once
+// The seed's workspace check (chapter 2.2): inside the upper hemisphere of the workspace
+// radius about the base's foot, and outside the cylinder about the base axis.
+
+#include <optional>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "braccio/model/arm_model.hpp"
+
+namespace braccio::model {
+
+/// Why p_W (metres, world) is outside the workspace, in millimetres; empty if inside.
+/// The boundary surfaces belong to the workspace (the seed's makeWS puts points on them).
+std::optional<std::string> workspace_violation(const Workspace& workspace,
+                                               const Eigen::Vector3d& p_W);
+
+inline bool inside_workspace(const Workspace& workspace, const Eigen::Vector3d& p_W) {
+  return !workspace_violation(workspace, p_W).has_value();
+}
+
+}  // namespace braccio::model

@@ -1,0 +1,479 @@
+#include "braccio/model/inverse_kinematics.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdio>
+
+#include "braccio/model/floor_guard.hpp"
+#include "braccio/model/forward_kinematics.hpp"
+#include "braccio/model/law_of_cosines.hpp"
+#include "braccio/model/servo_calibration.hpp"
+#include "braccio/model/units.hpp"
+#include "braccio/model/workspace.hpp"
+
+namespace braccio::model {
+namespace {
+
+// A solution may exceed a limit by this much (rounding at a boundary of the feasible set);
+// it is then clamped onto the limit, which moves the gripper by under 1e-10 m.
+constexpr double kLimitSlack = 1e-10;
+constexpr double kTwoPi = 2.0 * kPi;
+
+double wrap(double angle) { return std::remainder(angle, kTwoPi); }  // to [-pi, pi]
+
+struct Interval {
+  double lo = 0.0;
+  double hi = 0.0;
+  bool contains(double v) const { return v >= lo - kLimitSlack && v <= hi + kLimitSlack; }
+  double clamp(double v) const { return std::clamp(v, lo, hi); }
+};
+
+Interval ordered(double a, double b) { return {std::min(a, b), std::max(a, b)}; }
+
+struct Vec2 {
+  double x = 0.0;
+  double y = 0.0;
+};
+
+// The planar problem's constants, in the seed's DH angles: theta2 is the upper arm's angle
+// from the planar x axis, theta3 the forearm's relative to the upper arm, theta4 the hand's
+// relative to the forearm. URDF joints relate to them as
+//   q2 = s2 (pi/2 - theta2),  q3 = -s3 theta3,  q4 = -s4 theta4,  q1 = sb theta1.
+struct Planar {
+  double l2, l3, l4, shoulder_height;
+  double sb, s2, s3, s4;
+  Interval base, theta2, theta3, theta4;
+
+  explicit Planar(const ArmModel& model) {
+    const PlanarChain& chain = model.planar_chain();
+    l2 = chain.upper_arm;
+    l3 = chain.forearm;
+    l4 = chain.hand;
+    shoulder_height = chain.shoulder_height;
+    sb = chain.base_axis_sign;
+    s2 = chain.pitch_axis_sign[0];
+    s3 = chain.pitch_axis_sign[1];
+    s4 = chain.pitch_axis_sign[2];
+    const Joint& b = model.actuated_joint(kBase);
+    const Joint& j2 = model.actuated_joint(kShoulder);
+    const Joint& j3 = model.actuated_joint(kElbow);
+    const Joint& j4 = model.actuated_joint(kWristPitch);
+    base = ordered(sb * b.lower, sb * b.upper);
+    theta2 = ordered(kPi / 2 - s2 * j2.lower, kPi / 2 - s2 * j2.upper);
+    theta3 = ordered(-s3 * j3.lower, -s3 * j3.upper);
+    theta4 = ordered(-s4 * j4.lower, -s4 * j4.upper);
+  }
+  double reach() const { return l2 + l3 + l4; }
+};
+
+struct PlanarPose {
+  double theta2, theta3, theta4;
+  double phi_unwrapped;
+  ElbowBranch branch;
+};
+
+// The planar pose for target (x, y) at approach angle phi, or empty if the wrist point is out
+// of reach or a joint leaves its limits.
+std::optional<PlanarPose> solve_planar(const Planar& P, double x, double y, double phi,
+                                       ElbowBranch branch) {
+  const double wx = x - P.l4 * std::cos(phi);
+  const double wy = y - P.l4 * std::sin(phi);
+  const double d = std::sqrt(wx * wx + wy * wy);
+  if (!(d > 1e-12)) return std::nullopt;
+  // One triangle (shoulder, elbow, wrist) with sides l2, l3, d: the law of cosines gives the
+  // angle at the shoulder (beta, between d and l2) and at the elbow (gamma, between l2, l3).
+  const std::optional<double> area = triangle_area(d, P.l2, P.l3);
+  if (!area) return std::nullopt;
+  const double sin_beta = 2.0 * *area / (d * P.l2);
+  const double cos_beta = (d * d + P.l2 * P.l2 - P.l3 * P.l3) / (2.0 * d * P.l2);
+  const double sin_gamma = 2.0 * *area / (P.l2 * P.l3);
+  const double cos_gamma = (P.l2 * P.l2 + P.l3 * P.l3 - d * d) / (2.0 * P.l2 * P.l3);
+
+  const double sign = branch == ElbowBranch::kSeed ? 1.0 : -1.0;
+  // theta2 = atan2(wy, wx) - sign * beta, by rotating the wrist direction.
+  const double ux = wx / d, uy = wy / d;
+  const double c2 = ux * cos_beta + sign * uy * sin_beta;
+  const double s2 = uy * cos_beta - sign * ux * sin_beta;
+  PlanarPose pose{};
+  pose.branch = branch;
+  pose.theta2 = std::atan2(s2, c2);
+  pose.theta3 = sign * std::atan2(sin_gamma, -cos_gamma);  // sign * (pi - gamma)
+  pose.theta4 = wrap(phi - pose.theta2 - pose.theta3);
+  if (!P.theta2.contains(pose.theta2) || !P.theta3.contains(pose.theta3) ||
+      !P.theta4.contains(pose.theta4)) {
+    return std::nullopt;
+  }
+  pose.theta2 = P.theta2.clamp(pose.theta2);
+  pose.theta3 = P.theta3.clamp(pose.theta3);
+  pose.theta4 = P.theta4.clamp(pose.theta4);
+  pose.phi_unwrapped = pose.theta2 + pose.theta3 + pose.theta4;
+  return pose;
+}
+
+// Circle (c1, r1) with circle (c2, r2): 0, 1 (tangent to rounding) or 2 points.
+int intersect_circles(Vec2 c1, double r1, Vec2 c2, double r2, Vec2 out[2]) {
+  const double dx = c2.x - c1.x, dy = c2.y - c1.y;
+  const double d = std::sqrt(dx * dx + dy * dy);
+  const double tolerance = 1e-12 * (r1 + r2 + d);
+  if (!(d > 1e-15) || d > r1 + r2 + tolerance || d < std::abs(r1 - r2) - tolerance) return 0;
+  const double a = (d * d + r1 * r1 - r2 * r2) / (2.0 * d);
+  const double h2 = r1 * r1 - a * a;
+  const double h = h2 > 0 ? std::sqrt(h2) : 0.0;
+  const double ux = dx / d, uy = dy / d;
+  out[0] = {c1.x + a * ux - h * uy, c1.y + a * uy + h * ux};
+  if (h == 0.0) return 1;
+  out[1] = {c1.x + a * ux + h * uy, c1.y + a * uy - h * ux};
+  return 2;
+}
+
+constexpr int kMaxCandidates = 16;
+
+// Every approach angle (wrapped) at which a constraint of either branch is exactly active.
+// The feasible set of each branch is a union of closed arcs whose ends are among these, so
+// the feasible phi nearest any angle is that angle itself or one of these.
+int boundary_candidates(const Planar& P, Vec2 t, double out[kMaxCandidates]) {
+  int count = 0;
+  Vec2 points[2];
+  const auto hand_angle = [&](Vec2 w) { return std::atan2(t.y - w.y, t.x - w.x); };
+  const Vec2 origin{0.0, 0.0};
+
+  // |wrist| at full stretch, and at the elbow's limits (|w|^2 = l2^2 + l3^2 + 2 l2 l3 cos th3).
+  const double elbow_limits[2] = {P.theta3.lo, P.theta3.hi};
+  double radii[3] = {P.l2 + P.l3, 0.0, 0.0};
+  for (int k = 0; k < 2; ++k) {
+    radii[k + 1] = std::sqrt(std::max(
+        0.0, P.l2 * P.l2 + P.l3 * P.l3 + 2.0 * P.l2 * P.l3 * std::cos(elbow_limits[k])));
+  }
+  for (double radius : radii) {
+    const int n = intersect_circles(origin, radius, t, P.l4, points);
+    for (int i = 0; i < n; ++i) out[count++] = hand_angle(points[i]);
+  }
+  // Upper arm at a shoulder limit: the elbow is fixed, the wrist is l3 from it and l4 from t.
+  for (double limit : {P.theta2.lo, P.theta2.hi}) {
+    const Vec2 elbow{P.l2 * std::cos(limit), P.l2 * std::sin(limit)};
+    const int n = intersect_circles(elbow, P.l3, t, P.l4, points);
+    for (int i = 0; i < n; ++i) out[count++] = hand_angle(points[i]);
+  }
+  // Hand at a wrist limit v relative to the forearm: |t - elbow| is fixed by v.
+  for (double limit : {P.theta4.lo, P.theta4.hi}) {
+    const double reach =
+        std::sqrt(std::max(0.0, P.l3 * P.l3 + P.l4 * P.l4 + 2.0 * P.l3 * P.l4 * std::cos(limit)));
+    Vec2 elbows[2];
+    const int ne = intersect_circles(origin, P.l2, t, reach, elbows);
+    for (int e = 0; e < ne; ++e) {
+      const int nw = intersect_circles(elbows[e], P.l3, t, P.l4, points);
+      for (int i = 0; i < nw; ++i) {
+        const Vec2 fore{points[i].x - elbows[e].x, points[i].y - elbows[e].y};
+        const Vec2 hand{t.x - points[i].x, t.y - points[i].y};
+        const double turn = std::atan2(fore.x * hand.y - fore.y * hand.x,
+                                       fore.x * hand.x + fore.y * hand.y);
+        if (std::abs(turn - limit) < 1e-6 && count < kMaxCandidates) {
+          out[count++] = hand_angle(points[i]);
+        }
+      }
+    }
+  }
+  return count;
+}
+
+std::string format_mm_point(const Eigen::Vector3d& p) {
+  char text[96];
+  std::snprintf(text, sizeof text, "(%.6g, %.6g, %.6g) mm", m_to_mm(p.x()), m_to_mm(p.y()),
+                m_to_mm(p.z()));
+  return text;
+}
+
+// The target in the arm's plane, for one base angle.
+struct PlanarTarget {
+  double theta1;  // base angle about +z (rad)
+  bool flipped;
+  Vec2 t;         // planar target: (signed reach, height above the shoulder axis)
+};
+
+struct Solver {
+  const ArmModel& model;
+  const IkRequest& request;
+  Planar P;
+  JointPositions reference;
+
+  Solver(const ArmModel& m, const IkRequest& r)
+      : model(m), request(r), P(m), reference(r.current.value_or(m.home())) {}
+
+  JointPositions to_joints(const PlanarTarget& target, const PlanarPose& pose) const {
+    JointPositions q;
+    q[kBase] = P.sb * target.theta1;
+    q[kShoulder] = P.s2 * (kPi / 2 - pose.theta2);
+    q[kElbow] = -P.s3 * pose.theta3;
+    q[kWristPitch] = -P.s4 * pose.theta4;
+    q[kWristRoll] = request.wrist_roll;
+    q[kGripper] = request.gripper;
+    return q;
+  }
+
+  IkSolution to_solution(const PlanarTarget& target, const PlanarPose& pose) const {
+    IkSolution solution;
+    solution.q = to_joints(target, pose);
+    solution.approach_angle = pose.phi_unwrapped;
+    solution.branch = pose.branch;
+    solution.base_flipped = target.flipped;
+    return solution;
+  }
+
+  // The base angles that put the target in the arm's plane within the base's range: the
+  // direct one, else the seed's flip (and both only when the target is on the range's edge).
+  int planar_targets(PlanarTarget out[2]) const {
+    const Eigen::Vector3d& p = request.p_WG;
+    const double radial = std::hypot(p.x(), p.y());
+    const double height = p.z() - P.shoulder_height;
+    double direct = std::atan2(p.y(), p.x());
+    if (radial < 1e-12) direct = P.base.clamp(P.sb * reference[kBase]);  // on the axis: stay
+    int count = 0;
+    if (P.base.contains(direct)) out[count++] = {P.base.clamp(direct), false, {radial, height}};
+    const double flipped = direct < 0 ? direct + kPi : direct - kPi;
+    if (P.base.contains(flipped) && (count == 0 || request.strategy == IkStrategy::kTopDown)) {
+      out[count++] = {P.base.clamp(flipped), true, {-radial, height}};
+    }
+    return count;
+  }
+
+  double distance_to_reference(const JointPositions& q) const {
+    return (q.head<kArmJointCount>() - reference.head<kArmJointCount>()).squaredNorm();
+  }
+
+  std::optional<FloorViolation> floor_violation(const JointPositions& q) const {
+    if (!request.check_floor) return std::nullopt;
+    return check_floor(model, q);
+  }
+
+  IkFailure no_solution(const PlanarTarget* targets, int target_count,
+                        const std::optional<FloorViolation>& floor) const {
+    const std::string where = "target " + format_mm_point(request.p_WG);
+    if (floor) {
+      return {IkFailureReason::kBelowFloor,
+              where + " is reachable only by poses under the floor guard: " + floor->message};
+    }
+    if (target_count == 0) {
+      return {IkFailureReason::kJointLimit,
+              where + " needs a base angle outside the base's range"};
+    }
+    const Vec2 t = targets[0].t;
+    const double distance = std::hypot(t.x, t.y);
+    char text[256];
+    if (distance > P.reach() * (1 + 1e-12)) {
+      std::snprintf(text, sizeof text,
+                    " is beyond reach: %.6g mm from the shoulder axis, the stretched arm reaches "
+                    "%.6g mm",
+                    m_to_mm(distance), m_to_mm(P.reach()));
+      return {IkFailureReason::kBeyondReach, where + text};
+    }
+    const auto range = [&](int joint) {
+      const ServoRange r = servo_range(model, joint);
+      char part[64];
+      std::snprintf(part, sizeof part, "%s %g..%g deg", model.actuated_joint(joint).name.c_str(),
+                    r.low_deg, r.high_deg);
+      return std::string(part);
+    };
+    return {IkFailureReason::kJointLimit,
+            where + " is within reach, but no approach angle keeps every joint within its servo "
+                    "range (" +
+                range(kShoulder) + ", " + range(kElbow) + ", " + range(kWristPitch) + ")"};
+  }
+
+  IkResult top_down(const PlanarTarget* targets, int target_count) const {
+    constexpr double kDown = -kPi / 2;
+    constexpr double kTie = 1e-9;  // rad: approach angles closer than this are equally good
+    struct Option {
+      double phi_distance;
+      double joint_distance;
+      IkSolution solution;
+    };
+    std::array<Option, 4 * (kMaxCandidates + 1)> options;
+    std::optional<FloorViolation> first_floor;
+
+    // Candidate approach angles per base option, ordered by distance from straight down.
+    struct Candidate {
+      double distance;
+      double phi;
+      int target;
+    };
+    std::array<Candidate, 2 * (kMaxCandidates + 1)> candidates;
+    int candidate_count = 0;
+    bool boundaries_added = false;
+    for (int k = 0; k < target_count; ++k) candidates[candidate_count++] = {0.0, kDown, k};
+
+    for (int next = 0; next < candidate_count;) {
+      // One group: every candidate as close to straight down as candidates[next].
+      const double group_distance = candidates[next].distance;
+      int option_count = 0;
+      for (; next < candidate_count && candidates[next].distance <= group_distance + kTie; ++next) {
+        const Candidate& c = candidates[next];
+        for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+          const std::optional<PlanarPose> pose =
+              solve_planar(P, targets[c.target].t.x, targets[c.target].t.y, c.phi, branch);
+          if (!pose) continue;
+          Option& option = options[static_cast<size_t>(option_count++)];
+          option.solution = to_solution(targets[c.target], *pose);
+          option.phi_distance = c.distance;
+          option.joint_distance = distance_to_reference(option.solution.q);
+        }
+      }
+      std::sort(options.begin(), options.begin() + option_count,
+                [](const Option& a, const Option& b) { return a.joint_distance < b.joint_distance; });
+      for (int i = 0; i < option_count; ++i) {
+        const auto floor = floor_violation(options[static_cast<size_t>(i)].solution.q);
+        if (!floor) return options[static_cast<size_t>(i)].solution;
+        if (!first_floor) first_floor = floor;
+      }
+      if (next == candidate_count && !boundaries_added) {
+        // Straight down did not do: the nearest feasible approach is a boundary of the
+        // feasible set. Add them all, ordered by their distance from straight down.
+        boundaries_added = true;
+        for (int k = 0; k < target_count; ++k) {
+          double phis[kMaxCandidates];
+          const int n = boundary_candidates(P, targets[k].t, phis);
+          for (int i = 0; i < n; ++i) {
+            candidates[static_cast<size_t>(candidate_count++)] = {std::abs(wrap(phis[i] - kDown)),
+                                                                  phis[i], k};
+          }
+        }
+        std::sort(candidates.begin() + next, candidates.begin() + candidate_count,
+                  [](const Candidate& a, const Candidate& b) { return a.distance < b.distance; });
+      }
+    }
+    return unexpected(no_solution(targets, target_count, first_floor));
+  }
+
+  IkResult seed_sweep(const PlanarTarget* targets, int target_count) const {
+    // The seed tries phi = -360, -359, ..., 360 degrees and keeps the first solution. The
+    // feasible set of each branch is a union of arcs bounded by the boundary candidates, and
+    // along one arc the seed's unwrapped phi (theta2 + theta3 + theta4) is the wrapped one plus
+    // a fixed number of turns; so only the first whole degree of each arc needs solving.
+    const PlanarTarget& target = targets[0];  // the seed's base angle: direct, else flipped
+    if (target_count == 0) return unexpected(no_solution(targets, 0, std::nullopt));
+    double phis[kMaxCandidates + 1];
+    int n = boundary_candidates(P, target.t, phis);
+    if (n == 0) phis[n++] = -kPi;  // no boundary: each branch is feasible everywhere or nowhere
+    std::sort(phis, phis + n);
+
+    // First whole degree of every feasible arc, per branch.
+    std::optional<IkSolution> best;
+    int best_degree = 361;
+    for (int i = 0; i < n; ++i) {
+      const double start = phis[i];
+      const double end = i + 1 < n ? phis[i + 1] : phis[0] + kTwoPi;
+      if (!(end - start > 1e-12)) continue;
+      const double middle = 0.5 * (start + end);
+      for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+        const std::optional<PlanarPose> mid = solve_planar(P, target.t.x, target.t.y, middle, branch);
+        if (!mid) continue;
+        const double turns = std::round((mid->phi_unwrapped - middle) / kTwoPi) * kTwoPi;
+        const int first = std::max(-360, static_cast<int>(std::ceil(rad_to_deg(start + turns) - 1e-6)));
+        const int last = std::min(360, static_cast<int>(std::floor(rad_to_deg(end + turns) + 1e-6)));
+        for (int degree = first; degree <= last && degree <= best_degree; ++degree) {
+          const double phi = deg_to_rad(degree);
+          const std::optional<PlanarPose> pose = solve_planar(P, target.t.x, target.t.y, phi, branch);
+          if (!pose || std::abs(pose->phi_unwrapped - phi) > 1e-6) continue;  // rounding at an end
+          // At equal degrees the seed's branch (tried first) wins.
+          if (degree < best_degree || (degree == best_degree && branch == ElbowBranch::kSeed)) {
+            best_degree = degree;
+            best = to_solution(target, *pose);
+          }
+          break;
+        }
+      }
+    }
+    if (!best) return unexpected(no_solution(targets, target_count, std::nullopt));
+    std::optional<FloorViolation> first_floor = floor_violation(best->q);
+    if (!first_floor) return *best;
+
+    // The first solution is under the floor guard: go on sweeping, degree by degree as the
+    // seed does, for the first one that clears it. Rare, and bounded by 1442 planar solves.
+    for (int degree = best_degree; degree <= 360; ++degree) {
+      for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+        const double phi = deg_to_rad(degree);
+        const std::optional<PlanarPose> pose = solve_planar(P, target.t.x, target.t.y, phi, branch);
+        if (!pose || std::abs(pose->phi_unwrapped - phi) > 1e-6) continue;
+        IkSolution solution = to_solution(target, *pose);
+        if (!floor_violation(solution.q)) return solution;
+      }
+    }
+    return unexpected(no_solution(targets, target_count, first_floor));
+  }
+};
+
+std::optional<IkFailure> check_request(const ArmModel& model, const IkRequest& request) {
+  const auto non_finite = [](const std::string& what) {
+    return IkFailure{IkFailureReason::kNonFiniteInput,
+                     what + " is not a finite number; coordinates are finite millimetres and "
+                            "angles finite degrees"};
+  };
+  static constexpr const char* kAxis[3] = {"x", "y", "z"};
+  for (int i = 0; i < 3; ++i) {
+    if (!std::isfinite(request.p_WG[i])) return non_finite(std::string("target ") + kAxis[i]);
+  }
+  if (!std::isfinite(request.wrist_roll)) return non_finite("wrist roll");
+  if (!std::isfinite(request.gripper)) return non_finite("gripper");
+  if (request.current && !request.current->allFinite()) return non_finite("the current pose");
+
+  JointPositions probe = model.home();
+  probe[kWristRoll] = request.wrist_roll;
+  probe[kGripper] = request.gripper;
+  if (auto why = check_joint_limits(model, probe)) {
+    return IkFailure{IkFailureReason::kJointLimit, *why};
+  }
+  if (request.check_workspace) {
+    if (auto why = workspace_violation(model.workspace(), request.p_WG)) {
+      return IkFailure{IkFailureReason::kOutsideWorkspace, *why};
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+const char* to_string(IkFailureReason reason) {
+  switch (reason) {
+    case IkFailureReason::kNonFiniteInput:
+      return "non-finite input";
+    case IkFailureReason::kOutsideWorkspace:
+      return "outside the workspace";
+    case IkFailureReason::kBeyondReach:
+      return "beyond reach";
+    case IkFailureReason::kJointLimit:
+      return "joint limit";
+    case IkFailureReason::kBelowFloor:
+      return "below the floor";
+  }
+  return "unknown";
+}
+
+IkResult solve_ik(const ArmModel& model, const IkRequest& request) {
+  if (auto failure = check_request(model, request)) return unexpected(std::move(*failure));
+  const Solver solver(model, request);
+  PlanarTarget targets[2];
+  const int count = solver.planar_targets(targets);
+  return request.strategy == IkStrategy::kSeedSweep ? solver.seed_sweep(targets, count)
+                                                    : solver.top_down(targets, count);
+}
+
+std::optional<IkSolution> solve_at_approach_angle(const ArmModel& model,
+                                                  const Eigen::Vector3d& p_WG, double phi,
+                                                  ElbowBranch branch, double wrist_roll,
+                                                  double gripper) {
+  IkRequest request;
+  request.p_WG = p_WG;
+  request.wrist_roll = wrist_roll;
+  request.gripper = gripper;
+  request.strategy = IkStrategy::kSeedSweep;  // the seed's base angle choice
+  if (!p_WG.allFinite() || !std::isfinite(phi)) return std::nullopt;
+  const Solver solver(model, request);
+  PlanarTarget targets[2];
+  if (solver.planar_targets(targets) == 0) return std::nullopt;
+  const std::optional<PlanarPose> pose =
+      solve_planar(solver.P, targets[0].t.x, targets[0].t.y, phi, branch);
+  if (!pose) return std::nullopt;
+  return solver.to_solution(targets[0], *pose);
+}
+
+}  // namespace braccio::model
