@@ -1,0 +1,30 @@
+# braccio_add_test(<name> SOURCES ... LIBS ... [LABELS ...]): one GoogleTest executable,
+# its tests discovered into CTest. Label slow suites "slow" so `ctest -LE slow` skips them.
+function(braccio_add_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
+  braccio_warnings(${name})
+  set(labels ${ARG_LABELS})
+  if(NOT labels)
+    set(labels fast)
+  endif()
+  gtest_discover_tests(${name} PROPERTIES LABELS "${labels}" DISCOVERY_TIMEOUT 60)
+endfunction()
+
+braccio_add_test(model_test
+  SOURCES
+    twin/model/law_of_cosines_test.cpp
+    twin/model/arm_model_test.cpp
+    twin/model/urdf_consistency_test.cpp
+    twin/model/servo_calibration_test.cpp
+    twin/model/forward_kinematics_test.cpp
+    twin/model/workspace_test.cpp
+    twin/model/floor_guard_test.cpp
+    twin/model/inverse_kinematics_test.cpp
+  LIBS braccio::model)
+
+braccio_add_test(model_sweep_test
+  SOURCES twin/model/ik_workspace_sweep_test.cpp
+  LIBS braccio::model
+  LABELS slow)

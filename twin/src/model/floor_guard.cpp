@@ -33,12 +33,17 @@ std::optional<FloorViolation> check_floor(const ArmModel& model,
                                           const std::vector<Eigen::Isometry3d>& X_WL) {
   const FloorGuardSpec& guard = model.floor_guard();
   const double allowed = guard.table_z + guard.margin;
-  int worst_link = -1;
-  double worst_z = allowed;
+  // Lowest point of each link that is under the allowed height (NaN counts as under).
+  std::vector<std::pair<double, int>> under;
   const auto consider = [&](int link, double z) {
-    if (z < worst_z || (std::isnan(z) && worst_link < 0)) {
-      worst_z = z;
-      worst_link = link;
+    if (!(z >= allowed)) {
+      const auto same = std::find_if(under.begin(), under.end(),
+                                     [&](const auto& entry) { return entry.second == link; });
+      if (same == under.end()) {
+        under.emplace_back(z, link);
+      } else if (z < same->first) {
+        same->first = z;
+      }
     }
   };
   for (size_t i = 0; i < model.links().size(); ++i) {
@@ -53,24 +58,38 @@ std::optional<FloorViolation> check_floor(const ArmModel& model,
   }
   const int centre = model.gripper_centre_link();
   consider(centre, X_WL[static_cast<size_t>(centre)].translation().z());
-  if (worst_link < 0) return std::nullopt;
+  if (under.empty()) return std::nullopt;
+  // NaN first (a pose that is not a pose), then lowest first.
+  std::sort(under.begin(), under.end(), [](const auto& a, const auto& b) {
+    return std::isnan(a.first) != std::isnan(b.first) ? std::isnan(a.first) : a.first < b.first;
+  });
 
   FloorViolation violation;
-  violation.link = worst_link;
-  violation.lowest_z = worst_z;
+  violation.link = under.front().second;
+  violation.lowest_z = under.front().first;
   violation.allowed_z = allowed;
+  std::string also;
+  for (const auto& [z, link] : under) {
+    violation.links.push_back(link);
+    if (link != violation.link) {
+      also += (also.empty() ? " (also " : ", ") + model.links()[static_cast<size_t>(link)].name;
+    }
+  }
+  if (!also.empty()) also += ")";
   char text[200];
   std::snprintf(text, sizeof text,
-                "%s would reach z = %.2f mm; the floor guard keeps the arm at or above "
+                " would reach z = %.2f mm; the floor guard keeps the arm at or above "
                 "z = %.2f mm (table %.2f mm + margin %.2f mm)",
-                model.links()[static_cast<size_t>(worst_link)].name.c_str(), m_to_mm(worst_z),
-                m_to_mm(allowed), m_to_mm(guard.table_z), m_to_mm(guard.margin));
-  violation.message = text;
+                m_to_mm(violation.lowest_z), m_to_mm(allowed), m_to_mm(guard.table_z),
+                m_to_mm(guard.margin));
+  violation.message = model.links()[static_cast<size_t>(violation.link)].name + also + text;
   return violation;
 }
 
 std::optional<FloorViolation> check_floor(const ArmModel& model, const JointPositions& q) {
-  return check_floor(model, forward_kinematics(model, q));
+  thread_local std::vector<Eigen::Isometry3d> X_WL;  // reused: IK checks many candidate poses
+  forward_kinematics(model, q, X_WL);
+  return check_floor(model, X_WL);
 }
 
 }  // namespace braccio::model

@@ -1,0 +1,127 @@
+#include "braccio/model/arm_model.hpp"
+
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include "braccio/model/servo_calibration.hpp"
+#include "braccio/model/units.hpp"
+#include "test_model.hpp"
+
+namespace braccio::model {
+namespace {
+
+using testing::braccio;
+
+std::string urdf_text() {
+  std::ifstream in(BRACCIO_DEFAULT_URDF);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+TEST(ArmModel, LinkLengthsAreTheSeedsFromTheUrdf) {
+  const PlanarChain& chain = braccio().planar_chain();
+  EXPECT_NEAR(m_to_mm(chain.shoulder_height), 70.0, 1e-12);
+  EXPECT_NEAR(m_to_mm(chain.upper_arm), 125.0, 1e-12);
+  EXPECT_NEAR(m_to_mm(chain.forearm), 125.0, 1e-12);
+  EXPECT_NEAR(m_to_mm(chain.hand), 185.0, 1e-12);
+}
+
+TEST(ArmModel, MassIsTheSeeds792Grams) {
+  EXPECT_NEAR(braccio().total_mass(), 0.792, 1e-12);
+}
+
+TEST(ArmModel, ServoChannelsPinsAndRatings) {
+  const ArmModel& model = braccio();
+  const char* names[kJointCount] = {"base", "shoulder", "elbow", "wrist_pitch", "wrist_roll",
+                                    "gripper"};
+  const int pins[kJointCount] = {11, 10, 9, 6, 5, 3};
+  for (int i = 0; i < kJointCount; ++i) {
+    const Joint& joint = model.actuated_joint(i);
+    EXPECT_EQ(joint.name, names[i]);
+    ASSERT_TRUE(joint.servo);
+    EXPECT_EQ(joint.servo->channel, "M" + std::to_string(i + 1));
+    EXPECT_EQ(joint.servo->pin, pins[i]);
+    EXPECT_EQ(joint.servo->servo_model, i < 4 ? "SR431" : "SR311");
+  }
+  // SR431: about 300 deg/s and 13 kg cm; SR311 about 460 deg/s and 3.5 kg cm.
+  EXPECT_NEAR(rad_to_deg(model.actuated_joint(kShoulder).velocity), 300.0, 1e-9);
+  EXPECT_NEAR(model.actuated_joint(kShoulder).effort, 13.0 * 9.80665 / 100, 1e-6);
+  EXPECT_NEAR(rad_to_deg(model.actuated_joint(kWristRoll).velocity), 460.0, 1e-9);
+  EXPECT_NEAR(model.actuated_joint(kWristRoll).effort, 3.5 * 9.80665 / 100, 1e-6);
+}
+
+TEST(ArmModel, ServoRangesAreTheLibrarysLimits) {
+  // Braccio library / AD: base 0-180, shoulder 15-165, elbow, wrist pitch and roll 0-180,
+  // gripper 10 (open) - 73 (closed).
+  const double expected[kJointCount][2] = {{0, 180}, {15, 165}, {0, 180},
+                                           {0, 180}, {0, 180}, {10, 73}};
+  for (int i = 0; i < kJointCount; ++i) {
+    const ServoRange range = servo_range(braccio(), i);
+    EXPECT_NEAR(range.low_deg, expected[i][0], 1e-9) << "M" << i + 1;
+    EXPECT_NEAR(range.high_deg, expected[i][1], 1e-9) << "M" << i + 1;
+  }
+}
+
+TEST(ArmModel, FingersAreGearedToEachOther) {
+  const ArmModel& model = braccio();
+  const Joint& mirror = model.joints()[static_cast<size_t>(model.joint_index("gripper_mirror"))];
+  EXPECT_EQ(mirror.mimic_of, model.joint_index("gripper"));
+  EXPECT_EQ(mirror.mimic_multiplier, 1.0);
+}
+
+TEST(ArmModel, JointsAreInTopologicalOrder) {
+  const ArmModel& model = braccio();
+  std::vector<bool> placed(model.links().size(), false);
+  placed[static_cast<size_t>(model.root_link())] = true;
+  for (const Joint& joint : model.joints()) {
+    EXPECT_TRUE(placed[static_cast<size_t>(joint.parent_link)]) << joint.name;
+    placed[static_cast<size_t>(joint.child_link)] = true;
+  }
+}
+
+TEST(ArmModel, MissingFileIsAClearError) {
+  try {
+    ArmModel::load("/nonexistent/braccio.urdf");
+    FAIL() << "expected ModelError";
+  } catch (const ModelError& error) {
+    EXPECT_NE(std::string(error.what()).find("/nonexistent/braccio.urdf"), std::string::npos);
+  }
+}
+
+void expect_parse_error(const std::string& xml, const std::string& expected_part) {
+  try {
+    ArmModel::parse(xml, "edited.urdf");
+    FAIL() << "expected ModelError containing \"" << expected_part << "\"";
+  } catch (const ModelError& error) {
+    EXPECT_NE(std::string(error.what()).find(expected_part), std::string::npos) << error.what();
+    EXPECT_NE(std::string(error.what()).find("edited.urdf"), std::string::npos) << error.what();
+  }
+}
+
+TEST(ArmModel, MalformedDescriptionsNameWhatIsWrong) {
+  const std::string good = urdf_text();
+  expect_parse_error("<robot name='x'><link", "not a valid URDF");
+  expect_parse_error(std::regex_replace(good, std::regex("channel=\"M3\""), "channel=\"M9\""),
+                     "must be M1..M6");
+  expect_parse_error(std::regex_replace(good, std::regex("channel=\"M3\""), "channel=\"M2\""),
+                     "used twice");
+  expect_parse_error(std::regex_replace(good, std::regex(" zero_deg=\"73\""), ""),
+                     "needs the attribute zero_deg");
+  expect_parse_error(std::regex_replace(good, std::regex("zero_deg=\"73\""), "zero_deg=\"x\""),
+                     "is not a finite number");
+  expect_parse_error(std::regex_replace(good, std::regex("<braccio:workspace[^>]*>"), ""),
+                     "missing <braccio:workspace>");
+  // An elbow offset sideways breaks the closed form's planar assumption.
+  expect_parse_error(
+      std::regex_replace(good, std::regex("<origin xyz=\"0 0 0.125\" rpy=\"0 0 0\"/>\n    <axis"),
+                         "<origin xyz=\"0.01 0 0.125\" rpy=\"0 0 0\"/>\n    <axis",
+                         std::regex_constants::format_first_only),
+      "the closed-form IK needs");
+}
+
+}  // namespace
+}  // namespace braccio::model
