@@ -345,6 +345,26 @@ void ArmModel::derive_planar_chain() {
           "the wrist roll turning about the hand's axis (z)");
   require(planar_.upper_arm > 0 && planar_.forearm > 0 && planar_.hand > 0,
           "positive link lengths");
+
+  const auto range = [](double a, double b) {
+    AngleRange r;
+    r.lo = std::min(a, b);
+    r.hi = std::max(a, b);
+    r.cos_lo = std::cos(r.lo);
+    r.sin_lo = std::sin(r.lo);
+    r.cos_hi = std::cos(r.hi);
+    r.sin_hi = std::sin(r.hi);
+    return r;
+  };
+  const double sb = planar_.base_axis_sign;
+  const auto& s = planar_.pitch_axis_sign;
+  planar_.dh_range[0] = range(sb * base.lower, sb * base.upper);
+  const Joint& shoulder = actuated_joint(kShoulder);
+  planar_.dh_range[1] = range(kPi / 2 - s[0] * shoulder.lower, kPi / 2 - s[0] * shoulder.upper);
+  const Joint& elbow = actuated_joint(kElbow);
+  planar_.dh_range[2] = range(-s[1] * elbow.lower, -s[1] * elbow.upper);
+  const Joint& pitch = actuated_joint(kWristPitch);
+  planar_.dh_range[3] = range(-s[2] * pitch.lower, -s[2] * pitch.upper);
 }
 
 int ArmModel::link_index(std::string_view name) const {

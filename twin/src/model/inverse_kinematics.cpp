@@ -20,16 +20,35 @@ namespace {
 constexpr double kLimitSlack = 1e-10;
 constexpr double kTwoPi = 2.0 * kPi;
 
-double wrap(double angle) { return std::remainder(angle, kTwoPi); }  // to [-pi, pi]
 
+// A joint's range of angles. contains_direction tests an angle given as (cos, sin) without
+// atan2, by which side of the range's ends it lies: the hot path of the IK rejects most
+// candidate poses this way.
 struct Interval {
   double lo = 0.0;
   double hi = 0.0;
+  double cos_lo = 1.0, sin_lo = 0.0, cos_hi = 1.0, sin_hi = 0.0;
+  bool by_direction = false;  // width <= pi and within (-pi, pi]: the cross test is exact
+
   bool contains(double v) const { return v >= lo - kLimitSlack && v <= hi + kLimitSlack; }
+  bool contains_direction(double c, double s) const {
+    if (!by_direction) return contains(std::atan2(s, c));
+    return cos_lo * s - sin_lo * c >= -kLimitSlack && c * sin_hi - s * cos_hi >= -kLimitSlack;
+  }
   double clamp(double v) const { return std::clamp(v, lo, hi); }
 };
 
-Interval ordered(double a, double b) { return {std::min(a, b), std::max(a, b)}; }
+Interval from_range(const AngleRange& range) {
+  Interval interval;
+  interval.lo = range.lo;
+  interval.hi = range.hi;
+  interval.cos_lo = range.cos_lo;
+  interval.sin_lo = range.sin_lo;
+  interval.cos_hi = range.cos_hi;
+  interval.sin_hi = range.sin_hi;
+  interval.by_direction = range.hi - range.lo <= kPi && range.lo > -kPi && range.hi <= kPi;
+  return interval;
+}
 
 struct Vec2 {
   double x = 0.0;
@@ -55,14 +74,10 @@ struct Planar {
     s2 = chain.pitch_axis_sign[0];
     s3 = chain.pitch_axis_sign[1];
     s4 = chain.pitch_axis_sign[2];
-    const Joint& b = model.actuated_joint(kBase);
-    const Joint& j2 = model.actuated_joint(kShoulder);
-    const Joint& j3 = model.actuated_joint(kElbow);
-    const Joint& j4 = model.actuated_joint(kWristPitch);
-    base = ordered(sb * b.lower, sb * b.upper);
-    theta2 = ordered(kPi / 2 - s2 * j2.lower, kPi / 2 - s2 * j2.upper);
-    theta3 = ordered(-s3 * j3.lower, -s3 * j3.upper);
-    theta4 = ordered(-s4 * j4.lower, -s4 * j4.upper);
+    base = from_range(chain.dh_range[0]);
+    theta2 = from_range(chain.dh_range[1]);
+    theta3 = from_range(chain.dh_range[2]);
+    theta4 = from_range(chain.dh_range[3]);
   }
   double reach() const { return l2 + l3 + l4; }
 };
@@ -73,12 +88,12 @@ struct PlanarPose {
   ElbowBranch branch;
 };
 
-// The planar pose for target (x, y) at approach angle phi, or empty if the wrist point is out
-// of reach or a joint leaves its limits.
-std::optional<PlanarPose> solve_planar(const Planar& P, double x, double y, double phi,
-                                       ElbowBranch branch) {
-  const double wx = x - P.l4 * std::cos(phi);
-  const double wy = y - P.l4 * std::sin(phi);
+// The planar pose for target t with the hand pointing along the unit vector u (the approach
+// angle phi as (cos phi, sin phi)), or empty if the wrist point is out of reach or a joint
+// leaves its limits.
+std::optional<PlanarPose> solve_planar(const Planar& P, Vec2 t, Vec2 u, ElbowBranch branch) {
+  const double wx = t.x - P.l4 * u.x;
+  const double wy = t.y - P.l4 * u.y;
   const double d = std::sqrt(wx * wx + wy * wy);
   if (!(d > 1e-12)) return std::nullopt;
   // One triangle (shoulder, elbow, wrist) with sides l2, l3, d: the law of cosines gives the
@@ -91,24 +106,32 @@ std::optional<PlanarPose> solve_planar(const Planar& P, double x, double y, doub
   const double cos_gamma = (P.l2 * P.l2 + P.l3 * P.l3 - d * d) / (2.0 * P.l2 * P.l3);
 
   const double sign = branch == ElbowBranch::kSeed ? 1.0 : -1.0;
-  // theta2 = atan2(wy, wx) - sign * beta, by rotating the wrist direction.
+  // Upper arm: the wrist direction turned by -sign * beta. Forearm: that turned by
+  // theta3 = sign * (pi - gamma). Hand relative to the forearm: what is left to u.
   const double ux = wx / d, uy = wy / d;
   const double c2 = ux * cos_beta + sign * uy * sin_beta;
   const double s2 = uy * cos_beta - sign * ux * sin_beta;
+  const double c3 = -cos_gamma, s3 = sign * sin_gamma;
+  const double fx = c2 * c3 - s2 * s3, fy = s2 * c3 + c2 * s3;
+  const double c4 = fx * u.x + fy * u.y, s4 = fx * u.y - fy * u.x;
+  if (!P.theta2.contains_direction(c2, s2) || !P.theta3.contains_direction(c3, s3) ||
+      !P.theta4.contains_direction(c4, s4)) {
+    return std::nullopt;
+  }
   PlanarPose pose{};
   pose.branch = branch;
   pose.theta2 = std::atan2(s2, c2);
-  pose.theta3 = sign * std::atan2(sin_gamma, -cos_gamma);  // sign * (pi - gamma)
-  pose.theta4 = wrap(phi - pose.theta2 - pose.theta3);
-  if (!P.theta2.contains(pose.theta2) || !P.theta3.contains(pose.theta3) ||
-      !P.theta4.contains(pose.theta4)) {
-    return std::nullopt;
-  }
+  pose.theta3 = std::atan2(s3, c3);
+  pose.theta4 = std::atan2(s4, c4);
   pose.theta2 = P.theta2.clamp(pose.theta2);
   pose.theta3 = P.theta3.clamp(pose.theta3);
   pose.theta4 = P.theta4.clamp(pose.theta4);
   pose.phi_unwrapped = pose.theta2 + pose.theta3 + pose.theta4;
   return pose;
+}
+
+std::optional<PlanarPose> solve_planar(const Planar& P, Vec2 t, double phi, ElbowBranch branch) {
+  return solve_planar(P, t, Vec2{std::cos(phi), std::sin(phi)}, branch);
 }
 
 // Circle (c1, r1) with circle (c2, r2): 0, 1 (tangent to rounding) or 2 points.
@@ -129,36 +152,39 @@ int intersect_circles(Vec2 c1, double r1, Vec2 c2, double r2, Vec2 out[2]) {
 
 constexpr int kMaxCandidates = 16;
 
-// Every approach angle (wrapped) at which a constraint of either branch is exactly active.
-// The feasible set of each branch is a union of closed arcs whose ends are among these, so
-// the feasible phi nearest any angle is that angle itself or one of these.
-int boundary_candidates(const Planar& P, Vec2 t, double out[kMaxCandidates]) {
+// Every hand direction (unit vector) at which a constraint of either branch is exactly
+// active. The feasible set of each branch is a union of closed arcs of approach angles whose
+// ends are among these, so the feasible phi nearest any angle is that angle or one of these.
+int boundary_candidates(const Planar& P, Vec2 t, Vec2 out[kMaxCandidates]) {
   int count = 0;
   Vec2 points[2];
-  const auto hand_angle = [&](Vec2 w) { return std::atan2(t.y - w.y, t.x - w.x); };
+  const auto hand_angle = [&](Vec2 w) {  // |t - w| = l4 by construction
+    return Vec2{(t.x - w.x) / P.l4, (t.y - w.y) / P.l4};
+  };
   const Vec2 origin{0.0, 0.0};
 
   // |wrist| at full stretch, and at the elbow's limits (|w|^2 = l2^2 + l3^2 + 2 l2 l3 cos th3).
-  const double elbow_limits[2] = {P.theta3.lo, P.theta3.hi};
+  const double elbow_cos[2] = {P.theta3.cos_lo, P.theta3.cos_hi};
   double radii[3] = {P.l2 + P.l3, 0.0, 0.0};
   for (int k = 0; k < 2; ++k) {
-    radii[k + 1] = std::sqrt(std::max(
-        0.0, P.l2 * P.l2 + P.l3 * P.l3 + 2.0 * P.l2 * P.l3 * std::cos(elbow_limits[k])));
+    radii[k + 1] =
+        std::sqrt(std::max(0.0, P.l2 * P.l2 + P.l3 * P.l3 + 2.0 * P.l2 * P.l3 * elbow_cos[k]));
   }
   for (double radius : radii) {
     const int n = intersect_circles(origin, radius, t, P.l4, points);
     for (int i = 0; i < n; ++i) out[count++] = hand_angle(points[i]);
   }
   // Upper arm at a shoulder limit: the elbow is fixed, the wrist is l3 from it and l4 from t.
-  for (double limit : {P.theta2.lo, P.theta2.hi}) {
-    const Vec2 elbow{P.l2 * std::cos(limit), P.l2 * std::sin(limit)};
+  for (const Vec2 end : {Vec2{P.theta2.cos_lo, P.theta2.sin_lo}, Vec2{P.theta2.cos_hi, P.theta2.sin_hi}}) {
+    const Vec2 elbow{P.l2 * end.x, P.l2 * end.y};
     const int n = intersect_circles(elbow, P.l3, t, P.l4, points);
     for (int i = 0; i < n; ++i) out[count++] = hand_angle(points[i]);
   }
   // Hand at a wrist limit v relative to the forearm: |t - elbow| is fixed by v.
-  for (double limit : {P.theta4.lo, P.theta4.hi}) {
+  for (const Vec2 end : {Vec2{P.theta4.lo, P.theta4.cos_lo}, Vec2{P.theta4.hi, P.theta4.cos_hi}}) {
+    const double limit = end.x, cos_limit = end.y;
     const double reach =
-        std::sqrt(std::max(0.0, P.l3 * P.l3 + P.l4 * P.l4 + 2.0 * P.l3 * P.l4 * std::cos(limit)));
+        std::sqrt(std::max(0.0, P.l3 * P.l3 + P.l4 * P.l4 + 2.0 * P.l3 * P.l4 * cos_limit));
     Vec2 elbows[2];
     const int ne = intersect_circles(origin, P.l2, t, reach, elbows);
     for (int e = 0; e < ne; ++e) {
@@ -166,9 +192,9 @@ int boundary_candidates(const Planar& P, Vec2 t, double out[kMaxCandidates]) {
       for (int i = 0; i < nw; ++i) {
         const Vec2 fore{points[i].x - elbows[e].x, points[i].y - elbows[e].y};
         const Vec2 hand{t.x - points[i].x, t.y - points[i].y};
-        const double turn = std::atan2(fore.x * hand.y - fore.y * hand.x,
-                                       fore.x * hand.x + fore.y * hand.y);
-        if (std::abs(turn - limit) < 1e-6 && count < kMaxCandidates) {
+        // |turn| = |limit| by construction; keep the wrist point that turns the right way.
+        const double cross = fore.x * hand.y - fore.y * hand.x;
+        if ((cross >= 0) == (limit >= 0) && count < kMaxCandidates) {
           out[count++] = hand_angle(points[i]);
         }
       }
@@ -281,64 +307,68 @@ struct Solver {
   }
 
   IkResult top_down(const PlanarTarget* targets, int target_count) const {
-    constexpr double kDown = -kPi / 2;
+    // Candidates: straight down first, then (if that does not solve) every boundary of the
+    // feasible set, nearest to straight down first. The angle from straight down grows as
+    // the hand direction's vertical component u.y grows, so u.y orders them without atan2.
+    struct Candidate {
+      Vec2 u;
+      int target;
+      double from_down() const { return std::atan2(std::abs(u.x), -u.y); }
+    };
+    // Candidates whose u.y differ by more than this are never tied (|d u.y| <= |d angle|).
+    constexpr double kTieUy = 1e-9;
     constexpr double kTie = 1e-9;  // rad: approach angles closer than this are equally good
-    struct Option {
-      double phi_distance;
+    std::array<Candidate, 2 * (kMaxCandidates + 1)> candidates;
+    int candidate_count = 0;
+    for (int k = 0; k < target_count; ++k) candidates[static_cast<size_t>(candidate_count++)] = {{0.0, -1.0}, k};
+
+    struct Option {  // plain data: no zeroing of the whole array on every call
       double joint_distance;
-      IkSolution solution;
+      PlanarPose pose;
+      int target;
     };
     std::array<Option, 4 * (kMaxCandidates + 1)> options;
     std::optional<FloorViolation> first_floor;
-
-    // Candidate approach angles per base option, ordered by distance from straight down.
-    struct Candidate {
-      double distance;
-      double phi;
-      int target;
-    };
-    std::array<Candidate, 2 * (kMaxCandidates + 1)> candidates;
-    int candidate_count = 0;
     bool boundaries_added = false;
-    for (int k = 0; k < target_count; ++k) candidates[candidate_count++] = {0.0, kDown, k};
-
     for (int next = 0; next < candidate_count;) {
       // One group: every candidate as close to straight down as candidates[next].
-      const double group_distance = candidates[next].distance;
+      const Candidate& leader = candidates[static_cast<size_t>(next)];
       int option_count = 0;
-      for (; next < candidate_count && candidates[next].distance <= group_distance + kTie; ++next) {
-        const Candidate& c = candidates[next];
+      for (int member = next; next < candidate_count; ++next) {
+        const Candidate& c = candidates[static_cast<size_t>(next)];
+        if (next > member && (c.u.y > leader.u.y + kTieUy ||
+                              c.from_down() > leader.from_down() + kTie)) {
+          break;
+        }
         for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
-          const std::optional<PlanarPose> pose =
-              solve_planar(P, targets[c.target].t.x, targets[c.target].t.y, c.phi, branch);
+          const std::optional<PlanarPose> pose = solve_planar(P, targets[c.target].t, c.u, branch);
           if (!pose) continue;
           Option& option = options[static_cast<size_t>(option_count++)];
-          option.solution = to_solution(targets[c.target], *pose);
-          option.phi_distance = c.distance;
-          option.joint_distance = distance_to_reference(option.solution.q);
+          option.pose = *pose;
+          option.target = c.target;
+          option.joint_distance = distance_to_reference(to_joints(targets[c.target], *pose));
         }
       }
-      std::sort(options.begin(), options.begin() + option_count,
-                [](const Option& a, const Option& b) { return a.joint_distance < b.joint_distance; });
+      if (option_count > 1) {
+        std::sort(options.begin(), options.begin() + option_count,
+                  [](const Option& a, const Option& b) { return a.joint_distance < b.joint_distance; });
+      }
       for (int i = 0; i < option_count; ++i) {
-        const auto floor = floor_violation(options[static_cast<size_t>(i)].solution.q);
-        if (!floor) return options[static_cast<size_t>(i)].solution;
+        const Option& option = options[static_cast<size_t>(i)];
+        IkSolution solution = to_solution(targets[option.target], option.pose);
+        const auto floor = floor_violation(solution.q);
+        if (!floor) return solution;
         if (!first_floor) first_floor = floor;
       }
       if (next == candidate_count && !boundaries_added) {
-        // Straight down did not do: the nearest feasible approach is a boundary of the
-        // feasible set. Add them all, ordered by their distance from straight down.
         boundaries_added = true;
         for (int k = 0; k < target_count; ++k) {
-          double phis[kMaxCandidates];
-          const int n = boundary_candidates(P, targets[k].t, phis);
-          for (int i = 0; i < n; ++i) {
-            candidates[static_cast<size_t>(candidate_count++)] = {std::abs(wrap(phis[i] - kDown)),
-                                                                  phis[i], k};
-          }
+          Vec2 directions[kMaxCandidates];
+          const int n = boundary_candidates(P, targets[k].t, directions);
+          for (int i = 0; i < n; ++i) candidates[static_cast<size_t>(candidate_count++)] = {directions[i], k};
         }
         std::sort(candidates.begin() + next, candidates.begin() + candidate_count,
-                  [](const Candidate& a, const Candidate& b) { return a.distance < b.distance; });
+                  [](const Candidate& a, const Candidate& b) { return a.u.y < b.u.y; });
       }
     }
     return unexpected(no_solution(targets, target_count, first_floor));
@@ -349,14 +379,16 @@ struct Solver {
     // feasible set of each branch is a union of arcs bounded by the boundary candidates, and
     // along one arc the seed's unwrapped phi (theta2 + theta3 + theta4) is the wrapped one plus
     // a fixed number of turns; so only the first whole degree of each arc needs solving.
-    const PlanarTarget& target = targets[0];  // the seed's base angle: direct, else flipped
     if (target_count == 0) return unexpected(no_solution(targets, 0, std::nullopt));
+    const PlanarTarget& target = targets[0];  // the seed's base angle: direct, else flipped
+    Vec2 directions[kMaxCandidates];
+    const int n_directions = boundary_candidates(P, target.t, directions);
     double phis[kMaxCandidates + 1];
-    int n = boundary_candidates(P, target.t, phis);
+    int n = 0;
+    for (int i = 0; i < n_directions; ++i) phis[n++] = std::atan2(directions[i].y, directions[i].x);
     if (n == 0) phis[n++] = -kPi;  // no boundary: each branch is feasible everywhere or nowhere
     std::sort(phis, phis + n);
 
-    // First whole degree of every feasible arc, per branch.
     std::optional<IkSolution> best;
     int best_degree = 361;
     for (int i = 0; i < n; ++i) {
@@ -365,14 +397,16 @@ struct Solver {
       if (!(end - start > 1e-12)) continue;
       const double middle = 0.5 * (start + end);
       for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
-        const std::optional<PlanarPose> mid = solve_planar(P, target.t.x, target.t.y, middle, branch);
+        const std::optional<PlanarPose> mid = solve_planar(P, target.t, middle, branch);
         if (!mid) continue;
         const double turns = std::round((mid->phi_unwrapped - middle) / kTwoPi) * kTwoPi;
-        const int first = std::max(-360, static_cast<int>(std::ceil(rad_to_deg(start + turns) - 1e-6)));
-        const int last = std::min(360, static_cast<int>(std::floor(rad_to_deg(end + turns) + 1e-6)));
+        const int first =
+            std::max(-360, static_cast<int>(std::ceil(rad_to_deg(start + turns) - 1e-6)));
+        const int last =
+            std::min(360, static_cast<int>(std::floor(rad_to_deg(end + turns) + 1e-6)));
         for (int degree = first; degree <= last && degree <= best_degree; ++degree) {
           const double phi = deg_to_rad(degree);
-          const std::optional<PlanarPose> pose = solve_planar(P, target.t.x, target.t.y, phi, branch);
+          const std::optional<PlanarPose> pose = solve_planar(P, target.t, phi, branch);
           if (!pose || std::abs(pose->phi_unwrapped - phi) > 1e-6) continue;  // rounding at an end
           // At equal degrees the seed's branch (tried first) wins.
           if (degree < best_degree || (degree == best_degree && branch == ElbowBranch::kSeed)) {
@@ -392,7 +426,7 @@ struct Solver {
     for (int degree = best_degree; degree <= 360; ++degree) {
       for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
         const double phi = deg_to_rad(degree);
-        const std::optional<PlanarPose> pose = solve_planar(P, target.t.x, target.t.y, phi, branch);
+        const std::optional<PlanarPose> pose = solve_planar(P, target.t, phi, branch);
         if (!pose || std::abs(pose->phi_unwrapped - phi) > 1e-6) continue;
         IkSolution solution = to_solution(target, *pose);
         if (!floor_violation(solution.q)) return solution;
@@ -470,8 +504,7 @@ std::optional<IkSolution> solve_at_approach_angle(const ArmModel& model,
   const Solver solver(model, request);
   PlanarTarget targets[2];
   if (solver.planar_targets(targets) == 0) return std::nullopt;
-  const std::optional<PlanarPose> pose =
-      solve_planar(solver.P, targets[0].t.x, targets[0].t.y, phi, branch);
+  const std::optional<PlanarPose> pose = solve_planar(solver.P, targets[0].t, phi, branch);
   if (!pose) return std::nullopt;
   return solver.to_solution(targets[0], *pose);
 }

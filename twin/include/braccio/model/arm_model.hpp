@@ -113,6 +113,13 @@ struct FloorGuardSpec {
   std::vector<int> exempt_links;  // link indices that rest on the table
 };
 
+/// A range of angles with its ends' cosines and sines (so the IK needs no trigonometry for
+/// them on every call).
+struct AngleRange {
+  double lo = 0.0, hi = 0.0;
+  double cos_lo = 1.0, sin_lo = 0.0, cos_hi = 1.0, sin_hi = 0.0;
+};
+
 /// The numbers the closed-form IK needs, derived from the URDF chain at load time (and
 /// checked: the load fails if the chain does not have the shape the closed form assumes).
 struct PlanarChain {
@@ -123,6 +130,10 @@ struct PlanarChain {
   // +1 if the URDF axis is +z (base) or +y (pitch joints), -1 if reversed.
   double base_axis_sign = 1.0;
   std::array<double, 3> pitch_axis_sign{1.0, 1.0, 1.0};  // shoulder, elbow, wrist pitch
+  /// The joint limits as ranges of the seed's DH angles: theta1 (base, about +z), theta2 (upper
+  /// arm from the horizontal), theta3 and theta4 (forearm and hand, each relative to the link
+  /// before). theta1 = sb q1, theta2 = 90 deg - s2 q2, theta3 = -s3 q3, theta4 = -s4 q4.
+  std::array<AngleRange, 4> dh_range{};
 };
 
 class ArmModel {

@@ -16,8 +16,6 @@ namespace braccio::model {
 std::optional<std::string> workspace_violation(const Workspace& workspace,
                                                const Eigen::Vector3d& p_W);
 
-inline bool inside_workspace(const Workspace& workspace, const Eigen::Vector3d& p_W) {
-  return !workspace_violation(workspace, p_W).has_value();
-}
+bool inside_workspace(const Workspace& workspace, const Eigen::Vector3d& p_W);
 
 }  // namespace braccio::model
