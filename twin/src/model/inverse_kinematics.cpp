@@ -50,9 +50,9 @@ Interval from_range(const AngleRange& range) {
   return interval;
 }
 
-struct Vec2 {
-  double x = 0.0;
-  double y = 0.0;
+struct Vec2 {  // plain data: arrays of them are not zeroed on every call
+  double x;
+  double y;
 };
 
 // The planar problem's constants, in the seed's DH angles: theta2 is the upper arm's angle
@@ -78,7 +78,16 @@ struct Planar {
     theta2 = from_range(chain.dh_range[1]);
     theta3 = from_range(chain.dh_range[2]);
     theta4 = from_range(chain.dh_range[3]);
+    // |wrist|^2 = l2^2 + l3^2 + 2 l2 l3 cos(theta3); the seed branch has theta3 in [0, pi], so its
+    // shortest wrist distance is at min(hi3, pi); the mirror's at max(lo3, -pi).
+    const double seed_cos = theta3.hi >= 0 ? theta3.cos_hi : 1.0;
+    const double mirror_cos = theta3.lo <= 0 ? theta3.cos_lo : 1.0;
+    min_wrist_sq[0] = l2 * l2 + l3 * l3 + 2 * l2 * l3 * seed_cos;
+    min_wrist_sq[1] = l2 * l2 + l3 * l3 + 2 * l2 * l3 * mirror_cos;
+    max_wrist_sq = (l2 + l3) * (l2 + l3);
   }
+  double min_wrist_sq[2];  // seed, mirror
+  double max_wrist_sq;
   double reach() const { return l2 + l3 + l4; }
 };
 
@@ -94,7 +103,12 @@ struct PlanarPose {
 std::optional<PlanarPose> solve_planar(const Planar& P, Vec2 t, Vec2 u, ElbowBranch branch) {
   const double wx = t.x - P.l4 * u.x;
   const double wy = t.y - P.l4 * u.y;
-  const double d = std::sqrt(wx * wx + wy * wy);
+  const double d2 = wx * wx + wy * wy;
+  // Cheap rejection before any root: beyond the stretched arm, or nearer than the elbow's
+  // limit allows (generous slack: the exact test follows).
+  const int b = branch == ElbowBranch::kSeed ? 0 : 1;
+  if (d2 > P.max_wrist_sq * (1 + 1e-9) || d2 < P.min_wrist_sq[b] * (1 - 1e-9)) return std::nullopt;
+  const double d = std::sqrt(d2);
   if (!(d > 1e-12)) return std::nullopt;
   // One triangle (shoulder, elbow, wrist) with sides l2, l3, d: the law of cosines gives the
   // angle at the shoulder (beta, between d and l2) and at the elbow (gamma, between l2, l3).
@@ -151,15 +165,32 @@ int intersect_circles(Vec2 c1, double r1, Vec2 c2, double r2, Vec2 out[2]) {
 }
 
 constexpr int kMaxCandidates = 16;
+constexpr unsigned kSeedBranch = 1, kMirrorBranch = 2, kBothBranches = 3;
 
-// Every hand direction (unit vector) at which a constraint of either branch is exactly
-// active. The feasible set of each branch is a union of closed arcs of approach angles whose
-// ends are among these, so the feasible phi nearest any angle is that angle or one of these.
-int boundary_candidates(const Planar& P, Vec2 t, Vec2 out[kMaxCandidates]) {
+struct Boundary {
+  Vec2 u;             // hand direction
+  unsigned branches;  // the branches whose feasible set this can bound
+};
+
+// The branch whose elbow, for wrist w, is at e: the seed's elbow lies clockwise of the
+// shoulder-to-wrist line.
+unsigned branch_of_elbow(Vec2 w, Vec2 e) {
+  // |cross| = |w| |e| sin(beta), |w| and |e| a few tenths of a metre: under 1e-14 m^2 the
+  // arm is stretched to rounding and both branches coincide.
+  const double cross = w.x * e.y - w.y * e.x;
+  if (std::abs(cross) <= 1e-14) return kBothBranches;
+  return cross < 0 ? kSeedBranch : kMirrorBranch;
+}
+
+// Every hand direction (unit vector) at which a constraint of a branch is exactly active.
+// The feasible set of each branch is a union of closed arcs of approach angles whose ends are
+// among these, so the feasible phi nearest any angle is that angle or one of these.
+int boundary_candidates(const Planar& P, Vec2 t, Boundary out[kMaxCandidates]) {
   int count = 0;
   Vec2 points[2];
+  const double inverse_l4 = 1.0 / P.l4;
   const auto hand_angle = [&](Vec2 w) {  // |t - w| = l4 by construction
-    return Vec2{(t.x - w.x) / P.l4, (t.y - w.y) / P.l4};
+    return Vec2{(t.x - w.x) * inverse_l4, (t.y - w.y) * inverse_l4};
   };
   const Vec2 origin{0.0, 0.0};
 
@@ -170,15 +201,18 @@ int boundary_candidates(const Planar& P, Vec2 t, Vec2 out[kMaxCandidates]) {
     radii[k + 1] =
         std::sqrt(std::max(0.0, P.l2 * P.l2 + P.l3 * P.l3 + 2.0 * P.l2 * P.l3 * elbow_cos[k]));
   }
-  for (double radius : radii) {
-    const int n = intersect_circles(origin, radius, t, P.l4, points);
-    for (int i = 0; i < n; ++i) out[count++] = hand_angle(points[i]);
+  for (int k = 0; k < 3; ++k) {
+    if (k == 2 && radii[2] == radii[1]) break;  // symmetric elbow limits: one circle
+    const int n = intersect_circles(origin, radii[k], t, P.l4, points);
+    for (int i = 0; i < n; ++i) out[count++] = {hand_angle(points[i]), kBothBranches};
   }
   // Upper arm at a shoulder limit: the elbow is fixed, the wrist is l3 from it and l4 from t.
   for (const Vec2 end : {Vec2{P.theta2.cos_lo, P.theta2.sin_lo}, Vec2{P.theta2.cos_hi, P.theta2.sin_hi}}) {
     const Vec2 elbow{P.l2 * end.x, P.l2 * end.y};
     const int n = intersect_circles(elbow, P.l3, t, P.l4, points);
-    for (int i = 0; i < n; ++i) out[count++] = hand_angle(points[i]);
+    for (int i = 0; i < n; ++i) {
+      out[count++] = {hand_angle(points[i]), branch_of_elbow(points[i], elbow)};
+    }
   }
   // Hand at a wrist limit v relative to the forearm: |t - elbow| is fixed by v.
   for (const Vec2 end : {Vec2{P.theta4.lo, P.theta4.cos_lo}, Vec2{P.theta4.hi, P.theta4.cos_hi}}) {
@@ -195,7 +229,7 @@ int boundary_candidates(const Planar& P, Vec2 t, Vec2 out[kMaxCandidates]) {
         // |turn| = |limit| by construction; keep the wrist point that turns the right way.
         const double cross = fore.x * hand.y - fore.y * hand.x;
         if ((cross >= 0) == (limit >= 0) && count < kMaxCandidates) {
-          out[count++] = hand_angle(points[i]);
+          out[count++] = {hand_angle(points[i]), branch_of_elbow(points[i], elbows[e])};
         }
       }
     }
@@ -313,6 +347,7 @@ struct Solver {
     struct Candidate {
       Vec2 u;
       int target;
+      unsigned branches;
       double from_down() const { return std::atan2(std::abs(u.x), -u.y); }
     };
     // Candidates whose u.y differ by more than this are never tied (|d u.y| <= |d angle|).
@@ -320,7 +355,7 @@ struct Solver {
     constexpr double kTie = 1e-9;  // rad: approach angles closer than this are equally good
     std::array<Candidate, 2 * (kMaxCandidates + 1)> candidates;
     int candidate_count = 0;
-    for (int k = 0; k < target_count; ++k) candidates[static_cast<size_t>(candidate_count++)] = {{0.0, -1.0}, k};
+    for (int k = 0; k < target_count; ++k) candidates[static_cast<size_t>(candidate_count++)] = {{0.0, -1.0}, k, kBothBranches};
 
     struct Option {  // plain data: no zeroing of the whole array on every call
       double joint_distance;
@@ -341,6 +376,7 @@ struct Solver {
           break;
         }
         for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+          if (!(c.branches & (branch == ElbowBranch::kSeed ? kSeedBranch : kMirrorBranch))) continue;
           const std::optional<PlanarPose> pose = solve_planar(P, targets[c.target].t, c.u, branch);
           if (!pose) continue;
           Option& option = options[static_cast<size_t>(option_count++)];
@@ -363,9 +399,12 @@ struct Solver {
       if (next == candidate_count && !boundaries_added) {
         boundaries_added = true;
         for (int k = 0; k < target_count; ++k) {
-          Vec2 directions[kMaxCandidates];
-          const int n = boundary_candidates(P, targets[k].t, directions);
-          for (int i = 0; i < n; ++i) candidates[static_cast<size_t>(candidate_count++)] = {directions[i], k};
+          Boundary boundaries[kMaxCandidates];
+          const int n = boundary_candidates(P, targets[k].t, boundaries);
+          for (int i = 0; i < n; ++i) {
+            candidates[static_cast<size_t>(candidate_count++)] = {boundaries[i].u, k,
+                                                                  boundaries[i].branches};
+          }
         }
         std::sort(candidates.begin() + next, candidates.begin() + candidate_count,
                   [](const Candidate& a, const Candidate& b) { return a.u.y < b.u.y; });
@@ -381,11 +420,11 @@ struct Solver {
     // a fixed number of turns; so only the first whole degree of each arc needs solving.
     if (target_count == 0) return unexpected(no_solution(targets, 0, std::nullopt));
     const PlanarTarget& target = targets[0];  // the seed's base angle: direct, else flipped
-    Vec2 directions[kMaxCandidates];
-    const int n_directions = boundary_candidates(P, target.t, directions);
+    Boundary boundaries[kMaxCandidates];
+    const int n_boundaries = boundary_candidates(P, target.t, boundaries);
     double phis[kMaxCandidates + 1];
     int n = 0;
-    for (int i = 0; i < n_directions; ++i) phis[n++] = std::atan2(directions[i].y, directions[i].x);
+    for (int i = 0; i < n_boundaries; ++i) phis[n++] = std::atan2(boundaries[i].u.y, boundaries[i].u.x);
     if (n == 0) phis[n++] = -kPi;  // no boundary: each branch is feasible everywhere or nowhere
     std::sort(phis, phis + n);
 
