@@ -284,7 +284,7 @@ struct Solver {
   // direct one, else the seed's flip (and both only when the target is on the range's edge).
   int planar_targets(PlanarTarget out[2]) const {
     const Eigen::Vector3d& p = request.p_WG;
-    const double radial = std::hypot(p.x(), p.y());
+    const double radial = std::sqrt(p.x() * p.x() + p.y() * p.y());  // hypot is 4x dearer
     const double height = p.z() - P.shoulder_height;
     double direct = std::atan2(p.y(), p.x());
     if (radial < 1e-12) direct = P.base.clamp(P.sb * reference[kBase]);  // on the axis: stay
@@ -406,8 +406,15 @@ struct Solver {
                                                                   boundaries[i].branches};
           }
         }
-        std::sort(candidates.begin() + next, candidates.begin() + candidate_count,
-                  [](const Candidate& a, const Candidate& b) { return a.u.y < b.u.y; });
+        // Insertion sort: a dozen entries, and cheaper than std::sort's dispatch.
+        for (int i = next + 1; i < candidate_count; ++i) {
+          const Candidate moving = candidates[static_cast<size_t>(i)];
+          int j = i;
+          for (; j > next && candidates[static_cast<size_t>(j - 1)].u.y > moving.u.y; --j) {
+            candidates[static_cast<size_t>(j)] = candidates[static_cast<size_t>(j - 1)];
+          }
+          candidates[static_cast<size_t>(j)] = moving;
+        }
       }
     }
     return unexpected(no_solution(targets, target_count, first_floor));

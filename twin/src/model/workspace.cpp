@@ -28,7 +28,7 @@ constexpr double kSlack = 1e-12;
 
 bool inside_workspace(const Workspace& workspace, const Eigen::Vector3d& p_W) {
   if (!p_W.allFinite() || p_W.z() < -kSlack || p_W.norm() > workspace.radius + kSlack) return false;
-  return !(std::hypot(p_W.x(), p_W.y()) < workspace.cylinder_radius - kSlack &&
+  return !(std::sqrt(p_W.x() * p_W.x() + p_W.y() * p_W.y()) < workspace.cylinder_radius - kSlack &&
            p_W.z() < workspace.cylinder_height - kSlack);
 }
 
