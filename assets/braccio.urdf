@@ -23,6 +23,10 @@
   loader reads it with TinyXML (the parser urdfdom itself uses).
   Servo ranges are not restated: they are the joint limits seen through the calibration.
   Joint <limit>: effort = stall torque (N m; N for the fingers), velocity = rated no-load speed.
+  <braccio:servo acceleration> (rad/s^2, m/s^2 for the fingers): the most the servo's speed
+  changes per second, rated speed reached in 50 ms from rest. The datasheets give no figure;
+  50 ms is the usual spin-up of a hobby servo's motor and gear train, and it is what the twin's
+  servos and the gateway's planner both use.
 -->
 <robot name="braccio" xmlns:braccio="https://braccio-twin.invalid/urdf/v1">
 
@@ -51,7 +55,7 @@
     <axis xyz="0 0 1"/>
     <!-- servo 0..180; servo up turns the base clockwise seen from above -->
     <limit lower="-1.5707963267948966" upper="1.5707963267948966" effort="1.2748645" velocity="5.235987755982989"/>
-    <braccio:servo channel="M1" pin="11" model="SR431" zero_deg="90" sign="-1"/>
+    <braccio:servo channel="M1" pin="11" model="SR431" zero_deg="90" sign="-1" acceleration="104.71975511965977"/>
   </joint>
 
   <link name="turntable">
@@ -75,7 +79,7 @@
     <axis xyz="0 1 0"/>
     <!-- servo 15..165 -->
     <limit lower="-1.3089969389957472" upper="1.3089969389957472" effort="1.2748645" velocity="5.235987755982989"/>
-    <braccio:servo channel="M2" pin="10" model="SR431" zero_deg="90" sign="1"/>
+    <braccio:servo channel="M2" pin="10" model="SR431" zero_deg="90" sign="1" acceleration="104.71975511965977"/>
   </joint>
 
   <link name="upper_arm">
@@ -98,7 +102,7 @@
     <axis xyz="0 1 0"/>
     <!-- servo 0..180 -->
     <limit lower="-1.5707963267948966" upper="1.5707963267948966" effort="1.2748645" velocity="5.235987755982989"/>
-    <braccio:servo channel="M3" pin="9" model="SR431" zero_deg="90" sign="1"/>
+    <braccio:servo channel="M3" pin="9" model="SR431" zero_deg="90" sign="1" acceleration="104.71975511965977"/>
   </joint>
 
   <link name="forearm">
@@ -121,7 +125,7 @@
     <axis xyz="0 1 0"/>
     <!-- servo 0..180 -->
     <limit lower="-1.5707963267948966" upper="1.5707963267948966" effort="1.2748645" velocity="5.235987755982989"/>
-    <braccio:servo channel="M4" pin="6" model="SR431" zero_deg="90" sign="1"/>
+    <braccio:servo channel="M4" pin="6" model="SR431" zero_deg="90" sign="1" acceleration="104.71975511965977"/>
   </joint>
 
   <link name="wrist">
@@ -144,7 +148,7 @@
     <axis xyz="0 0 1"/>
     <!-- servo 0..180; at servo 90 the fingers close along the arm plane's normal (y at base 0) -->
     <limit lower="-1.5707963267948966" upper="1.5707963267948966" effort="0.34323275" velocity="8.028514559173916"/>
-    <braccio:servo channel="M5" pin="5" model="SR311" zero_deg="90" sign="1"/>
+    <braccio:servo channel="M5" pin="5" model="SR311" zero_deg="90" sign="1" acceleration="160.5702911834783"/>
   </joint>
 
   <link name="hand">
@@ -170,7 +174,7 @@
     <origin xyz="0 0.004 0.1185" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="0" upper="0.045" effort="4.9" velocity="0.32857142857142857"/>
-    <braccio:servo channel="M6" pin="3" model="SR311" zero_deg="73" sign="-1" metres_per_degree="0.0007142857142857143"/>
+    <braccio:servo channel="M6" pin="3" model="SR311" zero_deg="73" sign="-1" metres_per_degree="0.0007142857142857143" acceleration="6.571428571428571"/>
   </joint>
 
   <link name="finger_left">

@@ -52,6 +52,11 @@ TEST(ArmModel, ServoChannelsPinsAndRatings) {
   EXPECT_NEAR(model.actuated_joint(kShoulder).effort, 13.0 * 9.80665 / 100, 1e-6);
   EXPECT_NEAR(rad_to_deg(model.actuated_joint(kWristRoll).velocity), 460.0, 1e-9);
   EXPECT_NEAR(model.actuated_joint(kWristRoll).effort, 3.5 * 9.80665 / 100, 1e-6);
+  // Rated speed reached in 50 ms from rest.
+  for (int i = 0; i < kJointCount; ++i) {
+    const Joint& joint = model.actuated_joint(i);
+    EXPECT_NEAR(joint.velocity / joint.servo->max_acceleration, 0.05, 1e-12) << joint.name;
+  }
 }
 
 TEST(ArmModel, ServoRangesAreTheLibrarysLimits) {

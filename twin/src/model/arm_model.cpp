@@ -256,6 +256,8 @@ ArmModel ArmModel::parse(std::string_view urdf_xml, std::string_view source_name
     } else {
       fail(source, "joint " + joint.name + " is fixed and cannot have a servo");
     }
+    servo.max_acceleration = attribute_double(e, "acceleration", source);
+    if (servo.max_acceleration <= 0) fail(source, "joint " + joint.name + ": acceleration must be positive");
     joint.servo = servo;
     joint.actuated_index = index;
     model.actuated_[static_cast<size_t>(index)] = id;

@@ -69,6 +69,7 @@ struct ServoCalibration {
   double zero_deg = 90.0;
   double sign = 1.0;
   double unit_per_degree = 0.0;  // rad per degree (revolute) or m per degree (gripper)
+  double max_acceleration = 0.0; // rad/s^2 or m/s^2: how fast the servo's speed can change
 
   double to_joint(double servo_deg) const { return sign * (servo_deg - zero_deg) * unit_per_degree; }
   double to_servo(double joint) const { return zero_deg + joint / (sign * unit_per_degree); }

@@ -1,0 +1,57 @@
+#include "braccio/sim/grasp_monitor.hpp"
+
+#include <gtest/gtest.h>
+
+namespace braccio::sim {
+namespace {
+
+struct Step {
+  bool left = false, right = false, table = false, opening = false;
+  Eigen::Vector3d p_GO = Eigen::Vector3d::Zero();  // object in the gripper frame
+};
+
+GraspState feed(GraspMonitor& m, const Step& s) {
+  GraspMonitor::Input in;
+  in.contacts.left_finger = s.left;
+  in.contacts.right_finger = s.right;
+  in.contacts.table = s.table;
+  in.X_WG = Eigen::Translation3d(0.1, 0.2, 0.3) * Eigen::AngleAxisd(0.5, Eigen::Vector3d::UnitZ());
+  in.X_WO = in.X_WG * Eigen::Translation3d(s.p_GO);
+  in.gripper_opening = s.opening;
+  return m.update(in);
+}
+
+TEST(GraspMonitor, PickLiftAndRelease) {
+  GraspMonitor m;
+  EXPECT_EQ(feed(m, {.table = true}), GraspState::kFree);
+  EXPECT_EQ(feed(m, {.left = true, .table = true}), GraspState::kTouched);
+  EXPECT_EQ(feed(m, {.left = true, .right = true, .table = true}), GraspState::kTouched);
+  EXPECT_EQ(feed(m, {.left = true, .right = true}), GraspState::kHeld);
+  EXPECT_DOUBLE_EQ(m.slip_m(), 0.0);
+  // 0.05 mm per frame is 2.5 mm/s: still held, the slip accumulates.
+  EXPECT_EQ(feed(m, {.left = true, .right = true, .p_GO = {0, 0, 0.00005}}), GraspState::kHeld);
+  EXPECT_NEAR(m.slip_m(), 0.00005, 1e-12);
+  EXPECT_EQ(feed(m, {.left = true, .right = true, .table = true}), GraspState::kTouched);
+  EXPECT_EQ(feed(m, {.table = true, .opening = true}), GraspState::kFree);
+}
+
+TEST(GraspMonitor, SlippingThenDropped) {
+  GraspMonitor m;
+  feed(m, {.left = true, .right = true});
+  // 1 mm in a frame is 50 mm/s relative to the hand.
+  EXPECT_EQ(feed(m, {.left = true, .right = true, .p_GO = {0, 0, -0.001}}), GraspState::kSlipping);
+  EXPECT_NEAR(m.slip_m(), 0.001, 1e-12);
+  EXPECT_EQ(feed(m, {.left = true, .p_GO = {0, 0, -0.001}}), GraspState::kSlipping);
+  EXPECT_EQ(feed(m, {.p_GO = {0, 0, -0.01}}), GraspState::kDropped);
+  EXPECT_EQ(feed(m, {.table = true}), GraspState::kDropped);  // sticky on the table
+  EXPECT_EQ(feed(m, {.left = true, .table = true}), GraspState::kTouched);
+}
+
+TEST(GraspMonitor, ReleasedWhenTheGripperOpensInTheAir) {
+  GraspMonitor m;
+  feed(m, {.left = true, .right = true});
+  EXPECT_EQ(feed(m, {.opening = true}), GraspState::kFree);
+}
+
+}  // namespace
+}  // namespace braccio::sim

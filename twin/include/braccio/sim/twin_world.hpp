@@ -1,0 +1,96 @@
+#pragma once
+// TwinWorld: the Braccio in Bullet. The arm is a btMultiBody built from the ArmModel (every
+// joint, shape and mass from the URDF, fixed base at the world origin); the table and the
+// scene's objects are rigid bodies. Objects are held only by contact friction: nothing ever
+// attaches an object to the gripper.
+//
+// Servos. Every actuated joint has a servo that follows its commanded position the way the
+// Braccio's do: no faster than the joint's rated speed (URDF velocity), with no more than its
+// stall torque or force (URDF effort), holding position under load within that torque. The two
+// fingers are geared to each other; each has its servo, so the gripper closing on an object
+// stops at contact and squeezes it with the servo's force on each pad.
+//
+// Time. The physics steps at a fixed rate (the scene's step_s, 1 kHz by default). Commands are
+// latched at the start of each servo frame (20 ms) and the state is reported at the end of it.
+// The same commands give bit-identical states on the same build. The clock runs as fast as the
+// CPU allows unless pacing is set, then it is held to the wall clock (scaled by `speed`).
+//
+// Commands are checked before they reach the physics: not finite, outside a joint's limits, or
+// below the floor guard (model::check_floor) is refused with a message and changes nothing.
+//
+// Faults. A non-finite or blown-up body (speed, position or joint rate beyond any the arm can
+// reach) stops the physics where it is: the clock goes on, the state keeps the last sound
+// values, health says what happened, and every later command is refused.
+//
+// Not thread-safe: one thread owns a TwinWorld. The ArmModel must outlive it (it is kept by
+// reference); the Scene is copied.
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "braccio/common/expected.hpp"
+#include "braccio/model/arm_model.hpp"
+#include "braccio/sim/scene.hpp"
+#include "braccio/sim/sim_error.hpp"
+#include "braccio/sim/twin_state.hpp"
+
+namespace braccio::sim {
+
+struct CommandRefusal {
+  enum class Reason { kNonFinite, kJointLimit, kBelowFloor, kFaulted, kUnknownObject };
+  Reason reason = Reason::kNonFinite;
+  std::string message;
+};
+const char* to_string(CommandRefusal::Reason reason);
+
+enum class Pacing {
+  kAsFastAsPossible,
+  kWallClock,  // one simulated second per 1/speed wall-clock seconds
+};
+
+class TwinWorld {
+ public:
+  /// Builds the world with the arm at `initial` (default: home, gripper closed), at rest,
+  /// commanded to stay there. Throws SimError if the model or scene cannot be simulated, and
+  /// refuses (SimError) an initial pose that fails the command checks.
+  TwinWorld(const model::ArmModel& model, const Scene& scene);
+  TwinWorld(const model::ArmModel& model, const Scene& scene, const model::JointPositions& initial);
+  ~TwinWorld();
+  TwinWorld(const TwinWorld&) = delete;
+  TwinWorld& operator=(const TwinWorld&) = delete;
+
+  /// Joint positions M1..M6 (rad, and m for the gripper finger) for the servos to follow from
+  /// the next servo frame on. Returns the sim time at which it takes effect, or why it is
+  /// refused (nothing changes then).
+  Expected<double, CommandRefusal> command(const model::JointPositions& q);
+  /// The same in servo degrees M1..M6, through the URDF's calibration.
+  Expected<double, CommandRefusal> command_servo(const model::ServoDegrees& servo_deg);
+
+  /// Steps one servo frame (steps_per_frame physics steps) and returns the state at its end.
+  const TwinState& advance_frame();
+  /// Advances whole frames until at least `seconds` of sim time have passed, calling on_frame
+  /// (if given) after each.
+  void run_for(double seconds, const std::function<void(const TwinState&)>& on_frame = {});
+
+  /// The state at the end of the last frame (at construction: the initial state).
+  const TwinState& state() const;
+  double sim_time_s() const;
+
+  void set_pacing(Pacing pacing, double speed = 1.0);
+
+  /// A disturbance for tests and demos: an impulse (N s) on an object's centre, applied at the
+  /// next step. Refuses an unknown object or a non-finite impulse.
+  Expected<double, CommandRefusal> apply_object_impulse(std::string_view object,
+                                                        const Eigen::Vector3d& impulse_Ns);
+
+  const model::ArmModel& model() const;
+  const Scene& scene() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace braccio::sim
