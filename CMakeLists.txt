@@ -23,6 +23,8 @@ if(BRACCIO_BUILD_TESTS)
 endif()
 
 add_subdirectory(twin)
+add_subdirectory(proto)
+add_subdirectory(gateway)
 if(BRACCIO_BUILD_TESTS)
   add_subdirectory(tests)
 endif()

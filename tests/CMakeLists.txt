@@ -24,7 +24,12 @@ braccio_add_test(model_test
     twin/model/inverse_kinematics_test.cpp
   LIBS braccio::model)
 
+add_subdirectory(twin/sim)
+
 braccio_add_test(model_sweep_test
   SOURCES twin/model/ik_workspace_sweep_test.cpp
   LIBS braccio::model
   LABELS slow)
+
+add_subdirectory(gateway)
+add_subdirectory(integration)

@@ -1,0 +1,24 @@
+# The twin as fast as the CPU allows while a job runs: for tests and benchmarks.
+# Otherwise as twin.yaml.
+listen:
+  address: 127.0.0.1     # loopback only; 0.0.0.0 to serve the network
+  port: 7447             # 0 = any free port (braccio-gateway prints the one it bound)
+auth:
+  token: ""              # empty: Hello needs no token
+log:
+  level: warn
+backend:
+  kind: twin
+  twin:
+    urdf: ../braccio.urdf
+    scene: ../scenes/default.yaml
+    pacing: max
+limits:
+  max_queue_depth: 16          # queued jobs, the running one not counted
+  max_frame_bytes: 1048576     # a request's body
+  max_pending_events: 1024     # per client; past it the client is disconnected (SLOW_CONSUMER)
+  slow_client_grace_s: 1.0
+  accel_deg_s2: 1500           # every servo's acceleration limit, servo degrees per s^2
+  default_speed_fraction: 0.6  # of the servos' rated speed, when a job gives 0
+  max_trajectory_waypoints: 2000
+  max_trajectory_samples: 20000

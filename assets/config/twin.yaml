@@ -1,0 +1,24 @@
+# The gateway on the Bullet twin. Changing the backend is an edit of `backend:` and nothing
+# else (mega.yaml comes with the Mega backend). Paths are relative to this file.
+listen:
+  address: 127.0.0.1     # loopback only; 0.0.0.0 to serve the network
+  port: 7447             # 0 = any free port (braccio-gateway prints the one it bound)
+auth:
+  token: ""              # empty: Hello needs no token
+log:
+  level: info            # trace, debug, info, warn, error, critical, off
+backend:
+  kind: twin
+  twin:
+    urdf: ../braccio.urdf
+    scene: ../scenes/default.yaml
+    pacing: realtime     # while a job runs: realtime, max (as fast as the CPU allows), or a factor (2.0)
+limits:
+  max_queue_depth: 16          # queued jobs, the running one not counted
+  max_frame_bytes: 1048576     # a request's body
+  max_pending_events: 1024     # per client; past it the client is disconnected (SLOW_CONSUMER)
+  slow_client_grace_s: 1.0
+  accel_deg_s2: 1500           # every servo's acceleration limit, servo degrees per s^2
+  default_speed_fraction: 0.6  # of the servos' rated speed, when a job gives 0
+  max_trajectory_waypoints: 2000
+  max_trajectory_samples: 20000

@@ -1,0 +1,363 @@
+// braccio: the command-line client of braccio-gateway.
+//
+//   braccio [--host H] [--port P] info | pick-place --pick X,Y,Z --place X,Y,Z [--object ball|box]
+//           | trajectory FILE.csv | move M1 M2 M3 M4 M5 M6 | home | gripper MM | jobs | cancel ID
+//           | estop [REASON] | reset-estop | monitor | record FILE.csv
+//
+// Jobs are followed live (phase and a progress bar) until they end; the exit status is 0 when
+// the job succeeds, 1 when it is refused or fails, 3 when there is no gateway.
+
+#include <array>
+#include <atomic>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "braccio/client/client.hpp"
+
+using namespace braccio;
+using namespace std::chrono_literals;
+
+namespace {
+
+std::atomic<bool> g_interrupted{false};
+
+std::vector<double> parse_numbers(const std::string& s) {
+  std::vector<double> out;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');) {
+    size_t used = 0;
+    out.push_back(std::stod(item, &used));
+  }
+  return out;
+}
+
+v1::PointMm point_of(const std::string& s, const std::string& what) {
+  std::vector<double> v;
+  try {
+    v = parse_numbers(s);
+  } catch (const std::exception&) {
+    throw CLI::ValidationError(what, "'" + s + "' is not X,Y,Z in millimetres");
+  }
+  if (v.size() != 3) throw CLI::ValidationError(what, "'" + s + "': expected X,Y,Z (3 numbers, mm)");
+  v1::PointMm p;
+  p.set_x_mm(v[0]);
+  p.set_y_mm(v[1]);
+  p.set_z_mm(v[2]);
+  return p;
+}
+
+std::string bar(double progress, int width = 30) {
+  const int n = static_cast<int>(std::lround(std::clamp(progress, 0.0, 1.0) * width));
+  return "[" + std::string(static_cast<std::size_t>(n), '#') + std::string(static_cast<std::size_t>(width - n), '.') + "]";
+}
+
+void print_objects(const v1::Telemetry& t) {
+  for (const auto& o : t.objects()) {
+    std::printf("  %-6s at (%7.1f, %7.1f, %6.1f) mm  %s\n", o.name().c_str(), o.pose().x_mm(), o.pose().y_mm(),
+                o.pose().z_mm(), v1::GraspState_Name(o.grasp()).c_str() + 12);
+  }
+}
+
+// Follows a job until it ends, drawing its phase and progress; returns the final job.
+v1::Job follow(Client& c, std::uint64_t id) {
+  c.subscribe(20);
+  std::string last_phase;
+  while (!g_interrupted) {
+    auto t = c.next_telemetry(200ms);
+    v1::Job j;
+    try {
+      j = c.get_job(id);
+    } catch (const ClientError&) {
+      break;
+    }
+    if (is_final(j.state())) {
+      std::printf("\r  job %llu %-10s %-10s %s %5.1f%%\n", static_cast<unsigned long long>(id),
+                  v1::JobState_Name(j.state()).c_str() + 10, j.phase().c_str(), bar(j.progress()).c_str(),
+                  100.0 * j.progress());
+      return j;
+    }
+    std::printf("\r  job %llu %-10s %-10s %s %5.1f%%", static_cast<unsigned long long>(id),
+                v1::JobState_Name(j.state()).c_str() + 10, j.phase().c_str(), bar(j.progress()).c_str(),
+                100.0 * j.progress());
+    std::fflush(stdout);
+  }
+  if (g_interrupted) {
+    std::printf("\n  interrupted: cancelling job %llu\n", static_cast<unsigned long long>(id));
+    return c.cancel(id);
+  }
+  throw ClientError("lost the gateway while following job " + std::to_string(id));
+}
+
+int run_job(Client& c, const v1::JobSpec& spec, bool wait, bool show_objects) {
+  const v1::SubmitJobReply r = c.submit(spec);
+  if (r.state() == v1::JOB_STATE_REJECTED) {
+    std::fprintf(stderr, "braccio: job refused (%s): %s%s\n", v1::ErrorCode_Name(r.error().code()).c_str(),
+                 r.error().message().c_str(),
+                 r.error().field().empty() ? "" : (" [" + r.error().field() + "]").c_str());
+    return 1;
+  }
+  std::printf("job %llu queued\n", static_cast<unsigned long long>(r.job_id()));
+  if (!wait) return 0;
+  const v1::Job j = follow(c, r.job_id());
+  if (j.state() != v1::JOB_STATE_SUCCEEDED) {
+    std::fprintf(stderr, "braccio: job %llu %s (%s): %s\n", static_cast<unsigned long long>(j.job_id()),
+                 v1::JobState_Name(j.state()).c_str() + 10, v1::ErrorCode_Name(j.error().code()).c_str(),
+                 j.error().message().c_str());
+    return 1;
+  }
+  std::printf("  %.2f s of motion (%.2f s on the arm's clock)\n", j.planned_duration_s(), j.finished_s() - j.started_s());
+  if (show_objects && c.welcome().capabilities().object_poses()) {
+    std::this_thread::sleep_for(100ms);
+    if (auto t = c.next_telemetry(1s)) {
+      std::printf("objects:\n");
+      print_objects(*t);
+    }
+  }
+  return 0;
+}
+
+v1::JobSpec trajectory_from_csv(const std::string& path, double speed, double max_speed_mm_s) {
+  std::ifstream in(path);
+  if (!in) throw ClientError("cannot open " + path);
+  v1::JobSpec spec;
+  v1::Trajectory* t = spec.mutable_trajectory();
+  t->set_speed_fraction(speed);
+  t->set_max_speed_mm_s(max_speed_mm_s);
+  std::string line;
+  int number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    if (line.empty() || line[0] == '#') continue;
+    std::vector<double> v;
+    try {
+      v = parse_numbers(line);
+    } catch (const std::exception&) {
+      if (number == 1) continue;  // a header
+      throw ClientError(path + ":" + std::to_string(number) + ": not numbers: " + line);
+    }
+    if (v.size() == 3) {
+      *t->add_waypoints() = [&] {
+        v1::PointMm p;
+        p.set_x_mm(v[0]);
+        p.set_y_mm(v[1]);
+        p.set_z_mm(v[2]);
+        return p;
+      }();
+    } else if (v.size() == 7) {
+      auto* w = t->add_joint_waypoints();
+      w->set_time_s(v[0]);
+      for (int i = 1; i < 7; ++i) w->add_servo_deg(v[static_cast<std::size_t>(i)]);
+    } else {
+      throw ClientError(path + ":" + std::to_string(number) +
+                        ": expected x_mm,y_mm,z_mm (Cartesian) or time_s,M1..M6 (joint), got " +
+                        std::to_string(v.size()) + " columns");
+    }
+  }
+  return spec;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"braccio: drive the Braccio (or its twin) through braccio-gateway"};
+  app.require_subcommand(1);
+  Client::Options options;
+  options.client_name = "braccio-cli";
+  app.add_option("--host", options.host, "the gateway's address")->capture_default_str();
+  app.add_option("--port", options.port, "the gateway's port")->capture_default_str();
+  app.add_option("--token", options.token, "the gateway's auth.token, if it has one");
+  bool no_wait = false;
+  app.add_flag("--no-wait", no_wait, "return once the job is queued");
+
+  auto* info = app.add_subcommand("info", "the gateway, its backend, limits and workspace");
+
+  auto* pp = app.add_subcommand("pick-place", "pick an object and put it down");
+  std::string pick, place, object = "none";
+  double speed = 0.0, approach = 0.0;
+  pp->add_option("--pick", pick, "gripper centre at the grasp, X,Y,Z mm")->required();
+  pp->add_option("--place", place, "gripper centre at the release, X,Y,Z mm")->required();
+  pp->add_option("--object", object, "ball, box or none")->check(CLI::IsMember({"ball", "box", "none"}));
+  pp->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
+  pp->add_option("--approach", approach, "approach height, mm (0 = 60)");
+
+  auto* tr = app.add_subcommand("trajectory", "a path from a CSV: x_mm,y_mm,z_mm or time_s,M1..M6 per line");
+  std::string csv;
+  double max_speed = 0.0;
+  tr->add_option("file", csv, "the CSV file")->required();
+  tr->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
+  tr->add_option("--max-speed", max_speed, "cap on the gripper's speed, mm/s");
+
+  auto* mv = app.add_subcommand("move", "move the servos to M1..M6 (servo degrees)");
+  std::vector<double> servo;
+  mv->add_option("servo_deg", servo, "M1 M2 M3 M4 M5 M6")->required()->expected(6);
+  mv->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
+
+  auto* hm = app.add_subcommand("home", "back to the home pose (straight up)");
+  auto* gr = app.add_subcommand("gripper", "open the gripper to OPENING mm between the pads");
+  double opening = 0.0;
+  gr->add_option("opening_mm", opening, "0 (closed) to 90")->required();
+
+  auto* jobs = app.add_subcommand("jobs", "list the jobs");
+  bool all = false;
+  jobs->add_flag("--all", all, "include finished jobs");
+  auto* cn = app.add_subcommand("cancel", "cancel a job");
+  std::uint64_t job_id = 0;
+  cn->add_option("id", job_id, "the job id")->required();
+  auto* es = app.add_subcommand("estop", "stop the arm and refuse jobs until reset-estop");
+  std::string reason;
+  es->add_option("reason", reason, "why (shown in the jobs' errors)");
+  auto* rs = app.add_subcommand("reset-estop", "release the e-stop");
+  auto* mon = app.add_subcommand("monitor", "live view: job, phase, progress, arm, objects");
+  std::uint32_t rate = 10;
+  mon->add_option("--rate", rate, "telemetry rate, 1..100 Hz");
+  auto* rec = app.add_subcommand("record", "telemetry to CSV until Ctrl-C (or --duration)");
+  std::string out_path;
+  double duration = 0.0;
+  rec->add_option("file", out_path, "the CSV to write")->required();
+  rec->add_option("--rate", rate, "telemetry rate, 1..100 Hz");
+  rec->add_option("--duration", duration, "seconds to record (0 = until Ctrl-C)");
+
+  CLI11_PARSE(app, argc, argv);
+  std::signal(SIGINT, [](int) { g_interrupted = true; });
+
+  try {
+    auto c = Client::connect(options);
+    const v1::Welcome& w = c->welcome();
+    if (*info) {
+      std::printf("%s, protocol %u, backend %s (%s)\n", w.server_version().c_str(), w.protocol_version(),
+                  v1::BackendKind_Name(w.backend()).c_str() + 13, w.backend_description().c_str());
+      std::printf("measures: joints %s, object poses %s, grasp state %s\n", w.capabilities().measured_joints() ? "yes" : "no",
+                  w.capabilities().object_poses() ? "yes" : "no", w.capabilities().grasp_state() ? "yes" : "no");
+      for (const auto& j : w.limits().joints()) {
+        std::printf("  %s %-12s servo %5.1f..%5.1f deg (home %5.1f), %6.1f deg/s, %6.0f deg/s^2\n", j.channel().c_str(),
+                    j.name().c_str(), j.min_servo_deg(), j.max_servo_deg(), j.home_servo_deg(), j.max_speed_deg_s(),
+                    j.max_accel_deg_s2());
+      }
+      std::printf("workspace: radius %.0f mm minus a cylinder of %.0f mm radius, %.0f mm high; floor z >= %.1f mm\n",
+                  w.workspace().radius_mm(), w.workspace().cylinder_radius_mm(), w.workspace().cylinder_height_mm(),
+                  w.workspace().floor_z_mm());
+      std::printf("queue depth %u, telemetry %u..%u Hz\n", w.limits().max_queue_depth(), w.limits().min_telemetry_rate_hz(),
+                  w.limits().max_telemetry_rate_hz());
+      if (w.objects_size() > 0) {
+        std::printf("objects:");
+        for (const auto& o : w.objects()) std::printf(" %s", o.c_str());
+        std::printf("\n");
+      }
+      return 0;
+    }
+    if (*pp) {
+      v1::JobSpec spec;
+      auto* m = spec.mutable_pick_place();
+      *m->mutable_pick() = point_of(pick, "--pick");
+      *m->mutable_place() = point_of(place, "--place");
+      m->set_object(object == "ball" ? v1::OBJECT_KIND_BALL : object == "box" ? v1::OBJECT_KIND_BOX : v1::OBJECT_KIND_NONE);
+      m->set_speed_fraction(speed);
+      m->set_approach_height_mm(approach);
+      spec.set_label("pick-place " + object);
+      return run_job(*c, spec, !no_wait, true);
+    }
+    if (*tr) return run_job(*c, trajectory_from_csv(csv, speed, max_speed), !no_wait, false);
+    if (*mv) {
+      v1::JobSpec spec;
+      for (double d : servo) spec.mutable_joint_move()->add_servo_deg(d);
+      spec.mutable_joint_move()->set_speed_fraction(speed);
+      return run_job(*c, spec, !no_wait, false);
+    }
+    if (*hm) {
+      v1::JobSpec spec;
+      spec.mutable_home();
+      return run_job(*c, spec, !no_wait, false);
+    }
+    if (*gr) {
+      v1::JobSpec spec;
+      spec.mutable_gripper()->set_opening_mm(opening);
+      return run_job(*c, spec, !no_wait, false);
+    }
+    if (*jobs) {
+      const v1::JobList l = c->list_jobs(all);
+      if (l.jobs_size() == 0) std::printf("no jobs\n");
+      for (const auto& j : l.jobs()) {
+        std::printf("%4llu  %-11s %-10s %-10s %5.1f%%  %-14s %s\n", static_cast<unsigned long long>(j.job_id()),
+                    v1::JobKind_Name(j.kind()).c_str() + 9, v1::JobState_Name(j.state()).c_str() + 10, j.phase().c_str(),
+                    100.0 * j.progress(), j.submitted_by().c_str(), j.error().message().c_str());
+      }
+      return 0;
+    }
+    if (*cn) {
+      const v1::Job j = c->cancel(job_id);
+      std::printf("job %llu %s\n", static_cast<unsigned long long>(j.job_id()), v1::JobState_Name(j.state()).c_str() + 10);
+      return 0;
+    }
+    if (*es) {
+      c->estop(reason);
+      std::printf("e-stop engaged: jobs are refused until 'braccio reset-estop'\n");
+      return 0;
+    }
+    if (*rs) {
+      c->reset_estop();
+      std::printf("e-stop released\n");
+      return 0;
+    }
+    if (*mon) {
+      c->subscribe(rate);
+      while (!g_interrupted && c->connected()) {
+        auto t = c->next_telemetry(1s);
+        if (!t) continue;
+        std::printf("\r t=%8.2f s %s job %-3llu %-9s %s %5.1f%%  gripper (%6.1f, %6.1f, %6.1f) mm open %4.1f mm%s ",
+                    t->sim_time_s(), t->estop() ? "ESTOP" : "ok   ", static_cast<unsigned long long>(t->job_id()),
+                    t->job_phase().c_str(), bar(t->job_progress(), 20).c_str(), 100.0 * t->job_progress(),
+                    t->gripper().x_mm(), t->gripper().y_mm(), t->gripper().z_mm(), t->gripper_opening_mm(),
+                    t->health().ok() ? "" : (" FAULT: " + t->health().fault()).c_str());
+        std::fflush(stdout);
+      }
+      std::printf("\n");
+      if (auto g = c->goodbye(); g && !g_interrupted) std::fprintf(stderr, "braccio: %s\n", g->message().c_str());
+      return 0;
+    }
+    if (*rec) {
+      std::ofstream out(out_path);
+      if (!out) throw ClientError("cannot write " + out_path);
+      out << "seq,sim_time_s,wall_time_s,job_id,job_phase,job_progress,estop";
+      for (int i = 1; i <= 6; ++i) out << ",cmd_M" << i << "_deg";
+      for (int i = 1; i <= 6; ++i) out << ",meas_M" << i << "_deg";
+      out << ",gripper_x_mm,gripper_y_mm,gripper_z_mm,gripper_opening_mm";
+      for (const auto& o : w.objects()) out << "," << o << "_x_mm," << o << "_y_mm," << o << "_z_mm," << o << "_grasp";
+      out << "\n";
+      c->subscribe(rate);
+      const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration);
+      std::size_t rows = 0;
+      while (!g_interrupted && c->connected() && (duration <= 0.0 || std::chrono::steady_clock::now() < end)) {
+        auto t = c->next_telemetry(1s);
+        if (!t) continue;
+        out << t->seq() << "," << t->sim_time_s() << "," << std::fixed << t->wall_time_s() << std::defaultfloat << ","
+            << t->job_id() << "," << t->job_phase() << "," << t->job_progress() << "," << t->estop();
+        for (int i = 0; i < 6; ++i) out << "," << (i < t->commanded_servo_deg_size() ? t->commanded_servo_deg(i) : std::nan(""));
+        for (int i = 0; i < 6; ++i) out << "," << (i < t->measured_servo_deg_size() ? t->measured_servo_deg(i) : std::nan(""));
+        out << "," << t->gripper().x_mm() << "," << t->gripper().y_mm() << "," << t->gripper().z_mm() << ","
+            << t->gripper_opening_mm();
+        for (const auto& o : t->objects()) {
+          out << "," << o.pose().x_mm() << "," << o.pose().y_mm() << "," << o.pose().z_mm() << ","
+              << v1::GraspState_Name(o.grasp()).substr(12);
+        }
+        out << "\n";
+        ++rows;
+      }
+      std::printf("%zu telemetry rows written to %s\n", rows, out_path.c_str());
+      return 0;
+    }
+  } catch (const ClientError& e) {
+    const bool absent = e.code() == v1::ERROR_CODE_UNSPECIFIED && std::string(e.what()).rfind("no gateway", 0) == 0;
+    std::fprintf(stderr, "braccio: %s%s\n",
+                 e.code() == v1::ERROR_CODE_UNSPECIFIED ? "" : (v1::ErrorCode_Name(e.code()) + ": ").c_str(), e.what());
+    return absent ? 3 : 1;
+  }
+  return 0;
+}

@@ -1,0 +1,75 @@
+// braccio-gateway: the gateway server.
+//
+//   braccio-gateway --config assets/config/twin.yaml [--port N] [--log-level LEVEL]
+//
+// Once it listens it prints one line to stdout, "listening on ADDRESS:PORT" (with the port the
+// OS chose for --port 0), so that a test or a script can start it and read where it is.
+// SIGINT or SIGTERM holds the arm, ends the running job with the reason, tells every client
+// and exits with status 0.
+
+#include <csignal>
+#include <cstdio>
+#include <exception>
+#include <memory>
+
+#include <CLI/CLI.hpp>
+#include <utility>  // before Asio: 1.74's awaitable.hpp uses std::exchange without it
+
+#include <boost/asio.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include "braccio/gateway/config.hpp"
+#include "braccio/gateway/server.hpp"
+#include "braccio/gateway/twin_backend.hpp"
+#include "braccio/model/arm_model.hpp"
+
+using namespace braccio;
+
+int main(int argc, char** argv) {
+  CLI::App app{"braccio-gateway: one protobuf-over-TCP API for the Braccio and its twin"};
+  std::string config_path;
+  int port = -1;
+  std::string log_level;
+  app.add_option("--config", config_path, "the gateway's YAML config (assets/config/twin.yaml)")->required();
+  app.add_option("--port", port, "listen on this port instead of the config's (0 = any free port)")
+      ->check(CLI::Range(0, 65535));
+  app.add_option("--log-level", log_level, "override the config's log.level");
+  CLI11_PARSE(app, argc, argv);
+
+  spdlog::set_default_logger(spdlog::stderr_color_mt("gateway"));
+  try {
+    gateway::Config config = gateway::load_config(config_path);
+    if (port >= 0) config.port = static_cast<std::uint16_t>(port);
+    if (!log_level.empty()) config.log_level = log_level;
+    spdlog::set_level(spdlog::level::from_str(config.log_level));
+
+    if (config.backend == gateway::BackendType::kMega) {
+      spdlog::error("{}: backend.kind mega: the Mega backend is not part of this build yet (issue 5); use twin",
+                    config_path);
+      return 1;
+    }
+    const model::ArmModel arm = model::ArmModel::load(config.twin.urdf);
+    auto backend = std::make_unique<gateway::TwinBackend>(arm, config.twin);
+
+    boost::asio::io_context io(1);
+    gateway::Server server(io, config, arm, *backend);
+    boost::asio::signal_set signals(io, SIGINT, SIGTERM);
+    signals.async_wait([&](const boost::system::error_code& ec, int signo) {
+      if (ec) return;
+      server.shutdown(signo == SIGINT ? "SIGINT received" : "SIGTERM received");
+    });
+    server.start();
+    spdlog::info("{} on {} ({}), listening on {}:{}", gateway::kServerVersion, backend->description(),
+                 config_path, config.listen_address, server.port());
+    std::printf("listening on %s:%u\n", config.listen_address.c_str(), static_cast<unsigned>(server.port()));
+    std::fflush(stdout);
+    io.run();
+    backend->stop();
+    spdlog::info("stopped");
+    return 0;
+  } catch (const std::exception& e) {
+    spdlog::error("{}", e.what());
+    return 1;
+  }
+}

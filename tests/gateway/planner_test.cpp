@@ -1,0 +1,155 @@
+#include "braccio/gateway/planner.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "braccio/gateway/spline.hpp"
+#include "braccio/model/forward_kinematics.hpp"
+#include "braccio/model/servo_calibration.hpp"
+
+namespace braccio::gateway {
+namespace {
+
+const model::ArmModel& arm() {
+  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  return m;
+}
+
+const Planner& planner() {
+  static const Planner p(arm(), Planner::Options{});
+  return p;
+}
+
+model::ServoDegrees home() { return model::joints_to_servo(arm(), arm().home()); }
+
+void expect_within_limits(const Plan& plan, const model::ServoDegrees& start) {
+  const MotionLimits& l = planner().limits();
+  const LimitUsage u = measure_limits(start, plan.frames, l.max_speed_deg_s, l.max_accel_deg_s2, plan.frame_s);
+  EXPECT_LE(u.speed, 1.0 + 1e-9) << "M" << u.worst_joint + 1 << " at frame " << u.worst_frame;
+  EXPECT_LE(u.accel, 1.0 + 1e-9) << "M" << u.worst_joint + 1 << " at frame " << u.worst_frame;
+}
+
+TEST(Planner, AJointMoveEndsAtItsTargetWithinSpeedAndAcceleration) {
+  v1::JointMove m;
+  for (double d : {20.0, 60.0, 120.0, 60.0, 90.0, 40.0}) m.add_servo_deg(d);
+  m.set_speed_fraction(1.0);
+  auto plan = planner().joint_move(m, home());
+  ASSERT_TRUE(plan) << plan.error().message;
+  for (int i = 0; i < 6; ++i) EXPECT_DOUBLE_EQ(plan->frames.back()[i], m.servo_deg(i));
+  expect_within_limits(*plan, home());
+  // Base travels 70 deg at 300 deg/s and 1500 deg/s^2: at least the triangular-profile time.
+  EXPECT_GE(plan->duration_s(), 2.0 * std::sqrt(70.0 / 1500.0) - 1e-9);
+  EXPECT_LT(plan->duration_s(), 2.0 * std::sqrt(70.0 / 1500.0) + 0.1);
+}
+
+TEST(Planner, AJointMoveNamesTheJointOutOfRange) {
+  v1::JointMove m;
+  for (double d : {90.0, 170.0, 90.0, 90.0, 90.0, 73.0}) m.add_servo_deg(d);
+  auto plan = planner().joint_move(m, home());
+  ASSERT_FALSE(plan);
+  EXPECT_EQ(plan.error().code, v1::INVALID_ARGUMENT);
+  EXPECT_NE(plan.error().message.find("M2"), std::string::npos) << plan.error().message;
+  v1::JointMove four;
+  for (double d : {90.0, 90.0, 90.0, 90.0}) four.add_servo_deg(d);
+  auto p4 = planner().joint_move(four, home());
+  ASSERT_FALSE(p4);
+  EXPECT_NE(p4.error().message.find("expected 6 servo angles M1..M6, got 4"), std::string::npos);
+}
+
+TEST(Planner, PickPlaceHasTheEightPhasesAndStaysWithinLimits) {
+  v1::PickPlace m;
+  m.mutable_pick()->set_x_mm(-130);
+  m.mutable_pick()->set_y_mm(-130);
+  m.mutable_pick()->set_z_mm(20);
+  m.mutable_place()->set_x_mm(-130);
+  m.mutable_place()->set_y_mm(130);
+  m.mutable_place()->set_z_mm(20);
+  m.set_object(v1::OBJECT_KIND_BALL);
+  auto plan = planner().pick_place(m, home(), std::nullopt);
+  ASSERT_TRUE(plan) << plan.error().message;
+  std::vector<std::string> names;
+  for (const auto& p : plan->phases) names.push_back(p.name);
+  EXPECT_EQ(names, (std::vector<std::string>{"approach", "descend", "close", "lift", "transfer", "descend", "open", "retreat"}));
+  expect_within_limits(*plan, home());
+  ASSERT_TRUE(plan->grasp);
+  EXPECT_LT(plan->grasp->held_from, plan->grasp->held_until);
+  // The gripper centre is at the pick point when the close starts.
+  auto q = model::servo_to_joints(arm(), plan->frames[plan->phases[2].first_frame]);
+  ASSERT_TRUE(q);
+  const Eigen::Vector3d p = model::gripper_centre_pose(arm(), *q).translation() * 1e3;
+  EXPECT_NEAR((p - Eigen::Vector3d(-130, -130, 20)).norm(), 0.0, 0.5);
+}
+
+TEST(Planner, AnUnreachableTrajectorySampleIsNamed) {
+  v1::Trajectory t;
+  auto add = [&](double x, double y, double z) {
+    auto* w = t.add_waypoints();
+    w->set_x_mm(x);
+    w->set_y_mm(y);
+    w->set_z_mm(z);
+  };
+  add(150, 0, 150);
+  add(380, 0, 200);  // 429 mm from the base's foot: outside the workspace
+  add(150, 60, 150);
+  auto plan = planner().trajectory(t, home());
+  ASSERT_FALSE(plan);
+  EXPECT_EQ(plan.error().code, v1::OUTSIDE_WORKSPACE) << plan.error().message;
+  EXPECT_NE(plan.error().message.find("sample "), std::string::npos) << plan.error().message;
+  EXPECT_NE(plan.error().message.find("between waypoints[0] and waypoints[1]"), std::string::npos) << plan.error().message;
+}
+
+TEST(Planner, ACartesianTrajectoryIsSmoothAndWithinLimits) {
+  v1::Trajectory t;
+  for (auto [x, y, z] : {std::array{150.0, -80.0, 120.0}, {200.0, -20.0, 90.0}, {210.0, 40.0, 110.0}, {160.0, 90.0, 140.0}}) {
+    auto* w = t.add_waypoints();
+    w->set_x_mm(x);
+    w->set_y_mm(y);
+    w->set_z_mm(z);
+  }
+  t.set_speed_fraction(1.0);
+  auto plan = planner().trajectory(t, home());
+  ASSERT_TRUE(plan) << plan.error().message;
+  expect_within_limits(*plan, home());
+  // Continuous velocity: no frame-to-frame velocity change above the acceleration limit (checked
+  // above) and the path passes through every waypoint.
+  for (const auto& w : t.waypoints()) {
+    double best = 1e9;
+    for (const auto& f : plan->frames) {
+      auto q = model::servo_to_joints(arm(), f);
+      ASSERT_TRUE(q);
+      best = std::min(best, (model::gripper_centre_pose(arm(), *q).translation() * 1e3 -
+                             Eigen::Vector3d(w.x_mm(), w.y_mm(), w.z_mm())).norm());
+    }
+    EXPECT_LT(best, 3.0);
+  }
+}
+
+TEST(Planner, JointWaypointsTooFastAreRefusedNamingTheSegment) {
+  v1::Trajectory t;
+  auto add = [&](double time, std::array<double, 6> s) {
+    auto* w = t.add_joint_waypoints();
+    w->set_time_s(time);
+    for (double d : s) w->add_servo_deg(d);
+  };
+  add(0.0, {90, 90, 90, 90, 90, 73});
+  add(1.0, {100, 90, 90, 90, 90, 73});
+  add(1.1, {170, 90, 90, 90, 90, 73});  // 70 deg in 0.1 s
+  auto plan = planner().trajectory(t, home());
+  ASSERT_FALSE(plan);
+  EXPECT_EQ(plan.error().code, v1::LIMIT_EXCEEDED);
+  EXPECT_NE(plan.error().message.find("M1"), std::string::npos) << plan.error().message;
+}
+
+TEST(Spline, InterpolatesItsPointsWithCentripetalBreaks) {
+  std::vector<Eigen::Vector3d> pts{{0, 0, 0}, {4, 0, 0}, {4, 9, 0}, {0, 9, 1}};
+  CubicSplineCurve c(pts);
+  ASSERT_EQ(c.breaks().size(), 4u);
+  EXPECT_DOUBLE_EQ(c.breaks()[1], 2.0);  // sqrt(4)
+  EXPECT_DOUBLE_EQ(c.breaks()[2], 5.0);  // + sqrt(9)
+  for (std::size_t i = 0; i < pts.size(); ++i) EXPECT_LT((c(c.breaks()[i]) - pts[i]).norm(), 1e-9);
+  EXPECT_THROW(CubicSplineCurve({{0, 0, 0}, {0, 0, 0}}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace braccio::gateway
