@@ -48,3 +48,7 @@ braccio_warnings(braccio-gateway)
 add_executable(braccio apps/braccio_cli.cpp)
 target_link_libraries(braccio PRIVATE braccio::client CLI11::CLI11)
 braccio_warnings(braccio)
+
+if(BRACCIO_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

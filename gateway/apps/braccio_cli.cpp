@@ -114,6 +114,7 @@ int run_job(Client& c, const v1::JobSpec& spec, bool wait, bool show_objects) {
     return 1;
   }
   std::printf("  %.2f s of motion (%.2f s on the arm's clock)\n", j.planned_duration_s(), j.finished_s() - j.started_s());
+  for (const std::string& warning : j.warnings()) std::printf("  warning: %s\n", warning.c_str());
   if (show_objects && c.welcome().capabilities().object_poses()) {
     std::this_thread::sleep_for(100ms);
     if (auto t = c.next_telemetry(1s)) {

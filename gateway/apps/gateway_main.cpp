@@ -7,6 +7,8 @@
 // SIGINT or SIGTERM holds the arm, ends the running job with the reason, tells every client
 // and exits with status 0.
 
+#include <sys/resource.h>
+
 #include <csignal>
 #include <cstdio>
 #include <exception>
@@ -26,6 +28,26 @@
 
 using namespace braccio;
 
+namespace {
+
+/// Raises the soft limit on open files to the hard limit: every monitoring client is a socket,
+/// and the usual soft limit (1024) would refuse connections long before the io thread is busy.
+void raise_open_file_limit() {
+  rlimit r{};
+  if (getrlimit(RLIMIT_NOFILE, &r) != 0) return;
+  const rlim_t before = r.rlim_cur;
+  if (r.rlim_cur < r.rlim_max) {
+    r.rlim_cur = r.rlim_max;
+    if (setrlimit(RLIMIT_NOFILE, &r) != 0) {
+      spdlog::warn("open files: cannot raise the soft limit from {} to {}", before, r.rlim_max);
+      return;
+    }
+  }
+  spdlog::info("open files: soft limit {} (was {}, hard limit {})", r.rlim_cur, before, r.rlim_max);
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   CLI::App app{"braccio-gateway: one protobuf-over-TCP API for the Braccio and its twin"};
   std::string config_path;
@@ -43,6 +65,7 @@ int main(int argc, char** argv) {
     if (port >= 0) config.port = static_cast<std::uint16_t>(port);
     if (!log_level.empty()) config.log_level = log_level;
     spdlog::set_level(spdlog::level::from_str(config.log_level));
+    raise_open_file_limit();
 
     if (config.backend == gateway::BackendType::kMega) {
       spdlog::error("{}: backend.kind mega: the Mega backend is not part of this build yet (issue 5); use twin",

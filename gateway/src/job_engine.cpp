@@ -154,6 +154,7 @@ v1::SubmitJobReply JobEngine::submit(const v1::JobSpec& spec, const std::string&
   r.job.set_label(spec.label());
   r.job.set_submitted_by(client);
   for (const PlanPhase& p : r.plan->phases) r.job.add_phases(p.name);
+  for (const std::string& w : r.plan->warnings) r.job.add_warnings(w);
   r.job.set_phase_count(static_cast<std::uint32_t>(r.plan->phases.size()));
   r.job.set_planned_duration_s(r.plan->duration_s());
   auto [it, _] = jobs_.emplace(id, std::move(r));
@@ -184,6 +185,8 @@ void JobEngine::start_next() {
     r.plan = std::move(*plan);
     r.job.clear_phases();
     for (const PlanPhase& p : r.plan->phases) r.job.add_phases(p.name);
+    r.job.clear_warnings();
+    for (const std::string& w : r.plan->warnings) r.job.add_warnings(w);
     r.job.set_phase_count(static_cast<std::uint32_t>(r.plan->phases.size()));
     r.job.set_planned_duration_s(r.plan->duration_s());
     std::vector<Setpoint> setpoints;

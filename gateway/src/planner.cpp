@@ -480,14 +480,22 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
     return refuse(v1::BACKEND_FAULT, "the arm's present command is out of range: " + q0.error());
   }
 
+  // The approach angle the hand keeps from above the pick to the place, so a held object is put
+  // down with the attitude it was picked up with (set below; empty: top_down at every point).
+  std::optional<double> held_approach;
   auto solve = [&](const Eigen::Vector3d& p, double roll, double grip, const std::string& what,
                    const std::string& field) -> Expected<JointPositions, PlanError> {
     model::IkRequest req;
     req.p_WG = p;
-    req.strategy = model::IkStrategy::kTopDown;
     req.wrist_roll = roll;
     req.gripper = grip;
     req.current = q_now;
+    if (held_approach) {
+      req.strategy = model::IkStrategy::kGivenApproach;
+      req.approach_angle = *held_approach;
+      if (const model::IkResult at = model::solve_ik(model_, req)) return at->q;
+    }
+    req.strategy = model::IkStrategy::kTopDown;  // no pose at that angle here: the nearest to down
     const model::IkResult r = model::solve_ik(model_, req);
     if (!r) {
       return refuse(code_for(r.error().reason), what + " " + fmt_mm(p * 1e3) + ": " + r.error().message, field);
@@ -513,6 +521,41 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
     const double a0 = axis_angle(0.0);
     const double sign = wrap_quarter(axis_angle(0.1) - a0) > 0.0 ? 1.0 : -1.0;
     roll = sign * wrap_quarter(*yaw - a0);
+  }
+
+  std::vector<std::string> warnings;
+  {
+    // What matters is the attitude at the grasp and at the release; on the way the lines and
+    // moves keep that angle where they can and come as close to down as they can elsewhere.
+    std::vector<model::IkRequest> held(2);
+    held[0].p_WG = p_pick;
+    held[0].gripper = open_m;
+    held[1].p_WG = p_place;
+    held[1].gripper = grip_m;
+    for (model::IkRequest& r : held) {
+      r.wrist_roll = roll;
+      r.current = q_now;
+    }
+    if (auto common = model::solve_ik_common_approach(model_, held)) {
+      held_approach = (*common)[0].approach_angle;
+    } else if (kind != v1::OBJECT_KIND_BALL) {
+      // Typically a pick in front of the base and a place behind it: the arm reaches back over
+      // itself, which mirrors the hand's tilt. Say by how much the object will be tilted.
+      auto pick_q = solve(p_pick, roll, open_m, "the pick point", "pick_place.pick");
+      auto place_q = solve(p_place, roll, grip_m, "the place point", "pick_place.place");
+      if (pick_q && place_q) {
+        const auto tilt = [](const JointPositions& q) {
+          return q[model::kShoulder] + q[model::kElbow] + q[model::kWristPitch];
+        };
+        warnings.push_back("no one approach angle reaches both the pick and the place point: the "
+                           "object is put down with the hand tilted " +
+                           fmt(std::abs(model::rad_to_deg(std::remainder(
+                                   tilt(*place_q) - tilt(*pick_q), 2 * model::kPi))),
+                               1) +
+                           " deg from its attitude at the pick, and may not sit level (a place "
+                           "on the pick's side of the base keeps it level)");
+      }
+    }
   }
 
   Builder b(start);
@@ -579,6 +622,7 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
   check.p_pick_m = p_pick;
   check.object_hint = kind == v1::OBJECT_KIND_BALL ? "ball" : kind == v1::OBJECT_KIND_BOX ? "box" : "";
   plan.grasp = check;
+  plan.warnings = std::move(warnings);
   if (auto ok = check_frames(model_, plan, "pick_place"); !ok) return unexpected(ok.error());
   return plan;
 }

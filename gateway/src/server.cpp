@@ -71,13 +71,15 @@ class Session : public std::enable_shared_from_this<Session> {
         server_(server),
         id_(id),
         signal_(socket_.get_executor()),
-        telemetry_timer_(socket_.get_executor()),
         grace_(socket_.get_executor()) {
     signal_.expires_at(std::chrono::steady_clock::time_point::max());
     boost::system::error_code ec;
     const auto ep = socket_.remote_endpoint(ec);
     peer_ = ec ? std::string("?") : ep.address().to_string() + ":" + std::to_string(ep.port());
     socket_.set_option(tcp::no_delay(true), ec);
+    // Synchronous writes (telemetry from the rate tick) must never block the io thread; the
+    // asynchronous reads and writes are not affected by this.
+    socket_.non_blocking(true, ec);
   }
 
   void start() {
@@ -90,6 +92,9 @@ class Session : public std::enable_shared_from_this<Session> {
   bool welcomed() const { return welcomed_; }
   const std::string& name() const { return name_; }
   bool subscribed() const { return rate_hz_ > 0; }
+  bool closed() const { return closed_; }
+  std::uint32_t rate_hz() const { return rate_hz_; }
+  std::uint64_t generation() const { return generation_; }
   const std::string& peer() const { return peer_; }
   void welcome(std::string name) {
     welcomed_ = true;
@@ -115,9 +120,29 @@ class Session : public std::enable_shared_from_this<Session> {
     signal_.cancel_one();
   }
 
-  void set_telemetry(std::shared_ptr<const std::string> frame) {
+  /// This tick's telemetry frame. When nothing else is on the way to the client (the usual
+  /// case for a client that keeps up) it is written at once with one non-blocking send, with
+  /// no wake-up of the writer; otherwise it takes the conflated slot (latest wins). A frame
+  /// the socket took only in part must be finished first, so it goes to `partial_`.
+  void push_telemetry(const std::shared_ptr<const std::string>& frame) {
     if (closed_ || closing_) return;
-    telemetry_ = std::move(frame);
+    if (!writing_ && queue_.empty() && !telemetry_ && !partial_) {
+      boost::system::error_code ec;
+      const std::size_t n = socket_.write_some(asio::buffer(*frame), ec);
+      if (!ec && n == frame->size()) return;
+      if (ec && ec != asio::error::would_block && ec != asio::error::try_again) {
+        spdlog::debug("session {} ({}): write: {}", id_, name_, ec.message());
+        close();
+        return;
+      }
+      if (!ec && n > 0) {
+        partial_ = frame;
+        partial_offset_ = n;
+        signal_.cancel_one();
+        return;
+      }
+    }
+    telemetry_ = frame;
     signal_.cancel_one();
   }
 
@@ -138,18 +163,18 @@ class Session : public std::enable_shared_from_this<Session> {
     });
   }
 
+  /// Joins the server's tick for `rate_hz` (one timer per rate, shared by every session at
+  /// that rate); a subscription at the rate it already has changes nothing.
   void subscribe(std::uint32_t rate_hz) {
+    if (rate_hz == rate_hz_) return;
     rate_hz_ = rate_hz;
     ++generation_;
-    telemetry_timer_.cancel();
-    auto self = shared_from_this();
-    const std::uint64_t gen = generation_;
-    asio::co_spawn(socket_.get_executor(), [self, gen] { return self->telemetry_loop(gen); }, asio::detached);
+    server_.join_rate(shared_from_this(), rate_hz, generation_);
   }
+  /// Leaves the rate's tick (the tick drops this session at its next beat).
   void unsubscribe() {
     rate_hz_ = 0;
     ++generation_;
-    telemetry_timer_.cancel();
     telemetry_.reset();
   }
 
@@ -160,12 +185,11 @@ class Session : public std::enable_shared_from_this<Session> {
     socket_.shutdown(tcp::socket::shutdown_both, ec);
     socket_.close(ec);
     signal_.cancel();
-    telemetry_timer_.cancel();
     grace_.cancel();
     server_.remove(shared_from_this());
   }
 
-  bool drained() const { return queue_.empty() && !writing_; }
+  bool drained() const { return queue_.empty() && !writing_ && !partial_; }
 
  private:
   asio::awaitable<void> reader() {
@@ -220,7 +244,7 @@ class Session : public std::enable_shared_from_this<Session> {
     std::vector<asio::const_buffer> buffers;
     try {
       while (!closed_) {
-        if (queue_.empty() && !telemetry_) {
+        if (queue_.empty() && !telemetry_ && !partial_) {
           if (closing_) {
             close();
             break;
@@ -231,12 +255,18 @@ class Session : public std::enable_shared_from_this<Session> {
         }
         batch.clear();
         buffers.clear();
+        if (partial_) {
+          buffers.emplace_back(asio::buffer(*partial_) + partial_offset_);
+          batch.push_back(std::move(partial_));
+          partial_.reset();
+        }
+        const std::size_t first = batch.size();
         while (!queue_.empty() && batch.size() < 256) {
           batch.push_back(std::move(queue_.front()));
           queue_.pop_front();
         }
         if (telemetry_) batch.push_back(std::move(telemetry_)), telemetry_.reset();
-        for (const auto& f : batch) buffers.emplace_back(asio::buffer(*f));
+        for (std::size_t i = first; i < batch.size(); ++i) buffers.emplace_back(asio::buffer(*batch[i]));
         writing_ = true;
         co_await asio::async_write(socket_, buffers, asio::use_awaitable);
         writing_ = false;
@@ -247,23 +277,6 @@ class Session : public std::enable_shared_from_this<Session> {
         spdlog::debug("session {} ({}): write: {}", id_, name_, e.code().message());
       }
       close();
-    }
-  }
-
-  asio::awaitable<void> telemetry_loop(std::uint64_t gen) {
-    auto self = shared_from_this();
-    using clock = std::chrono::steady_clock;
-    const auto period = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / rate_hz_));
-    auto next = clock::now();
-    while (!closed_ && gen == generation_) {
-      next += period;
-      const auto now = clock::now();
-      if (next < now) next = now;
-      telemetry_timer_.expires_at(next);
-      boost::system::error_code ec;
-      co_await telemetry_timer_.async_wait(asio::redirect_error(asio::use_awaitable, ec));
-      if (closed_ || gen != generation_) break;
-      set_telemetry(server_.telemetry_frame());
     }
   }
 
@@ -279,10 +292,11 @@ class Session : public std::enable_shared_from_this<Session> {
   std::uint32_t rate_hz_ = 0;
   std::uint64_t generation_ = 0;
   asio::steady_timer signal_;
-  asio::steady_timer telemetry_timer_;
   asio::steady_timer grace_;
   std::deque<std::shared_ptr<const std::string>> queue_;
   std::shared_ptr<const std::string> telemetry_;
+  std::shared_ptr<const std::string> partial_;  // a frame the socket took in part
+  std::size_t partial_offset_ = 0;
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -365,15 +379,72 @@ void Server::on_backend_state(const BackendState& s) {
   engine_.on_state(s);
 }
 
-std::shared_ptr<const std::string> Server::telemetry_frame() {
-  if (!state_dirty_ && telemetry_) return telemetry_;
-  v1::ServerMessage m;
-  v1::Telemetry* t = m.mutable_telemetry();
-  t->set_seq(++telemetry_seq_);
-  t->set_sim_time_s(state_.time_s);
+// ---------------------------------------------------------------------------------------------
+// Telemetry: one tick (timer) per subscribed rate. Each beat serialises one frame, stamped with
+// the rate's own seq and the wall time, and hands the same bytes to every session at that rate.
+
+struct Server::RateGroup {
+  RateGroup(asio::io_context& io, std::uint32_t r) : rate_hz(r), timer(io) {}
+  std::uint32_t rate_hz;
+  asio::steady_timer timer;
+  std::uint64_t seq = 0;
+  struct Member {
+    std::shared_ptr<Session> session;
+    std::uint64_t generation;  // the subscription it joined with; stale once it changes
+  };
+  std::vector<Member> members;
+};
+
+void Server::join_rate(const std::shared_ptr<Session>& session, std::uint32_t rate_hz, std::uint64_t generation) {
+  auto it = rate_groups_.find(rate_hz);
+  if (it == rate_groups_.end()) {
+    it = rate_groups_.emplace(rate_hz, std::make_unique<RateGroup>(io_, rate_hz)).first;
+    it->second->members.push_back({session, generation});
+    asio::co_spawn(io_, rate_loop(it->second.get()), asio::detached);
+    return;
+  }
+  it->second->members.push_back({session, generation});
+}
+
+asio::awaitable<void> Server::rate_loop(RateGroup* g) {
+  using clock = std::chrono::steady_clock;
+  const auto period = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / g->rate_hz));
+  auto next = clock::now();
+  while (!shutting_down_) {
+    next += period;
+    const auto now = clock::now();
+    if (next < now) next = now;
+    g->timer.expires_at(next);
+    boost::system::error_code ec;
+    co_await g->timer.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+    if (ec == asio::error::operation_aborted && shutting_down_) break;
+    // Drop the sessions that left (closed, unsubscribed or at another rate now).
+    auto& ms = g->members;
+    std::erase_if(ms, [g](const RateGroup::Member& m) {
+      return m.session->closed() || m.session->rate_hz() != g->rate_hz || m.session->generation() != m.generation;
+    });
+    if (ms.empty()) break;
+    const std::shared_ptr<const std::string> frame = telemetry_frame(++g->seq);
+    // By index: a failed write closes a session, which only marks it (it leaves at the next beat).
+    for (std::size_t i = 0; i < ms.size(); ++i) ms[i].session->push_telemetry(frame);
+  }
+  rate_groups_.erase(g->rate_hz);  // g is gone from here on
+}
+
+std::shared_ptr<const std::string> Server::telemetry_frame(std::uint64_t seq) {
+  if (state_dirty_) build_telemetry();
+  v1::Telemetry* t = telemetry_msg_.mutable_telemetry();
+  t->set_seq(seq);
   const std::uint64_t now = unix_ns();
   t->set_wall_time_s(static_cast<double>(now) * 1e-9);
   t->set_sent_unix_ns(now);
+  return frame_of(telemetry_msg_);
+}
+
+void Server::build_telemetry() {
+  telemetry_msg_.Clear();
+  v1::Telemetry* t = telemetry_msg_.mutable_telemetry();
+  t->set_sim_time_s(state_.time_s);
   for (double d : state_.commanded) t->add_commanded_servo_deg(d);
   if (state_.measured) {
     for (double d : *state_.measured) t->add_measured_servo_deg(d);
@@ -395,9 +466,7 @@ std::shared_ptr<const std::string> Server::telemetry_frame() {
   t->mutable_health()->set_ok(state_.healthy);
   t->mutable_health()->set_fault(state_.fault);
   t->set_queued_jobs(static_cast<std::uint32_t>(engine_.queued()));
-  telemetry_ = frame_of(m);
   state_dirty_ = false;
-  return telemetry_;
 }
 
 void Server::broadcast_job(const v1::Job& job, std::uint64_t owner) {

@@ -157,6 +157,70 @@ TEST(InverseKinematics, TopDownBreaksTiesByTheCurrentPose) {
   }
 }
 
+TEST(InverseKinematics, GivenApproachSolvesAtThatAngle) {
+  const IkResult pick = solve(mm(160, -200, 20), IkStrategy::kTopDown);
+  ASSERT_TRUE(pick);
+  IkRequest place;
+  place.p_WG = mm(200, 100, 20);  // in front, as the pick
+  place.strategy = IkStrategy::kGivenApproach;
+  place.approach_angle = pick->approach_angle;
+  const IkResult result = solve_ik(braccio(), place);
+  ASSERT_TRUE(result) << result.error().message;
+  EXPECT_LT(fk_error_mm(place.p_WG, result->q), 1e-9);
+  EXPECT_NEAR(std::remainder(result->approach_angle - pick->approach_angle, 2 * kPi), 0.0, 1e-12);
+  // Straight down at 300 mm out is beyond the wrist: refused, naming the angle.
+  place.p_WG = mm(300, 0, 20);
+  place.approach_angle = -kPi / 2;
+  const IkResult refused = solve_ik(braccio(), place);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().reason, IkFailureReason::kJointLimit);
+  EXPECT_NE(refused.error().message.find("at the approach angle -90.00 deg no pose"),
+            std::string::npos)
+      << refused.error().message;
+}
+
+TEST(InverseKinematics, CommonApproachKeepsAHeldObjectsAttitudeFromPickToPlace) {
+  // The seed's second pick point (256 mm out) to a place 209 mm out: top_down alone would tilt
+  // the hand 7 degrees differently at the two, and a box would land on its edge.
+  std::vector<IkRequest> requests(2);
+  requests[0].p_WG = mm(160, -200, 20);
+  requests[1].p_WG = mm(200, 60, 20);
+  const auto both = solve_ik_common_approach(braccio(), requests);
+  ASSERT_TRUE(both) << both.error().message;
+  ASSERT_EQ(both->size(), 2u);
+  const auto pitch_sum = [](const JointPositions& q) {
+    return q[kShoulder] + q[kElbow] + q[kWristPitch];  // the hand's angle from the vertical
+  };
+  EXPECT_NEAR(pitch_sum((*both)[0].q), pitch_sum((*both)[1].q), 1e-12);
+  for (size_t i = 0; i < 2; ++i) {
+    EXPECT_LT(fk_error_mm(requests[i].p_WG, (*both)[i].q), 1e-9);
+    EXPECT_FALSE(check_joint_limits(braccio(), (*both)[i].q));
+  }
+  // As close to straight down as both allow: no nearer angle on a fine grid serves both.
+  const double from_down = std::abs(std::remainder((*both)[0].approach_angle + kPi / 2, 2 * kPi));
+  for (double d = 0.0; d < from_down - 1e-6; d += deg_to_rad(0.01)) {
+    for (double phi : {-kPi / 2 + d, -kPi / 2 - d}) {
+      bool all = true;
+      for (const IkRequest& r : requests) {
+        bool any = false;
+        for (ElbowBranch b : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+          any = any || solve_at_approach_angle(braccio(), r.p_WG, phi, b).has_value();
+        }
+        all = all && any;
+      }
+      ASSERT_FALSE(all) << "a nearer common angle: " << rad_to_deg(phi);
+    }
+  }
+  // Behind the base the arm reaches back over itself, which mirrors the hand's tilt: from the
+  // same pick no angle serves a place there, and the refusal says so.
+  requests[1].p_WG = mm(-130, 200, 20);
+  const auto mirrored = solve_ik_common_approach(braccio(), requests);
+  ASSERT_FALSE(mirrored);
+  EXPECT_EQ(mirrored.error().reason, IkFailureReason::kJointLimit);
+  EXPECT_NE(mirrored.error().message.find("not with one approach angle for all"), std::string::npos)
+      << mirrored.error().message;
+}
+
 TEST(InverseKinematics, WristRollAndGripperPassThroughAndAreChecked) {
   IkRequest request;
   request.p_WG = mm(200, -50, 30);

@@ -291,7 +291,7 @@ struct Solver {
     int count = 0;
     if (P.base.contains(direct)) out[count++] = {P.base.clamp(direct), false, {radial, height}};
     const double flipped = direct < 0 ? direct + kPi : direct - kPi;
-    if (P.base.contains(flipped) && (count == 0 || request.strategy == IkStrategy::kTopDown)) {
+    if (P.base.contains(flipped) && (count == 0 || request.strategy != IkStrategy::kSeedSweep)) {
       out[count++] = {P.base.clamp(flipped), true, {-radial, height}};
     }
     return count;
@@ -334,10 +334,17 @@ struct Solver {
                     r.low_deg, r.high_deg);
       return std::string(part);
     };
+    std::string approach = "no approach angle";
+    if (request.strategy == IkStrategy::kGivenApproach) {
+      char angle[64];
+      std::snprintf(angle, sizeof angle, "at the approach angle %.2f deg no pose",
+                    rad_to_deg(request.approach_angle));
+      approach = angle;
+    }
     return {IkFailureReason::kJointLimit,
-            where + " is within reach, but no approach angle keeps every joint within its servo "
-                    "range (" +
-                range(kShoulder) + ", " + range(kElbow) + ", " + range(kWristPitch) + ")"};
+            where + " is within reach, but " + approach +
+                " keeps every joint within its servo range (" + range(kShoulder) + ", " +
+                range(kElbow) + ", " + range(kWristPitch) + ")"};
   }
 
   IkResult top_down(const PlanarTarget* targets, int target_count) const {
@@ -420,6 +427,31 @@ struct Solver {
     return unexpected(no_solution(targets, target_count, first_floor));
   }
 
+  IkResult given_approach(const PlanarTarget* targets, int target_count) const {
+    const Vec2 u{std::cos(request.approach_angle), std::sin(request.approach_angle)};
+    std::optional<IkSolution> best;
+    double best_distance = 0.0;
+    std::optional<FloorViolation> first_floor;
+    for (int k = 0; k < target_count; ++k) {
+      for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+        const std::optional<PlanarPose> pose = solve_planar(P, targets[k].t, u, branch);
+        if (!pose) continue;
+        IkSolution solution = to_solution(targets[k], *pose);
+        if (auto floor = floor_violation(solution.q)) {
+          if (!first_floor) first_floor = floor;
+          continue;
+        }
+        const double distance = distance_to_reference(solution.q);
+        if (!best || distance < best_distance) {
+          best = solution;
+          best_distance = distance;
+        }
+      }
+    }
+    if (best) return *best;
+    return unexpected(no_solution(targets, target_count, first_floor));
+  }
+
   IkResult seed_sweep(const PlanarTarget* targets, int target_count) const {
     // The seed tries phi = -360, -359, ..., 360 degrees and keeps the first solution. The
     // feasible set of each branch is a union of arcs bounded by the boundary candidates, and
@@ -493,6 +525,7 @@ std::optional<IkFailure> check_request(const ArmModel& model, const IkRequest& r
     if (!std::isfinite(request.p_WG[i])) return non_finite(std::string("target ") + kAxis[i]);
   }
   if (!std::isfinite(request.wrist_roll)) return non_finite("wrist roll");
+  if (!std::isfinite(request.approach_angle)) return non_finite("approach angle");
   if (!std::isfinite(request.gripper)) return non_finite("gripper");
   if (request.current && !request.current->allFinite()) return non_finite("the current pose");
 
@@ -511,6 +544,53 @@ std::optional<IkFailure> check_request(const ArmModel& model, const IkRequest& r
 }
 
 }  // namespace
+
+Expected<std::vector<IkSolution>, IkFailure> solve_ik_common_approach(
+    const ArmModel& model, const std::vector<IkRequest>& requests) {
+  // Each target alone first: its own refusal is the one a person can act on.
+  for (const IkRequest& request : requests) {
+    IkRequest alone = request;
+    alone.strategy = IkStrategy::kTopDown;
+    if (IkResult result = solve_ik(model, alone); !result) return unexpected(result.error());
+  }
+  // Every target's feasible approach angles are unions of arcs bounded by its boundary
+  // candidates; so is their intersection, so the common angle nearest straight down is
+  // straight down itself or one of the candidates of some target.
+  std::vector<Vec2> candidates{{0.0, -1.0}};
+  for (const IkRequest& request : requests) {
+    const Solver solver(model, request);
+    PlanarTarget targets[2];
+    const int count = solver.planar_targets(targets);
+    for (int k = 0; k < count; ++k) {
+      Boundary boundaries[kMaxCandidates];
+      const int n = boundary_candidates(solver.P, targets[k].t, boundaries);
+      for (int i = 0; i < n; ++i) candidates.push_back(boundaries[i].u);
+    }
+  }
+  std::stable_sort(candidates.begin(), candidates.end(),
+                   [](const Vec2& a, const Vec2& b) { return a.y < b.y; });
+  for (const Vec2& u : candidates) {
+    std::vector<IkSolution> solutions;
+    for (const IkRequest& request : requests) {
+      IkRequest at = request;
+      at.strategy = IkStrategy::kGivenApproach;
+      at.approach_angle = std::atan2(u.y, u.x);
+      at.check_workspace = false;  // checked alone above
+      IkResult result = solve_ik(model, at);
+      if (!result) break;
+      solutions.push_back(*result);
+    }
+    if (solutions.size() == requests.size()) return solutions;
+  }
+  std::string where;
+  for (const IkRequest& request : requests) {
+    where += (where.empty() ? "" : ", ") + format_mm_point(request.p_WG);
+  }
+  return unexpected(IkFailure{IkFailureReason::kJointLimit,
+                              "each of " + where +
+                                  " is reachable, but not with one approach angle for all: a held "
+                                  "object cannot keep its attitude between them"});
+}
 
 const char* to_string(IkFailureReason reason) {
   switch (reason) {
@@ -533,8 +613,15 @@ IkResult solve_ik(const ArmModel& model, const IkRequest& request) {
   const Solver solver(model, request);
   PlanarTarget targets[2];
   const int count = solver.planar_targets(targets);
-  return request.strategy == IkStrategy::kSeedSweep ? solver.seed_sweep(targets, count)
-                                                    : solver.top_down(targets, count);
+  switch (request.strategy) {
+    case IkStrategy::kSeedSweep:
+      return solver.seed_sweep(targets, count);
+    case IkStrategy::kGivenApproach:
+      return solver.given_approach(targets, count);
+    case IkStrategy::kTopDown:
+      break;
+  }
+  return solver.top_down(targets, count);
 }
 
 std::optional<IkSolution> solve_at_approach_angle(const ArmModel& model,

@@ -43,6 +43,7 @@ struct Plan {
   std::vector<model::ServoDegrees> frames;  // frame k plays at k * frame_s after the start
   std::vector<PlanPhase> phases;            // in order; phases[0].first_frame == 0
   std::optional<GraspCheck> grasp;
+  std::vector<std::string> warnings;        // for Job.warnings
   model::ServoDegrees end{};                // the last frame (or the start, if no motion)
   double frame_s = 0.02;
   double duration_s() const { return static_cast<double>(frames.size()) * frame_s; }

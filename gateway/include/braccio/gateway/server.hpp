@@ -7,12 +7,16 @@
 //   - responses and job events, kept in order up to limits.max_pending_events; past that the
 //     client is told SLOW_CONSUMER and disconnected (after a grace to flush the goodbye);
 //   - telemetry, conflated: one slot, the latest frame wins, so a slow reader costs nothing.
-// Telemetry is serialised once per backend frame it is asked for and shared by every session.
+// Telemetry runs on one tick (timer) per subscribed rate, not one per session: each beat
+// serialises one frame (Telemetry.seq counts that rate's beats, so a client that keeps up sees
+// consecutive numbers) and hands the same bytes to every session at that rate, written at once
+// with a non-blocking send when nothing else is queued for that client.
 //
 // The backend's frames come in on its thread and are posted to the io thread, where the job
 // engine and the telemetry see them in order.
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <set>
 #include <string>
@@ -51,13 +55,19 @@ class Server {
 
   // For sessions.
   void handle(Session& session, const v1::ClientMessage& message);
-  std::shared_ptr<const std::string> telemetry_frame();
+  /// Joins `session` to the telemetry tick of `rate_hz` (creating it if needed).
+  void join_rate(const std::shared_ptr<Session>& session, std::uint32_t rate_hz, std::uint64_t generation);
   const Config& config() const { return config_; }
   void remove(const std::shared_ptr<Session>& session);
   std::size_t session_count() const { return sessions_.size(); }
 
  private:
+  struct RateGroup;
   boost::asio::awaitable<void> accept_loop();
+  boost::asio::awaitable<void> rate_loop(RateGroup* group);
+  /// This beat's frame: the latest state, with `seq` and the wall clock stamped now.
+  std::shared_ptr<const std::string> telemetry_frame(std::uint64_t seq);
+  void build_telemetry();
   void on_backend_state(const BackendState& state);
   void broadcast_job(const v1::Job& job, std::uint64_t owner_session);
   v1::Welcome welcome(std::uint64_t session_id) const;
@@ -74,8 +84,8 @@ class Server {
   std::uint64_t event_seq_ = 0;
   BackendState state_;
   bool state_dirty_ = true;
-  std::uint64_t telemetry_seq_ = 0;
-  std::shared_ptr<const std::string> telemetry_;
+  v1::ServerMessage telemetry_msg_;  // the latest state's telemetry, rebuilt when dirty
+  std::map<std::uint32_t, std::unique_ptr<RateGroup>> rate_groups_;
   bool shutting_down_ = false;
   std::shared_ptr<bool> alive_ = std::make_shared<bool>(true);
 };

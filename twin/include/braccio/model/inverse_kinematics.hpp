@@ -17,6 +17,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "braccio/common/expected.hpp"
 #include "braccio/model/arm_model.hpp"
@@ -30,6 +31,9 @@ enum class IkStrategy {
   /// The gripper as close to pointing straight down as the arm allows; ties (equally close
   /// phi, or both elbow branches) go to the solution nearest the current pose.
   kTopDown,
+  /// The hand at the given approach angle (IkRequest::approach_angle), either branch, nearest
+  /// the current pose: a held object keeps its attitude from the pick to the place.
+  kGivenApproach,
 };
 
 /// The two elbow branches of the planar problem. kSeed is the seed's: the upper arm turned
@@ -55,6 +59,7 @@ struct IkRequest {
   Eigen::Vector3d p_WG = Eigen::Vector3d::Zero();  // gripper centre target, metres, world
   IkStrategy strategy = IkStrategy::kTopDown;
   double wrist_roll = 0.0;  // rad, the wrist roll joint (aligns the fingers with an object)
+  double approach_angle = 0.0;  // rad, phi for kGivenApproach (IkSolution::approach_angle)
   double gripper = 0.0;     // m, finger position carried into the pose (the floor guard sees it)
   /// The arm's present pose: breaks top_down's ties and sets the base angle when the target is
   /// on the base axis. Home (all 0) if empty.
@@ -73,6 +78,14 @@ struct IkSolution {
 using IkResult = Expected<IkSolution, IkFailure>;
 
 IkResult solve_ik(const ArmModel& model, const IkRequest& request);
+
+/// The approach angle nearest straight down at which every request's target can be reached
+/// (each with its own base angle and elbow branch, nearest its own current pose), and the
+/// solutions there, in order: a held object picked at one target and put down at another keeps
+/// its attitude. Fails with the first target that is unreachable on its own, or with
+/// kJointLimit if no single angle serves them all. The requests' strategies are ignored.
+Expected<std::vector<IkSolution>, IkFailure> solve_ik_common_approach(
+    const ArmModel& model, const std::vector<IkRequest>& requests);
 
 /// The planar solution at one approach angle phi (rad) and branch, within the joint limits,
 /// or empty. The building block of both strategies; exposed for tests and tools. No

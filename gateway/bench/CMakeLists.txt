@@ -1,0 +1,19 @@
+# The gateway's benchmarks: executables that print their figures (not timed tests). Each starts
+# a real braccio-gateway process and measures its peer in the same run; see each file's header.
+#   braccio-rtt-bench      request round trip vs a raw TCP echo of the same bytes
+#   braccio-fanout-bench   telemetry fan-out at 50 Hz to N clients vs mosquitto
+#   braccio-cycle-bench    the seed's worked task in sim seconds vs the seed's 1 deg / 20 ms pacing
+set(_bench_defs
+  BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
+  BRACCIO_BENCH_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin.yaml"
+  BRACCIO_BENCH_MAX_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin-max.yaml")
+
+foreach(_bench rtt fanout cycle)
+  add_executable(braccio-${_bench}-bench ${_bench}_bench.cpp)
+  target_link_libraries(braccio-${_bench}-bench PRIVATE braccio::client braccio_framing Threads::Threads)
+  target_compile_definitions(braccio-${_bench}-bench PRIVATE ${_bench_defs})
+  braccio_warnings(braccio-${_bench}-bench)
+  add_dependencies(braccio-${_bench}-bench braccio-gateway)
+endforeach()
+# The cycle bench plans the same jobs locally to get the joint waypoints for the seed's pacing.
+target_link_libraries(braccio-cycle-bench PRIVATE braccio_gateway_core)
