@@ -219,7 +219,11 @@ Planner::Planner(const model::ArmModel& model, Options options) : model_(model),
     const model::Joint& j = model_.actuated_joint(i);
     const double per_degree = std::abs(j.servo ? j.servo->unit_per_degree : model::deg_to_rad(1.0));
     limits_.max_speed_deg_s[i] = j.velocity / per_degree;
-    limits_.max_accel_deg_s2[i] = options_.accel_deg_s2;
+    // The config's acceleration is a policy (gentler motion), never more than the servo can
+    // (<braccio:servo acceleration> in the URDF).
+    const double servo_accel_deg_s2 =
+        j.servo ? j.servo->max_acceleration / per_degree : options_.accel_deg_s2;
+    limits_.max_accel_deg_s2[i] = std::min(options_.accel_deg_s2, servo_accel_deg_s2);
   }
 }
 

@@ -218,7 +218,10 @@ TEST_P(Gateway, EStopFromASecondClientStopsTheJobAndRefusesNewOnesUntilReset) {
   ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED);
   auto queued = a->submit(home());
   ASSERT_EQ(queued.state(), v1::JOB_STATE_QUEUED);
-  std::this_thread::sleep_for(50ms);
+  // Mid-move, however loaded the machine: wait for it to have started.
+  for (int i = 0; i < 2000 && a->get_job(r.job_id()).progress() < 0.05; ++i) {
+    std::this_thread::sleep_for(1ms);
+  }
   b->estop("test");
   const v1::Job j = a->wait_job(r.job_id(), 10s);
   EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED);

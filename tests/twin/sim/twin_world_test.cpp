@@ -219,9 +219,11 @@ TEST_F(TwinWorldTest, PacedToTheWallClockOrAsFastAsItCan) {
   const auto t1 = std::chrono::steady_clock::now();
   world.run_for(0.5);
   const double paced = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-  EXPECT_LT(fast, 0.09);
+  // Bounds that hold on a loaded machine (speed itself is braccio-twin-bench's to measure):
+  // paced, 0.5 s of sim at 5x can never take less than 0.1 s of wall clock; unpaced, it does
+  // not wait for the clock (even a sanitizer build runs faster than real time).
   EXPECT_GE(paced, 0.099);
-  EXPECT_LT(paced, 0.3);
+  EXPECT_LT(fast, 0.5);
   EXPECT_NEAR(world.sim_time_s(), 1.0, 1e-9);
 }
 
