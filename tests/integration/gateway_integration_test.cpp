@@ -6,16 +6,22 @@
 
 #include <gtest/gtest.h>
 
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <array>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <set>
 #include <sstream>
 #include <thread>
+
+#include <yaml-cpp/yaml.h>
 
 #include "braccio/client/client.hpp"
 #include "braccio/gateway/spline.hpp"
@@ -101,12 +107,15 @@ TEST_P(Gateway, PickPlaceOfTheBallAndTheBoxEndWherePlaced) {
   const auto* ob = object(*t, "ball");
   const auto* ox = object(*t, "box");
   ASSERT_TRUE(ob && ox);
-  EXPECT_NEAR(ob->pose().x_mm(), -130.0, 10.0);
-  EXPECT_NEAR(ob->pose().y_mm(), 130.0, 10.0);
-  EXPECT_NEAR(ob->pose().z_mm(), 20.0, 3.0);
-  EXPECT_NEAR(ox->pose().x_mm(), 200.0, 10.0);
-  EXPECT_NEAR(ox->pose().y_mm(), 160.0, 10.0);
-  EXPECT_NEAR(ox->pose().z_mm(), 15.0, 3.0);
+  // Within 5 mm of the place point, resting on the table (the box level: it keeps the
+  // attitude it was picked up with, so the job has no warning).
+  EXPECT_NEAR(ob->pose().x_mm(), -130.0, 5.0);
+  EXPECT_NEAR(ob->pose().y_mm(), 130.0, 5.0);
+  EXPECT_NEAR(ob->pose().z_mm(), 20.0, 1.0);
+  EXPECT_NEAR(ox->pose().x_mm(), 200.0, 5.0);
+  EXPECT_NEAR(ox->pose().y_mm(), 160.0, 5.0);
+  EXPECT_NEAR(ox->pose().z_mm(), 15.0, 1.0);
+  EXPECT_EQ(b2.warnings_size(), 0) << b2.warnings(0);
 }
 
 TEST_P(Gateway, APickThatGraspsNothingFailsAndSaysSo) {
@@ -378,3 +387,130 @@ INSTANTIATE_TEST_SUITE_P(Backends, Gateway, ::testing::ValuesIn(configs()),
                          });
 
 }  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// The slow-consumer path: a subscriber that stops reading while job events keep coming is
+// disconnected with SLOW_CONSUMER once more than limits.max_pending_events are waiting for it,
+// and nobody else notices. Runs on a copy of the suite's config with a small bound (16) and a
+// long grace (so the stalled client can still read its Goodbye once it resumes).
+
+namespace {
+
+/// The YAML config `path` with limits overridden, written to a temporary file; relative paths
+/// in backend.twin are made absolute (the copy lives elsewhere).
+std::string config_with_small_event_bound(const std::string& path) {
+  YAML::Node root = YAML::LoadFile(path);
+  const std::filesystem::path dir = std::filesystem::absolute(path).parent_path();
+  if (root["backend"] && root["backend"]["twin"]) {
+    for (const char* key : {"urdf", "scene"}) {
+      YAML::Node n = root["backend"]["twin"][key];
+      if (n && std::filesystem::path(n.as<std::string>()).is_relative()) n = (dir / n.as<std::string>()).string();
+    }
+  }
+  root["limits"]["max_pending_events"] = 16;
+  root["limits"]["slow_client_grace_s"] = 10.0;
+  root["limits"]["max_frame_bytes"] = 2 << 20;
+  const std::string out = (std::filesystem::temp_directory_path() /
+                           ("braccio-slow-consumer-" + std::to_string(getpid()) + ".yaml"))
+                              .string();
+  std::ofstream(out) << root;
+  return out;
+}
+
+}  // namespace
+
+TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobodyElseNotices) {
+  const std::string config = config_with_small_event_bound(GetParam());
+  gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
+  std::filesystem::remove(config);
+
+  // The stalled client: a tiny receive buffer (no autotuning), subscribed, then it asks for
+  // 8 MB of Pong that it does not read, which fills the path and leaves the gateway's writer
+  // for it blocked; from then on every response and job event for it waits in its queue.
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(fd, 0);
+  const int rcvbuf = 4096;
+  setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &rcvbuf, sizeof rcvbuf);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(gateway_->port());
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  auto send_all = [&](const std::string& bytes) {
+    std::size_t off = 0;
+    while (off < bytes.size()) {
+      const ssize_t n = ::send(fd, bytes.data() + off, bytes.size() - off, MSG_NOSIGNAL);
+      ASSERT_GT(n, 0);
+      off += static_cast<std::size_t>(n);
+    }
+  };
+  std::uint64_t rid = 0;
+  v1::ClientMessage m;
+  m.set_request_id(++rid);
+  m.mutable_hello()->set_client_name("stalled");
+  m.mutable_hello()->set_protocol_version(1);
+  send_all(gateway::encode_frame(m));
+  m.Clear();
+  m.set_request_id(++rid);
+  m.mutable_subscribe()->set_rate_hz(1);
+  send_all(gateway::encode_frame(m));
+  for (int i = 0; i < 8; ++i) {
+    m.Clear();
+    m.set_request_id(++rid);
+    m.mutable_ping()->set_payload(std::string(1 << 20, 'x'));
+    send_all(gateway::encode_frame(m));
+  }
+
+  // Meanwhile another client runs jobs: each is at least 3 events (queued, running, done) for
+  // every subscriber, 30 in all, well past the bound of 16.
+  auto worker = connect("worker");
+  std::this_thread::sleep_for(500ms);  // the pings are answered (and stuck) first
+  std::vector<std::uint64_t> ids;
+  for (int i = 0; i < 10; ++i) {
+    auto r = worker->submit(home(1.0));
+    ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+    ids.push_back(r.job_id());
+  }
+  for (std::uint64_t id : ids) EXPECT_EQ(worker->wait_job(id, 30s).state(), v1::JOB_STATE_SUCCEEDED);
+
+  // The stalled client reads again: what was already on its way, then a Goodbye saying
+  // SLOW_CONSUMER, then the end of the stream.
+  timeval tv{10, 0};
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  gateway::FrameDecoder decoder(64u << 20);
+  std::optional<v1::Error> goodbye;
+  std::size_t pongs = 0, events = 0;
+  bool eof = false;
+  std::array<char, 65536> buf;
+  while (!eof) {
+    const ssize_t n = ::read(fd, buf.data(), buf.size());
+    if (n <= 0) {
+      eof = n == 0;
+      break;
+    }
+    std::string_view data(buf.data(), static_cast<std::size_t>(n));
+    while (!data.empty()) {
+      const auto st = decoder.next(data);
+      if (st == gateway::FrameDecoder::Status::kNeedMore) break;
+      ASSERT_EQ(st, gateway::FrameDecoder::Status::kFrame);
+      v1::ServerMessage s;
+      ASSERT_TRUE(s.ParseFromString(decoder.body()));
+      if (s.has_pong()) ++pongs;
+      if (s.has_job_event()) ++events;
+      if (s.has_goodbye()) goodbye = s.goodbye().reason();
+    }
+  }
+  close(fd);
+  EXPECT_TRUE(eof) << "the gateway did not close the stalled client's connection";
+  ASSERT_TRUE(goodbye.has_value()) << "no Goodbye (pongs " << pongs << ", events " << events << ")";
+  EXPECT_EQ(goodbye->code(), v1::SLOW_CONSUMER) << goodbye->message();
+  EXPECT_NE(goodbye->message().find("16"), std::string::npos) << goodbye->message();
+  EXPECT_LT(events, 30u) << "it was disconnected, so it cannot have received every event";
+
+  // Everyone else carries on.
+  EXPECT_TRUE(worker->connected());
+  EXPECT_NO_THROW(worker->ping());
+  auto r = worker->submit(home(1.0));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(worker->wait_job(r.job_id(), 30s).state(), v1::JOB_STATE_SUCCEEDED);
+}
