@@ -151,13 +151,14 @@ int main(int argc, char** argv) {
         throw std::runtime_error(std::string(leg.object) + " refused: " + reply.error().message());
       }
       const v1::Job job = c->wait_job(reply.job_id(), std::chrono::seconds(60));
-      // Telemetry seen during the carry (lift .. the second descend) must show the object held.
+      // Telemetry seen during the carry (transfer .. the second descend) must show the object held.
       std::size_t carry_frames = 0, carry_not_held = 0;
       std::size_t seen_phase = 0;
       bool carrying = false;
       for (const v1::Telemetry& t : c->telemetry()) {
         if (t.job_id() != job.job_id()) continue;
-        if (t.job_phase() == "lift") carrying = true;
+        // From the end of the lift (the transfer) to the opening: the frames the engine checks.
+        if (t.job_phase() == "transfer") carrying = true;
         if (t.job_phase() == "open" || t.job_phase() == "retreat") carrying = false;
         ++seen_phase;
         if (!carrying) continue;
@@ -191,6 +192,19 @@ int main(int argc, char** argv) {
                   std::abs(plan->duration_s() - job.planned_duration_s()) < 1e-9 ? ", same" : ", DIFFERENT");
       std::printf("     seed pacing on the %zu phase-end waypoints %.3f s (on all %zu frames %.3f s): %.2fx faster\n",
                   ends.size(), seed_s, plan->frames.size(), seed_dense_s, seed_s / sim_s);
+      {
+        model::ServoDegrees a = start;
+        std::printf("     per phase (sim s / seed s):");
+        for (std::size_t p = 0; p < plan->phases.size(); ++p) {
+          const int first = plan->phases[p].first_frame;
+          const int end = p + 1 < plan->phases.size() ? plan->phases[p + 1].first_frame
+                                                      : static_cast<int>(plan->frames.size());
+          const double seed = seed_pacing_s(a, {ends[p]});
+          a = ends[p];
+          std::printf(" %s %.2f/%.2f", plan->phases[p].name.c_str(), (end - first) * 0.02, seed);
+        }
+        std::printf("\n");
+      }
       std::printf("     carry: %zu telemetry frames of %zu seen in the job, %zu not HELD; final %s at (%.1f, %.1f, "
                   "%.1f) mm, %s\n\n",
                   carry_frames, seen_phase, carry_not_held, leg.object, o ? o->pose().x_mm() : 0.0,
