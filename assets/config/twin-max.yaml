@@ -18,7 +18,7 @@ limits:
   max_frame_bytes: 1048576     # a request's body
   max_pending_events: 1024     # per client; past it the client is disconnected (SLOW_CONSUMER)
   slow_client_grace_s: 1.0
-  accel_deg_s2: 1500           # the planner's acceleration, servo degrees per s^2 (capped at the URDF servos')
+  accel_deg_s2: 0              # planner's acceleration, servo deg/s^2; 0 = the servos' own (URDF)
   default_speed_fraction: 0.6  # of the servos' rated speed, when a job gives 0
   max_trajectory_waypoints: 2000
   max_trajectory_samples: 20000

@@ -164,7 +164,10 @@ int main(int argc, char** argv) {
         if (!carrying) continue;
         ++carry_frames;
         const v1::ObjectTelemetry* o = find_object(t, leg.object);
-        if (!o || o->grasp() != v1::GRASP_STATE_HELD) ++carry_not_held;
+        // Held; at the end of the last descend it is still held but already on the table.
+        const bool on_table_in_hand =
+            t.job_phase() == "descend" && o && o->grasp() == v1::GRASP_STATE_TOUCHED;
+        if (!o || (o->grasp() != v1::GRASP_STATE_HELD && !on_table_in_hand)) ++carry_not_held;
       }
       auto t_end = c->next_telemetry(std::chrono::seconds(5));
       const v1::ObjectTelemetry* o = t_end ? find_object(*t_end, leg.object) : nullptr;

@@ -107,7 +107,12 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
     m.max_pending_events = get<std::uint32_t>(l["max_pending_events"], s, "limits.max_pending_events", m.max_pending_events);
     if (m.max_pending_events < 1) fail(s, "limits.max_pending_events", "must be at least 1");
     m.slow_client_grace_s = positive(l["slow_client_grace_s"], s, "limits.slow_client_grace_s", m.slow_client_grace_s);
-    m.accel_deg_s2 = positive(l["accel_deg_s2"], s, "limits.accel_deg_s2", m.accel_deg_s2);
+    if (l["accel_deg_s2"]) {
+      m.accel_deg_s2 = get<double>(l["accel_deg_s2"], s, "limits.accel_deg_s2", m.accel_deg_s2);
+      if (!(m.accel_deg_s2 >= 0.0) || !std::isfinite(m.accel_deg_s2)) {
+        fail(s, "limits.accel_deg_s2", "must be 0 (the servos' own) or a positive number of deg/s^2");
+      }
+    }
     m.default_speed_fraction = positive(l["default_speed_fraction"], s, "limits.default_speed_fraction", m.default_speed_fraction);
     if (m.default_speed_fraction > 1.0) fail(s, "limits.default_speed_fraction", "must be in (0, 1]");
     m.max_trajectory_waypoints = get<std::uint32_t>(l["max_trajectory_waypoints"], s, "limits.max_trajectory_waypoints", m.max_trajectory_waypoints);

@@ -15,6 +15,15 @@
 namespace braccio::gateway {
 namespace {
 
+// Pick and place timing. The servos follow within a frame or two (their acceleration is the
+// planner's), so short pauses do: settle before the gripper moves, let the squeeze build before
+// lifting (the twin shows the grip at full force within 60 ms), let the pads clear the object.
+constexpr double kLineSpeedMmS = 600.0;  // cap on the gripper's speed on the vertical lines
+constexpr double kSettleS = 0.02;
+constexpr double kSqueezeS = 0.08;
+constexpr double kReleaseS = 0.04;
+
+
 using model::JointPositions;
 using model::ServoDegrees;
 constexpr int kN = model::kJointCount;
@@ -223,7 +232,9 @@ Planner::Planner(const model::ArmModel& model, Options options) : model_(model),
     // (<braccio:servo acceleration> in the URDF).
     const double servo_accel_deg_s2 =
         j.servo ? j.servo->max_acceleration / per_degree : options_.accel_deg_s2;
-    limits_.max_accel_deg_s2[i] = std::min(options_.accel_deg_s2, servo_accel_deg_s2);
+    limits_.max_accel_deg_s2[i] = options_.accel_deg_s2 > 0.0
+                                      ? std::min(options_.accel_deg_s2, servo_accel_deg_s2)
+                                      : servo_accel_deg_s2;
   }
 }
 
@@ -450,10 +461,17 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
     grip_m = g.servo->to_joint(m.grip_servo_deg());
   }
   const v1::ObjectKind kind = m.object();
+  // The Braccio kit's objects: the 40 mm ball and the 30 mm box (0: unknown).
+  const double object_mm = kind == v1::OBJECT_KIND_BALL ? 40.0 : kind == v1::OBJECT_KIND_BOX ? 30.0 : 0.0;
   const double width_mm = m.open_width_mm() != 0.0 ? m.open_width_mm()
-                          : kind == v1::OBJECT_KIND_BALL ? 40.0 + 24.0
-                          : kind == v1::OBJECT_KIND_BOX  ? 30.0 + 24.0
-                                                         : 2.0 * model::m_to_mm(g.upper);
+                          : object_mm > 0.0        ? object_mm + 24.0
+                                                   : 2.0 * model::m_to_mm(g.upper);
+  if (m.grip_servo_deg() == 0.0 && object_mm > 0.0) {
+    // Close to just inside the object rather than all the way: the servo stalls on it all the
+    // same (3 mm per pad is past its proportional band, so it squeezes with its full force),
+    // and the pads get there and back sooner.
+    grip_m = std::max(0.0, model::mm_to_m(object_mm / 2.0 - 3.0));
+  }
   if (!std::isfinite(width_mm) || width_mm <= 0.0 || width_mm > 2.0 * model::m_to_mm(g.upper) + 1e-9) {
     return refuse(v1::INVALID_ARGUMENT,
                   "pick_place.open_width_mm = " + fmt(m.open_width_mm()) + " is outside 0..." +
@@ -475,7 +493,8 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
   const Eigen::Vector3d p_pick = *pick * 1e-3, p_place = *place * 1e-3;
   const Eigen::Vector3d up(0, 0, approach_mm * 1e-3);
   const double frame_s = options_.frame_s;
-  const double line_speed_mm_s = 200.0 * *f;
+  // The vertical lines near the objects: the servos' speed bounds them before this does.
+  const double line_speed_mm_s = kLineSpeedMmS * *f;
 
   JointPositions q_now;
   if (auto q0 = model::servo_to_joints(model_, start)) {
@@ -599,9 +618,9 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
   move_to(*above_pick);
   b.phase("descend");
   if (auto r = line(p_pick + up, p_pick, open_m, "the pick point", "pick_place.pick"); !r) return unexpected(r.error());
-  b.hold(0.1, frame_s);
+  b.hold(kSettleS, frame_s);
   b.phase("close");
-  grip_to(grip_m, 0.3);
+  grip_to(grip_m, kSqueezeS);
   b.phase("lift");
   if (auto r = line(p_pick, p_pick + up, grip_m, "above the pick point", "pick_place.pick"); !r) return unexpected(r.error());
   const int held_from = b.frame_count();
@@ -612,10 +631,10 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
   b.phase("descend");
   const Eigen::Vector3d p_release = p_place + Eigen::Vector3d(0, 0, 0.0005);
   if (auto r = line(p_place + up, p_release, grip_m, "the place point", "pick_place.place"); !r) return unexpected(r.error());
-  b.hold(0.1, frame_s);
+  b.hold(kSettleS, frame_s);
   const int held_until = b.frame_count();
   b.phase("open");
-  grip_to(open_m, 0.2);
+  grip_to(open_m, kReleaseS);
   b.phase("retreat");
   if (auto r = line(p_release, p_release + up, open_m, "above the place point", "pick_place.place"); !r) return unexpected(r.error());
 

@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "braccio/gateway/spline.hpp"
 #include "braccio/model/forward_kinematics.hpp"
@@ -38,9 +40,12 @@ TEST(Planner, AJointMoveEndsAtItsTargetWithinSpeedAndAcceleration) {
   ASSERT_TRUE(plan) << plan.error().message;
   for (int i = 0; i < 6; ++i) EXPECT_DOUBLE_EQ(plan->frames.back()[i], m.servo_deg(i));
   expect_within_limits(*plan, home());
-  // Base travels 70 deg at 300 deg/s and 1500 deg/s^2: at least the triangular-profile time.
-  EXPECT_GE(plan->duration_s(), 2.0 * std::sqrt(70.0 / 1500.0) - 1e-9);
-  EXPECT_LT(plan->duration_s(), 2.0 * std::sqrt(70.0 / 1500.0) + 0.1);
+  // The base travels 70 deg: no faster than the time-optimal profile at its speed and
+  // acceleration limits (a trapezoid if it reaches full speed), and not much slower.
+  const double v = planner().limits().max_speed_deg_s[0], a = planner().limits().max_accel_deg_s2[0];
+  const double optimal = 70.0 > v * v / a ? 70.0 / v + v / a : 2.0 * std::sqrt(70.0 / a);
+  EXPECT_GE(plan->duration_s(), optimal - 1e-9);
+  EXPECT_LT(plan->duration_s(), optimal + 0.1);
 }
 
 TEST(Planner, AJointMoveNamesTheJointOutOfRange) {
@@ -114,14 +119,22 @@ TEST(Planner, ACartesianTrajectoryIsSmoothAndWithinLimits) {
   // Continuous velocity: no frame-to-frame velocity change above the acceleration limit (checked
   // above) and the path passes through every waypoint.
   for (const auto& w : t.waypoints()) {
-    double best = 1e9;
+    // Distance from the waypoint to the gripper's path (the polyline through the frames' poses).
+    const Eigen::Vector3d p(w.x_mm(), w.y_mm(), w.z_mm());
+    std::vector<Eigen::Vector3d> path;
     for (const auto& f : plan->frames) {
       auto q = model::servo_to_joints(arm(), f);
       ASSERT_TRUE(q);
-      best = std::min(best, (model::gripper_centre_pose(arm(), *q).translation() * 1e3 -
-                             Eigen::Vector3d(w.x_mm(), w.y_mm(), w.z_mm())).norm());
+      path.push_back(model::gripper_centre_pose(arm(), *q).translation() * 1e3);
     }
-    EXPECT_LT(best, 3.0);
+    double best = (path.front() - p).norm();
+    for (std::size_t k = 1; k < path.size(); ++k) {
+      const Eigen::Vector3d d = path[k] - path[k - 1];
+      const double along =
+          d.squaredNorm() > 0.0 ? std::clamp((p - path[k - 1]).dot(d) / d.squaredNorm(), 0.0, 1.0) : 0.0;
+      best = std::min(best, (path[k - 1] + along * d - p).norm());
+    }
+    EXPECT_LT(best, 1.0);
   }
 }
 

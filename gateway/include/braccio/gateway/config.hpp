@@ -32,7 +32,7 @@ struct LimitsConfig {
   std::uint32_t max_frame_bytes = 1 << 20;  // a request's body
   std::uint32_t max_pending_events = 1024;  // per client, responses and job events
   double slow_client_grace_s = 1.0;         // to flush a Goodbye before the socket is closed
-  double accel_deg_s2 = 1500.0;             // every servo's acceleration limit
+  double accel_deg_s2 = 0.0;  // the planner's acceleration limit; 0 = each servo's own (URDF)
   double default_speed_fraction = 0.6;      // of the rated speed, when a job gives 0
   std::uint32_t max_trajectory_waypoints = 2000;
   std::uint32_t max_trajectory_samples = 20000;

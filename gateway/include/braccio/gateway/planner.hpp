@@ -72,7 +72,7 @@ class Planner {
  public:
   struct Options {
     double frame_s = 0.02;
-    double accel_deg_s2 = 1500.0;
+    double accel_deg_s2 = 0.0;  // 0 = each servo's own (URDF); else the lower of the two
     double default_speed_fraction = 0.6;
     std::size_t max_waypoints = 2000;
     std::size_t max_samples = 20000;
