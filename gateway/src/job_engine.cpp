@@ -1,5 +1,7 @@
 #include "braccio/gateway/job_engine.hpp"
 
+#include "braccio/gateway/error.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <sstream>
@@ -8,14 +10,6 @@
 
 namespace braccio::gateway {
 namespace {
-
-v1::Error make_error(v1::ErrorCode code, std::string message, std::string field = {}) {
-  v1::Error e;
-  e.set_code(code);
-  e.set_message(std::move(message));
-  e.set_field(std::move(field));
-  return e;
-}
 
 bool is_final(v1::JobState s) {
   return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED ||

@@ -8,6 +8,7 @@
 #include "braccio/gateway/spline.hpp"
 #include "braccio/model/floor_guard.hpp"
 #include "braccio/model/forward_kinematics.hpp"
+#include "braccio/model/grasp_alignment.hpp"
 #include "braccio/model/inverse_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/model/units.hpp"
@@ -84,12 +85,6 @@ Expected<Eigen::Vector3d, PlanError> point_mm(const v1::PointMm& p, bool present
     }
   }
   return Eigen::Vector3d(v[0], v[1], v[2]);
-}
-
-// Wraps an angle into (-pi/4, pi/4]: a box looks the same every quarter turn.
-double wrap_quarter(double a) {
-  const double q = model::kPi / 2.0;
-  return a - q * std::round(a / q);
 }
 
 // Builds a plan phase by phase, tracking the arm's command at the end of what is planned.
@@ -535,15 +530,7 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
   if (yaw) {
     auto q0 = solve(p_pick + up, 0.0, open_m, "above the pick point", "pick_place.pick");
     if (!q0) return unexpected(q0.error());
-    auto axis_angle = [&](double r) {
-      JointPositions q = *q0;
-      q[model::kWristRoll] = r;
-      const Eigen::Vector3d y = model::gripper_centre_pose(model_, q).rotation().col(1);
-      return std::atan2(y.y(), y.x());
-    };
-    const double a0 = axis_angle(0.0);
-    const double sign = wrap_quarter(axis_angle(0.1) - a0) > 0.0 ? 1.0 : -1.0;
-    roll = sign * wrap_quarter(*yaw - a0);
+    roll = model::wrist_roll_to_align(model_, *q0, *yaw);
   }
 
   std::vector<std::string> warnings;

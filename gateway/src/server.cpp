@@ -1,5 +1,7 @@
 #include "braccio/gateway/server.hpp"
 
+#include "braccio/gateway/error.hpp"
+
 #include <array>
 #include <chrono>
 #include <deque>
@@ -22,14 +24,6 @@ std::uint64_t unix_ns() {
   return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
                                         std::chrono::system_clock::now().time_since_epoch())
                                         .count());
-}
-
-v1::Error make_error(v1::ErrorCode code, std::string message, std::string field = {}) {
-  v1::Error e;
-  e.set_code(code);
-  e.set_message(std::move(message));
-  e.set_field(std::move(field));
-  return e;
 }
 
 std::shared_ptr<const std::string> frame_of(const v1::ServerMessage& m) {

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "braccio/model/forward_kinematics.hpp"
+#include "braccio/model/grasp_alignment.hpp"
 #include "braccio/model/inverse_kinematics.hpp"
 #include "braccio/model/units.hpp"
 
@@ -10,12 +11,6 @@ namespace braccio::sim {
 namespace {
 
 using model::JointPositions;
-
-// Wraps an angle into (-pi/4, pi/4]: a box looks the same every quarter turn.
-double wrap_quarter(double a) {
-  const double q = model::kPi / 2.0;
-  return a - q * std::round(a / q);
-}
 
 class Planner {
  public:
@@ -49,15 +44,7 @@ class Planner {
   double roll_to_align(const Eigen::Vector3d& p, double yaw, double gripper) {
     auto q0 = solve(p, 0.0, gripper);
     if (!q0) return 0.0;  // solve() will report it on the real move
-    auto axis_angle = [&](double roll) {
-      JointPositions q = *q0;
-      q[model::kWristRoll] = roll;
-      const Eigen::Vector3d y = model::gripper_centre_pose(model_, q).rotation().col(1);
-      return std::atan2(y.y(), y.x());
-    };
-    const double a0 = axis_angle(0.0);
-    const double sign = wrap_quarter(axis_angle(0.1) - a0) > 0.0 ? 1.0 : -1.0;
-    return sign * wrap_quarter(yaw - a0);
+    return model::wrist_roll_to_align(model_, *q0, yaw);
   }
 
   void hold(double seconds) {
