@@ -7,6 +7,7 @@
 // Jobs are followed live (phase and a progress bar) until they end; the exit status is 0 when
 // the job succeeds, 1 when it is refused or fails, 3 when there is no gateway.
 
+#include <CLI/CLI.hpp>
 #include <array>
 #include <atomic>
 #include <cmath>
@@ -17,8 +18,6 @@
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <CLI/CLI.hpp>
 
 #include "braccio/client/client.hpp"
 
@@ -46,7 +45,8 @@ v1::PointMm point_of(const std::string& s, const std::string& what) {
   } catch (const std::exception&) {
     throw CLI::ValidationError(what, "'" + s + "' is not X,Y,Z in millimetres");
   }
-  if (v.size() != 3) throw CLI::ValidationError(what, "'" + s + "': expected X,Y,Z (3 numbers, mm)");
+  if (v.size() != 3)
+    throw CLI::ValidationError(what, "'" + s + "': expected X,Y,Z (3 numbers, mm)");
   v1::PointMm p;
   p.set_x_mm(v[0]);
   p.set_y_mm(v[1]);
@@ -56,13 +56,14 @@ v1::PointMm point_of(const std::string& s, const std::string& what) {
 
 std::string bar(double progress, int width = 30) {
   const int n = static_cast<int>(std::lround(std::clamp(progress, 0.0, 1.0) * width));
-  return "[" + std::string(static_cast<std::size_t>(n), '#') + std::string(static_cast<std::size_t>(width - n), '.') + "]";
+  return "[" + std::string(static_cast<std::size_t>(n), '#') +
+         std::string(static_cast<std::size_t>(width - n), '.') + "]";
 }
 
 void print_objects(const v1::Telemetry& t) {
   for (const auto& o : t.objects()) {
-    std::printf("  %-6s at (%7.1f, %7.1f, %6.1f) mm  %s\n", o.name().c_str(), o.pose().x_mm(), o.pose().y_mm(),
-                o.pose().z_mm(), v1::GraspState_Name(o.grasp()).c_str() + 12);
+    std::printf("  %-6s at (%7.1f, %7.1f, %6.1f) mm  %s\n", o.name().c_str(), o.pose().x_mm(),
+                o.pose().y_mm(), o.pose().z_mm(), v1::GraspState_Name(o.grasp()).c_str() + 12);
   }
 }
 
@@ -80,13 +81,13 @@ v1::Job follow(Client& c, std::uint64_t id) {
     }
     if (is_final(j.state())) {
       std::printf("\r  job %llu %-10s %-10s %s %5.1f%%\n", static_cast<unsigned long long>(id),
-                  v1::JobState_Name(j.state()).c_str() + 10, j.phase().c_str(), bar(j.progress()).c_str(),
-                  100.0 * j.progress());
+                  v1::JobState_Name(j.state()).c_str() + 10, j.phase().c_str(),
+                  bar(j.progress()).c_str(), 100.0 * j.progress());
       return j;
     }
     std::printf("\r  job %llu %-10s %-10s %s %5.1f%%", static_cast<unsigned long long>(id),
-                v1::JobState_Name(j.state()).c_str() + 10, j.phase().c_str(), bar(j.progress()).c_str(),
-                100.0 * j.progress());
+                v1::JobState_Name(j.state()).c_str() + 10, j.phase().c_str(),
+                bar(j.progress()).c_str(), 100.0 * j.progress());
     std::fflush(stdout);
   }
   if (g_interrupted) {
@@ -99,8 +100,8 @@ v1::Job follow(Client& c, std::uint64_t id) {
 int run_job(Client& c, const v1::JobSpec& spec, bool wait, bool show_objects) {
   const v1::SubmitJobReply r = c.submit(spec);
   if (r.state() == v1::JOB_STATE_REJECTED) {
-    std::fprintf(stderr, "braccio: job refused (%s): %s%s\n", v1::ErrorCode_Name(r.error().code()).c_str(),
-                 r.error().message().c_str(),
+    std::fprintf(stderr, "braccio: job refused (%s): %s%s\n",
+                 v1::ErrorCode_Name(r.error().code()).c_str(), r.error().message().c_str(),
                  r.error().field().empty() ? "" : (" [" + r.error().field() + "]").c_str());
     return 1;
   }
@@ -108,12 +109,14 @@ int run_job(Client& c, const v1::JobSpec& spec, bool wait, bool show_objects) {
   if (!wait) return 0;
   const v1::Job j = follow(c, r.job_id());
   if (j.state() != v1::JOB_STATE_SUCCEEDED) {
-    std::fprintf(stderr, "braccio: job %llu %s (%s): %s\n", static_cast<unsigned long long>(j.job_id()),
-                 v1::JobState_Name(j.state()).c_str() + 10, v1::ErrorCode_Name(j.error().code()).c_str(),
-                 j.error().message().c_str());
+    std::fprintf(stderr, "braccio: job %llu %s (%s): %s\n",
+                 static_cast<unsigned long long>(j.job_id()),
+                 v1::JobState_Name(j.state()).c_str() + 10,
+                 v1::ErrorCode_Name(j.error().code()).c_str(), j.error().message().c_str());
     return 1;
   }
-  std::printf("  %.2f s of motion (%.2f s on the arm's clock)\n", j.planned_duration_s(), j.finished_s() - j.started_s());
+  std::printf("  %.2f s of motion (%.2f s on the arm's clock)\n", j.planned_duration_s(),
+              j.finished_s() - j.started_s());
   for (const std::string& warning : j.warnings()) std::printf("  warning: %s\n", warning.c_str());
   if (show_objects && c.welcome().capabilities().object_poses()) {
     std::this_thread::sleep_for(100ms);
@@ -185,11 +188,13 @@ int main(int argc, char** argv) {
   double speed = 0.0, approach = 0.0;
   pp->add_option("--pick", pick, "gripper centre at the grasp, X,Y,Z mm")->required();
   pp->add_option("--place", place, "gripper centre at the release, X,Y,Z mm")->required();
-  pp->add_option("--object", object, "ball, box or none")->check(CLI::IsMember({"ball", "box", "none"}));
+  pp->add_option("--object", object, "ball, box or none")
+      ->check(CLI::IsMember({"ball", "box", "none"}));
   pp->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
   pp->add_option("--approach", approach, "approach height, mm (0 = 60)");
 
-  auto* tr = app.add_subcommand("trajectory", "a path from a CSV: x_mm,y_mm,z_mm or time_s,M1..M6 per line");
+  auto* tr = app.add_subcommand("trajectory",
+                                "a path from a CSV: x_mm,y_mm,z_mm or time_s,M1..M6 per line");
   std::string csv;
   double max_speed = 0.0;
   tr->add_option("file", csv, "the CSV file")->required();
@@ -233,20 +238,25 @@ int main(int argc, char** argv) {
     auto c = Client::connect(options);
     const v1::Welcome& w = c->welcome();
     if (*info) {
-      std::printf("%s, protocol %u, backend %s (%s)\n", w.server_version().c_str(), w.protocol_version(),
-                  v1::BackendKind_Name(w.backend()).c_str() + 13, w.backend_description().c_str());
-      std::printf("measures: joints %s, object poses %s, grasp state %s\n", w.capabilities().measured_joints() ? "yes" : "no",
-                  w.capabilities().object_poses() ? "yes" : "no", w.capabilities().grasp_state() ? "yes" : "no");
+      std::printf("%s, protocol %u, backend %s (%s)\n", w.server_version().c_str(),
+                  w.protocol_version(), v1::BackendKind_Name(w.backend()).c_str() + 13,
+                  w.backend_description().c_str());
+      std::printf("measures: joints %s, object poses %s, grasp state %s\n",
+                  w.capabilities().measured_joints() ? "yes" : "no",
+                  w.capabilities().object_poses() ? "yes" : "no",
+                  w.capabilities().grasp_state() ? "yes" : "no");
       for (const auto& j : w.limits().joints()) {
-        std::printf("  %s %-12s servo %5.1f..%5.1f deg (home %5.1f), %6.1f deg/s, %6.0f deg/s^2\n", j.channel().c_str(),
-                    j.name().c_str(), j.min_servo_deg(), j.max_servo_deg(), j.home_servo_deg(), j.max_speed_deg_s(),
-                    j.max_accel_deg_s2());
+        std::printf("  %s %-12s servo %5.1f..%5.1f deg (home %5.1f), %6.1f deg/s, %6.0f deg/s^2\n",
+                    j.channel().c_str(), j.name().c_str(), j.min_servo_deg(), j.max_servo_deg(),
+                    j.home_servo_deg(), j.max_speed_deg_s(), j.max_accel_deg_s2());
       }
-      std::printf("workspace: radius %.0f mm minus a cylinder of %.0f mm radius, %.0f mm high; floor z >= %.1f mm\n",
-                  w.workspace().radius_mm(), w.workspace().cylinder_radius_mm(), w.workspace().cylinder_height_mm(),
-                  w.workspace().floor_z_mm());
-      std::printf("queue depth %u, telemetry %u..%u Hz\n", w.limits().max_queue_depth(), w.limits().min_telemetry_rate_hz(),
-                  w.limits().max_telemetry_rate_hz());
+      std::printf(
+          "workspace: radius %.0f mm minus a cylinder of %.0f mm radius, %.0f mm high; floor z >= "
+          "%.1f mm\n",
+          w.workspace().radius_mm(), w.workspace().cylinder_radius_mm(),
+          w.workspace().cylinder_height_mm(), w.workspace().floor_z_mm());
+      std::printf("queue depth %u, telemetry %u..%u Hz\n", w.limits().max_queue_depth(),
+                  w.limits().min_telemetry_rate_hz(), w.limits().max_telemetry_rate_hz());
       if (w.objects_size() > 0) {
         std::printf("objects:");
         for (const auto& o : w.objects()) std::printf(" %s", o.c_str());
@@ -259,7 +269,9 @@ int main(int argc, char** argv) {
       auto* m = spec.mutable_pick_place();
       *m->mutable_pick() = point_of(pick, "--pick");
       *m->mutable_place() = point_of(place, "--place");
-      m->set_object(object == "ball" ? v1::OBJECT_KIND_BALL : object == "box" ? v1::OBJECT_KIND_BOX : v1::OBJECT_KIND_NONE);
+      m->set_object(object == "ball"  ? v1::OBJECT_KIND_BALL
+                    : object == "box" ? v1::OBJECT_KIND_BOX
+                                      : v1::OBJECT_KIND_NONE);
       m->set_speed_fraction(speed);
       m->set_approach_height_mm(approach);
       spec.set_label("pick-place " + object);
@@ -286,15 +298,18 @@ int main(int argc, char** argv) {
       const v1::JobList l = c->list_jobs(all);
       if (l.jobs_size() == 0) std::printf("no jobs\n");
       for (const auto& j : l.jobs()) {
-        std::printf("%4llu  %-11s %-10s %-10s %5.1f%%  %-14s %s\n", static_cast<unsigned long long>(j.job_id()),
-                    v1::JobKind_Name(j.kind()).c_str() + 9, v1::JobState_Name(j.state()).c_str() + 10, j.phase().c_str(),
+        std::printf("%4llu  %-11s %-10s %-10s %5.1f%%  %-14s %s\n",
+                    static_cast<unsigned long long>(j.job_id()),
+                    v1::JobKind_Name(j.kind()).c_str() + 9,
+                    v1::JobState_Name(j.state()).c_str() + 10, j.phase().c_str(),
                     100.0 * j.progress(), j.submitted_by().c_str(), j.error().message().c_str());
       }
       return 0;
     }
     if (*cn) {
       const v1::Job j = c->cancel(job_id);
-      std::printf("job %llu %s\n", static_cast<unsigned long long>(j.job_id()), v1::JobState_Name(j.state()).c_str() + 10);
+      std::printf("job %llu %s\n", static_cast<unsigned long long>(j.job_id()),
+                  v1::JobState_Name(j.state()).c_str() + 10);
       return 0;
     }
     if (*es) {
@@ -312,15 +327,19 @@ int main(int argc, char** argv) {
       while (!g_interrupted && c->connected()) {
         auto t = c->next_telemetry(1s);
         if (!t) continue;
-        std::printf("\r t=%8.2f s %s job %-3llu %-9s %s %5.1f%%  gripper (%6.1f, %6.1f, %6.1f) mm open %4.1f mm%s ",
-                    t->sim_time_s(), t->estop() ? "ESTOP" : "ok   ", static_cast<unsigned long long>(t->job_id()),
-                    t->job_phase().c_str(), bar(t->job_progress(), 20).c_str(), 100.0 * t->job_progress(),
-                    t->gripper().x_mm(), t->gripper().y_mm(), t->gripper().z_mm(), t->gripper_opening_mm(),
-                    t->health().ok() ? "" : (" FAULT: " + t->health().fault()).c_str());
+        std::printf(
+            "\r t=%8.2f s %s job %-3llu %-9s %s %5.1f%%  gripper (%6.1f, %6.1f, %6.1f) mm open "
+            "%4.1f mm%s ",
+            t->sim_time_s(), t->estop() ? "ESTOP" : "ok   ",
+            static_cast<unsigned long long>(t->job_id()), t->job_phase().c_str(),
+            bar(t->job_progress(), 20).c_str(), 100.0 * t->job_progress(), t->gripper().x_mm(),
+            t->gripper().y_mm(), t->gripper().z_mm(), t->gripper_opening_mm(),
+            t->health().ok() ? "" : (" FAULT: " + t->health().fault()).c_str());
         std::fflush(stdout);
       }
       std::printf("\n");
-      if (auto g = c->goodbye(); g && !g_interrupted) std::fprintf(stderr, "braccio: %s\n", g->message().c_str());
+      if (auto g = c->goodbye(); g && !g_interrupted)
+        std::fprintf(stderr, "braccio: %s\n", g->message().c_str());
       return 0;
     }
     if (*rec) {
@@ -330,20 +349,27 @@ int main(int argc, char** argv) {
       for (int i = 1; i <= 6; ++i) out << ",cmd_M" << i << "_deg";
       for (int i = 1; i <= 6; ++i) out << ",meas_M" << i << "_deg";
       out << ",gripper_x_mm,gripper_y_mm,gripper_z_mm,gripper_opening_mm";
-      for (const auto& o : w.objects()) out << "," << o << "_x_mm," << o << "_y_mm," << o << "_z_mm," << o << "_grasp";
+      for (const auto& o : w.objects())
+        out << "," << o << "_x_mm," << o << "_y_mm," << o << "_z_mm," << o << "_grasp";
       out << "\n";
       c->subscribe(rate);
       const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration);
       std::size_t rows = 0;
-      while (!g_interrupted && c->connected() && (duration <= 0.0 || std::chrono::steady_clock::now() < end)) {
+      while (!g_interrupted && c->connected() &&
+             (duration <= 0.0 || std::chrono::steady_clock::now() < end)) {
         auto t = c->next_telemetry(1s);
         if (!t) continue;
-        out << t->seq() << "," << t->sim_time_s() << "," << std::fixed << t->wall_time_s() << std::defaultfloat << ","
-            << t->job_id() << "," << t->job_phase() << "," << t->job_progress() << "," << t->estop();
-        for (int i = 0; i < 6; ++i) out << "," << (i < t->commanded_servo_deg_size() ? t->commanded_servo_deg(i) : std::nan(""));
-        for (int i = 0; i < 6; ++i) out << "," << (i < t->measured_servo_deg_size() ? t->measured_servo_deg(i) : std::nan(""));
-        out << "," << t->gripper().x_mm() << "," << t->gripper().y_mm() << "," << t->gripper().z_mm() << ","
-            << t->gripper_opening_mm();
+        out << t->seq() << "," << t->sim_time_s() << "," << std::fixed << t->wall_time_s()
+            << std::defaultfloat << "," << t->job_id() << "," << t->job_phase() << ","
+            << t->job_progress() << "," << t->estop();
+        for (int i = 0; i < 6; ++i)
+          out << ","
+              << (i < t->commanded_servo_deg_size() ? t->commanded_servo_deg(i) : std::nan(""));
+        for (int i = 0; i < 6; ++i)
+          out << ","
+              << (i < t->measured_servo_deg_size() ? t->measured_servo_deg(i) : std::nan(""));
+        out << "," << t->gripper().x_mm() << "," << t->gripper().y_mm() << ","
+            << t->gripper().z_mm() << "," << t->gripper_opening_mm();
         for (const auto& o : t->objects()) {
           out << "," << o.pose().x_mm() << "," << o.pose().y_mm() << "," << o.pose().z_mm() << ","
               << v1::GraspState_Name(o.grasp()).substr(12);
@@ -355,9 +381,12 @@ int main(int argc, char** argv) {
       return 0;
     }
   } catch (const ClientError& e) {
-    const bool absent = e.code() == v1::ERROR_CODE_UNSPECIFIED && std::string(e.what()).rfind("no gateway", 0) == 0;
-    std::fprintf(stderr, "braccio: %s%s\n",
-                 e.code() == v1::ERROR_CODE_UNSPECIFIED ? "" : (v1::ErrorCode_Name(e.code()) + ": ").c_str(), e.what());
+    const bool absent =
+        e.code() == v1::ERROR_CODE_UNSPECIFIED && std::string(e.what()).rfind("no gateway", 0) == 0;
+    std::fprintf(
+        stderr, "braccio: %s%s\n",
+        e.code() == v1::ERROR_CODE_UNSPECIFIED ? "" : (v1::ErrorCode_Name(e.code()) + ": ").c_str(),
+        e.what());
     return absent ? 3 : 1;
   }
   return 0;

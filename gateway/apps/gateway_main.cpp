@@ -7,19 +7,17 @@
 // SIGINT or SIGTERM holds the arm, ends the running job with the reason, tells every client
 // and exits with status 0.
 
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
 #include <sys/resource.h>
 
+#include <CLI/CLI.hpp>
+#include <boost/asio.hpp>
 #include <csignal>
 #include <cstdio>
 #include <exception>
 #include <memory>
-
-#include <CLI/CLI.hpp>
 #include <utility>  // before Asio: 1.74's awaitable.hpp uses std::exchange without it
-
-#include <boost/asio.hpp>
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/spdlog.h>
 
 #include "braccio/gateway/config.hpp"
 #include "braccio/gateway/server.hpp"
@@ -53,7 +51,8 @@ int main(int argc, char** argv) {
   std::string config_path;
   int port = -1;
   std::string log_level;
-  app.add_option("--config", config_path, "the gateway's YAML config (assets/config/twin.yaml)")->required();
+  app.add_option("--config", config_path, "the gateway's YAML config (assets/config/twin.yaml)")
+      ->required();
   app.add_option("--port", port, "listen on this port instead of the config's (0 = any free port)")
       ->check(CLI::Range(0, 65535));
   app.add_option("--log-level", log_level, "override the config's log.level");
@@ -68,8 +67,10 @@ int main(int argc, char** argv) {
     raise_open_file_limit();
 
     if (config.backend == gateway::BackendType::kMega) {
-      spdlog::error("{}: backend.kind mega: the Mega backend is not part of this build yet (issue 5); use twin",
-                    config_path);
+      spdlog::error(
+          "{}: backend.kind mega: the Mega backend is not part of this build yet (issue 5); use "
+          "twin",
+          config_path);
       return 1;
     }
     const model::ArmModel arm = model::ArmModel::load(config.twin.urdf);
@@ -83,9 +84,10 @@ int main(int argc, char** argv) {
       server.shutdown(signo == SIGINT ? "SIGINT received" : "SIGTERM received");
     });
     server.start();
-    spdlog::info("{} on {} ({}), listening on {}:{}", gateway::kServerVersion, backend->description(),
-                 config_path, config.listen_address, server.port());
-    std::printf("listening on %s:%u\n", config.listen_address.c_str(), static_cast<unsigned>(server.port()));
+    spdlog::info("{} on {} ({}), listening on {}:{}", gateway::kServerVersion,
+                 backend->description(), config_path, config.listen_address, server.port());
+    std::printf("listening on %s:%u\n", config.listen_address.c_str(),
+                static_cast<unsigned>(server.port()));
     std::fflush(stdout);
     io.run();
     backend->stop();

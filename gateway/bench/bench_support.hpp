@@ -64,7 +64,8 @@ inline rlim_t raise_nofile_limit() {
 }
 
 [[noreturn]] inline void fail(const std::string& what) {
-  throw std::runtime_error(what + (errno ? std::string(": ") + std::strerror(errno) : std::string()));
+  throw std::runtime_error(what +
+                           (errno ? std::string(": ") + std::strerror(errno) : std::string()));
 }
 
 /// A child process with its stdout piped to us; killed (SIGTERM, then SIGKILL) on destruction.
@@ -133,7 +134,8 @@ class ChildProcess {
 /// "listening on ADDRESS:PORT" line.
 class GatewayChild {
  public:
-  GatewayChild(const std::string& exe, const std::string& config, int cpu, const std::string& log_level = "warn")
+  GatewayChild(const std::string& exe, const std::string& config, int cpu,
+               const std::string& log_level = "warn")
       : child_({exe, "--config", config, "--port", "0", "--log-level", log_level}, cpu) {
     const std::string s = child_.read_line();
     const auto colon = s.rfind(':');
@@ -231,11 +233,22 @@ inline bool read_varint(const unsigned char*& p, const unsigned char* end, std::
 inline bool skip_field(const unsigned char*& p, const unsigned char* end, std::uint64_t wire) {
   std::uint64_t v = 0;
   switch (wire) {
-    case 0: return read_varint(p, end, v);
-    case 1: if (end - p < 8) return false; p += 8; return true;
-    case 2: if (!read_varint(p, end, v) || static_cast<std::uint64_t>(end - p) < v) return false; p += v; return true;
-    case 5: if (end - p < 4) return false; p += 4; return true;
-    default: return false;
+    case 0:
+      return read_varint(p, end, v);
+    case 1:
+      if (end - p < 8) return false;
+      p += 8;
+      return true;
+    case 2:
+      if (!read_varint(p, end, v) || static_cast<std::uint64_t>(end - p) < v) return false;
+      p += v;
+      return true;
+    case 5:
+      if (end - p < 4) return false;
+      p += 4;
+      return true;
+    default:
+      return false;
   }
 }
 

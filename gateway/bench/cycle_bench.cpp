@@ -46,7 +46,8 @@ struct Leg {
 };
 
 /// The seed's pacing (1 servo degree per 20 ms tick per joint) from `start` through `points`.
-double seed_pacing_s(const model::ServoDegrees& start, const std::vector<model::ServoDegrees>& points) {
+double seed_pacing_s(const model::ServoDegrees& start,
+                     const std::vector<model::ServoDegrees>& points) {
   double ticks = 0.0;
   model::ServoDegrees a = start;
   for (const model::ServoDegrees& b : points) {
@@ -66,7 +67,8 @@ std::optional<double> yaw_near(const v1::Telemetry& t, const v1::PointMm& pick) 
     if (d < best) {
       best = d;
       const auto& q = o.pose();
-      yaw = std::atan2(2.0 * (q.qw() * q.qz() + q.qx() * q.qy()), 1.0 - 2.0 * (q.qy() * q.qy() + q.qz() * q.qz()));
+      yaw = std::atan2(2.0 * (q.qw() * q.qz() + q.qx() * q.qy()),
+                       1.0 - 2.0 * (q.qy() * q.qy() + q.qz() * q.qz()));
     }
   }
   return yaw;
@@ -92,15 +94,20 @@ int main(int argc, char** argv) {
       if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
       return argv[++i];
     };
-    if (a == "--speed") speed = std::stod(next());
+    if (a == "--speed")
+      speed = std::stod(next());
     else if (a == "--box-place") {
       const std::string v = next();
       box_x = std::stod(v.substr(0, v.find(',')));
       box_y = std::stod(v.substr(v.find(',') + 1));
-    } else if (a == "--gateway") gateway_exe = next();
-    else if (a == "--config") config_path = next();
+    } else if (a == "--gateway")
+      gateway_exe = next();
+    else if (a == "--config")
+      config_path = next();
     else {
-      std::fprintf(stderr, "usage: %s [--speed F] [--box-place X,Y] [--gateway EXE] [--config FILE]\n", argv[0]);
+      std::fprintf(stderr,
+                   "usage: %s [--speed F] [--box-place X,Y] [--gateway EXE] [--config FILE]\n",
+                   argv[0]);
       return 2;
     }
   }
@@ -118,8 +125,10 @@ int main(int argc, char** argv) {
     GatewayChild gw(gateway_exe, config_path, -1);
     auto c = Client::connect("127.0.0.1", gw.port(), "cycle-bench");
     c->subscribe(100);
-    std::printf("braccio-cycle-bench: the seed's worked task on the twin (%s, pacing max), speed fraction %.2f\n\n",
-                config_path.c_str(), speed);
+    std::printf(
+        "braccio-cycle-bench: the seed's worked task on the twin (%s, pacing max), speed fraction "
+        "%.2f\n\n",
+        config_path.c_str(), speed);
 
     const std::vector<Leg> legs = {
         {"ball", v1::OBJECT_KIND_BALL, point(-130, -130, 20), point(-130, 130, 20)},
@@ -143,7 +152,9 @@ int main(int argc, char** argv) {
 
       // The same plan, locally, for the joint waypoints.
       auto plan = planner.plan(spec, start, yaw_near(*t0, leg.pick));
-      if (!plan) throw std::runtime_error(std::string(leg.object) + ": cannot plan: " + plan.error().message);
+      if (!plan)
+        throw std::runtime_error(std::string(leg.object) +
+                                 ": cannot plan: " + plan.error().message);
 
       c->clear_telemetry();
       const v1::SubmitJobReply reply = c->submit(spec);
@@ -181,20 +192,24 @@ int main(int argc, char** argv) {
       const double sim_s = job.finished_s() - job.started_s();
       const double seed_s = seed_pacing_s(start, ends);
       const double seed_dense_s = seed_pacing_s(start, plan->frames);
-      const bool ok = job.state() == v1::JOB_STATE_SUCCEEDED && carry_not_held == 0 && carry_frames > 0;
+      const bool ok =
+          job.state() == v1::JOB_STATE_SUCCEEDED && carry_not_held == 0 && carry_frames > 0;
       all_ok = all_ok && ok;
       total_sim += sim_s;
       total_seed += seed_s;
       total_seed_dense += seed_dense_s;
-      std::printf("%-4s (%.0f, %.0f) -> (%.0f, %.0f) mm: job %" PRIu64 " %s%s%s\n", leg.object, leg.pick.x_mm(),
-                  leg.pick.y_mm(), leg.place.x_mm(), leg.place.y_mm(), job.job_id(),
-                  v1::JobState_Name(job.state()).c_str(), job.has_error() ? ": " : "",
+      std::printf("%-4s (%.0f, %.0f) -> (%.0f, %.0f) mm: job %" PRIu64 " %s%s%s\n", leg.object,
+                  leg.pick.x_mm(), leg.pick.y_mm(), leg.place.x_mm(), leg.place.y_mm(),
+                  job.job_id(), v1::JobState_Name(job.state()).c_str(), job.has_error() ? ": " : "",
                   job.has_error() ? job.error().message().c_str() : "");
-      std::printf("     sim time %.3f s (planned %.3f s, local plan %.3f s%s)\n", sim_s, job.planned_duration_s(),
-                  plan->duration_s(),
-                  std::abs(plan->duration_s() - job.planned_duration_s()) < 1e-9 ? ", same" : ", DIFFERENT");
-      std::printf("     seed pacing on the %zu phase-end waypoints %.3f s (on all %zu frames %.3f s): %.2fx faster\n",
-                  ends.size(), seed_s, plan->frames.size(), seed_dense_s, seed_s / sim_s);
+      std::printf("     sim time %.3f s (planned %.3f s, local plan %.3f s%s)\n", sim_s,
+                  job.planned_duration_s(), plan->duration_s(),
+                  std::abs(plan->duration_s() - job.planned_duration_s()) < 1e-9 ? ", same"
+                                                                                 : ", DIFFERENT");
+      std::printf(
+          "     seed pacing on the %zu phase-end waypoints %.3f s (on all %zu frames %.3f s): "
+          "%.2fx faster\n",
+          ends.size(), seed_s, plan->frames.size(), seed_dense_s, seed_s / sim_s);
       {
         model::ServoDegrees a = start;
         std::printf("     per phase (sim s / seed s):");
@@ -208,16 +223,20 @@ int main(int argc, char** argv) {
         }
         std::printf("\n");
       }
-      std::printf("     carry: %zu telemetry frames of %zu seen in the job, %zu not HELD; final %s at (%.1f, %.1f, "
-                  "%.1f) mm, %s\n\n",
-                  carry_frames, seen_phase, carry_not_held, leg.object, o ? o->pose().x_mm() : 0.0,
-                  o ? o->pose().y_mm() : 0.0, o ? o->pose().z_mm() : 0.0,
-                  o ? v1::GraspState_Name(o->grasp()).c_str() : "?");
+      std::printf(
+          "     carry: %zu telemetry frames of %zu seen in the job, %zu not HELD; final %s at "
+          "(%.1f, %.1f, "
+          "%.1f) mm, %s\n\n",
+          carry_frames, seen_phase, carry_not_held, leg.object, o ? o->pose().x_mm() : 0.0,
+          o ? o->pose().y_mm() : 0.0, o ? o->pose().z_mm() : 0.0,
+          o ? v1::GraspState_Name(o->grasp()).c_str() : "?");
     }
-    std::printf("task: %.3f sim s through the gateway vs %.3f s at the seed's pacing (%.3f s on every frame): "
-                "%.2fx faster (goal >= 4x, both held throughout): %s\n",
-                total_sim, total_seed, total_seed_dense, total_seed / total_sim,
-                all_ok && total_seed / total_sim >= 4.0 ? "met" : "NOT met");
+    std::printf(
+        "task: %.3f sim s through the gateway vs %.3f s at the seed's pacing (%.3f s on every "
+        "frame): "
+        "%.2fx faster (goal >= 4x, both held throughout): %s\n",
+        total_sim, total_seed, total_seed_dense, total_seed / total_sim,
+        all_ok && total_seed / total_sim >= 4.0 ? "met" : "NOT met");
     c.reset();
     gw.stop();
     return all_ok ? 0 : 1;

@@ -102,7 +102,7 @@ struct Conn {
 
 struct Result {
   std::size_t n = 0;
-  std::size_t connected = 0;   // clients that received telemetry in the window
+  std::size_t connected = 0;  // clients that received telemetry in the window
   std::uint64_t frames = 0;
   std::uint64_t expected = 0;
   std::uint64_t missed = 0;
@@ -110,9 +110,7 @@ struct Result {
   std::size_t short_clients = 0;
   std::uint64_t worst_client_missed = 0;
   double p50_ms = 0, p99_ms = 0, p999_ms = 0, max_ms = 0;
-  bool ok() const {
-    return connected == n && missed == 0 && short_clients == 0 && p99_ms < 20.0;
-  }
+  bool ok() const { return connected == n && missed == 0 && short_clients == 0 && p99_ms < 20.0; }
 };
 
 /// Takes whole messages out of c.buf; for each telemetry frame calls on_frame(stamp).
@@ -146,7 +144,8 @@ void drain(Conn& c, Protocol proto, F&& on_frame) {
   if (c.used == c.buf.size()) c.buf.resize(c.buf.size() * 2);
 }
 
-Result run_clients(Protocol proto, std::uint16_t port, std::size_t n, double warmup_s, double window_s) {
+Result run_clients(Protocol proto, std::uint16_t port, std::size_t n, double warmup_s,
+                   double window_s) {
   Result r;
   r.n = n;
   std::vector<Conn> conns(n);
@@ -169,8 +168,9 @@ Result run_clients(Protocol proto, std::uint16_t port, std::size_t n, double war
       if (c.fd < 0) std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     if (c.fd < 0) fail("connect client " + std::to_string(i));
-    write_all(c.fd, proto == Protocol::kGateway ? hello
-                                                : mqtt_connect("sub" + std::to_string(i)) + mqtt_subscribe(kTopic));
+    write_all(c.fd, proto == Protocol::kGateway
+                        ? hello
+                        : mqtt_connect("sub" + std::to_string(i)) + mqtt_subscribe(kTopic));
     fcntl(c.fd, F_SETFL, fcntl(c.fd, F_GETFL) | O_NONBLOCK);
     epoll_event ev{};
     ev.events = EPOLLIN;
@@ -291,11 +291,12 @@ std::vector<std::size_t> parse_list(const std::string& s) {
 }
 
 void print_row(const char* who, const Result& r) {
-  std::printf("  %-9s N=%5zu  clients fed %5zu  frames %8" PRIu64 " / %8" PRIu64 "  missed %6" PRIu64
-              " (worst client %3" PRIu64 ")  short clients %4zu  dup %4" PRIu64
+  std::printf("  %-9s N=%5zu  clients fed %5zu  frames %8" PRIu64 " / %8" PRIu64
+              "  missed %6" PRIu64 " (worst client %3" PRIu64 ")  short clients %4zu  dup %4" PRIu64
               "  latency ms p50 %6.2f p99 %7.2f p99.9 %7.2f max %7.2f  %s\n",
-              who, r.n, r.connected, r.frames, r.expected, r.missed, r.worst_client_missed, r.short_clients,
-              r.dups, r.p50_ms, r.p99_ms, r.p999_ms, r.max_ms, r.ok() ? "OK" : "FAIL");
+              who, r.n, r.connected, r.frames, r.expected, r.missed, r.worst_client_missed,
+              r.short_clients, r.dups, r.p50_ms, r.p99_ms, r.p999_ms, r.max_ms,
+              r.ok() ? "OK" : "FAIL");
   std::fflush(stdout);
 }
 
@@ -307,7 +308,9 @@ void top_up_jobs(Client& c) {
     for (int j = 0; j < l.joints_size(); ++j) {
       const v1::JointLimit& jl = l.joints(j);
       double d = jl.home_servo_deg();
-      if (j == 0) d = std::clamp(jl.home_servo_deg() + (i % 2 ? 40.0 : -40.0), jl.min_servo_deg(), jl.max_servo_deg());
+      if (j == 0)
+        d = std::clamp(jl.home_servo_deg() + (i % 2 ? 40.0 : -40.0), jl.min_servo_deg(),
+                       jl.max_servo_deg());
       spec.mutable_joint_move()->add_servo_deg(d);
     }
     spec.mutable_joint_move()->set_speed_fraction(0.3);
@@ -334,16 +337,25 @@ int main(int argc, char** argv) {
       if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
       return argv[++i];
     };
-    if (a == "--ns") ns = parse_list(next());
-    else if (a == "--seconds") window_s = std::stod(next());
-    else if (a == "--idle") idle = true;
-    else if (a == "--no-mqtt") mqtt = false;
-    else if (a == "--gateway") gateway_exe = next();
-    else if (a == "--config") config = next();
-    else if (a == "--mosquitto") mosquitto_exe = next();
+    if (a == "--ns")
+      ns = parse_list(next());
+    else if (a == "--seconds")
+      window_s = std::stod(next());
+    else if (a == "--idle")
+      idle = true;
+    else if (a == "--no-mqtt")
+      mqtt = false;
+    else if (a == "--gateway")
+      gateway_exe = next();
+    else if (a == "--config")
+      config = next();
+    else if (a == "--mosquitto")
+      mosquitto_exe = next();
     else {
-      std::fprintf(stderr, "usage: %s [--ns N,N,...] [--seconds S] [--idle] [--no-mqtt] [--gateway EXE] "
-                           "[--config FILE] [--mosquitto EXE]\n", argv[0]);
+      std::fprintf(stderr,
+                   "usage: %s [--ns N,N,...] [--seconds S] [--idle] [--no-mqtt] [--gateway EXE] "
+                   "[--config FILE] [--mosquitto EXE]\n",
+                   argv[0]);
       return 2;
     }
   }
@@ -353,10 +365,13 @@ int main(int argc, char** argv) {
     const int server_cpu = ncpu >= 2 ? 1 : -1;
     const int client_cpu = ncpu >= 2 ? 0 : -1;
     pin_to_cpu(client_cpu);
-    std::printf("braccio-fanout-bench: telemetry at %d Hz, window %.1f s after %.1f s warm-up; servers on CPU %d, "
-                "clients on CPU %d (one epoll thread); RLIMIT_NOFILE %llu; twin %s\n",
-                kRateHz, window_s, warmup_s, server_cpu, client_cpu, static_cast<unsigned long long>(nofile),
-                idle ? "idle" : "running JointMoves (realtime pacing)");
+    std::printf(
+        "braccio-fanout-bench: telemetry at %d Hz, window %.1f s after %.1f s warm-up; servers on "
+        "CPU %d, "
+        "clients on CPU %d (one epoll thread); RLIMIT_NOFILE %llu; twin %s\n",
+        kRateHz, window_s, warmup_s, server_cpu, client_cpu,
+        static_cast<unsigned long long>(nofile),
+        idle ? "idle" : "running JointMoves (realtime pacing)");
     std::printf("gateway: %s --config %s\n", gateway_exe.c_str(), config.c_str());
 
     GatewayChild gw(gateway_exe, config, server_cpu);
@@ -379,7 +394,8 @@ int main(int argc, char** argv) {
       std::ofstream(mqtt_conf) << "listener " << mqtt_port << " 127.0.0.1\nallow_anonymous true\n"
                                << "persistence false\nset_tcp_nodelay true\nmax_connections -1\n"
                                << "log_dest stderr\nlog_type error\n";
-      broker = std::make_unique<ChildProcess>(std::vector<std::string>{mosquitto_exe, "-c", mqtt_conf}, server_cpu);
+      broker = std::make_unique<ChildProcess>(
+          std::vector<std::string>{mosquitto_exe, "-c", mqtt_conf}, server_cpu);
       int probe = -1;
       for (int i = 0; i < 100 && probe < 0; ++i) {
         probe = connect_loopback(mqtt_port);
@@ -388,8 +404,8 @@ int main(int argc, char** argv) {
       if (probe < 0) throw std::runtime_error("mosquitto did not start (" + mosquitto_exe + ")");
       close(probe);
       publisher = std::make_unique<Publisher>(mqtt_port, sample, client_cpu);
-      std::printf("mosquitto: %s -c %s (port %u), publisher on CPU %d\n", mosquitto_exe.c_str(), mqtt_conf.c_str(),
-                  mqtt_port, client_cpu);
+      std::printf("mosquitto: %s -c %s (port %u), publisher on CPU %d\n", mosquitto_exe.c_str(),
+                  mqtt_conf.c_str(), mqtt_port, client_cpu);
       kill(broker->pid(), SIGSTOP);
     }
     std::printf("\n");

@@ -139,7 +139,8 @@ Stats stats_of(std::vector<double> us) {
 
 /// Runs `count` sequential requests built by `make` on `conn`, appending round trips (us).
 void run_requests(FrameConn& conn, std::uint64_t& request_id, std::size_t count,
-                  const std::function<void(v1::ClientMessage&)>& make, bool check_id, std::vector<double>* out) {
+                  const std::function<void(v1::ClientMessage&)>& make, bool check_id,
+                  std::vector<double>* out) {
   v1::ClientMessage m;
   v1::ServerMessage r;
   std::string frame;
@@ -174,12 +175,18 @@ int main(int argc, char** argv) {
       if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
       return argv[++i];
     };
-    if (a == "--requests") requests = std::stoul(next());
-    else if (a == "--warmup") warmup = std::stoul(next());
-    else if (a == "--gateway") gateway_exe = next();
-    else if (a == "--config") config = next();
+    if (a == "--requests")
+      requests = std::stoul(next());
+    else if (a == "--warmup")
+      warmup = std::stoul(next());
+    else if (a == "--gateway")
+      gateway_exe = next();
+    else if (a == "--config")
+      config = next();
     else {
-      std::fprintf(stderr, "usage: %s [--requests N] [--warmup N] [--gateway EXE] [--config FILE]\n", argv[0]);
+      std::fprintf(stderr,
+                   "usage: %s [--requests N] [--warmup N] [--gateway EXE] [--config FILE]\n",
+                   argv[0]);
       return 2;
     }
   }
@@ -190,9 +197,11 @@ int main(int argc, char** argv) {
     pin_to_cpu(client_cpu);
     GatewayChild gw(gateway_exe, config, server_cpu);
     EchoServer echo(server_cpu);
-    std::printf("braccio-rtt-bench: %zu sequential requests per kind after %zu warm-up, in %d alternating rounds; "
-                "servers on CPU %d, client on CPU %d\n",
-                requests, warmup, kRounds, server_cpu, client_cpu);
+    std::printf(
+        "braccio-rtt-bench: %zu sequential requests per kind after %zu warm-up, in %d alternating "
+        "rounds; "
+        "servers on CPU %d, client on CPU %d\n",
+        requests, warmup, kRounds, server_cpu, client_cpu);
     std::printf("gateway: %s --config %s (port %u); echo: a blocking thread in this process\n\n",
                 gateway_exe.c_str(), config.c_str(), gw.port());
 
@@ -214,7 +223,8 @@ int main(int argc, char** argv) {
     const std::vector<Kind> kinds = {
         {"Ping", [](v1::ClientMessage& m) { m.mutable_ping()->set_client_time_ns(unix_ns()); }},
         {"GetJob", [job_id](v1::ClientMessage& m) { m.mutable_get_job()->set_job_id(job_id); }},
-        {"ListJobs", [](v1::ClientMessage& m) {
+        {"ListJobs",
+         [](v1::ClientMessage& m) {
            m.mutable_list_jobs()->set_include_finished(true);
            m.mutable_list_jobs()->set_max_jobs(10);
          }},
@@ -233,8 +243,8 @@ int main(int argc, char** argv) {
       if (!w.has_welcome()) throw std::runtime_error("no Welcome from the gateway");
     }
 
-    std::printf("%-9s %-8s %7s %7s %9s %9s %9s %9s %9s\n", "request", "server", "req B", "resp B", "p50 us",
-                "p99 us", "p99.9 us", "mean us", "max us");
+    std::printf("%-9s %-8s %7s %7s %9s %9s %9s %9s %9s\n", "request", "server", "req B", "resp B",
+                "p50 us", "p99 us", "p99.9 us", "mean us", "max us");
     bool goal_ok = true;
     for (const Kind& k : kinds) {
       // The gateway's real response, for its size and for the echo to send back.
@@ -245,7 +255,8 @@ int main(int argc, char** argv) {
       g.send(req);
       ++gid;
       const std::string resp_body = g.receive();
-      const std::string resp = gateway::encode_length(static_cast<std::uint32_t>(resp_body.size())) + resp_body;
+      const std::string resp =
+          gateway::encode_length(static_cast<std::uint32_t>(resp_body.size())) + resp_body;
       echo.set_reply(resp);
       FrameConn e(echo.port());
       std::uint64_t eid = 0;
@@ -261,16 +272,16 @@ int main(int argc, char** argv) {
       }
       const Stats gs = stats_of(gu);
       const Stats es = stats_of(eu);
-      std::printf("%-9s %-8s %7zu %7zu %9.1f %9.1f %9.1f %9.1f %9.1f\n", k.name, "gateway", req.size(), resp.size(),
-                  gs.p50, gs.p99, gs.p999, gs.mean, gs.max);
-      std::printf("%-9s %-8s %7zu %7zu %9.1f %9.1f %9.1f %9.1f %9.1f\n", k.name, "echo", req.size(), resp.size(),
-                  es.p50, es.p99, es.p999, es.mean, es.max);
-      std::printf("%-9s %-8s %7s %7s %9.2f %9.2f %9.2f %9.2f\n", k.name, "ratio", "", "", gs.p50 / es.p50,
-                  gs.p99 / es.p99, gs.p999 / es.p999, gs.mean / es.mean);
+      std::printf("%-9s %-8s %7zu %7zu %9.1f %9.1f %9.1f %9.1f %9.1f\n", k.name, "gateway",
+                  req.size(), resp.size(), gs.p50, gs.p99, gs.p999, gs.mean, gs.max);
+      std::printf("%-9s %-8s %7zu %7zu %9.1f %9.1f %9.1f %9.1f %9.1f\n", k.name, "echo", req.size(),
+                  resp.size(), es.p50, es.p99, es.p999, es.mean, es.max);
+      std::printf("%-9s %-8s %7s %7s %9.2f %9.2f %9.2f %9.2f\n", k.name, "ratio", "", "",
+                  gs.p50 / es.p50, gs.p99 / es.p99, gs.p999 / es.p999, gs.mean / es.mean);
       const bool ok = gs.p99 <= 79.0 && gs.p99 <= 1.5 * es.p99;
       goal_ok = goal_ok && ok;
-      std::printf("%-9s goal (p99 <= gRPC's 79 us and <= 1.5 x echo's p99 %.1f us): %s\n\n", k.name, 1.5 * es.p99,
-                  ok ? "met" : "NOT met");
+      std::printf("%-9s goal (p99 <= gRPC's 79 us and <= 1.5 x echo's p99 %.1f us): %s\n\n", k.name,
+                  1.5 * es.p99, ok ? "met" : "NOT met");
     }
     std::printf("round-trip goal: %s\n", goal_ok ? "met" : "NOT met");
     gw.stop();

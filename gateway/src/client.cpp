@@ -1,10 +1,8 @@
 #include "braccio/client/client.hpp"
 
 #include <array>
-
-#include <utility>  // before Asio: 1.74's awaitable.hpp uses std::exchange without it
-
 #include <boost/asio.hpp>
+#include <utility>  // before Asio: 1.74's awaitable.hpp uses std::exchange without it
 
 #include "braccio/gateway/framing.hpp"
 
@@ -14,8 +12,8 @@ namespace asio = boost::asio;
 using asio::ip::tcp;
 
 bool is_final(v1::JobState s) {
-  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED ||
-         s == v1::JOB_STATE_REJECTED;
+  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED ||
+         s == v1::JOB_STATE_CANCELLED || s == v1::JOB_STATE_REJECTED;
 }
 
 struct Client::Impl {
@@ -23,7 +21,8 @@ struct Client::Impl {
   tcp::socket socket{io};
 };
 
-std::unique_ptr<Client> Client::connect(const std::string& host, std::uint16_t port, const std::string& name) {
+std::unique_ptr<Client> Client::connect(const std::string& host, std::uint16_t port,
+                                        const std::string& name) {
   Options o;
   o.host = host;
   o.port = port;
@@ -99,7 +98,8 @@ v1::ServerMessage Client::request(v1::ClientMessage m) {
   m.set_request_id(id);
   write(m);
   std::unique_lock lock(mutex_);
-  const bool answered = cv_.wait_for(lock, options_.timeout, [&] { return responses_.count(id) || !connected_; });
+  const bool answered =
+      cv_.wait_for(lock, options_.timeout, [&] { return responses_.count(id) || !connected_; });
   auto it = responses_.find(id);
   if (it == responses_.end()) {
     if (!answered) throw ClientError("the gateway did not answer within the timeout");
@@ -169,8 +169,10 @@ void Client::unsubscribe() {
 v1::Pong Client::ping(const std::string& payload) {
   v1::ClientMessage m;
   m.mutable_ping()->set_payload(payload);
-  m.mutable_ping()->set_client_time_ns(static_cast<std::uint64_t>(
-      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch()).count()));
+  m.mutable_ping()->set_client_time_ns(
+      static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                     std::chrono::steady_clock::now().time_since_epoch())
+                                     .count()));
   return expect(m, v1::ServerMessage::kPong).pong();
 }
 
@@ -184,7 +186,8 @@ v1::Job Client::wait_job(std::uint64_t job_id, Duration timeout) {
   if (it != jobs_.end() && is_final(it->second.state())) return it->second;
   lock.unlock();
   if (!done) throw ClientError("job " + std::to_string(job_id) + " did not end within the timeout");
-  throw ClientError("the connection to the gateway closed before job " + std::to_string(job_id) + " ended");
+  throw ClientError("the connection to the gateway closed before job " + std::to_string(job_id) +
+                    " ended");
 }
 
 std::vector<v1::JobEvent> Client::job_events() const {

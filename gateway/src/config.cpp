@@ -1,10 +1,10 @@
 #include "braccio/gateway/config.hpp"
 
+#include <yaml-cpp/yaml.h>
+
 #include <cmath>
 #include <fstream>
 #include <sstream>
-
-#include <yaml-cpp/yaml.h>
 
 namespace braccio::gateway {
 namespace {
@@ -79,8 +79,11 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
       fail(s, "backend.kind", "'" + kind + "' is not a backend: use twin or mega");
     }
     if (const YAML::Node twin = backend["twin"]) {
-      if (twin["urdf"]) c.twin.urdf = resolve(base_dir, get<std::string>(twin["urdf"], s, "backend.twin.urdf", ""));
-      if (twin["scene"]) c.twin.scene = resolve(base_dir, get<std::string>(twin["scene"], s, "backend.twin.scene", ""));
+      if (twin["urdf"])
+        c.twin.urdf = resolve(base_dir, get<std::string>(twin["urdf"], s, "backend.twin.urdf", ""));
+      if (twin["scene"])
+        c.twin.scene =
+            resolve(base_dir, get<std::string>(twin["scene"], s, "backend.twin.scene", ""));
       if (const YAML::Node pacing = twin["pacing"]) {
         const std::string p = get<std::string>(pacing, s, "backend.twin.pacing", "realtime");
         if (p == "max") {
@@ -101,22 +104,32 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
   }
   if (const YAML::Node l = root["limits"]) {
     LimitsConfig& m = c.limits;
-    m.max_queue_depth = get<std::uint32_t>(l["max_queue_depth"], s, "limits.max_queue_depth", m.max_queue_depth);
-    m.max_frame_bytes = get<std::uint32_t>(l["max_frame_bytes"], s, "limits.max_frame_bytes", m.max_frame_bytes);
+    m.max_queue_depth =
+        get<std::uint32_t>(l["max_queue_depth"], s, "limits.max_queue_depth", m.max_queue_depth);
+    m.max_frame_bytes =
+        get<std::uint32_t>(l["max_frame_bytes"], s, "limits.max_frame_bytes", m.max_frame_bytes);
     if (m.max_frame_bytes < 64) fail(s, "limits.max_frame_bytes", "must be at least 64");
-    m.max_pending_events = get<std::uint32_t>(l["max_pending_events"], s, "limits.max_pending_events", m.max_pending_events);
+    m.max_pending_events = get<std::uint32_t>(l["max_pending_events"], s,
+                                              "limits.max_pending_events", m.max_pending_events);
     if (m.max_pending_events < 1) fail(s, "limits.max_pending_events", "must be at least 1");
-    m.slow_client_grace_s = positive(l["slow_client_grace_s"], s, "limits.slow_client_grace_s", m.slow_client_grace_s);
+    m.slow_client_grace_s =
+        positive(l["slow_client_grace_s"], s, "limits.slow_client_grace_s", m.slow_client_grace_s);
     if (l["accel_deg_s2"]) {
       m.accel_deg_s2 = get<double>(l["accel_deg_s2"], s, "limits.accel_deg_s2", m.accel_deg_s2);
       if (!(m.accel_deg_s2 >= 0.0) || !std::isfinite(m.accel_deg_s2)) {
-        fail(s, "limits.accel_deg_s2", "must be 0 (the servos' own) or a positive number of deg/s^2");
+        fail(s, "limits.accel_deg_s2",
+             "must be 0 (the servos' own) or a positive number of deg/s^2");
       }
     }
-    m.default_speed_fraction = positive(l["default_speed_fraction"], s, "limits.default_speed_fraction", m.default_speed_fraction);
-    if (m.default_speed_fraction > 1.0) fail(s, "limits.default_speed_fraction", "must be in (0, 1]");
-    m.max_trajectory_waypoints = get<std::uint32_t>(l["max_trajectory_waypoints"], s, "limits.max_trajectory_waypoints", m.max_trajectory_waypoints);
-    m.max_trajectory_samples = get<std::uint32_t>(l["max_trajectory_samples"], s, "limits.max_trajectory_samples", m.max_trajectory_samples);
+    m.default_speed_fraction = positive(l["default_speed_fraction"], s,
+                                        "limits.default_speed_fraction", m.default_speed_fraction);
+    if (m.default_speed_fraction > 1.0)
+      fail(s, "limits.default_speed_fraction", "must be in (0, 1]");
+    m.max_trajectory_waypoints =
+        get<std::uint32_t>(l["max_trajectory_waypoints"], s, "limits.max_trajectory_waypoints",
+                           m.max_trajectory_waypoints);
+    m.max_trajectory_samples = get<std::uint32_t>(
+        l["max_trajectory_samples"], s, "limits.max_trajectory_samples", m.max_trajectory_samples);
     m.job_history = get<std::uint32_t>(l["job_history"], s, "limits.job_history", m.job_history);
   }
   return c;

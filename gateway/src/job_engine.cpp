@@ -1,29 +1,35 @@
 #include "braccio/gateway/job_engine.hpp"
 
-#include "braccio/gateway/error.hpp"
+#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <cmath>
 #include <sstream>
 
-#include <spdlog/spdlog.h>
+#include "braccio/gateway/error.hpp"
 
 namespace braccio::gateway {
 namespace {
 
 bool is_final(v1::JobState s) {
-  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED ||
-         s == v1::JOB_STATE_REJECTED;
+  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED ||
+         s == v1::JOB_STATE_CANCELLED || s == v1::JOB_STATE_REJECTED;
 }
 
 const char* grasp_name(ObjectGrasp g) {
   switch (g) {
-    case ObjectGrasp::kUnknown: return "unknown";
-    case ObjectGrasp::kFree: return "free";
-    case ObjectGrasp::kTouched: return "touched";
-    case ObjectGrasp::kHeld: return "held";
-    case ObjectGrasp::kSlipping: return "slipping";
-    case ObjectGrasp::kDropped: return "dropped";
+    case ObjectGrasp::kUnknown:
+      return "unknown";
+    case ObjectGrasp::kFree:
+      return "free";
+    case ObjectGrasp::kTouched:
+      return "touched";
+    case ObjectGrasp::kHeld:
+      return "held";
+    case ObjectGrasp::kSlipping:
+      return "slipping";
+    case ObjectGrasp::kDropped:
+      return "dropped";
   }
   return "unknown";
 }
@@ -40,25 +46,38 @@ std::string mm(const Eigen::Vector3d& p_m) {
 
 v1::JobKind kind_of(const v1::JobSpec& spec) {
   switch (spec.kind_case()) {
-    case v1::JobSpec::kPickPlace: return v1::JOB_KIND_PICK_PLACE;
-    case v1::JobSpec::kTrajectory: return v1::JOB_KIND_TRAJECTORY;
-    case v1::JobSpec::kJointMove: return v1::JOB_KIND_JOINT_MOVE;
-    case v1::JobSpec::kHome: return v1::JOB_KIND_HOME;
-    case v1::JobSpec::kGripper: return v1::JOB_KIND_GRIPPER;
-    case v1::JobSpec::KIND_NOT_SET: break;
+    case v1::JobSpec::kPickPlace:
+      return v1::JOB_KIND_PICK_PLACE;
+    case v1::JobSpec::kTrajectory:
+      return v1::JOB_KIND_TRAJECTORY;
+    case v1::JobSpec::kJointMove:
+      return v1::JOB_KIND_JOINT_MOVE;
+    case v1::JobSpec::kHome:
+      return v1::JOB_KIND_HOME;
+    case v1::JobSpec::kGripper:
+      return v1::JOB_KIND_GRIPPER;
+    case v1::JobSpec::KIND_NOT_SET:
+      break;
   }
   return v1::JOB_KIND_UNSPECIFIED;
 }
 
 const char* to_string(v1::JobState state) {
   switch (state) {
-    case v1::JOB_STATE_QUEUED: return "QUEUED";
-    case v1::JOB_STATE_RUNNING: return "RUNNING";
-    case v1::JOB_STATE_SUCCEEDED: return "SUCCEEDED";
-    case v1::JOB_STATE_FAILED: return "FAILED";
-    case v1::JOB_STATE_CANCELLED: return "CANCELLED";
-    case v1::JOB_STATE_REJECTED: return "REJECTED";
-    default: break;
+    case v1::JOB_STATE_QUEUED:
+      return "QUEUED";
+    case v1::JOB_STATE_RUNNING:
+      return "RUNNING";
+    case v1::JOB_STATE_SUCCEEDED:
+      return "SUCCEEDED";
+    case v1::JOB_STATE_FAILED:
+      return "FAILED";
+    case v1::JOB_STATE_CANCELLED:
+      return "CANCELLED";
+    case v1::JOB_STATE_REJECTED:
+      return "REJECTED";
+    default:
+      break;
   }
   return "UNSPECIFIED";
 }
@@ -110,12 +129,13 @@ v1::SubmitJobReply JobEngine::submit(const v1::JobSpec& spec, const std::string&
   v1::SubmitJobReply reply;
   reply.set_state(v1::JOB_STATE_REJECTED);
   if (shutting_down_) {
-    *reply.mutable_error() = make_error(v1::SHUTTING_DOWN, "the gateway is shutting down: no new jobs");
+    *reply.mutable_error() =
+        make_error(v1::SHUTTING_DOWN, "the gateway is shutting down: no new jobs");
     return reply;
   }
   if (estop_) {
-    *reply.mutable_error() =
-        make_error(v1::ESTOP_ACTIVE, "the e-stop is engaged: send ResetEStop before submitting jobs");
+    *reply.mutable_error() = make_error(
+        v1::ESTOP_ACTIVE, "the e-stop is engaged: send ResetEStop before submitting jobs");
     return reply;
   }
   if (queue_.size() >= limits_.max_queue_depth) {
@@ -133,7 +153,8 @@ v1::SubmitJobReply JobEngine::submit(const v1::JobSpec& spec, const std::string&
   }
   auto plan = planner_.plan(spec, start, object_yaw_near(spec));
   if (!plan) {
-    *reply.mutable_error() = make_error(plan.error().code, plan.error().message, plan.error().field);
+    *reply.mutable_error() =
+        make_error(plan.error().code, plan.error().message, plan.error().field);
     spdlog::info("job from {} rejected: {}", client, plan.error().message);
     return reply;
   }
@@ -194,7 +215,8 @@ void JobEngine::start_next() {
     r.job.set_phase_index(0);
     r.job.set_progress(0.0);
     r.job.set_started_s(latest_.time_s);
-    spdlog::info("job {} running: {} frames, phases {}", id, setpoints.size(), r.plan->phases.size());
+    spdlog::info("job {} running: {} frames, phases {}", id, setpoints.size(),
+                 r.plan->phases.size());
     emit(r);
     if (setpoints.empty()) {
       finish(r, v1::JOB_STATE_SUCCEEDED, v1::ERROR_CODE_UNSPECIFIED, "");
@@ -205,7 +227,8 @@ void JobEngine::start_next() {
   starting_ = false;
 }
 
-void JobEngine::finish(Record& r, v1::JobState state, v1::ErrorCode code, const std::string& message) {
+void JobEngine::finish(Record& r, v1::JobState state, v1::ErrorCode code,
+                       const std::string& message) {
   const bool was_running = running_ && *running_ == r.job.job_id();
   if (was_running && state != v1::JOB_STATE_SUCCEEDED) backend_.hold();
   r.job.set_state(state);
@@ -234,13 +257,16 @@ void JobEngine::trim_history() {
 Expected<v1::Job, v1::Error> JobEngine::cancel(std::uint64_t job_id, const std::string& client) {
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) {
-    return unexpected(make_error(v1::JOB_NOT_FOUND, "no job " + std::to_string(job_id) + " (ListJobs shows the known ones)", "job_id"));
+    return unexpected(make_error(
+        v1::JOB_NOT_FOUND, "no job " + std::to_string(job_id) + " (ListJobs shows the known ones)",
+        "job_id"));
   }
   Record& r = it->second;
   if (is_final(r.job.state())) {
-    return unexpected(make_error(v1::JOB_FINISHED,
-                                 "job " + std::to_string(job_id) + " has already ended (" + to_string(r.job.state()) + ")",
-                                 "job_id"));
+    return unexpected(make_error(
+        v1::JOB_FINISHED,
+        "job " + std::to_string(job_id) + " has already ended (" + to_string(r.job.state()) + ")",
+        "job_id"));
   }
   if (r.job.state() == v1::JOB_STATE_QUEUED) {
     std::erase(queue_, job_id);
@@ -254,7 +280,9 @@ Expected<v1::Job, v1::Error> JobEngine::cancel(std::uint64_t job_id, const std::
 Expected<v1::Job, v1::Error> JobEngine::get(std::uint64_t job_id) const {
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) {
-    return unexpected(make_error(v1::JOB_NOT_FOUND, "no job " + std::to_string(job_id) + " (ListJobs shows the known ones)", "job_id"));
+    return unexpected(make_error(
+        v1::JOB_NOT_FOUND, "no job " + std::to_string(job_id) + " (ListJobs shows the known ones)",
+        "job_id"));
   }
   return it->second.job;
 }
@@ -262,7 +290,8 @@ Expected<v1::Job, v1::Error> JobEngine::get(std::uint64_t job_id) const {
 v1::JobList JobEngine::list(const v1::ListJobs& request) const {
   v1::JobList out;
   const std::uint32_t max = request.max_jobs() == 0 ? 100 : request.max_jobs();
-  for (auto it = jobs_.rbegin(); it != jobs_.rend() && out.jobs_size() < static_cast<int>(max); ++it) {
+  for (auto it = jobs_.rbegin(); it != jobs_.rend() && out.jobs_size() < static_cast<int>(max);
+       ++it) {
     if (!request.include_finished() && is_final(it->second.job.state())) continue;
     *out.add_jobs() = it->second.job;
   }
@@ -308,7 +337,8 @@ void JobEngine::on_state(const BackendState& s) {
     return;
   }
   if (!s.refusal.empty()) {
-    finish(*r, v1::JOB_STATE_FAILED, v1::BACKEND_FAULT, "the backend refused a setpoint: " + s.refusal);
+    finish(*r, v1::JOB_STATE_FAILED, v1::BACKEND_FAULT,
+           "the backend refused a setpoint: " + s.refusal);
     start_next();
     return;
   }
@@ -332,10 +362,12 @@ void JobEngine::on_state(const BackendState& s) {
         if (!held) {
           std::string seen;
           for (const ObjectReport& o : s.objects) {
-            seen += (seen.empty() ? "" : ", ") + o.name + " " + grasp_name(o.grasp) + " at " + mm(o.X_WO.translation());
+            seen += (seen.empty() ? "" : ", ") + o.name + " " + grasp_name(o.grasp) + " at " +
+                    mm(o.X_WO.translation());
           }
           finish(*r, v1::JOB_STATE_FAILED, v1::GRASP_FAILED,
-                 "nothing grasped: the gripper closed at " + mm(g.p_pick_m) + " and lifted, but holds no object" +
+                 "nothing grasped: the gripper closed at " + mm(g.p_pick_m) +
+                     " and lifted, but holds no object" +
                      (seen.empty() ? std::string() : " (" + seen + ")") +
                      "; give the pick point at the object's centre");
           start_next();
@@ -347,8 +379,9 @@ void JobEngine::on_state(const BackendState& s) {
           if (o.name != r->watched) continue;
           if (o.grasp == ObjectGrasp::kDropped || o.grasp == ObjectGrasp::kFree) {
             finish(*r, v1::JOB_STATE_FAILED, v1::OBJECT_DROPPED,
-                   "the " + o.name + " left the gripper during '" + plan.phases[plan.phase_at(idx)].name +
-                       "' (now " + grasp_name(o.grasp) + " at " + mm(o.X_WO.translation()) +
+                   "the " + o.name + " left the gripper during '" +
+                       plan.phases[plan.phase_at(idx)].name + "' (now " + grasp_name(o.grasp) +
+                       " at " + mm(o.X_WO.translation()) +
                        "); lower the speed fraction or squeeze harder");
             start_next();
             return;
@@ -369,7 +402,8 @@ void JobEngine::on_state(const BackendState& s) {
     // M1..M5), or after half a second of settling at most.
     if (s.measured && ++r->settle_frames < 25) {
       double off = 0.0;
-      for (int i = 0; i < model::kArmJointCount; ++i) off = std::max(off, std::abs((*s.measured)[i] - s.commanded[i]));
+      for (int i = 0; i < model::kArmJointCount; ++i)
+        off = std::max(off, std::abs((*s.measured)[i] - s.commanded[i]));
       if (off > 1.0) return;
     }
     finish(*r, v1::JOB_STATE_SUCCEEDED, v1::ERROR_CODE_UNSPECIFIED, "");

@@ -24,7 +24,6 @@ constexpr double kSettleS = 0.02;
 constexpr double kSqueezeS = 0.08;
 constexpr double kReleaseS = 0.04;
 
-
 using model::JointPositions;
 using model::ServoDegrees;
 constexpr int kN = model::kJointCount;
@@ -48,11 +47,15 @@ Unexpected<PlanError> refuse(v1::ErrorCode code, std::string message, std::strin
 
 v1::ErrorCode code_for(model::IkFailureReason r) {
   switch (r) {
-    case model::IkFailureReason::kNonFiniteInput: return v1::INVALID_ARGUMENT;
-    case model::IkFailureReason::kOutsideWorkspace: return v1::OUTSIDE_WORKSPACE;
-    case model::IkFailureReason::kBelowFloor: return v1::BELOW_FLOOR;
+    case model::IkFailureReason::kNonFiniteInput:
+      return v1::INVALID_ARGUMENT;
+    case model::IkFailureReason::kOutsideWorkspace:
+      return v1::OUTSIDE_WORKSPACE;
+    case model::IkFailureReason::kBelowFloor:
+      return v1::BELOW_FLOOR;
     case model::IkFailureReason::kBeyondReach:
-    case model::IkFailureReason::kJointLimit: break;
+    case model::IkFailureReason::kJointLimit:
+      break;
   }
   return v1::UNREACHABLE;
 }
@@ -90,9 +93,7 @@ Expected<Eigen::Vector3d, PlanError> point_mm(const v1::PointMm& p, bool present
 // Builds a plan phase by phase, tracking the arm's command at the end of what is planned.
 class Builder {
  public:
-  explicit Builder(const ServoDegrees& start) : now_(start) {
-    plan_.end = start;
-  }
+  explicit Builder(const ServoDegrees& start) : now_(start) { plan_.end = start; }
   void phase(std::string name) {
     plan_.phases.push_back({std::move(name), static_cast<int>(plan_.frames.size())});
   }
@@ -132,9 +133,8 @@ Expected<bool, PlanError> check_frames(const model::ArmModel& model, const Plan&
     }
     if (auto v = model::check_floor(model, *q)) {
       return refuse(v1::BELOW_FLOOR,
-                    "phase '" + plan.phases[plan.phase_at(static_cast<int>(k))].name +
-                        "' at t = " + fmt(static_cast<double>(k) * plan.frame_s, 2) + " s: " +
-                        v->message,
+                    "phase '" + plan.phases[plan.phase_at(static_cast<int>(k))].name + "' at t = " +
+                        fmt(static_cast<double>(k) * plan.frame_s, 2) + " s: " + v->message,
                     field);
     }
   }
@@ -174,7 +174,8 @@ class ClampedSpline {
     const double h = t_[i + 1] - t_[i];
     const double a = (t_[i + 1] - t) / h;
     const double b = (t - t_[i]) / h;
-    return a * y_[i] + b * y_[i + 1] + ((a * a * a - a) * m_[i] + (b * b * b - b) * m_[i + 1]) * (h * h / 6.0);
+    return a * y_[i] + b * y_[i + 1] +
+           ((a * a * a - a) * m_[i] + (b * b * b - b) * m_[i + 1]) * (h * h / 6.0);
   }
 
  private:
@@ -239,14 +240,16 @@ ServoDegrees Planner::speed_at(double fraction) const {
   return v;
 }
 
-Expected<double, PlanError> Planner::speed_fraction(double requested, const std::string& field) const {
+Expected<double, PlanError> Planner::speed_fraction(double requested,
+                                                    const std::string& field) const {
   if (requested == 0.0) return options_.default_speed_fraction;
   if (!std::isfinite(requested) || requested < 0.0 || requested > 1.0) {
-    return refuse(v1::INVALID_ARGUMENT,
-                  field + " = " + fmt(requested, 3) +
-                      " is not a fraction of the servos' rated speed: give (0, 1], or 0 for the default " +
-                      fmt(options_.default_speed_fraction, 2),
-                  field);
+    return refuse(
+        v1::INVALID_ARGUMENT,
+        field + " = " + fmt(requested, 3) +
+            " is not a fraction of the servos' rated speed: give (0, 1], or 0 for the default " +
+            fmt(options_.default_speed_fraction, 2),
+        field);
   }
   return requested;
 }
@@ -280,7 +283,8 @@ std::vector<ServoDegrees> Planner::straight_move(const ServoDegrees& from, const
     const int n = std::max(1, static_cast<int>(std::ceil(c * T / dt - 1e-9)));
     const double sigma = n * dt / T;  // time stretch
     frames.clear();
-    for (int k = 1; k <= n; ++k) frames.push_back(k == n ? to : lerp(from, to, s_of(k * dt / sigma)));
+    for (int k = 1; k <= n; ++k)
+      frames.push_back(k == n ? to : lerp(from, to, s_of(k * dt / sigma)));
     const LimitUsage u = measure_limits(from, frames, v, limits_.max_accel_deg_s2, dt);
     const double need = std::max(u.speed, std::sqrt(u.accel));
     if (need <= 1.0 + 1e-9) break;
@@ -289,8 +293,7 @@ std::vector<ServoDegrees> Planner::straight_move(const ServoDegrees& from, const
   return frames;
 }
 
-std::vector<ServoDegrees> Planner::time_path(const std::vector<ServoDegrees>& q,
-                                             double fraction,
+std::vector<ServoDegrees> Planner::time_path(const std::vector<ServoDegrees>& q, double fraction,
                                              const std::vector<Eigen::Vector3d>* cart,
                                              double max_speed_mm_s) const {
   const int N = static_cast<int>(q.size()) - 1;
@@ -321,8 +324,10 @@ std::vector<ServoDegrees> Planner::time_path(const std::vector<ServoDegrees>& q,
       if (c > 1e-12) sd[k] = std::min(sd[k], std::sqrt(0.5 * a[i] / c));
     }
   }
-  for (int k = 0; k < N; ++k) sd[k + 1] = std::min(sd[k + 1], std::sqrt(sd[k] * sd[k] + 2.0 * acc[k]));
-  for (int k = N; k-- > 0;) sd[k] = std::min(sd[k], std::sqrt(sd[k + 1] * sd[k + 1] + 2.0 * acc[k]));
+  for (int k = 0; k < N; ++k)
+    sd[k + 1] = std::min(sd[k + 1], std::sqrt(sd[k] * sd[k] + 2.0 * acc[k]));
+  for (int k = N; k-- > 0;)
+    sd[k] = std::min(sd[k], std::sqrt(sd[k + 1] * sd[k + 1] + 2.0 * acc[k]));
   std::vector<double> seg_t(N), node_t(N + 1, 0.0);
   for (int k = 0; k < N; ++k) {
     const double sum = sd[k] + sd[k + 1];
@@ -361,19 +366,26 @@ std::vector<ServoDegrees> Planner::time_path(const std::vector<ServoDegrees>& q,
 Expected<Plan, PlanError> Planner::plan(const v1::JobSpec& spec, const ServoDegrees& start,
                                         std::optional<double> object_yaw_rad) const {
   switch (spec.kind_case()) {
-    case v1::JobSpec::kPickPlace: return pick_place(spec.pick_place(), start, object_yaw_rad);
-    case v1::JobSpec::kTrajectory: return trajectory(spec.trajectory(), start);
-    case v1::JobSpec::kJointMove: return joint_move(spec.joint_move(), start);
-    case v1::JobSpec::kHome: return home(spec.home(), start);
-    case v1::JobSpec::kGripper: return gripper(spec.gripper(), start);
-    case v1::JobSpec::KIND_NOT_SET: break;
+    case v1::JobSpec::kPickPlace:
+      return pick_place(spec.pick_place(), start, object_yaw_rad);
+    case v1::JobSpec::kTrajectory:
+      return trajectory(spec.trajectory(), start);
+    case v1::JobSpec::kJointMove:
+      return joint_move(spec.joint_move(), start);
+    case v1::JobSpec::kHome:
+      return home(spec.home(), start);
+    case v1::JobSpec::kGripper:
+      return gripper(spec.gripper(), start);
+    case v1::JobSpec::KIND_NOT_SET:
+      break;
   }
   return refuse(v1::INVALID_ARGUMENT,
                 "the job has no kind: set one of pick_place, trajectory, joint_move, home, gripper",
                 "spec");
 }
 
-Expected<Plan, PlanError> Planner::joint_move(const v1::JointMove& m, const ServoDegrees& start) const {
+Expected<Plan, PlanError> Planner::joint_move(const v1::JointMove& m,
+                                              const ServoDegrees& start) const {
   auto f = speed_fraction(m.speed_fraction(), "joint_move.speed_fraction");
   if (!f) return unexpected(f.error());
   if (m.servo_deg_size() != kN) {
@@ -385,7 +397,9 @@ Expected<Plan, PlanError> Planner::joint_move(const v1::JointMove& m, const Serv
   ServoDegrees target{};
   for (int i = 0; i < kN; ++i) target[i] = m.servo_deg(i);
   auto q = model::servo_to_joints(model_, target);
-  if (!q) return refuse(v1::INVALID_ARGUMENT, "joint_move.servo_deg: " + q.error(), "joint_move.servo_deg");
+  if (!q)
+    return refuse(v1::INVALID_ARGUMENT, "joint_move.servo_deg: " + q.error(),
+                  "joint_move.servo_deg");
   if (auto v = model::check_floor(model_, *q)) {
     return refuse(v1::BELOW_FLOOR, "joint_move.servo_deg: " + v->message, "joint_move.servo_deg");
   }
@@ -393,7 +407,8 @@ Expected<Plan, PlanError> Planner::joint_move(const v1::JointMove& m, const Serv
   b.phase("move");
   b.append(straight_move(start, target, *f));
   Plan plan = b.take(options_.frame_s);
-  if (auto ok = check_frames(model_, plan, "joint_move.servo_deg"); !ok) return unexpected(ok.error());
+  if (auto ok = check_frames(model_, plan, "joint_move.servo_deg"); !ok)
+    return unexpected(ok.error());
   return plan;
 }
 
@@ -416,8 +431,8 @@ Expected<Plan, PlanError> Planner::gripper(const v1::Gripper& m, const ServoDegr
   const double max_mm = 2.0 * model::m_to_mm(g.upper);
   if (!std::isfinite(m.opening_mm()) || m.opening_mm() < 0.0 || m.opening_mm() > max_mm + 1e-9) {
     return refuse(v1::INVALID_ARGUMENT,
-                  "gripper.opening_mm = " + fmt(m.opening_mm()) + " is outside 0..." + fmt(max_mm, 0) +
-                      " mm (between the pads, 0 closed)",
+                  "gripper.opening_mm = " + fmt(m.opening_mm()) + " is outside 0..." +
+                      fmt(max_mm, 0) + " mm (between the pads, 0 closed)",
                   "gripper.opening_mm");
   }
   ServoDegrees target = start;
@@ -447,7 +462,8 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
   double grip_m = 0.0;
   if (m.grip_servo_deg() != 0.0) {
     const model::ServoRange r = model::servo_range(model_, model::kGripper);
-    if (!std::isfinite(m.grip_servo_deg()) || m.grip_servo_deg() < r.low_deg || m.grip_servo_deg() > r.high_deg) {
+    if (!std::isfinite(m.grip_servo_deg()) || m.grip_servo_deg() < r.low_deg ||
+        m.grip_servo_deg() > r.high_deg) {
       return refuse(v1::INVALID_ARGUMENT,
                     "pick_place.grip_servo_deg = " + fmt(m.grip_servo_deg()) + " is outside M6's " +
                         fmt(r.low_deg, 0) + ".." + fmt(r.high_deg, 0) + " (0 = fully closed)",
@@ -457,7 +473,9 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
   }
   const v1::ObjectKind kind = m.object();
   // The Braccio kit's objects: the 40 mm ball and the 30 mm box (0: unknown).
-  const double object_mm = kind == v1::OBJECT_KIND_BALL ? 40.0 : kind == v1::OBJECT_KIND_BOX ? 30.0 : 0.0;
+  const double object_mm = kind == v1::OBJECT_KIND_BALL  ? 40.0
+                           : kind == v1::OBJECT_KIND_BOX ? 30.0
+                                                         : 0.0;
   const double width_mm = m.open_width_mm() != 0.0 ? m.open_width_mm()
                           : object_mm > 0.0        ? object_mm + 24.0
                                                    : 2.0 * model::m_to_mm(g.upper);
@@ -467,7 +485,8 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
     // and the pads get there and back sooner.
     grip_m = std::max(0.0, model::mm_to_m(object_mm / 2.0 - 3.0));
   }
-  if (!std::isfinite(width_mm) || width_mm <= 0.0 || width_mm > 2.0 * model::m_to_mm(g.upper) + 1e-9) {
+  if (!std::isfinite(width_mm) || width_mm <= 0.0 ||
+      width_mm > 2.0 * model::m_to_mm(g.upper) + 1e-9) {
     return refuse(v1::INVALID_ARGUMENT,
                   "pick_place.open_width_mm = " + fmt(m.open_width_mm()) + " is outside 0..." +
                       fmt(2.0 * model::m_to_mm(g.upper), 0) + " mm",
@@ -516,14 +535,17 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
     req.strategy = model::IkStrategy::kTopDown;  // no pose at that angle here: the nearest to down
     const model::IkResult r = model::solve_ik(model_, req);
     if (!r) {
-      return refuse(code_for(r.error().reason), what + " " + fmt_mm(p * 1e3) + ": " + r.error().message, field);
+      return refuse(code_for(r.error().reason),
+                    what + " " + fmt_mm(p * 1e3) + ": " + r.error().message, field);
     }
     return r->q;
   };
 
   // The pick and place points themselves first: their refusal is the one a person can act on.
-  if (auto q = solve(p_pick, 0.0, open_m, "the pick point", "pick_place.pick"); !q) return unexpected(q.error());
-  if (auto q = solve(p_place, 0.0, grip_m, "the place point", "pick_place.place"); !q) return unexpected(q.error());
+  if (auto q = solve(p_pick, 0.0, open_m, "the pick point", "pick_place.pick"); !q)
+    return unexpected(q.error());
+  if (auto q = solve(p_place, 0.0, grip_m, "the place point", "pick_place.place"); !q)
+    return unexpected(q.error());
 
   // Wrist roll that turns the fingers' closing axis onto the box's faces.
   double roll = 0.0;
@@ -557,13 +579,14 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
         const auto tilt = [](const JointPositions& q) {
           return q[model::kShoulder] + q[model::kElbow] + q[model::kWristPitch];
         };
-        warnings.push_back("no one approach angle reaches both the pick and the place point: the "
-                           "object is put down with the hand tilted " +
-                           fmt(std::abs(model::rad_to_deg(std::remainder(
-                                   tilt(*place_q) - tilt(*pick_q), 2 * model::kPi))),
-                               1) +
-                           " deg from its attitude at the pick, and may not sit level (a place "
-                           "on the pick's side of the base keeps it level)");
+        warnings.push_back(
+            "no one approach angle reaches both the pick and the place point: the "
+            "object is put down with the hand tilted " +
+            fmt(std::abs(model::rad_to_deg(
+                    std::remainder(tilt(*place_q) - tilt(*pick_q), 2 * model::kPi))),
+                1) +
+            " deg from its attitude at the pick, and may not sit level (a place "
+            "on the pick's side of the base keeps it level)");
       }
     }
   }
@@ -604,12 +627,14 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
   if (!above_pick) return unexpected(above_pick.error());
   move_to(*above_pick);
   b.phase("descend");
-  if (auto r = line(p_pick + up, p_pick, open_m, "the pick point", "pick_place.pick"); !r) return unexpected(r.error());
+  if (auto r = line(p_pick + up, p_pick, open_m, "the pick point", "pick_place.pick"); !r)
+    return unexpected(r.error());
   b.hold(kSettleS, frame_s);
   b.phase("close");
   grip_to(grip_m, kSqueezeS);
   b.phase("lift");
-  if (auto r = line(p_pick, p_pick + up, grip_m, "above the pick point", "pick_place.pick"); !r) return unexpected(r.error());
+  if (auto r = line(p_pick, p_pick + up, grip_m, "above the pick point", "pick_place.pick"); !r)
+    return unexpected(r.error());
   const int held_from = b.frame_count();
   b.phase("transfer");
   auto above_place = solve(p_place + up, roll, grip_m, "above the place point", "pick_place.place");
@@ -617,38 +642,46 @@ Expected<Plan, PlanError> Planner::pick_place(const v1::PickPlace& m, const Serv
   move_to(*above_place);
   b.phase("descend");
   const Eigen::Vector3d p_release = p_place + Eigen::Vector3d(0, 0, 0.0005);
-  if (auto r = line(p_place + up, p_release, grip_m, "the place point", "pick_place.place"); !r) return unexpected(r.error());
+  if (auto r = line(p_place + up, p_release, grip_m, "the place point", "pick_place.place"); !r)
+    return unexpected(r.error());
   b.hold(kSettleS, frame_s);
   const int held_until = b.frame_count();
   b.phase("open");
   grip_to(open_m, kReleaseS);
   b.phase("retreat");
-  if (auto r = line(p_release, p_release + up, open_m, "above the place point", "pick_place.place"); !r) return unexpected(r.error());
+  if (auto r = line(p_release, p_release + up, open_m, "above the place point", "pick_place.place");
+      !r)
+    return unexpected(r.error());
 
   Plan plan = b.take(frame_s);
   GraspCheck check;
   check.held_from = held_from;
   check.held_until = held_until;
   check.p_pick_m = p_pick;
-  check.object_hint = kind == v1::OBJECT_KIND_BALL ? "ball" : kind == v1::OBJECT_KIND_BOX ? "box" : "";
+  check.object_hint = kind == v1::OBJECT_KIND_BALL  ? "ball"
+                      : kind == v1::OBJECT_KIND_BOX ? "box"
+                                                    : "";
   plan.grasp = check;
   plan.warnings = std::move(warnings);
   if (auto ok = check_frames(model_, plan, "pick_place"); !ok) return unexpected(ok.error());
   return plan;
 }
 
-Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m, const ServoDegrees& start) const {
+Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m,
+                                              const ServoDegrees& start) const {
   auto f = speed_fraction(m.speed_fraction(), "trajectory.speed_fraction");
   if (!f) return unexpected(f.error());
   const bool cartesian = m.waypoints_size() > 0;
   const bool joint = m.joint_waypoints_size() > 0;
   if (cartesian == joint) {
-    return refuse(v1::INVALID_ARGUMENT,
-                  cartesian ? "trajectory: give waypoints or joint_waypoints, not both"
-                            : "trajectory: no waypoints: give at least 2 waypoints (mm) or joint_waypoints",
-                  "trajectory.waypoints");
+    return refuse(
+        v1::INVALID_ARGUMENT,
+        cartesian ? "trajectory: give waypoints or joint_waypoints, not both"
+                  : "trajectory: no waypoints: give at least 2 waypoints (mm) or joint_waypoints",
+        "trajectory.waypoints");
   }
-  const std::size_t count = static_cast<std::size_t>(cartesian ? m.waypoints_size() : m.joint_waypoints_size());
+  const std::size_t count =
+      static_cast<std::size_t>(cartesian ? m.waypoints_size() : m.joint_waypoints_size());
   if (count > options_.max_waypoints) {
     return refuse(v1::INVALID_ARGUMENT,
                   "trajectory: " + std::to_string(count) + " waypoints exceed the limit of " +
@@ -666,19 +699,24 @@ Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m, const Ser
       const std::string field = "trajectory.joint_waypoints[" + std::to_string(w) + "]";
       if (jw.servo_deg_size() != kN) {
         return refuse(v1::INVALID_ARGUMENT,
-                      field + ".servo_deg: expected 6 servo angles M1..M6, got " + std::to_string(jw.servo_deg_size()),
+                      field + ".servo_deg: expected 6 servo angles M1..M6, got " +
+                          std::to_string(jw.servo_deg_size()),
                       field);
       }
       ServoDegrees s{};
       for (int i = 0; i < kN; ++i) s[i] = jw.servo_deg(i);
       auto q = model::servo_to_joints(model_, s);
       if (!q) return refuse(v1::INVALID_ARGUMENT, field + ": " + q.error(), field);
-      if (auto v = model::check_floor(model_, *q)) return refuse(v1::BELOW_FLOOR, field + ": " + v->message, field);
-      if (!std::isfinite(jw.time_s()) || jw.time_s() < 0.0 || (w > 0 && jw.time_s() <= times.back())) {
-        return refuse(v1::INVALID_ARGUMENT,
-                      field + ".time_s = " + fmt(jw.time_s(), 3) + ": times must be finite, >= 0 and increasing" +
-                          (w > 0 ? " (the previous is " + fmt(times.back(), 3) + " s)" : std::string()),
-                      field + ".time_s");
+      if (auto v = model::check_floor(model_, *q))
+        return refuse(v1::BELOW_FLOOR, field + ": " + v->message, field);
+      if (!std::isfinite(jw.time_s()) || jw.time_s() < 0.0 ||
+          (w > 0 && jw.time_s() <= times.back())) {
+        return refuse(
+            v1::INVALID_ARGUMENT,
+            field + ".time_s = " + fmt(jw.time_s(), 3) +
+                ": times must be finite, >= 0 and increasing" +
+                (w > 0 ? " (the previous is " + fmt(times.back(), 3) + " s)" : std::string()),
+            field + ".time_s");
       }
       times.push_back(jw.time_s());
       points.push_back(s);
@@ -705,27 +743,31 @@ Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m, const Ser
         frames.push_back(s);
       }
       ServoDegrees full_speed = speed_at(1.0);
-      const LimitUsage u = measure_limits(points.front(), frames, full_speed, limits_.max_accel_deg_s2, frame_s);
+      const LimitUsage u =
+          measure_limits(points.front(), frames, full_speed, limits_.max_accel_deg_s2, frame_s);
       if (u.speed > 1.0 + 1e-9 || u.accel > 1.0 + 1e-9) {
         const double t = (u.worst_frame + 1) * T / n;
         int w = 0;
         while (w + 2 < static_cast<int>(times.size()) && times[w + 1] <= t) ++w;
         const std::string field = "trajectory.joint_waypoints[" + std::to_string(w + 1) + "]";
         const int j = u.worst_joint;
-        return refuse(v1::LIMIT_EXCEEDED,
-                      "trajectory.joint_waypoints[" + std::to_string(w) + "] to [" + std::to_string(w + 1) +
-                          "]: M" + std::to_string(j + 1) + " would need " +
-                          (u.speed >= u.accel
-                               ? fmt(u.speed * full_speed[j], 0) + " deg/s, allowed " + fmt(full_speed[j], 0) + " deg/s"
-                               : fmt(u.accel * limits_.max_accel_deg_s2[j], 0) + " deg/s^2, allowed " +
-                                     fmt(limits_.max_accel_deg_s2[j], 0) + " deg/s^2") +
-                          "; stretch the waypoint times",
-                      field);
+        return refuse(
+            v1::LIMIT_EXCEEDED,
+            "trajectory.joint_waypoints[" + std::to_string(w) + "] to [" + std::to_string(w + 1) +
+                "]: M" + std::to_string(j + 1) + " would need " +
+                (u.speed >= u.accel
+                     ? fmt(u.speed * full_speed[j], 0) + " deg/s, allowed " +
+                           fmt(full_speed[j], 0) + " deg/s"
+                     : fmt(u.accel * limits_.max_accel_deg_s2[j], 0) + " deg/s^2, allowed " +
+                           fmt(limits_.max_accel_deg_s2[j], 0) + " deg/s^2") +
+                "; stretch the waypoint times",
+            field);
       }
       b.append(frames);
     }
     Plan plan = b.take(frame_s);
-    if (auto ok = check_frames(model_, plan, "trajectory.joint_waypoints"); !ok) return unexpected(ok.error());
+    if (auto ok = check_frames(model_, plan, "trajectory.joint_waypoints"); !ok)
+      return unexpected(ok.error());
     return plan;
   }
 
@@ -743,11 +785,13 @@ Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m, const Ser
   const double step_mm = m.sample_step_mm() == 0.0 ? 2.0 : m.sample_step_mm();
   if (!std::isfinite(step_mm) || step_mm < 0.1 || step_mm > 50.0) {
     return refuse(v1::INVALID_ARGUMENT,
-                  "trajectory.sample_step_mm = " + fmt(m.sample_step_mm(), 2) + " is outside 0.1..50 mm (0 = 2 mm)",
+                  "trajectory.sample_step_mm = " + fmt(m.sample_step_mm(), 2) +
+                      " is outside 0.1..50 mm (0 = 2 mm)",
                   "trajectory.sample_step_mm");
   }
   if (!std::isfinite(m.max_speed_mm_s()) || m.max_speed_mm_s() < 0.0) {
-    return refuse(v1::INVALID_ARGUMENT, "trajectory.max_speed_mm_s must be >= 0 (0 = servo limits only)",
+    return refuse(v1::INVALID_ARGUMENT,
+                  "trajectory.max_speed_mm_s must be >= 0 (0 = servo limits only)",
                   "trajectory.max_speed_mm_s");
   }
   const model::Joint& roll_joint = model_.actuated_joint(model::kWristRoll);
@@ -755,19 +799,23 @@ Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m, const Ser
   if (!std::isfinite(roll) || roll < roll_joint.lower || roll > roll_joint.upper) {
     return refuse(v1::INVALID_ARGUMENT,
                   "trajectory.wrist_roll_deg = " + fmt(m.wrist_roll_deg()) + " is outside " +
-                      fmt(model::rad_to_deg(roll_joint.lower), 0) + ".." + fmt(model::rad_to_deg(roll_joint.upper), 0) +
-                      " deg",
+                      fmt(model::rad_to_deg(roll_joint.lower), 0) + ".." +
+                      fmt(model::rad_to_deg(roll_joint.upper), 0) + " deg",
                   "trajectory.wrist_roll_deg");
   }
   auto q_start = model::servo_to_joints(model_, start);
-  if (!q_start) return refuse(v1::BACKEND_FAULT, "the arm's present command is out of range: " + q_start.error());
+  if (!q_start)
+    return refuse(v1::BACKEND_FAULT,
+                  "the arm's present command is out of range: " + q_start.error());
   double grip = (*q_start)[model::kGripper];
   if (m.gripper_servo_deg() != 0.0) {
     const model::ServoRange r = model::servo_range(model_, model::kGripper);
-    if (!std::isfinite(m.gripper_servo_deg()) || m.gripper_servo_deg() < r.low_deg || m.gripper_servo_deg() > r.high_deg) {
+    if (!std::isfinite(m.gripper_servo_deg()) || m.gripper_servo_deg() < r.low_deg ||
+        m.gripper_servo_deg() > r.high_deg) {
       return refuse(v1::INVALID_ARGUMENT,
-                    "trajectory.gripper_servo_deg = " + fmt(m.gripper_servo_deg()) + " is outside M6's " +
-                        fmt(r.low_deg, 0) + ".." + fmt(r.high_deg, 0) + " (0 = keep)",
+                    "trajectory.gripper_servo_deg = " + fmt(m.gripper_servo_deg()) +
+                        " is outside M6's " + fmt(r.low_deg, 0) + ".." + fmt(r.high_deg, 0) +
+                        " (0 = keep)",
                     "trajectory.gripper_servo_deg");
     }
     grip = model_.actuated_joint(model::kGripper).servo->to_joint(m.gripper_servo_deg());
@@ -777,7 +825,8 @@ Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m, const Ser
   try {
     curve.emplace(points_mm);
   } catch (const std::invalid_argument& e) {
-    return refuse(v1::INVALID_ARGUMENT, std::string("trajectory: ") + e.what() + ": consecutive waypoints must differ",
+    return refuse(v1::INVALID_ARGUMENT,
+                  std::string("trajectory: ") + e.what() + ": consecutive waypoints must differ",
                   "trajectory.waypoints");
   }
   // Samples: every piece divided so that no step exceeds step_mm (lengths from 32 chords).
@@ -797,11 +846,13 @@ Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m, const Ser
     }
     const int n = std::max(1, static_cast<int>(std::ceil(length / step_mm)));
     for (int k = 1; k <= n; ++k) {
-      samples.push_back({k == n ? points_mm[i + 1] : (*curve)(br[i] + (br[i + 1] - br[i]) * k / n), i});
+      samples.push_back(
+          {k == n ? points_mm[i + 1] : (*curve)(br[i] + (br[i + 1] - br[i]) * k / n), i});
       if (samples.size() > options_.max_samples) {
         return refuse(v1::INVALID_ARGUMENT,
-                      "trajectory: the path needs more than " + std::to_string(options_.max_samples) +
-                          " samples of " + fmt(step_mm, 1) + " mm: raise sample_step_mm or shorten the path",
+                      "trajectory: the path needs more than " +
+                          std::to_string(options_.max_samples) + " samples of " + fmt(step_mm, 1) +
+                          " mm: raise sample_step_mm or shorten the path",
                       "trajectory.sample_step_mm");
       }
     }
@@ -812,10 +863,12 @@ Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m, const Ser
   const int total = static_cast<int>(samples.size());
   for (int k = 0; k < total; ++k) {
     const Sample& s = samples[k];
-    const std::string where = "sample " + std::to_string(k) + " of " + std::to_string(total) + " at " +
-                              fmt_mm(s.p_mm) + " (between waypoints[" + std::to_string(s.piece) +
-                              "] and waypoints[" + std::to_string(s.piece + 1) + "])";
-    const std::string field = "trajectory.waypoints[" + std::to_string(s.piece + (k > 0 ? 1 : 0)) + "]";
+    const std::string where = "sample " + std::to_string(k) + " of " + std::to_string(total) +
+                              " at " + fmt_mm(s.p_mm) + " (between waypoints[" +
+                              std::to_string(s.piece) + "] and waypoints[" +
+                              std::to_string(s.piece + 1) + "])";
+    const std::string field =
+        "trajectory.waypoints[" + std::to_string(s.piece + (k > 0 ? 1 : 0)) + "]";
     model::IkRequest req;
     req.p_WG = s.p_mm * 1e-3;
     req.strategy = model::IkStrategy::kTopDown;
@@ -823,7 +876,9 @@ Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m, const Ser
     req.gripper = grip;
     req.current = q_prev;
     const model::IkResult r = model::solve_ik(model_, req);
-    if (!r) return refuse(code_for(r.error().reason), "trajectory: " + where + ": " + r.error().message, field);
+    if (!r)
+      return refuse(code_for(r.error().reason), "trajectory: " + where + ": " + r.error().message,
+                    field);
     const ServoDegrees sv = model::joints_to_servo(model_, r->q);
     if (k > 0) {
       const double jump = max_abs_diff(sv, joint_samples.back(), model::kArmJointCount);
@@ -844,7 +899,8 @@ Expected<Plan, PlanError> Planner::trajectory(const v1::Trajectory& m, const Ser
   b.phase("track");
   b.append(time_path(joint_samples, *f, &cart, m.max_speed_mm_s()));
   Plan plan = b.take(frame_s);
-  if (auto ok = check_frames(model_, plan, "trajectory.waypoints"); !ok) return unexpected(ok.error());
+  if (auto ok = check_frames(model_, plan, "trajectory.waypoints"); !ok)
+    return unexpected(ok.error());
   return plan;
 }
 

@@ -1,14 +1,13 @@
 #include "braccio/gateway/server.hpp"
 
-#include "braccio/gateway/error.hpp"
+#include <spdlog/spdlog.h>
 
 #include <array>
 #include <chrono>
 #include <deque>
 #include <string_view>
 
-#include <spdlog/spdlog.h>
-
+#include "braccio/gateway/error.hpp"
 #include "braccio/gateway/framing.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/model/units.hpp"
@@ -44,12 +43,18 @@ void set_pose(v1::PoseMm* out, const Eigen::Isometry3d& X) {
 
 v1::GraspState to_proto(ObjectGrasp g) {
   switch (g) {
-    case ObjectGrasp::kFree: return v1::GRASP_STATE_FREE;
-    case ObjectGrasp::kTouched: return v1::GRASP_STATE_TOUCHED;
-    case ObjectGrasp::kHeld: return v1::GRASP_STATE_HELD;
-    case ObjectGrasp::kSlipping: return v1::GRASP_STATE_SLIPPING;
-    case ObjectGrasp::kDropped: return v1::GRASP_STATE_DROPPED;
-    case ObjectGrasp::kUnknown: break;
+    case ObjectGrasp::kFree:
+      return v1::GRASP_STATE_FREE;
+    case ObjectGrasp::kTouched:
+      return v1::GRASP_STATE_TOUCHED;
+    case ObjectGrasp::kHeld:
+      return v1::GRASP_STATE_HELD;
+    case ObjectGrasp::kSlipping:
+      return v1::GRASP_STATE_SLIPPING;
+    case ObjectGrasp::kDropped:
+      return v1::GRASP_STATE_DROPPED;
+    case ObjectGrasp::kUnknown:
+      break;
   }
   return v1::GRASP_STATE_UNSPECIFIED;
 }
@@ -78,8 +83,10 @@ class Session : public std::enable_shared_from_this<Session> {
 
   void start() {
     auto self = shared_from_this();
-    asio::co_spawn(socket_.get_executor(), [self] { return self->reader(); }, asio::detached);
-    asio::co_spawn(socket_.get_executor(), [self] { return self->writer(); }, asio::detached);
+    asio::co_spawn(
+        socket_.get_executor(), [self] { return self->reader(); }, asio::detached);
+    asio::co_spawn(
+        socket_.get_executor(), [self] { return self->writer(); }, asio::detached);
   }
 
   std::uint64_t id() const { return id_; }
@@ -104,10 +111,11 @@ class Session : public std::enable_shared_from_this<Session> {
       spdlog::warn("session {} ({}): {} messages unread, disconnecting (slow consumer)", id_, name_,
                    queue_.size());
       queue_.clear();
-      goodbye(make_error(v1::SLOW_CONSUMER,
-                         "this client fell " + std::to_string(server_.config().limits.max_pending_events) +
-                             " messages behind on responses and job events and is disconnected: read faster, "
-                             "or subscribe at a lower rate"));
+      goodbye(make_error(
+          v1::SLOW_CONSUMER,
+          "this client fell " + std::to_string(server_.config().limits.max_pending_events) +
+              " messages behind on responses and job events and is disconnected: read faster, "
+              "or subscribe at a lower rate"));
       return;
     }
     queue_.push_back(std::move(frame));
@@ -192,7 +200,8 @@ class Session : public std::enable_shared_from_this<Session> {
     FrameDecoder decoder(server_.config().limits.max_frame_bytes);
     try {
       while (!closed_) {
-        const std::size_t n = co_await socket_.async_read_some(asio::buffer(buffer), asio::use_awaitable);
+        const std::size_t n =
+            co_await socket_.async_read_some(asio::buffer(buffer), asio::use_awaitable);
         std::string_view data(buffer.data(), n);
         while (!data.empty() && !closed_ && !closing_) {
           const FrameDecoder::Status st = decoder.next(data);
@@ -200,11 +209,13 @@ class Session : public std::enable_shared_from_this<Session> {
           if (st == FrameDecoder::Status::kFrame) {
             v1::ClientMessage m;
             if (!m.ParseFromString(decoder.body())) {
-              spdlog::info("session {} ({}): malformed frame of {} bytes", id_, name_, decoder.body().size());
+              spdlog::info("session {} ({}): malformed frame of {} bytes", id_, name_,
+                           decoder.body().size());
               v1::ServerMessage out;
-              *out.mutable_error() = make_error(
-                  v1::MALFORMED_FRAME, "a frame of " + std::to_string(decoder.body().size()) +
-                                           " bytes is not a braccio.v1.ClientMessage; it was ignored");
+              *out.mutable_error() =
+                  make_error(v1::MALFORMED_FRAME,
+                             "a frame of " + std::to_string(decoder.body().size()) +
+                                 " bytes is not a braccio.v1.ClientMessage; it was ignored");
               send(out);
               continue;
             }
@@ -214,13 +225,14 @@ class Session : public std::enable_shared_from_this<Session> {
           const bool too_large = st == FrameDecoder::Status::kTooLarge;
           spdlog::info("session {} ({}): {}, closing", id_, name_,
                        too_large ? "oversized length prefix" : "invalid length prefix");
-          goodbye(make_error(v1::FRAME_TOO_LARGE,
-                             too_large ? "a frame announces " + std::to_string(decoder.announced_length()) +
-                                             " bytes, more than the limit of " +
-                                             std::to_string(decoder.max_frame_bytes()) +
-                                             "; the connection is closed"
-                                       : std::string("a length prefix is longer than 5 bytes (not a 32-bit "
-                                                     "varint); the connection is closed")));
+          goodbye(make_error(
+              v1::FRAME_TOO_LARGE,
+              too_large
+                  ? "a frame announces " + std::to_string(decoder.announced_length()) +
+                        " bytes, more than the limit of " +
+                        std::to_string(decoder.max_frame_bytes()) + "; the connection is closed"
+                  : std::string("a length prefix is longer than 5 bytes (not a 32-bit "
+                                "varint); the connection is closed")));
           co_return;
         }
       }
@@ -260,7 +272,8 @@ class Session : public std::enable_shared_from_this<Session> {
           queue_.pop_front();
         }
         if (telemetry_) batch.push_back(std::move(telemetry_)), telemetry_.reset();
-        for (std::size_t i = first; i < batch.size(); ++i) buffers.emplace_back(asio::buffer(*batch[i]));
+        for (std::size_t i = first; i < batch.size(); ++i)
+          buffers.emplace_back(asio::buffer(*batch[i]));
         writing_ = true;
         co_await asio::async_write(socket_, buffers, asio::use_awaitable);
         writing_ = false;
@@ -307,7 +320,8 @@ Planner::Options planner_options(const Config& c, const Backend& b) {
 }
 }  // namespace
 
-Server::Server(asio::io_context& io, const Config& config, const model::ArmModel& model, Backend& backend)
+Server::Server(asio::io_context& io, const Config& config, const model::ArmModel& model,
+               Backend& backend)
     : io_(io),
       config_(config),
       model_(model),
@@ -346,7 +360,8 @@ void Server::start() {
 asio::awaitable<void> Server::accept_loop() {
   while (acceptor_.is_open()) {
     boost::system::error_code ec;
-    tcp::socket socket = co_await acceptor_.async_accept(asio::redirect_error(asio::use_awaitable, ec));
+    tcp::socket socket =
+        co_await acceptor_.async_accept(asio::redirect_error(asio::use_awaitable, ec));
     if (ec) {
       if (ec == asio::error::operation_aborted) co_return;
       spdlog::warn("accept: {}", ec.message());
@@ -363,7 +378,8 @@ void Server::remove(const std::shared_ptr<Session>& session) {
   asio::post(io_, [this, session, alive = std::weak_ptr<bool>(alive_)] {
     if (!alive.lock()) return;
     sessions_.erase(session);
-    spdlog::debug("session {} ({}) closed; {} open", session->id(), session->name(), sessions_.size());
+    spdlog::debug("session {} ({}) closed; {} open", session->id(), session->name(),
+                  sessions_.size());
   });
 }
 
@@ -389,7 +405,8 @@ struct Server::RateGroup {
   std::vector<Member> members;
 };
 
-void Server::join_rate(const std::shared_ptr<Session>& session, std::uint32_t rate_hz, std::uint64_t generation) {
+void Server::join_rate(const std::shared_ptr<Session>& session, std::uint32_t rate_hz,
+                       std::uint64_t generation) {
   auto it = rate_groups_.find(rate_hz);
   if (it == rate_groups_.end()) {
     it = rate_groups_.emplace(rate_hz, std::make_unique<RateGroup>(io_, rate_hz)).first;
@@ -402,7 +419,8 @@ void Server::join_rate(const std::shared_ptr<Session>& session, std::uint32_t ra
 
 asio::awaitable<void> Server::rate_loop(RateGroup* g) {
   using clock = std::chrono::steady_clock;
-  const auto period = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / g->rate_hz));
+  const auto period =
+      std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / g->rate_hz));
   auto next = clock::now();
   while (!shutting_down_) {
     next += period;
@@ -415,7 +433,8 @@ asio::awaitable<void> Server::rate_loop(RateGroup* g) {
     // Drop the sessions that left (closed, unsubscribed or at another rate now).
     auto& ms = g->members;
     std::erase_if(ms, [g](const RateGroup::Member& m) {
-      return m.session->closed() || m.session->rate_hz() != g->rate_hz || m.session->generation() != m.generation;
+      return m.session->closed() || m.session->rate_hz() != g->rate_hz ||
+             m.session->generation() != m.generation;
     });
     if (ms.empty()) break;
     const std::shared_ptr<const std::string> frame = telemetry_frame(++g->seq);
@@ -512,7 +531,8 @@ v1::Welcome Server::welcome(std::uint64_t session_id) const {
   w.mutable_workspace()->set_radius_mm(ws.radius * 1e3);
   w.mutable_workspace()->set_cylinder_radius_mm(ws.cylinder_radius * 1e3);
   w.mutable_workspace()->set_cylinder_height_mm(ws.cylinder_height * 1e3);
-  w.mutable_workspace()->set_floor_z_mm((model_.floor_guard().table_z + model_.floor_guard().margin) * 1e3);
+  w.mutable_workspace()->set_floor_z_mm(
+      (model_.floor_guard().table_z + model_.floor_guard().margin) * 1e3);
   w.set_session_id(session_id);
   for (const std::string& n : backend_.object_names()) w.add_objects(n);
   return w;
@@ -524,8 +544,8 @@ void Server::handle(Session& session, const v1::ClientMessage& m) {
   auto error = [&](v1::ErrorCode code, std::string message, std::string field = {}) {
     *out.mutable_error() = make_error(code, std::move(message), std::move(field));
   };
-  if (m.body_case() != v1::ClientMessage::kHello && m.body_case() != v1::ClientMessage::BODY_NOT_SET &&
-      !session.welcomed()) {
+  if (m.body_case() != v1::ClientMessage::kHello &&
+      m.body_case() != v1::ClientMessage::BODY_NOT_SET && !session.welcomed()) {
     error(v1::HELLO_REQUIRED, "send Hello (with protocol_version 1) before any other request");
     session.send(out);
     return;
@@ -535,15 +555,17 @@ void Server::handle(Session& session, const v1::ClientMessage& m) {
       const v1::Hello& h = m.hello();
       if (h.protocol_version() != kProtocolVersion) {
         error(v1::PROTOCOL_VERSION_MISMATCH,
-              "hello.protocol_version = " + std::to_string(h.protocol_version()) + ": this server speaks " +
-                  std::to_string(kProtocolVersion),
+              "hello.protocol_version = " + std::to_string(h.protocol_version()) +
+                  ": this server speaks " + std::to_string(kProtocolVersion),
               "hello.protocol_version");
       } else if (!config_.token.empty() && h.token() != config_.token) {
-        error(v1::UNAUTHENTICATED, "hello.token does not match the gateway's auth.token", "hello.token");
+        error(v1::UNAUTHENTICATED, "hello.token does not match the gateway's auth.token",
+              "hello.token");
       } else {
         session.welcome(h.client_name());
         *out.mutable_welcome() = welcome(session.id());
-        spdlog::info("session {}: hello from {} ({})", session.id(), session.name(), session.peer());
+        spdlog::info("session {}: hello from {} ({})", session.id(), session.name(),
+                     session.peer());
       }
       break;
     }
@@ -552,7 +574,8 @@ void Server::handle(Session& session, const v1::ClientMessage& m) {
         error(v1::SHUTTING_DOWN, "the gateway is shutting down: no new jobs");
         break;
       }
-      *out.mutable_submit_job_reply() = engine_.submit(m.submit_job().spec(), session.name(), session.id());
+      *out.mutable_submit_job_reply() =
+          engine_.submit(m.submit_job().spec(), session.name(), session.id());
       state_dirty_ = true;
       break;
     }
@@ -590,7 +613,8 @@ void Server::handle(Session& session, const v1::ClientMessage& m) {
     case v1::ClientMessage::kSubscribe: {
       const std::uint32_t rate = m.subscribe().rate_hz();
       if (rate < 1 || rate > 100) {
-        error(v1::INVALID_ARGUMENT, "subscribe.rate_hz = " + std::to_string(rate) + " is outside 1..100 Hz",
+        error(v1::INVALID_ARGUMENT,
+              "subscribe.rate_hz = " + std::to_string(rate) + " is outside 1..100 Hz",
               "subscribe.rate_hz");
       } else {
         session.subscribe(rate);
@@ -610,10 +634,11 @@ void Server::handle(Session& session, const v1::ClientMessage& m) {
       break;
     }
     case v1::ClientMessage::BODY_NOT_SET:
-      error(v1::UNKNOWN_MESSAGE,
-            "the message carries no request this server knows (protocol " + std::to_string(kProtocolVersion) +
-                "): set one of hello, submit_job, cancel_job, get_job, list_jobs, estop, reset_estop, "
-                "subscribe, unsubscribe, ping");
+      error(v1::UNKNOWN_MESSAGE, "the message carries no request this server knows (protocol " +
+                                     std::to_string(kProtocolVersion) +
+                                     "): set one of hello, submit_job, cancel_job, get_job, "
+                                     "list_jobs, estop, reset_estop, "
+                                     "subscribe, unsubscribe, ping");
       break;
   }
   session.send(out);

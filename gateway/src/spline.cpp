@@ -1,10 +1,9 @@
 #include "braccio/gateway/spline.hpp"
 
-#include <cmath>
-#include <stdexcept>
-
 #include <Eigen/Sparse>
 #include <Eigen/SparseLU>
+#include <cmath>
+#include <stdexcept>
 
 namespace braccio::gateway {
 

@@ -1,9 +1,9 @@
 #include "braccio/gateway/twin_backend.hpp"
 
+#include <spdlog/spdlog.h>
+
 #include <chrono>
 #include <optional>
-
-#include <spdlog/spdlog.h>
 
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/sim/scene.hpp"
@@ -14,11 +14,16 @@ namespace {
 
 ObjectGrasp convert_grasp(sim::GraspState g) {
   switch (g) {
-    case sim::GraspState::kFree: return ObjectGrasp::kFree;
-    case sim::GraspState::kTouched: return ObjectGrasp::kTouched;
-    case sim::GraspState::kHeld: return ObjectGrasp::kHeld;
-    case sim::GraspState::kSlipping: return ObjectGrasp::kSlipping;
-    case sim::GraspState::kDropped: return ObjectGrasp::kDropped;
+    case sim::GraspState::kFree:
+      return ObjectGrasp::kFree;
+    case sim::GraspState::kTouched:
+      return ObjectGrasp::kTouched;
+    case sim::GraspState::kHeld:
+      return ObjectGrasp::kHeld;
+    case sim::GraspState::kSlipping:
+      return ObjectGrasp::kSlipping;
+    case sim::GraspState::kDropped:
+      return ObjectGrasp::kDropped;
   }
   return ObjectGrasp::kUnknown;
 }
@@ -62,7 +67,8 @@ BackendState TwinBackend::convert() const {
   s.measured = model::joints_to_servo(model_, ts.measured);
   s.gripper_opening_m = ts.gripper_opening_m;
   s.X_WG = ts.X_WG;
-  for (const sim::ObjectState& o : ts.objects) s.objects.push_back({o.name, o.X_WO, convert_grasp(o.grasp)});
+  for (const sim::ObjectState& o : ts.objects)
+    s.objects.push_back({o.name, o.X_WO, convert_grasp(o.grasp)});
   s.healthy = ts.health.ok;
   s.fault = ts.health.fault;
   return s;

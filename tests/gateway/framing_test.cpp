@@ -16,7 +16,8 @@ v1::ClientMessage ping(std::uint64_t id, std::size_t payload) {
 
 TEST(Framing, RoundTripsMessagesFedOneByteAtATime) {
   std::string stream;
-  for (int i = 1; i <= 3; ++i) append_frame(ping(static_cast<std::uint64_t>(i), static_cast<std::size_t>(i) * 100), stream);
+  for (int i = 1; i <= 3; ++i)
+    append_frame(ping(static_cast<std::uint64_t>(i), static_cast<std::size_t>(i) * 100), stream);
   FrameDecoder d(1024);
   int got = 0;
   for (char c : stream) {

@@ -27,7 +27,8 @@ model::ServoDegrees home() { return model::joints_to_servo(arm(), arm().home());
 
 void expect_within_limits(const Plan& plan, const model::ServoDegrees& start) {
   const MotionLimits& l = planner().limits();
-  const LimitUsage u = measure_limits(start, plan.frames, l.max_speed_deg_s, l.max_accel_deg_s2, plan.frame_s);
+  const LimitUsage u =
+      measure_limits(start, plan.frames, l.max_speed_deg_s, l.max_accel_deg_s2, plan.frame_s);
   EXPECT_LE(u.speed, 1.0 + 1e-9) << "M" << u.worst_joint + 1 << " at frame " << u.worst_frame;
   EXPECT_LE(u.accel, 1.0 + 1e-9) << "M" << u.worst_joint + 1 << " at frame " << u.worst_frame;
 }
@@ -42,7 +43,8 @@ TEST(Planner, AJointMoveEndsAtItsTargetWithinSpeedAndAcceleration) {
   expect_within_limits(*plan, home());
   // The base travels 70 deg: no faster than the time-optimal profile at its speed and
   // acceleration limits (a trapezoid if it reaches full speed), and not much slower.
-  const double v = planner().limits().max_speed_deg_s[0], a = planner().limits().max_accel_deg_s2[0];
+  const double v = planner().limits().max_speed_deg_s[0],
+               a = planner().limits().max_accel_deg_s2[0];
   const double optimal = 70.0 > v * v / a ? 70.0 / v + v / a : 2.0 * std::sqrt(70.0 / a);
   EXPECT_GE(plan->duration_s(), optimal - 1e-9);
   EXPECT_LT(plan->duration_s(), optimal + 0.1);
@@ -75,7 +77,8 @@ TEST(Planner, PickPlaceHasTheEightPhasesAndStaysWithinLimits) {
   ASSERT_TRUE(plan) << plan.error().message;
   std::vector<std::string> names;
   for (const auto& p : plan->phases) names.push_back(p.name);
-  EXPECT_EQ(names, (std::vector<std::string>{"approach", "descend", "close", "lift", "transfer", "descend", "open", "retreat"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"approach", "descend", "close", "lift", "transfer",
+                                             "descend", "open", "retreat"}));
   expect_within_limits(*plan, home());
   ASSERT_TRUE(plan->grasp);
   EXPECT_LT(plan->grasp->held_from, plan->grasp->held_until);
@@ -101,12 +104,16 @@ TEST(Planner, AnUnreachableTrajectorySampleIsNamed) {
   ASSERT_FALSE(plan);
   EXPECT_EQ(plan.error().code, v1::OUTSIDE_WORKSPACE) << plan.error().message;
   EXPECT_NE(plan.error().message.find("sample "), std::string::npos) << plan.error().message;
-  EXPECT_NE(plan.error().message.find("between waypoints[0] and waypoints[1]"), std::string::npos) << plan.error().message;
+  EXPECT_NE(plan.error().message.find("between waypoints[0] and waypoints[1]"), std::string::npos)
+      << plan.error().message;
 }
 
 TEST(Planner, ACartesianTrajectoryIsSmoothAndWithinLimits) {
   v1::Trajectory t;
-  for (auto [x, y, z] : {std::array{150.0, -80.0, 120.0}, {200.0, -20.0, 90.0}, {210.0, 40.0, 110.0}, {160.0, 90.0, 140.0}}) {
+  for (auto [x, y, z] : {std::array{150.0, -80.0, 120.0},
+                         {200.0, -20.0, 90.0},
+                         {210.0, 40.0, 110.0},
+                         {160.0, 90.0, 140.0}}) {
     auto* w = t.add_waypoints();
     w->set_x_mm(x);
     w->set_y_mm(y);
@@ -130,8 +137,9 @@ TEST(Planner, ACartesianTrajectoryIsSmoothAndWithinLimits) {
     double best = (path.front() - p).norm();
     for (std::size_t k = 1; k < path.size(); ++k) {
       const Eigen::Vector3d d = path[k] - path[k - 1];
-      const double along =
-          d.squaredNorm() > 0.0 ? std::clamp((p - path[k - 1]).dot(d) / d.squaredNorm(), 0.0, 1.0) : 0.0;
+      const double along = d.squaredNorm() > 0.0
+                               ? std::clamp((p - path[k - 1]).dot(d) / d.squaredNorm(), 0.0, 1.0)
+                               : 0.0;
       best = std::min(best, (path[k - 1] + along * d - p).norm());
     }
     EXPECT_LT(best, 1.0);

@@ -5,11 +5,11 @@
 // speed max). Checks that need what a backend cannot measure are skipped on it.
 
 #include <gtest/gtest.h>
-
 #include <netinet/in.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <unistd.h>
+#include <yaml-cpp/yaml.h>
 
 #include <array>
 #include <cmath>
@@ -20,8 +20,6 @@
 #include <set>
 #include <sstream>
 #include <thread>
-
-#include <yaml-cpp/yaml.h>
 
 #include "braccio/client/client.hpp"
 #include "braccio/gateway/spline.hpp"
@@ -60,13 +58,17 @@ std::optional<v1::Telemetry> fresh_telemetry(Client& c) {
 
 class Gateway : public ::testing::TestWithParam<std::string> {
  protected:
-  void SetUp() override { gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, GetParam()); }
+  void SetUp() override {
+    gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, GetParam());
+  }
   void TearDown() override {
     if (gateway_ && gateway_->alive()) {
       EXPECT_EQ(gateway_->stop(SIGTERM), 0) << "the gateway did not exit cleanly";
     }
   }
-  std::unique_ptr<Client> connect(const std::string& name) { return Client::connect("127.0.0.1", gateway_->port(), name); }
+  std::unique_ptr<Client> connect(const std::string& name) {
+    return Client::connect("127.0.0.1", gateway_->port(), name);
+  }
   std::unique_ptr<GatewayProcess> gateway_;
 };
 
@@ -85,7 +87,8 @@ TEST_P(Gateway, WelcomeDescribesTheBackend) {
 TEST_P(Gateway, PickPlaceOfTheBallAndTheBoxEndWherePlaced) {
   auto c = connect("pick-place");
   c->subscribe(20);
-  auto ball = c->submit(pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
+  auto ball =
+      c->submit(pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
   ASSERT_EQ(ball.state(), v1::JOB_STATE_QUEUED) << ball.error().message();
   auto box = c->submit(pick_place(point(160, -200, 20), point(200, 160, 20), v1::OBJECT_KIND_BOX));
   ASSERT_EQ(box.state(), v1::JOB_STATE_QUEUED) << box.error().message();
@@ -96,11 +99,14 @@ TEST_P(Gateway, PickPlaceOfTheBallAndTheBoxEndWherePlaced) {
   // Every phase was announced, in order.
   std::vector<std::string> phases;
   for (const auto& e : c->job_events()) {
-    if (e.job().job_id() == ball.job_id() && e.job().state() == v1::JOB_STATE_RUNNING) phases.push_back(e.job().phase());
+    if (e.job().job_id() == ball.job_id() && e.job().state() == v1::JOB_STATE_RUNNING)
+      phases.push_back(e.job().phase());
   }
-  const std::vector<std::string> expected{"approach", "descend", "close", "lift", "transfer", "descend", "open", "retreat"};
+  const std::vector<std::string> expected{"approach", "descend", "close", "lift",
+                                          "transfer", "descend", "open",  "retreat"};
   EXPECT_EQ(phases, expected);
-  if (!c->welcome().capabilities().object_poses()) GTEST_SKIP() << "the backend cannot see the objects";
+  if (!c->welcome().capabilities().object_poses())
+    GTEST_SKIP() << "the backend cannot see the objects";
   std::this_thread::sleep_for(300ms);
   auto t = fresh_telemetry(*c);
   ASSERT_TRUE(t);
@@ -132,11 +138,14 @@ TEST_P(Gateway, APickThatGraspsNothingFailsAndSaysSo) {
 TEST_P(Gateway, ACartesianTrajectoryIsTrackedWithinTwoMillimetres) {
   auto c = connect("trajectory");
   c->subscribe(100);
-  const std::vector<Eigen::Vector3d> waypoints{{150, -80, 120}, {200, -20, 90}, {210, 40, 110}, {160, 90, 140}};
+  const std::vector<Eigen::Vector3d> waypoints{
+      {150, -80, 120}, {200, -20, 90}, {210, 40, 110}, {160, 90, 140}};
   v1::JobSpec spec;
-  for (const auto& w : waypoints) *spec.mutable_trajectory()->add_waypoints() = point(w.x(), w.y(), w.z());
+  for (const auto& w : waypoints)
+    *spec.mutable_trajectory()->add_waypoints() = point(w.x(), w.y(), w.z());
   spec.mutable_trajectory()->set_speed_fraction(0.3);
-  spec.mutable_trajectory()->set_max_speed_mm_s(20.0);  // long enough in sim time for 100 Hz telemetry at speed max
+  spec.mutable_trajectory()->set_max_speed_mm_s(
+      20.0);  // long enough in sim time for 100 Hz telemetry at speed max
   auto r = c->submit(spec);
   ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
   c->clear_telemetry();
@@ -183,11 +192,13 @@ TEST_P(Gateway, AnUnreachableTargetIsRefusedWithItsReasonAndTheArmNeverMoves) {
   auto t = c->submit(spec);
   EXPECT_EQ(t.state(), v1::JOB_STATE_REJECTED);
   EXPECT_NE(t.error().message().find("sample"), std::string::npos) << t.error().message();
-  EXPECT_NE(t.error().field().find("trajectory.waypoints["), std::string::npos) << t.error().field();
+  EXPECT_NE(t.error().field().find("trajectory.waypoints["), std::string::npos)
+      << t.error().field();
   std::this_thread::sleep_for(300ms);
   const auto after = fresh_telemetry(*c);
   ASSERT_TRUE(after);
-  for (int i = 0; i < 6; ++i) EXPECT_EQ(before->commanded_servo_deg(i), after->commanded_servo_deg(i)) << "M" << i + 1;
+  for (int i = 0; i < 6; ++i)
+    EXPECT_EQ(before->commanded_servo_deg(i), after->commanded_servo_deg(i)) << "M" << i + 1;
   EXPECT_EQ(c->list_jobs(true).jobs_size(), 0);
 }
 
@@ -210,7 +221,8 @@ TEST_P(Gateway, CancelMidJobStopsTheArm) {
   std::this_thread::sleep_for(300ms);
   const auto b = fresh_telemetry(*c);
   ASSERT_TRUE(a && b);
-  for (int i = 0; i < 6; ++i) EXPECT_EQ(a->commanded_servo_deg(i), b->commanded_servo_deg(i)) << "M" << i + 1;
+  for (int i = 0; i < 6; ++i)
+    EXPECT_EQ(a->commanded_servo_deg(i), b->commanded_servo_deg(i)) << "M" << i + 1;
   EXPECT_GT(std::abs(a->commanded_servo_deg(0) - 20.0), 1.0) << "the move ran to its end";
   try {
     c->cancel(r.job_id());
@@ -253,7 +265,8 @@ TEST_P(Gateway, TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHold
   auto base = worker->submit(job);
   const v1::Job baseline = worker->wait_job(base.job_id(), 60s);
   ASSERT_EQ(baseline.state(), v1::JOB_STATE_SUCCEEDED);
-  ASSERT_EQ(worker->wait_job(worker->submit(home()).job_id(), 60s).state(), v1::JOB_STATE_SUCCEEDED);
+  ASSERT_EQ(worker->wait_job(worker->submit(home()).job_id(), 60s).state(),
+            v1::JOB_STATE_SUCCEEDED);
 
   std::vector<std::unique_ptr<Client>> monitors;
   for (int i = 0; i < 10; ++i) {
@@ -268,7 +281,8 @@ TEST_P(Gateway, TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHold
   ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED);
   const v1::Job timed = worker->wait_job(r.job_id(), 60s);
   ASSERT_EQ(timed.state(), v1::JOB_STATE_SUCCEEDED);
-  EXPECT_NEAR(timed.finished_s() - timed.started_s(), baseline.finished_s() - baseline.started_s(), 0.021);
+  EXPECT_NEAR(timed.finished_s() - timed.started_s(), baseline.finished_s() - baseline.started_s(),
+              0.021);
   EXPECT_EQ(timed.planned_duration_s(), baseline.planned_duration_s());
   std::this_thread::sleep_for(200ms);
   for (auto& m : monitors) {
@@ -341,7 +355,8 @@ TEST_P(Gateway, BadFramesEachGetAnErrorAndTheServerStaysUpForOthers) {
     EXPECT_EQ(m->request_id(), 7u);
   }
   {  // A NaN coordinate.
-    auto r = bystander->submit(pick_place(point(std::nan(""), 0, 100), point(100, 100, 50), v1::OBJECT_KIND_NONE));
+    auto r = bystander->submit(
+        pick_place(point(std::nan(""), 0, 100), point(100, 100, 50), v1::OBJECT_KIND_NONE));
     EXPECT_EQ(r.state(), v1::JOB_STATE_REJECTED);
     EXPECT_EQ(r.error().code(), v1::INVALID_ARGUMENT);
     EXPECT_EQ(r.error().field(), "pick_place.pick.x_mm");
@@ -404,7 +419,8 @@ std::string config_with_small_event_bound(const std::string& path) {
   if (root["backend"] && root["backend"]["twin"]) {
     for (const char* key : {"urdf", "scene"}) {
       YAML::Node n = root["backend"]["twin"][key];
-      if (n && std::filesystem::path(n.as<std::string>()).is_relative()) n = (dir / n.as<std::string>()).string();
+      if (n && std::filesystem::path(n.as<std::string>()).is_relative())
+        n = (dir / n.as<std::string>()).string();
     }
   }
   root["limits"]["max_pending_events"] = 16;
@@ -471,7 +487,8 @@ TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobod
     ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
     ids.push_back(r.job_id());
   }
-  for (std::uint64_t id : ids) EXPECT_EQ(worker->wait_job(id, 30s).state(), v1::JOB_STATE_SUCCEEDED);
+  for (std::uint64_t id : ids)
+    EXPECT_EQ(worker->wait_job(id, 30s).state(), v1::JOB_STATE_SUCCEEDED);
 
   // The stalled client reads again: what was already on its way, then a Goodbye saying
   // SLOW_CONSUMER, then the end of the stream.

@@ -6,12 +6,11 @@
 #include <sys/time.h>
 
 #include <array>
+#include <boost/asio.hpp>
 #include <chrono>
 #include <optional>
 #include <string>
 #include <utility>
-
-#include <boost/asio.hpp>
 
 #include "braccio/api.hpp"
 #include "braccio/gateway/framing.hpp"
@@ -25,7 +24,9 @@ class RawConnection {
     timeval tv{5, 0};
     setsockopt(socket_.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
   }
-  void send_bytes(const std::string& bytes) { boost::asio::write(socket_, boost::asio::buffer(bytes)); }
+  void send_bytes(const std::string& bytes) {
+    boost::asio::write(socket_, boost::asio::buffer(bytes));
+  }
   void send(const v1::ClientMessage& m) { send_bytes(gateway::encode_frame(m)); }
   /// The next whole ServerMessage, or empty on close or after 5 s; telemetry is skipped.
   std::optional<v1::ServerMessage> receive() {

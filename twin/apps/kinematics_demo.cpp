@@ -38,11 +38,12 @@ void show(const ArmModel& model, const char* label, const Eigen::Vector3d& targe
   for (size_t i = 0; i < 4; ++i) truncated[i] = std::trunc(logical[i]);
   const Eigen::Vector3d truncated_reach =
       gripper_centre_pose(model, from_seed_degrees(model, truncated)).translation() * 1e3;
-  std::printf("phi %7.2f deg  logical %7.3f %7.3f %7.3f %7.3f  servo M1..M4 %6.2f %6.2f %6.2f %6.2f"
-              "  FK error %.1e mm  (truncated to whole degrees: misses by %.1f mm)\n",
-              rad_to_deg(result->approach_angle), logical[0], logical[1], logical[2], logical[3],
-              servo[0], servo[1], servo[2], servo[3], (reached - target_mm).norm(),
-              (truncated_reach - target_mm).norm());
+  std::printf(
+      "phi %7.2f deg  logical %7.3f %7.3f %7.3f %7.3f  servo M1..M4 %6.2f %6.2f %6.2f %6.2f"
+      "  FK error %.1e mm  (truncated to whole degrees: misses by %.1f mm)\n",
+      rad_to_deg(result->approach_angle), logical[0], logical[1], logical[2], logical[3], servo[0],
+      servo[1], servo[2], servo[3], (reached - target_mm).norm(),
+      (truncated_reach - target_mm).norm());
 }
 
 }  // namespace
@@ -54,17 +55,21 @@ int main(int argc, char** argv) {
     std::printf("Braccio model from %s: %zu links, %.0f g, reach %.0f mm\n", urdf.c_str(),
                 model.links().size(), model.total_mass() * 1e3,
                 (model.planar_chain().upper_arm + model.planar_chain().forearm +
-                 model.planar_chain().hand) * 1e3);
+                 model.planar_chain().hand) *
+                    1e3);
     const Eigen::Vector3d home = gripper_centre_pose(model, model.home()).translation() * 1e3;
-    std::printf("home (servo 90 everywhere): gripper centre at (%.1f, %.1f, %.1f) mm\n\n",
-                home.x(), home.y(), home.z());
-    std::printf("The seed's worked example (seed's answers: pick 135 93 179 160, place 44 93 179 "
-                "160, pick2 38 46 56 1):\n");
+    std::printf("home (servo 90 everywhere): gripper centre at (%.1f, %.1f, %.1f) mm\n\n", home.x(),
+                home.y(), home.z());
+    std::printf(
+        "The seed's worked example (seed's answers: pick 135 93 179 160, place 44 93 179 "
+        "160, pick2 38 46 56 1):\n");
     const struct {
       const char* label;
       Eigen::Vector3d target;
-    } targets[] = {{"pick", {-130, -130, 10}}, {"place", {-130, 130, 10}},
-                   {"pick2", {160, -200, 10}}, {"far", {500, 0, 0}}};
+    } targets[] = {{"pick", {-130, -130, 10}},
+                   {"place", {-130, 130, 10}},
+                   {"pick2", {160, -200, 10}},
+                   {"far", {500, 0, 0}}};
     for (const auto& t : targets) {
       show(model, t.label, t.target, IkStrategy::kSeedSweep);
       show(model, t.label, t.target, IkStrategy::kTopDown);

@@ -8,12 +8,11 @@
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
-#include <random>
-#include <vector>
-
 #include <kdl/chain.hpp>
 #include <kdl/chainfksolverpos_recursive.hpp>
 #include <kdl/chainiksolverpos_lma.hpp>
+#include <random>
+#include <vector>
 
 #include "braccio/model/arm_model.hpp"
 #include "braccio/model/forward_kinematics.hpp"
@@ -65,10 +64,9 @@ KDL::Chain kdl_chain(const ArmModel& model) {
                                   KDL::Frame(KDL::Rotation::Quaternion(r.x(), r.y(), r.z(), r.w()),
                                              KDL::Vector(t.x(), t.y(), t.z()))));
     if (joint->type == JointType::kRevolute) {
-      chain.addSegment(KDL::Segment(KDL::Joint(joint->name, KDL::Vector::Zero(),
-                                               KDL::Vector(joint->axis.x(), joint->axis.y(),
-                                                           joint->axis.z()),
-                                               KDL::Joint::RotAxis)));
+      chain.addSegment(KDL::Segment(KDL::Joint(
+          joint->name, KDL::Vector::Zero(),
+          KDL::Vector(joint->axis.x(), joint->axis.y(), joint->axis.z()), KDL::Joint::RotAxis)));
     }
   }
   return chain;
@@ -155,13 +153,16 @@ int main(int argc, char** argv) {
 
   double ours_worst_mm = 0.0;
   for (size_t i = 0; i < targets.size(); ++i) {
-    ours_worst_mm = std::max(
-        ours_worst_mm, (gripper_centre_pose(model, poses[i]).translation() - targets[i]).norm() * 1e3);
+    ours_worst_mm =
+        std::max(ours_worst_mm,
+                 (gripper_centre_pose(model, poses[i]).translation() - targets[i]).norm() * 1e3);
   }
   std::printf("\nKDL / top_down median ratio: %.1fx   KDL / seed_sweep: %.1fx\n",
-              kdl_figures.median_ns / top_down.median_ns, kdl_figures.median_ns / seed_sweep.median_ns);
-  std::printf("worst position error: closed form %.2g mm; KDL %.2g mm, %d of %zu solves reported "
-              "failure (KDL ignores joint limits)\n",
-              ours_worst_mm, kdl_worst_mm, kdl_failures, targets.size());
+              kdl_figures.median_ns / top_down.median_ns,
+              kdl_figures.median_ns / seed_sweep.median_ns);
+  std::printf(
+      "worst position error: closed form %.2g mm; KDL %.2g mm, %d of %zu solves reported "
+      "failure (KDL ignores joint limits)\n",
+      ours_worst_mm, kdl_worst_mm, kdl_failures, targets.size());
   return 0;
 }

@@ -1,10 +1,10 @@
 #include "braccio/model/arm_model.hpp"
 
+#include <gtest/gtest.h>
+
 #include <fstream>
 #include <regex>
 #include <sstream>
-
-#include <gtest/gtest.h>
 
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/model/units.hpp"
@@ -30,14 +30,12 @@ TEST(ArmModel, LinkLengthsAreTheSeedsFromTheUrdf) {
   EXPECT_NEAR(m_to_mm(chain.hand), 185.0, 1e-12);
 }
 
-TEST(ArmModel, MassIsTheSeeds792Grams) {
-  EXPECT_NEAR(braccio().total_mass(), 0.792, 1e-12);
-}
+TEST(ArmModel, MassIsTheSeeds792Grams) { EXPECT_NEAR(braccio().total_mass(), 0.792, 1e-12); }
 
 TEST(ArmModel, ServoChannelsPinsAndRatings) {
   const ArmModel& model = braccio();
-  const char* names[kJointCount] = {"base", "shoulder", "elbow", "wrist_pitch", "wrist_roll",
-                                    "gripper"};
+  const char* names[kJointCount] = {"base",        "shoulder",   "elbow",
+                                    "wrist_pitch", "wrist_roll", "gripper"};
   const int pins[kJointCount] = {11, 10, 9, 6, 5, 3};
   for (int i = 0; i < kJointCount; ++i) {
     const Joint& joint = model.actuated_joint(i);
@@ -63,7 +61,7 @@ TEST(ArmModel, ServoRangesAreTheLibrarysLimits) {
   // Braccio library / AD: base 0-180, shoulder 15-165, elbow, wrist pitch and roll 0-180,
   // gripper 10 (open) - 73 (closed).
   const double expected[kJointCount][2] = {{0, 180}, {15, 165}, {0, 180},
-                                           {0, 180}, {0, 180}, {10, 73}};
+                                           {0, 180}, {0, 180},  {10, 73}};
   for (int i = 0; i < kJointCount; ++i) {
     const ServoRange range = servo_range(braccio(), i);
     EXPECT_NEAR(range.low_deg, expected[i][0], 1e-9) << "M" << i + 1;

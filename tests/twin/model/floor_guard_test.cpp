@@ -1,8 +1,8 @@
 #include "braccio/model/floor_guard.hpp"
 
-#include <algorithm>
-
 #include <gtest/gtest.h>
+
+#include <algorithm>
 
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"

@@ -1,8 +1,8 @@
 #include "braccio/model/forward_kinematics.hpp"
 
-#include <random>
-
 #include <gtest/gtest.h>
+
+#include <random>
 
 #include "braccio/model/seed_convention.hpp"
 #include "braccio/model/units.hpp"
@@ -61,7 +61,8 @@ TEST(ForwardKinematics, OneJointAtATime) {
   // elbow's height, 70 + 125 mm.
   JointPositions q = JointPositions::Zero();
   q[kElbow] = kPi / 2;
-  EXPECT_TRUE(gripper_centre_pose(model, q).translation().isApprox(testing::mm(310, 0, 195), 1e-12));
+  EXPECT_TRUE(
+      gripper_centre_pose(model, q).translation().isApprox(testing::mm(310, 0, 195), 1e-12));
   // Base alone turns every frame about z and moves nothing on the axis.
   q.setZero();
   q[kShoulder] = 0.3;
@@ -91,7 +92,8 @@ TEST(ForwardKinematics, FingertipsAndOpening) {
   // Pads 8 mm thick whose inner faces are 45 mm either side of the centre line; tips 12 mm
   // beyond the gripper centre.
   EXPECT_TRUE(X[static_cast<size_t>(left)].translation().isApprox(testing::mm(0, 49, 517), 1e-12));
-  EXPECT_TRUE(X[static_cast<size_t>(right)].translation().isApprox(testing::mm(0, -49, 517), 1e-12));
+  EXPECT_TRUE(
+      X[static_cast<size_t>(right)].translation().isApprox(testing::mm(0, -49, 517), 1e-12));
 }
 
 TEST(ForwardKinematics, GripperPoseMatchesTheFullChain) {
@@ -125,8 +127,8 @@ TEST(ForwardKinematics, SeedDhTableAndUrdfChainAgreeOn10000RandomPoses) {
     // The DH frame 4's x axis is the hand's direction, the URDF gripper frame's z axis. (The
     // seed's fifth row turns about the pitch axis z4, not the hand's axis, so it is not the
     // wrist roll: only positions and the hand's direction can agree.)
-    const Eigen::Matrix4d T4 = seed_forward(to_seed_degrees(model, q), 0.0) *
-                               dh_transform(0, 0, 0, kPi / 2).inverse();
+    const Eigen::Matrix4d T4 =
+        seed_forward(to_seed_degrees(model, q), 0.0) * dh_transform(0, 0, 0, kPi / 2).inverse();
     worst_direction =
         std::max(worst_direction, (T4.block<3, 1>(0, 0) - X_WG.linear().col(2)).norm());
   }

@@ -16,13 +16,13 @@ namespace braccio::model::testing {
 inline std::vector<Eigen::Vector3d> make_ws_points() {
   std::vector<Eigen::Vector3d> points;
   for (double radius : {1.0, 101.0, 201.0, 301.0, 400.0}) {
-    for (int i = 0; i <= 10; ++i) {      // elevation
-      for (int j = 0; j <= 10; ++j) {    // azimuth
+    for (int i = 0; i <= 10; ++i) {    // elevation
+      for (int j = 0; j <= 10; ++j) {  // azimuth
         const double elevation = (-10 + 2 * i) / 10.0 * kPi / 2;
         const double azimuth = (-10 + 2 * j) / 10.0 * kPi;
-        const Eigen::Vector3d p = radius * Eigen::Vector3d(std::cos(elevation) * std::cos(azimuth),
-                                                           std::cos(elevation) * std::sin(azimuth),
-                                                           std::sin(elevation));
+        const Eigen::Vector3d p =
+            radius * Eigen::Vector3d(std::cos(elevation) * std::cos(azimuth),
+                                     std::cos(elevation) * std::sin(azimuth), std::sin(elevation));
         const bool in_cylinder = std::hypot(p.x(), p.y()) < 120.0 && p.z() < 220.0;
         if (p.z() >= 0 && !in_cylinder) points.push_back(p * 1e-3);
       }

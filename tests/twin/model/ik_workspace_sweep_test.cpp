@@ -2,10 +2,10 @@
 // form refuses, a dense search over the approach angle that finds no solution either.
 // Slow (about a minute): labelled "slow".
 
+#include <gtest/gtest.h>
+
 #include <cstdio>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
@@ -46,11 +46,13 @@ TEST(IkWorkspaceSweep, TopDownOn100000RandomPointsFailsOnlyWhereNoSolutionExists
       ++seed_solved;
       ASSERT_TRUE(result) << "the seed's sweep solves (" << p.transpose() * 1e3
                           << ") mm but top_down refuses it";
-      worst_mm = std::max(worst_mm, (gripper_centre_pose(braccio(), seed->q).translation() - p).norm() * 1e3);
+      worst_mm = std::max(worst_mm,
+                          (gripper_centre_pose(braccio(), seed->q).translation() - p).norm() * 1e3);
     }
     if (result) {
       ++solved;
-      worst_mm = std::max(worst_mm, (gripper_centre_pose(braccio(), result->q).translation() - p).norm() * 1e3);
+      worst_mm = std::max(
+          worst_mm, (gripper_centre_pose(braccio(), result->q).translation() - p).norm() * 1e3);
       ASSERT_FALSE(check_joint_limits(braccio(), result->q));
     } else {
       ++refused;
@@ -62,9 +64,10 @@ TEST(IkWorkspaceSweep, TopDownOn100000RandomPointsFailsOnlyWhereNoSolutionExists
   }
   // The seed's whole-degree sweep misses the points whose feasible approach angles lie
   // between two whole degrees.
-  std::printf("top_down: %d solved, %d refused; seed_sweep: %d solved; worst |FK(IK(p)) - p| = "
-              "%.3g mm\n",
-              solved, refused, seed_solved, worst_mm);
+  std::printf(
+      "top_down: %d solved, %d refused; seed_sweep: %d solved; worst |FK(IK(p)) - p| = "
+      "%.3g mm\n",
+      solved, refused, seed_solved, worst_mm);
   EXPECT_LT(worst_mm, 1e-6);
   // Every refusal: no approach angle on a 0.05-degree grid has a solution either.
   for (const Eigen::Vector3d& p : refused_points) {

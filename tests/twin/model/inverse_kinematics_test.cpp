@@ -1,9 +1,9 @@
 #include "braccio/model/inverse_kinematics.hpp"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
-
-#include <gtest/gtest.h>
 
 #include "braccio/model/floor_guard.hpp"
 #include "braccio/model/forward_kinematics.hpp"

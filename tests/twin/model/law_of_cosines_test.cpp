@@ -1,9 +1,9 @@
 #include "braccio/model/law_of_cosines.hpp"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
-
-#include <gtest/gtest.h>
 
 #include "braccio/model/units.hpp"
 

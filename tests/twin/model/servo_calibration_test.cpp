@@ -1,8 +1,8 @@
 #include "braccio/model/servo_calibration.hpp"
 
-#include <limits>
-
 #include <gtest/gtest.h>
+
+#include <limits>
 
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/units.hpp"
@@ -64,8 +64,8 @@ TEST(ServoCalibration, RefusesOutOfRangeAndNonFiniteServoAngles) {
   const auto open_too_far = servo_to_joints(braccio(), {90, 90, 90, 90, 90, 5});
   ASSERT_FALSE(open_too_far);
   EXPECT_EQ(open_too_far.error(), "M6 (gripper) = 5 deg is outside 10..73 deg");
-  const auto nan = servo_to_joints(
-      braccio(), {90, 90, std::numeric_limits<double>::quiet_NaN(), 90, 90, 73});
+  const auto nan =
+      servo_to_joints(braccio(), {90, 90, std::numeric_limits<double>::quiet_NaN(), 90, 90, 73});
   ASSERT_FALSE(nan);
   EXPECT_NE(nan.error().find("M3 (elbow) is nan"), std::string::npos) << nan.error();
 }

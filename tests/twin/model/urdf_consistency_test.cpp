@@ -1,9 +1,9 @@
 // The URDF's inertias are those of each link's collision shape with the link's mass (uniform
 // density), so that editing a shape or a mass without its inertia fails here.
 
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "braccio/model/arm_model.hpp"
 #include "test_model.hpp"
@@ -46,7 +46,9 @@ TEST(UrdfConsistency, InertiasAreThoseOfTheShapes) {
     const Eigen::Matrix3d expected = shape_inertia(shape, link.inertial->mass);
     // The URDF writes 9 significant digits.
     EXPECT_TRUE(link.inertial->inertia.isApprox(expected, 1e-8))
-        << link.name << ":\n" << link.inertial->inertia << "\nexpected\n" << expected;
+        << link.name << ":\n"
+        << link.inertial->inertia << "\nexpected\n"
+        << expected;
     EXPECT_GT(link.inertial->mass, 0.0);
     ++checked;
   }

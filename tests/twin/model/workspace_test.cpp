@@ -1,8 +1,8 @@
 #include "braccio/model/workspace.hpp"
 
-#include <limits>
-
 #include <gtest/gtest.h>
+
+#include <limits>
 
 #include "test_model.hpp"
 

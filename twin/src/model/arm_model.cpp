@@ -1,14 +1,14 @@
 #include "braccio/model/arm_model.hpp"
 
+#include <console_bridge/console.h>
+#include <tinyxml.h>
+#include <urdf_parser/urdf_parser.h>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <map>
 #include <sstream>
-
-#include <console_bridge/console.h>
-#include <tinyxml.h>
-#include <urdf_parser/urdf_parser.h>
 
 #include "braccio/model/units.hpp"
 
@@ -174,8 +174,9 @@ ArmModel ArmModel::parse(std::string_view urdf_xml, std::string_view source_name
         joint.type = JointType::kFixed;
         break;
       default:
-        fail(source, "joint " + joint_name + ": only revolute, prismatic and fixed joints are "
-                                             "supported (the Braccio has no other kind)");
+        fail(source, "joint " + joint_name +
+                         ": only revolute, prismatic and fixed joints are "
+                         "supported (the Braccio has no other kind)");
     }
     joint.parent_link = link_ids.at(src->parent_link_name);
     joint.child_link = link_ids.at(src->child_link_name);
@@ -238,7 +239,8 @@ ArmModel ArmModel::parse(std::string_view urdf_xml, std::string_view source_name
                        servo.channel + "\"");
     }
     const int index = servo.channel[1] - '1';
-    if (seen[static_cast<size_t>(index)]) fail(source, "servo channel " + servo.channel + " used twice");
+    if (seen[static_cast<size_t>(index)])
+      fail(source, "servo channel " + servo.channel + " used twice");
     seen[static_cast<size_t>(index)] = true;
     servo.pin = static_cast<int>(attribute_double(e, "pin", source));
     const char* servo_model = e.Attribute("model");
@@ -257,7 +259,8 @@ ArmModel ArmModel::parse(std::string_view urdf_xml, std::string_view source_name
       fail(source, "joint " + joint.name + " is fixed and cannot have a servo");
     }
     servo.max_acceleration = attribute_double(e, "acceleration", source);
-    if (servo.max_acceleration <= 0) fail(source, "joint " + joint.name + ": acceleration must be positive");
+    if (servo.max_acceleration <= 0)
+      fail(source, "joint " + joint.name + ": acceleration must be positive");
     joint.servo = servo;
     joint.actuated_index = index;
     model.actuated_[static_cast<size_t>(index)] = id;
@@ -299,8 +302,7 @@ ArmModel ArmModel::parse(std::string_view urdf_xml, std::string_view source_name
 void ArmModel::derive_planar_chain() {
   const auto require = [&](bool ok, const std::string& what) {
     if (!ok) {
-      fail(source_, "the closed-form IK needs " + what +
-                        "; this URDF does not have that shape");
+      fail(source_, "the closed-form IK needs " + what + "; this URDF does not have that shape");
     }
   };
   const Joint& base = actuated_joint(kBase);
@@ -337,14 +339,16 @@ void ArmModel::derive_planar_chain() {
 
   for (int k = 0; k < 3; ++k) {
     const Joint& joint = actuated_joint(kShoulder + k);
-    planar_.pitch_axis_sign[static_cast<size_t>(k)] = axis_sign(joint.axis, Eigen::Vector3d::UnitY());
-    require(joint.type == JointType::kRevolute && planar_.pitch_axis_sign[static_cast<size_t>(k)] != 0.0,
+    planar_.pitch_axis_sign[static_cast<size_t>(k)] =
+        axis_sign(joint.axis, Eigen::Vector3d::UnitY());
+    require(joint.type == JointType::kRevolute &&
+                planar_.pitch_axis_sign[static_cast<size_t>(k)] != 0.0,
             "shoulder, elbow and wrist pitch turning about y");
   }
   const Joint& roll = actuated_joint(kWristRoll);
-  require(roll.type == JointType::kRevolute &&
-              axis_sign(roll.axis, Eigen::Vector3d::UnitZ()) != 0.0,
-          "the wrist roll turning about the hand's axis (z)");
+  require(
+      roll.type == JointType::kRevolute && axis_sign(roll.axis, Eigen::Vector3d::UnitZ()) != 0.0,
+      "the wrist roll turning about the hand's axis (z)");
   require(planar_.upper_arm > 0 && planar_.forearm > 0 && planar_.hand > 0,
           "positive link lengths");
 

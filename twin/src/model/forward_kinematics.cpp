@@ -41,9 +41,9 @@ void forward_kinematics(const ArmModel& model, const JointPositions& q,
   X_WL.resize(model.links().size());
   X_WL[static_cast<size_t>(model.root_link())] = Eigen::Isometry3d::Identity();
   for (const Joint& joint : model.joints()) {  // topological order: the parent is already placed
-    X_WL[static_cast<size_t>(joint.child_link)] = X_WL[static_cast<size_t>(joint.parent_link)] *
-                                                  joint.X_PJ *
-                                                  joint_motion(joint, joint_position(model, joint, q));
+    X_WL[static_cast<size_t>(joint.child_link)] =
+        X_WL[static_cast<size_t>(joint.parent_link)] * joint.X_PJ *
+        joint_motion(joint, joint_position(model, joint, q));
   }
 }
 

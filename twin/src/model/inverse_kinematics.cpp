@@ -20,7 +20,6 @@ namespace {
 constexpr double kLimitSlack = 1e-10;
 constexpr double kTwoPi = 2.0 * kPi;
 
-
 // A joint's range of angles. contains_direction tests an angle given as (cos, sin) without
 // atan2, by which side of the range's ends it lies: the hot path of the IK rejects most
 // candidate poses this way.
@@ -207,7 +206,8 @@ int boundary_candidates(const Planar& P, Vec2 t, Boundary out[kMaxCandidates]) {
     for (int i = 0; i < n; ++i) out[count++] = {hand_angle(points[i]), kBothBranches};
   }
   // Upper arm at a shoulder limit: the elbow is fixed, the wrist is l3 from it and l4 from t.
-  for (const Vec2 end : {Vec2{P.theta2.cos_lo, P.theta2.sin_lo}, Vec2{P.theta2.cos_hi, P.theta2.sin_hi}}) {
+  for (const Vec2 end :
+       {Vec2{P.theta2.cos_lo, P.theta2.sin_lo}, Vec2{P.theta2.cos_hi, P.theta2.sin_hi}}) {
     const Vec2 elbow{P.l2 * end.x, P.l2 * end.y};
     const int n = intersect_circles(elbow, P.l3, t, P.l4, points);
     for (int i = 0; i < n; ++i) {
@@ -248,7 +248,7 @@ std::string format_mm_point(const Eigen::Vector3d& p) {
 struct PlanarTarget {
   double theta1;  // base angle about +z (rad)
   bool flipped;
-  Vec2 t;         // planar target: (signed reach, height above the shoulder axis)
+  Vec2 t;  // planar target: (signed reach, height above the shoulder axis)
 };
 
 struct Solver {
@@ -314,8 +314,7 @@ struct Solver {
               where + " is reachable only by poses under the floor guard: " + floor->message};
     }
     if (target_count == 0) {
-      return {IkFailureReason::kJointLimit,
-              where + " needs a base angle outside the base's range"};
+      return {IkFailureReason::kJointLimit, where + " needs a base angle outside the base's range"};
     }
     const Vec2 t = targets[0].t;
     const double distance = std::hypot(t.x, t.y);
@@ -341,10 +340,10 @@ struct Solver {
                     rad_to_deg(request.approach_angle));
       approach = angle;
     }
-    return {IkFailureReason::kJointLimit,
-            where + " is within reach, but " + approach +
-                " keeps every joint within its servo range (" + range(kShoulder) + ", " +
-                range(kElbow) + ", " + range(kWristPitch) + ")"};
+    return {IkFailureReason::kJointLimit, where + " is within reach, but " + approach +
+                                              " keeps every joint within its servo range (" +
+                                              range(kShoulder) + ", " + range(kElbow) + ", " +
+                                              range(kWristPitch) + ")"};
   }
 
   IkResult top_down(const PlanarTarget* targets, int target_count) const {
@@ -362,7 +361,8 @@ struct Solver {
     constexpr double kTie = 1e-9;  // rad: approach angles closer than this are equally good
     std::array<Candidate, 2 * (kMaxCandidates + 1)> candidates;
     int candidate_count = 0;
-    for (int k = 0; k < target_count; ++k) candidates[static_cast<size_t>(candidate_count++)] = {{0.0, -1.0}, k, kBothBranches};
+    for (int k = 0; k < target_count; ++k)
+      candidates[static_cast<size_t>(candidate_count++)] = {{0.0, -1.0}, k, kBothBranches};
 
     struct Option {  // plain data: no zeroing of the whole array on every call
       double joint_distance;
@@ -378,12 +378,13 @@ struct Solver {
       int option_count = 0;
       for (int member = next; next < candidate_count; ++next) {
         const Candidate& c = candidates[static_cast<size_t>(next)];
-        if (next > member && (c.u.y > leader.u.y + kTieUy ||
-                              c.from_down() > leader.from_down() + kTie)) {
+        if (next > member &&
+            (c.u.y > leader.u.y + kTieUy || c.from_down() > leader.from_down() + kTie)) {
           break;
         }
         for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
-          if (!(c.branches & (branch == ElbowBranch::kSeed ? kSeedBranch : kMirrorBranch))) continue;
+          if (!(c.branches & (branch == ElbowBranch::kSeed ? kSeedBranch : kMirrorBranch)))
+            continue;
           const std::optional<PlanarPose> pose = solve_planar(P, targets[c.target].t, c.u, branch);
           if (!pose) continue;
           Option& option = options[static_cast<size_t>(option_count++)];
@@ -393,8 +394,9 @@ struct Solver {
         }
       }
       if (option_count > 1) {
-        std::sort(options.begin(), options.begin() + option_count,
-                  [](const Option& a, const Option& b) { return a.joint_distance < b.joint_distance; });
+        std::sort(
+            options.begin(), options.begin() + option_count,
+            [](const Option& a, const Option& b) { return a.joint_distance < b.joint_distance; });
       }
       for (int i = 0; i < option_count; ++i) {
         const Option& option = options[static_cast<size_t>(i)];
@@ -463,7 +465,8 @@ struct Solver {
     const int n_boundaries = boundary_candidates(P, target.t, boundaries);
     double phis[kMaxCandidates + 1];
     int n = 0;
-    for (int i = 0; i < n_boundaries; ++i) phis[n++] = std::atan2(boundaries[i].u.y, boundaries[i].u.x);
+    for (int i = 0; i < n_boundaries; ++i)
+      phis[n++] = std::atan2(boundaries[i].u.y, boundaries[i].u.x);
     if (n == 0) phis[n++] = -kPi;  // no boundary: each branch is feasible everywhere or nowhere
     std::sort(phis, phis + n);
 
@@ -517,8 +520,9 @@ struct Solver {
 std::optional<IkFailure> check_request(const ArmModel& model, const IkRequest& request) {
   const auto non_finite = [](const std::string& what) {
     return IkFailure{IkFailureReason::kNonFiniteInput,
-                     what + " is not a finite number; coordinates are finite millimetres and "
-                            "angles finite degrees"};
+                     what +
+                         " is not a finite number; coordinates are finite millimetres and "
+                         "angles finite degrees"};
   };
   static constexpr const char* kAxis[3] = {"x", "y", "z"};
   for (int i = 0; i < 3; ++i) {

@@ -31,10 +31,9 @@ std::optional<TriangleAngle> law_of_cosines(double opposite, double adjacent_a, 
 
   TriangleAngle angle;
   angle.sin = std::min(1.0, 2.0 * *area / (adjacent_a * adjacent_b));
-  angle.cos = std::clamp(
-      (adjacent_a * adjacent_a + adjacent_b * adjacent_b - opposite * opposite) /
-          (2.0 * adjacent_a * adjacent_b),
-      -1.0, 1.0);
+  angle.cos = std::clamp((adjacent_a * adjacent_a + adjacent_b * adjacent_b - opposite * opposite) /
+                             (2.0 * adjacent_a * adjacent_b),
+                         -1.0, 1.0);
   return angle;
 }
 

@@ -36,9 +36,9 @@ Expected<JointPositions, std::string> servo_to_joints(const ArmModel& model,
     // Half a micro-degree of slack so that a limit converted to servo degrees and back passes.
     constexpr double kSlackDeg = 5e-7;
     if (value < range.low_deg - kSlackDeg || value > range.high_deg + kSlackDeg) {
-      return unexpected("M" + std::to_string(i + 1) + " (" + joint.name + ") = " +
-                        format_deg(value) + " deg is outside " + format_deg(range.low_deg) +
-                        ".." + format_deg(range.high_deg) + " deg");
+      return unexpected("M" + std::to_string(i + 1) + " (" + joint.name +
+                        ") = " + format_deg(value) + " deg is outside " +
+                        format_deg(range.low_deg) + ".." + format_deg(range.high_deg) + " deg");
     }
     q[i] = std::clamp(joint.servo->to_joint(value), joint.lower, joint.upper);
   }

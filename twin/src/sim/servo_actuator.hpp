@@ -36,9 +36,9 @@ class ServoActuator {
   btMultiBody& body_;
   int link_;
   btMultiBodyJointMotor motor_;
-  double tau_;          // s, proportional band as a time constant
-  double max_speed_;    // rad/s or m/s
-  double max_accel_;    // rad/s^2 or m/s^2
+  double tau_;        // s, proportional band as a time constant
+  double max_speed_;  // rad/s or m/s
+  double max_accel_;  // rad/s^2 or m/s^2
   double step_s_;
   double target_ = 0.0;
   double demand_ = 0.0;  // the speed asked for at the last step

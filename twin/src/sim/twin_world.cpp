@@ -43,11 +43,11 @@ namespace {
 // few millimetres apart, which are not contacts yet.
 constexpr double kTouchDistance = 1e-4;
 // Beyond these a body has blown up: the arm cannot throw anything this fast or this far.
-constexpr double kMaxObjectSpeed = 50.0;      // m/s
-constexpr double kMaxObjectSpin = 2000.0;     // rad/s
-constexpr double kMaxObjectDistance = 10.0;   // m from the base
-constexpr double kMaxJointRateFactor = 10.0;  // x rated speed
-constexpr double kShapeMargin = 0.001;        // m, see arm_multibody.cpp
+constexpr double kMaxObjectSpeed = 50.0;        // m/s
+constexpr double kMaxObjectSpin = 2000.0;       // rad/s
+constexpr double kMaxObjectDistance = 10.0;     // m from the base
+constexpr double kMaxJointRateFactor = 10.0;    // x rated speed
+constexpr double kShapeMargin = 0.001;          // m, see arm_multibody.cpp
 constexpr double kStopBeyondRangeRad = 0.0175;  // 1 degree: mechanical stops past the servo range
 constexpr double kStopBeyondRangeM = 0.0005;    // 0.5 mm for the finger pads
 // The gripper counts as opening when its command is this much wider than its position.
@@ -222,8 +222,8 @@ TwinWorld::Impl::Impl(const model::ArmModel& m, const Scene& s,
     // the end of its range (IK solutions often are) then never leans on the stop, whose
     // constraint, engaged and released step by step, jolts the hand (0.8 mm of ball
     // penetration in one step, seen here).
-    const double stop = joint.type == model::JointType::kRevolute ? kStopBeyondRangeRad
-                                                                   : kStopBeyondRangeM;
+    const double stop =
+        joint.type == model::JointType::kRevolute ? kStopBeyondRangeRad : kStopBeyondRangeM;
     Stop& mechanical = stops.emplace_back();
     mechanical.lower = joint.lower - stop;
     mechanical.upper = joint.upper + stop;

@@ -27,8 +27,11 @@ namespace braccio {
 
 class ClientError : public std::runtime_error {
  public:
-  explicit ClientError(v1::Error error) : std::runtime_error(error.message()), error_(std::move(error)) {}
-  explicit ClientError(const std::string& message) : std::runtime_error(message) { error_.set_message(message); }
+  explicit ClientError(v1::Error error)
+      : std::runtime_error(error.message()), error_(std::move(error)) {}
+  explicit ClientError(const std::string& message) : std::runtime_error(message) {
+    error_.set_message(message);
+  }
   const v1::Error& error() const { return error_; }
   v1::ErrorCode code() const { return error_.code(); }
 
@@ -46,7 +49,7 @@ class Client {
     std::string client_name = "braccio-client";
     std::string token;
     Duration timeout = std::chrono::seconds(10);  // for each request
-    std::size_t telemetry_buffer = 100000;         // kept telemetry frames (oldest dropped)
+    std::size_t telemetry_buffer = 100000;        // kept telemetry frames (oldest dropped)
   };
 
   /// Connects and says Hello; throws ClientError if no gateway answers or it refuses us.

@@ -13,6 +13,7 @@
 //
 // Thread safety: push(), hold() and queued() may be called from any thread.
 
+#include <Eigen/Geometry>
 #include <array>
 #include <cstdint>
 #include <functional>
@@ -20,14 +21,12 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Geometry>
-
 #include "braccio/model/arm_model.hpp"
 
 namespace braccio::gateway {
 
 struct Setpoint {
-  std::uint64_t seq = 0;           // increasing; reported back as it is executed
+  std::uint64_t seq = 0;            // increasing; reported back as it is executed
   model::ServoDegrees servo_deg{};  // M1..M6
 };
 
@@ -40,18 +39,18 @@ struct ObjectReport {
 };
 
 struct BackendState {
-  double time_s = 0.0;               // the backend's clock (sim time on the twin)
+  double time_s = 0.0;  // the backend's clock (sim time on the twin)
   std::int64_t frame = 0;
-  model::ServoDegrees commanded{};   // latched this frame
+  model::ServoDegrees commanded{};  // latched this frame
   std::optional<model::ServoDegrees> measured;
-  std::uint64_t executed_seq = 0;    // last setpoint played (0: none yet)
-  std::size_t queued = 0;            // setpoints still queued after this frame
-  double gripper_opening_m = 0.0;    // between the pads (measured, or from the command)
+  std::uint64_t executed_seq = 0;  // last setpoint played (0: none yet)
+  std::size_t queued = 0;          // setpoints still queued after this frame
+  double gripper_opening_m = 0.0;  // between the pads (measured, or from the command)
   Eigen::Isometry3d X_WG = Eigen::Isometry3d::Identity();  // gripper centre
   std::vector<ObjectReport> objects;
   bool healthy = true;
-  std::string fault;                 // what went wrong, for a person
-  std::string refusal;               // the last setpoint refused this frame, if any
+  std::string fault;    // what went wrong, for a person
+  std::string refusal;  // the last setpoint refused this frame, if any
 };
 
 struct BackendCapabilities {
@@ -67,7 +66,7 @@ class Backend {
 
   virtual ~Backend() = default;
 
-  virtual std::string kind() const = 0;            // "twin" or "mega"
+  virtual std::string kind() const = 0;  // "twin" or "mega"
   virtual std::string description() const = 0;
   virtual BackendCapabilities capabilities() const = 0;
   virtual std::vector<std::string> object_names() const { return {}; }

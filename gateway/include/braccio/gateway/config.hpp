@@ -33,17 +33,17 @@ struct LimitsConfig {
   std::uint32_t max_pending_events = 1024;  // per client, responses and job events
   double slow_client_grace_s = 1.0;         // to flush a Goodbye before the socket is closed
   double accel_deg_s2 = 0.0;  // the planner's acceleration limit; 0 = each servo's own (URDF)
-  double default_speed_fraction = 0.6;      // of the rated speed, when a job gives 0
+  double default_speed_fraction = 0.6;  // of the rated speed, when a job gives 0
   std::uint32_t max_trajectory_waypoints = 2000;
   std::uint32_t max_trajectory_samples = 20000;
-  std::uint32_t job_history = 1000;         // finished jobs kept for GetJob / ListJobs
+  std::uint32_t job_history = 1000;  // finished jobs kept for GetJob / ListJobs
 };
 
 struct Config {
   std::filesystem::path source;  // the file, for messages
   std::string listen_address = "127.0.0.1";
   std::uint16_t port = 7447;
-  std::string token;             // empty: no token required
+  std::string token;               // empty: no token required
   std::string log_level = "info";  // trace, debug, info, warn, error, off
   BackendType backend = BackendType::kTwin;
   TwinConfig twin;

@@ -7,13 +7,13 @@
 // complete, before any of the body is buffered; after an oversized or invalid prefix the
 // decoder stays failed (the stream cannot be resynchronised) and yields nothing more.
 
+#include <google/protobuf/message_lite.h>
+
 #include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <string_view>
-
-#include <google/protobuf/message_lite.h>
 
 namespace braccio::gateway {
 
@@ -27,10 +27,10 @@ std::string encode_length(std::uint32_t size);
 class FrameDecoder {
  public:
   enum class Status {
-    kNeedMore,      // no whole frame yet
-    kFrame,         // body() holds one frame's body
-    kTooLarge,      // the prefix announces more than max_frame_bytes (failed for good)
-    kBadPrefix,     // the prefix is not a varint of at most 5 bytes (failed for good)
+    kNeedMore,   // no whole frame yet
+    kFrame,      // body() holds one frame's body
+    kTooLarge,   // the prefix announces more than max_frame_bytes (failed for good)
+    kBadPrefix,  // the prefix is not a varint of at most 5 bytes (failed for good)
   };
 
   explicit FrameDecoder(std::size_t max_frame_bytes) : max_(max_frame_bytes) {}

@@ -35,9 +35,11 @@ class JobEngine {
   /// Called for every change of a job, with the session that submitted it.
   using EventCallback = std::function<void(const v1::Job& job, std::uint64_t owner_session)>;
 
-  JobEngine(const Planner& planner, Backend& backend, const LimitsConfig& limits, EventCallback on_event);
+  JobEngine(const Planner& planner, Backend& backend, const LimitsConfig& limits,
+            EventCallback on_event);
 
-  v1::SubmitJobReply submit(const v1::JobSpec& spec, const std::string& client, std::uint64_t session);
+  v1::SubmitJobReply submit(const v1::JobSpec& spec, const std::string& client,
+                            std::uint64_t session);
   Expected<v1::Job, v1::Error> cancel(std::uint64_t job_id, const std::string& client);
   Expected<v1::Job, v1::Error> get(std::uint64_t job_id) const;
   v1::JobList list(const v1::ListJobs& request) const;
@@ -63,7 +65,7 @@ class JobEngine {
     std::uint64_t session = 0;
     std::uint64_t first_seq = 0;
     std::uint64_t last_seq = 0;
-    std::string watched;  // the object held since the lift
+    std::string watched;    // the object held since the lift
     int settle_frames = 0;  // frames since the last setpoint was played
   };
 

@@ -43,15 +43,15 @@ struct Plan {
   std::vector<model::ServoDegrees> frames;  // frame k plays at k * frame_s after the start
   std::vector<PlanPhase> phases;            // in order; phases[0].first_frame == 0
   std::optional<GraspCheck> grasp;
-  std::vector<std::string> warnings;        // for Job.warnings
-  model::ServoDegrees end{};                // the last frame (or the start, if no motion)
+  std::vector<std::string> warnings;  // for Job.warnings
+  model::ServoDegrees end{};          // the last frame (or the start, if no motion)
   double frame_s = 0.02;
   double duration_s() const { return static_cast<double>(frames.size()) * frame_s; }
   int phase_at(int frame) const;
 };
 
 struct MotionLimits {
-  model::ServoDegrees max_speed_deg_s{};   // at speed fraction 1
+  model::ServoDegrees max_speed_deg_s{};  // at speed fraction 1
   model::ServoDegrees max_accel_deg_s2{};
 };
 
@@ -87,12 +87,14 @@ class Planner {
   Expected<Plan, PlanError> plan(const v1::JobSpec& spec, const model::ServoDegrees& start,
                                  std::optional<double> object_yaw_rad = {}) const;
 
-  Expected<Plan, PlanError> joint_move(const v1::JointMove& m, const model::ServoDegrees& start) const;
+  Expected<Plan, PlanError> joint_move(const v1::JointMove& m,
+                                       const model::ServoDegrees& start) const;
   Expected<Plan, PlanError> home(const v1::Home& m, const model::ServoDegrees& start) const;
   Expected<Plan, PlanError> gripper(const v1::Gripper& m, const model::ServoDegrees& start) const;
   Expected<Plan, PlanError> pick_place(const v1::PickPlace& m, const model::ServoDegrees& start,
                                        std::optional<double> object_yaw_rad) const;
-  Expected<Plan, PlanError> trajectory(const v1::Trajectory& m, const model::ServoDegrees& start) const;
+  Expected<Plan, PlanError> trajectory(const v1::Trajectory& m,
+                                       const model::ServoDegrees& start) const;
 
   // Building blocks, exposed for tests. Frames exclude `from` and end exactly at the target.
   /// All joints arriving together, a synchronised trapezoidal (or triangular) profile.

@@ -15,15 +15,16 @@
 // The backend's frames come in on its thread and are posted to the io thread, where the job
 // engine and the telemetry see them in order.
 
+// <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
+// awaitable.hpp uses std::exchange without including it.
+#include <utility>
+
+#include <boost/asio.hpp>
 #include <cstdint>
 #include <map>
 #include <memory>
 #include <set>
 #include <string>
-
-#include <utility>  // before Asio: 1.74's awaitable.hpp uses std::exchange without it
-
-#include <boost/asio.hpp>
 
 #include "braccio/api.hpp"
 #include "braccio/gateway/backend.hpp"
@@ -42,7 +43,8 @@ class Server {
  public:
   /// Binds the listening socket (throws boost::system::system_error if it cannot) but accepts
   /// nothing until start().
-  Server(boost::asio::io_context& io, const Config& config, const model::ArmModel& model, Backend& backend);
+  Server(boost::asio::io_context& io, const Config& config, const model::ArmModel& model,
+         Backend& backend);
   ~Server();
 
   /// The bound port (the config's, or the one the OS chose for port 0).
@@ -56,7 +58,8 @@ class Server {
   // For sessions.
   void handle(Session& session, const v1::ClientMessage& message);
   /// Joins `session` to the telemetry tick of `rate_hz` (creating it if needed).
-  void join_rate(const std::shared_ptr<Session>& session, std::uint32_t rate_hz, std::uint64_t generation);
+  void join_rate(const std::shared_ptr<Session>& session, std::uint32_t rate_hz,
+                 std::uint64_t generation);
   const Config& config() const { return config_; }
   void remove(const std::shared_ptr<Session>& session);
   std::size_t session_count() const { return sessions_.size(); }

@@ -4,11 +4,10 @@
 // lengths (cscvn's "centripetal" choice of chord-length parameters), natural end conditions
 // for an open curve and periodic ones for a closed curve (first point == last point).
 
+#include <Eigen/Core>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 namespace braccio::gateway {
 

@@ -8,6 +8,7 @@
 //
 // Loading throws ModelError naming the file, the element and what was expected.
 
+#include <Eigen/Geometry>
 #include <array>
 #include <filesystem>
 #include <optional>
@@ -15,8 +16,6 @@
 #include <string>
 #include <string_view>
 #include <vector>
-
-#include <Eigen/Geometry>
 
 namespace braccio::model {
 
@@ -56,9 +55,9 @@ struct Shape {
 };
 
 struct Inertial {
-  double mass = 0.0;                                        // kg
-  Eigen::Isometry3d X_LC = Eigen::Isometry3d::Identity();   // centre of mass frame in link frame
-  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();        // about the COM, in X_LC's axes
+  double mass = 0.0;                                       // kg
+  Eigen::Isometry3d X_LC = Eigen::Isometry3d::Identity();  // centre of mass frame in link frame
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();       // about the COM, in X_LC's axes
 };
 
 /// joint = sign * (servo_deg - zero_deg) * unit_per_degree.
@@ -68,10 +67,12 @@ struct ServoCalibration {
   std::string servo_model;
   double zero_deg = 90.0;
   double sign = 1.0;
-  double unit_per_degree = 0.0;  // rad per degree (revolute) or m per degree (gripper)
-  double max_acceleration = 0.0; // rad/s^2 or m/s^2: how fast the servo's speed can change
+  double unit_per_degree = 0.0;   // rad per degree (revolute) or m per degree (gripper)
+  double max_acceleration = 0.0;  // rad/s^2 or m/s^2: how fast the servo's speed can change
 
-  double to_joint(double servo_deg) const { return sign * (servo_deg - zero_deg) * unit_per_degree; }
+  double to_joint(double servo_deg) const {
+    return sign * (servo_deg - zero_deg) * unit_per_degree;
+  }
   double to_servo(double joint) const { return zero_deg + joint / (sign * unit_per_degree); }
 };
 
@@ -88,8 +89,8 @@ struct Joint {
   int parent_link = -1;
   int child_link = -1;
   Eigen::Isometry3d X_PJ = Eigen::Isometry3d::Identity();  // joint frame in parent link frame
-  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();          // unit, in the joint frame
-  double lower = 0.0;                                       // limits (rad or m)
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();         // unit, in the joint frame
+  double lower = 0.0;                                      // limits (rad or m)
   double upper = 0.0;
   double effort = 0.0;    // stall torque (N m) or force (N)
   double velocity = 0.0;  // rated no-load speed (rad/s or m/s)

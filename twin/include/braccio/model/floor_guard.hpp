@@ -12,11 +12,11 @@
 namespace braccio::model {
 
 struct FloorViolation {
-  int link = -1;               // the link whose shape (or the gripper centre) is lowest
-  double lowest_z = 0.0;       // metres, world
-  double allowed_z = 0.0;      // table_z + margin
-  std::vector<int> links;      // every link under the allowed height, lowest first
-  std::string message;         // "wrist would reach z = -32.9 mm (also forearm); ..."
+  int link = -1;           // the link whose shape (or the gripper centre) is lowest
+  double lowest_z = 0.0;   // metres, world
+  double allowed_z = 0.0;  // table_z + margin
+  std::vector<int> links;  // every link under the allowed height, lowest first
+  std::string message;     // "wrist would reach z = -32.9 mm (also forearm); ..."
 };
 
 /// Lowest world z of a shape placed at X_WS.

@@ -41,11 +41,11 @@ enum class IkStrategy {
 enum class ElbowBranch { kSeed, kMirror };
 
 enum class IkFailureReason {
-  kNonFiniteInput,   // NaN or infinity in the request
-  kOutsideWorkspace, // outside the seed's workspace
-  kBeyondReach,      // farther from the shoulder than the stretched arm
-  kJointLimit,       // within reach, but no approach keeps every joint within its limits
-  kBelowFloor,       // every solution would put a link or the gripper under the floor guard
+  kNonFiniteInput,    // NaN or infinity in the request
+  kOutsideWorkspace,  // outside the seed's workspace
+  kBeyondReach,       // farther from the shoulder than the stretched arm
+  kJointLimit,        // within reach, but no approach keeps every joint within its limits
+  kBelowFloor,        // every solution would put a link or the gripper under the floor guard
 };
 
 const char* to_string(IkFailureReason reason);
@@ -58,9 +58,9 @@ struct IkFailure {
 struct IkRequest {
   Eigen::Vector3d p_WG = Eigen::Vector3d::Zero();  // gripper centre target, metres, world
   IkStrategy strategy = IkStrategy::kTopDown;
-  double wrist_roll = 0.0;  // rad, the wrist roll joint (aligns the fingers with an object)
+  double wrist_roll = 0.0;      // rad, the wrist roll joint (aligns the fingers with an object)
   double approach_angle = 0.0;  // rad, phi for kGivenApproach (IkSolution::approach_angle)
-  double gripper = 0.0;     // m, finger position carried into the pose (the floor guard sees it)
+  double gripper = 0.0;  // m, finger position carried into the pose (the floor guard sees it)
   /// The arm's present pose: breaks top_down's ties and sets the base angle when the target is
   /// on the base axis. Home (all 0) if empty.
   std::optional<JointPositions> current;
@@ -72,7 +72,7 @@ struct IkSolution {
   JointPositions q = JointPositions::Zero();
   double approach_angle = 0.0;  // phi, rad, unwrapped as in the seed (phi = theta2+theta3+theta4)
   ElbowBranch branch = ElbowBranch::kSeed;
-  bool base_flipped = false;    // the arm reaches behind the base
+  bool base_flipped = false;  // the arm reaches behind the base
 };
 
 using IkResult = Expected<IkSolution, IkFailure>;

@@ -2,10 +2,9 @@
 // The seed's workspace check (chapter 2.2): inside the upper hemisphere of the workspace
 // radius about the base's foot, and outside the cylinder about the base axis.
 
+#include <Eigen/Core>
 #include <optional>
 #include <string>
-
-#include <Eigen/Core>
 
 #include "braccio/model/arm_model.hpp"
 
