@@ -175,11 +175,20 @@ int main(int argc, char** argv) {
         if (!carrying) continue;
         ++carry_frames;
         const v1::ObjectTelemetry* o = find_object(t, leg.object);
-        // Held; at the end of the last descend it is still held but already on the table.
-        const bool on_table_in_hand =
-            t.job_phase() == "descend" && o && o->grasp() == v1::GRASP_STATE_TOUCHED;
-        if (!o || (o->grasp() != v1::GRASP_STATE_HELD && !on_table_in_hand)) ++carry_not_held;
+        // Held through the transfer and the descent; in the descent's last 10 mm the object
+        // meets the table and is being put down (touched, or turning in the pads as it settles
+        // when it arrives tilted: the planner warns when a place mirrors the pick's tilt).
+        const bool put_down =
+            t.job_phase() == "descend" && o && t.gripper().z_mm() < leg.place.z_mm() + 10.0;
+        if (!o || (o->grasp() != v1::GRASP_STATE_HELD && !put_down)) {
+          ++carry_not_held;
+          std::printf("     not held in '%s' at sim %.2f s: %s\n", t.job_phase().c_str(),
+                      t.sim_time_s(), o ? v1::GraspState_Name(o->grasp()).c_str() : "not seen");
+        }
       }
+      // Where the object came to rest: a frame produced after the job ended and settled.
+      std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      c->clear_telemetry();
       auto t_end = c->next_telemetry(std::chrono::seconds(5));
       const v1::ObjectTelemetry* o = t_end ? find_object(*t_end, leg.object) : nullptr;
 

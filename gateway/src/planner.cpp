@@ -18,11 +18,15 @@ namespace {
 
 // Pick and place timing. The servos follow within a frame or two (their acceleration is the
 // planner's), so short pauses do: settle before the gripper moves, let the squeeze build before
-// lifting (the twin shows the grip at full force within 60 ms), let the pads clear the object.
+// lifting (the pads meet the object before the close command ends: it aims 3 mm inside), let
+// the pads clear the object.
 constexpr double kLineSpeedMmS = 600.0;  // cap on the gripper's speed on the vertical lines
 constexpr double kSettleS = 0.02;
-constexpr double kSqueezeS = 0.08;
+constexpr double kSqueezeS = 0.04;
 constexpr double kReleaseS = 0.04;
+// Of each servo's acceleration, the share the path's own speeding up and slowing down may use;
+// the rest is for its curvature. time_path checks the frames and stretches time if needed.
+constexpr double kPathAccelShare = 0.7;
 
 using model::JointPositions;
 using model::ServoDegrees;
@@ -309,7 +313,7 @@ std::vector<ServoDegrees> Planner::time_path(const std::vector<ServoDegrees>& q,
       const double d = std::abs(q[k + 1][i] - q[k][i]);
       if (d < 1e-12) continue;
       rate[k] = std::min(rate[k], v[i] / d);
-      acc[k] = std::min(acc[k], 0.5 * a[i] / d);  // half the budget for the path's own accel
+      acc[k] = std::min(acc[k], kPathAccelShare * a[i] / d);  // the path's own accel
     }
     if (cart && max_speed_mm_s > 0.0) {
       const double len = ((*cart)[k + 1] - (*cart)[k]).norm();
@@ -321,7 +325,7 @@ std::vector<ServoDegrees> Planner::time_path(const std::vector<ServoDegrees>& q,
     sd[k] = std::min(rate[k - 1], rate[k]);
     for (int i = 0; i < kN; ++i) {  // the other half for the path's curvature
       const double c = std::abs((q[k + 1][i] - q[k][i]) - (q[k][i] - q[k - 1][i]));
-      if (c > 1e-12) sd[k] = std::min(sd[k], std::sqrt(0.5 * a[i] / c));
+      if (c > 1e-12) sd[k] = std::min(sd[k], std::sqrt((1.0 - kPathAccelShare) * a[i] / c));
     }
   }
   for (int k = 0; k < N; ++k)
