@@ -7,10 +7,10 @@
 
 physics:
   step_s: 0.001               # 1 kHz: what held the grasps (shared/reference/braccio-facts.md)
-  solver_iterations: 20       # holds both grasps (slip ~0.01-0.04 mm); 50 costs 2.5x for nothing
+  solver_iterations: 15       # holds both grasps (slip ~0.01-0.03 mm); 50 costs 3x for nothing
   servo_frame_s: 0.020        # commands are taken at the servo frame rate (50 Hz)
-  servo_time_constant_s: 0.006  # position loop: full speed until ~2 deg from target; holds
-                                # the stretched arm within 0.05 deg at 20 iterations
+  servo_time_constant_s: 0.003  # position loop: full speed until ~1 deg from target; holds the
+                                # stretched arm within 0.025 deg at 15 iterations (0.04 at 5 ms)
   gravity_m_s2: [0.0, 0.0, -9.81]
 
 table:
