@@ -19,6 +19,8 @@
 #include <cmath>
 #include <optional>
 
+#include <CLI/CLI.hpp>
+
 #include "bench_support.hpp"
 #include "braccio/api.hpp"
 #include "braccio/client/client.hpp"
@@ -88,29 +90,18 @@ int main(int argc, char** argv) {
   std::string config_path = BRACCIO_BENCH_MAX_CONFIG;
   double speed = 1.0;
   double box_x = -60.0, box_y = 150.0;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
-      return argv[++i];
-    };
-    if (a == "--speed")
-      speed = std::stod(next());
-    else if (a == "--box-place") {
-      const std::string v = next();
-      box_x = std::stod(v.substr(0, v.find(',')));
-      box_y = std::stod(v.substr(v.find(',') + 1));
-    } else if (a == "--gateway")
-      gateway_exe = next();
-    else if (a == "--config")
-      config_path = next();
-    else {
-      std::fprintf(stderr,
-                   "usage: %s [--speed F] [--box-place X,Y] [--gateway EXE] [--config FILE]\n",
-                   argv[0]);
-      return 2;
-    }
-  }
+  CLI::App app{"the seed's worked task through the gateway, against the seed's pacing"};
+  app.add_option("--speed", speed, "fraction of the servos' rated speed");
+  std::vector<double> box_place{box_x, box_y};
+  app.add_option("--box-place", box_place, "where the box goes, X,Y mm")
+      ->expected(2)
+      ->delimiter(',');
+  app.add_option("--gateway", gateway_exe, "braccio-gateway executable");
+  app.add_option("--config", config_path, "gateway config");
+  CLI11_PARSE(app, argc, argv);
+  box_x = box_place[0];
+  box_y = box_place[1];
+
   try {
     const gateway::Config config = gateway::load_config(config_path);
     const model::ArmModel arm = model::ArmModel::load(config.twin.urdf);

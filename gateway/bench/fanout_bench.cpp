@@ -28,6 +28,8 @@
 #include <memory>
 #include <sstream>
 
+#include <CLI/CLI.hpp>
+
 #include "bench_support.hpp"
 #include "braccio/api.hpp"
 #include "braccio/client/client.hpp"
@@ -282,14 +284,6 @@ class Publisher {
   std::thread thread_;
 };
 
-std::vector<std::size_t> parse_list(const std::string& s) {
-  std::vector<std::size_t> v;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) v.push_back(std::stoul(item));
-  return v;
-}
-
 void print_row(const char* who, const Result& r) {
   std::printf("  %-9s N=%5zu  clients fed %5zu  frames %8" PRIu64 " / %8" PRIu64
               "  missed %6" PRIu64 " (worst client %3" PRIu64 ")  short clients %4zu  dup %4" PRIu64
@@ -331,34 +325,18 @@ int main(int argc, char** argv) {
   double warmup_s = 1.5;
   bool idle = false;
   bool mqtt = true;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
-      return argv[++i];
-    };
-    if (a == "--ns")
-      ns = parse_list(next());
-    else if (a == "--seconds")
-      window_s = std::stod(next());
-    else if (a == "--idle")
-      idle = true;
-    else if (a == "--no-mqtt")
-      mqtt = false;
-    else if (a == "--gateway")
-      gateway_exe = next();
-    else if (a == "--config")
-      config = next();
-    else if (a == "--mosquitto")
-      mosquitto_exe = next();
-    else {
-      std::fprintf(stderr,
-                   "usage: %s [--ns N,N,...] [--seconds S] [--idle] [--no-mqtt] [--gateway EXE] "
-                   "[--config FILE] [--mosquitto EXE]\n",
-                   argv[0]);
-      return 2;
-    }
-  }
+  CLI::App app{"telemetry fan-out at 50 Hz, against mosquitto"};
+  app.add_option("--ns", ns, "client counts, N,N,...")->delimiter(',');
+  app.add_option("--seconds", window_s, "measuring window per N");
+  app.add_flag("--idle", idle, "no job running on the twin");
+  bool no_mqtt = false;
+  app.add_flag("--no-mqtt", no_mqtt, "skip the mosquitto peer");
+  app.add_option("--gateway", gateway_exe, "braccio-gateway executable");
+  app.add_option("--config", config, "gateway config");
+  app.add_option("--mosquitto", mosquitto_exe, "mosquitto executable");
+  CLI11_PARSE(app, argc, argv);
+  mqtt = !no_mqtt;
+
   try {
     const rlim_t nofile = raise_nofile_limit();
     const int ncpu = cpu_count();

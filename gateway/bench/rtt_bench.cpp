@@ -12,6 +12,8 @@
 #include <cinttypes>
 #include <functional>
 
+#include <CLI/CLI.hpp>
+
 #include "bench_support.hpp"
 #include "braccio/api.hpp"
 #include "braccio/client/client.hpp"
@@ -169,27 +171,13 @@ int main(int argc, char** argv) {
   std::string config = BRACCIO_BENCH_MAX_CONFIG;
   std::size_t requests = 20000;
   std::size_t warmup = 2000;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
-      return argv[++i];
-    };
-    if (a == "--requests")
-      requests = std::stoul(next());
-    else if (a == "--warmup")
-      warmup = std::stoul(next());
-    else if (a == "--gateway")
-      gateway_exe = next();
-    else if (a == "--config")
-      config = next();
-    else {
-      std::fprintf(stderr,
-                   "usage: %s [--requests N] [--warmup N] [--gateway EXE] [--config FILE]\n",
-                   argv[0]);
-      return 2;
-    }
-  }
+  CLI::App app{"request round trip against a raw TCP echo of the same bytes"};
+  app.add_option("--requests", requests, "sequential requests per kind");
+  app.add_option("--warmup", warmup, "requests before measuring");
+  app.add_option("--gateway", gateway_exe, "braccio-gateway executable");
+  app.add_option("--config", config, "gateway config");
+  CLI11_PARSE(app, argc, argv);
+
   try {
     const int ncpu = cpu_count();
     const int server_cpu = ncpu >= 2 ? 1 : -1;
