@@ -20,6 +20,13 @@ target_compile_definitions(braccio_model PUBLIC
   BRACCIO_DEFAULT_URDF="${BRACCIO_ASSETS_DIR}/braccio.urdf")
 braccio_warnings(braccio_model)
 
+# braccio_yaml: YamlReader (include/braccio/common/yaml_reader.hpp), for every YAML file read.
+find_package(yaml-cpp REQUIRED)
+add_library(braccio_yaml INTERFACE)
+add_library(braccio::yaml ALIAS braccio_yaml)
+target_include_directories(braccio_yaml INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(braccio_yaml INTERFACE yaml-cpp Eigen3::Eigen)
+
 add_executable(braccio-kinematics-demo apps/kinematics_demo.cpp)
 target_link_libraries(braccio-kinematics-demo PRIVATE braccio::model)
 braccio_warnings(braccio-kinematics-demo)

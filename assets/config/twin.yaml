@@ -7,15 +7,16 @@ auth:
   token: ""              # empty: Hello needs no token
 log:
   level: info            # trace, debug, info, warn, error, critical, off
+arm:
+  urdf: ../braccio.urdf  # the arm, for every backend and the planner
 backend:
   kind: twin
   twin:
-    urdf: ../braccio.urdf
     scene: ../scenes/default.yaml
     pacing: realtime     # while a job runs: realtime, max (as fast as the CPU allows), or a factor (2.0)
 limits:
   max_queue_depth: 16          # queued jobs, the running one not counted
-  max_frame_bytes: 1048576     # a request's body
+  max_frame_bytes: 1048576     # a request's wire frame
   max_pending_events: 1024     # per client; past it the client is disconnected (SLOW_CONSUMER)
   slow_client_grace_s: 1.0
   accel_deg_s2: 0              # planner's acceleration, servo deg/s^2; 0 = the servos' own (URDF)

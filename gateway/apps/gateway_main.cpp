@@ -19,10 +19,11 @@
 #include <memory>
 #include <utility>  // before Asio: 1.74's awaitable.hpp uses std::exchange without it
 
-#include "braccio/gateway/config.hpp"
-#include "braccio/gateway/server.hpp"
-#include "braccio/gateway/twin_backend.hpp"
+#include "braccio/api/protocol.hpp"
+#include "braccio/backends/backend_factory.hpp"
 #include "braccio/model/arm_model.hpp"
+#include "braccio/server/config.hpp"
+#include "braccio/server/server.hpp"
 
 using namespace braccio;
 
@@ -66,15 +67,14 @@ int main(int argc, char** argv) {
     spdlog::set_level(spdlog::level::from_str(config.log_level));
     raise_open_file_limit();
 
-    if (config.backend == gateway::BackendType::kMega) {
-      spdlog::error(
-          "{}: backend.kind mega: the Mega backend is not part of this build yet (issue 5); use "
-          "twin",
-          config_path);
+    const model::ArmModel arm = model::ArmModel::load(config.arm.urdf);
+    std::unique_ptr<gateway::Backend> backend;
+    try {
+      backend = gateway::make_backend(config.backend, arm);
+    } catch (const gateway::ConfigError& e) {
+      spdlog::error("{}: {}", config_path, e.what());
       return 1;
     }
-    const model::ArmModel arm = model::ArmModel::load(config.twin.urdf);
-    auto backend = std::make_unique<gateway::TwinBackend>(arm, config.twin);
 
     boost::asio::io_context io(1);
     gateway::Server server(io, config, arm, *backend);

@@ -10,10 +10,10 @@ set(_bench_defs
 
 foreach(_bench rtt fanout cycle)
   add_executable(braccio-${_bench}-bench ${_bench}_bench.cpp)
-  target_link_libraries(braccio-${_bench}-bench PRIVATE braccio::client braccio_framing Threads::Threads CLI11::CLI11)
+  target_link_libraries(braccio-${_bench}-bench PRIVATE braccio::client braccio::api Threads::Threads CLI11::CLI11)
   target_compile_definitions(braccio-${_bench}-bench PRIVATE ${_bench_defs})
   braccio_warnings(braccio-${_bench}-bench)
   add_dependencies(braccio-${_bench}-bench braccio-gateway)
 endforeach()
 # The cycle bench plans the same jobs locally to get the joint waypoints for the seed's pacing.
-target_link_libraries(braccio-cycle-bench PRIVATE braccio_gateway_core)
+target_link_libraries(braccio-cycle-bench PRIVATE braccio::server)

@@ -24,9 +24,11 @@
 #include "bench_support.hpp"
 #include "braccio/api.hpp"
 #include "braccio/client/client.hpp"
-#include "braccio/gateway/config.hpp"
-#include "braccio/gateway/planner.hpp"
+#include "braccio/jobs/job_spec_mapping.hpp"
 #include "braccio/model/arm_model.hpp"
+#include "braccio/planning/planner.hpp"
+#include "braccio/server/config.hpp"
+#include "braccio/server/server.hpp"
 
 using namespace braccio;
 using namespace braccio::bench;
@@ -104,17 +106,12 @@ int main(int argc, char** argv) {
 
   try {
     const gateway::Config config = gateway::load_config(config_path);
-    const model::ArmModel arm = model::ArmModel::load(config.twin.urdf);
-    gateway::Planner::Options po;
-    po.frame_s = 0.02;
-    po.accel_deg_s2 = config.limits.accel_deg_s2;
-    po.default_speed_fraction = config.limits.default_speed_fraction;
-    po.max_waypoints = config.limits.max_trajectory_waypoints;
-    po.max_samples = config.limits.max_trajectory_samples;
-    const gateway::Planner planner(arm, po);
-
+    const model::ArmModel arm = model::ArmModel::load(config.arm.urdf);
     GatewayChild gw(gateway_exe, config_path, -1);
     auto c = Client::connect("127.0.0.1", gw.port(), "cycle-bench");
+    // The servo frame period is the backend's: the gateway says it in Welcome.
+    const gateway::Planner planner(
+        arm, gateway::planner_options(config.limits, c->welcome().limits().servo_frame_s()));
     c->subscribe(100);
     std::printf(
         "braccio-cycle-bench: the seed's worked task on the twin (%s, pacing max), speed fraction "
@@ -142,7 +139,9 @@ int main(int argc, char** argv) {
       spec.set_label(std::string("cycle-bench ") + leg.object);
 
       // The same plan, locally, for the joint waypoints.
-      auto plan = planner.plan(spec, start, yaw_near(*t0, leg.pick));
+      auto request = gateway::to_motion_request(spec);
+      if (!request) throw std::runtime_error(request.error().message());
+      auto plan = planner.plan(*request, start, yaw_near(*t0, leg.pick));
       if (!plan)
         throw std::runtime_error(std::string(leg.object) +
                                  ": cannot plan: " + plan.error().message);
@@ -219,7 +218,8 @@ int main(int argc, char** argv) {
                                                       : static_cast<int>(plan->frames.size());
           const double seed = seed_pacing_s(a, {ends[p]});
           a = ends[p];
-          std::printf(" %s %.2f/%.2f", plan->phases[p].name.c_str(), (end - first) * 0.02, seed);
+          std::printf(" %s %.2f/%.2f", plan->phases[p].name.c_str(),
+                      (end - first) * plan->servo_frame_s, seed);
         }
         std::printf("\n");
       }

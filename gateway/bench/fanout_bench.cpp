@@ -32,8 +32,8 @@
 
 #include "bench_support.hpp"
 #include "braccio/api.hpp"
+#include "braccio/api/wire_frame.hpp"
 #include "braccio/client/client.hpp"
-#include "braccio/gateway/framing.hpp"
 
 using namespace braccio;
 using namespace braccio::bench;
@@ -161,7 +161,7 @@ Result run_clients(Protocol proto, std::uint16_t port, std::size_t n, double war
     v1::ClientMessage s;
     s.set_request_id(2);
     s.mutable_subscribe()->set_rate_hz(kRateHz);
-    hello = gateway::encode_frame(h) + gateway::encode_frame(s);
+    hello = gateway::encode_wire_frame(h) + gateway::encode_wire_frame(s);
   }
   for (std::size_t i = 0; i < n; ++i) {
     Conn& c = conns[i];

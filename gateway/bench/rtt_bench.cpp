@@ -16,8 +16,8 @@
 
 #include "bench_support.hpp"
 #include "braccio/api.hpp"
+#include "braccio/api/wire_frame.hpp"
 #include "braccio/client/client.hpp"
-#include "braccio/gateway/framing.hpp"
 
 using namespace braccio;
 using namespace braccio::bench;
@@ -42,8 +42,8 @@ class FrameConn {
       const auto st = decoder_.next(data);
       off_ += before - data.size();
       if (off_ == pending_.size()) pending_.clear(), off_ = 0;
-      if (st == gateway::FrameDecoder::Status::kFrame) return decoder_.body();
-      if (st != gateway::FrameDecoder::Status::kNeedMore) fail("bad frame from the server");
+      if (st == gateway::WireFrameDecoder::Status::kFrame) return decoder_.body();
+      if (st != gateway::WireFrameDecoder::Status::kNeedMore) fail("bad frame from the server");
       char buf[65536];
       const ssize_t n = ::read(fd_, buf, sizeof buf);
       if (n <= 0) fail("read");
@@ -53,7 +53,7 @@ class FrameConn {
 
  private:
   int fd_;
-  gateway::FrameDecoder decoder_;
+  gateway::WireFrameDecoder decoder_;
   std::string pending_;
   std::size_t off_ = 0;
 };
@@ -152,7 +152,7 @@ void run_requests(FrameConn& conn, std::uint64_t& request_id, std::size_t count,
     m.set_request_id(++request_id);
     make(m);
     frame.clear();
-    gateway::append_frame(m, frame);
+    gateway::append_wire_frame(m, frame);
     conn.send(frame);
     while (true) {
       const std::string& body = conn.receive();
@@ -225,7 +225,7 @@ int main(int argc, char** argv) {
       h.set_request_id(++gid);
       h.mutable_hello()->set_client_name("rtt-bench");
       h.mutable_hello()->set_protocol_version(1);
-      g.send(gateway::encode_frame(h));
+      g.send(gateway::encode_wire_frame(h));
       v1::ServerMessage w;
       w.ParseFromString(g.receive());
       if (!w.has_welcome()) throw std::runtime_error("no Welcome from the gateway");
@@ -239,7 +239,7 @@ int main(int argc, char** argv) {
       v1::ClientMessage m;
       m.set_request_id(gid + 1);
       k.make(m);
-      const std::string req = gateway::encode_frame(m);
+      const std::string req = gateway::encode_wire_frame(m);
       g.send(req);
       ++gid;
       const std::string resp_body = g.receive();

@@ -1,4 +1,7 @@
-# The gateway's parts, one suite per concept.
+# The gateway's rooms, one suite per concept.
 braccio_add_test(gateway_test
-  SOURCES framing_test.cpp planner_test.cpp
-  LIBS braccio_gateway_core braccio_framing)
+  SOURCES
+    wire_frame_test.cpp
+    planner_test.cpp
+    job_spec_mapping_test.cpp
+  LIBS braccio::api braccio::planning braccio::jobs braccio::server)

@@ -1,4 +1,4 @@
-#include "braccio/gateway/planner.hpp"
+#include "braccio/planning/planner.hpp"
 
 #include <gtest/gtest.h>
 
@@ -6,9 +6,9 @@
 #include <cmath>
 #include <vector>
 
-#include "braccio/gateway/spline.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
+#include "braccio/planning/spline.hpp"
 
 namespace braccio::gateway {
 namespace {
@@ -19,7 +19,7 @@ const model::ArmModel& arm() {
 }
 
 const Planner& planner() {
-  static const Planner p(arm(), Planner::Options{});
+  static const Planner p(arm(), Planner::Options{.servo_frame_s = 0.02});
   return p;
 }
 
@@ -28,18 +28,18 @@ model::ServoDegrees home() { return model::joints_to_servo(arm(), arm().home());
 void expect_within_limits(const Plan& plan, const model::ServoDegrees& start) {
   const MotionLimits& l = planner().limits();
   const LimitUsage u =
-      measure_limits(start, plan.frames, l.max_speed_deg_s, l.max_accel_deg_s2, plan.frame_s);
+      measure_limits(start, plan.frames, l.max_speed_deg_s, l.max_accel_deg_s2, plan.servo_frame_s);
   EXPECT_LE(u.speed, 1.0 + 1e-9) << "M" << u.worst_joint + 1 << " at frame " << u.worst_frame;
   EXPECT_LE(u.accel, 1.0 + 1e-9) << "M" << u.worst_joint + 1 << " at frame " << u.worst_frame;
 }
 
 TEST(Planner, AJointMoveEndsAtItsTargetWithinSpeedAndAcceleration) {
-  v1::JointMove m;
-  for (double d : {20.0, 60.0, 120.0, 60.0, 90.0, 40.0}) m.add_servo_deg(d);
-  m.set_speed_fraction(1.0);
+  JointMoveRequest m;
+  m.servo_deg = {20.0, 60.0, 120.0, 60.0, 90.0, 40.0};
+  m.speed_fraction = 1.0;
   auto plan = planner().joint_move(m, home());
   ASSERT_TRUE(plan) << plan.error().message;
-  for (int i = 0; i < 6; ++i) EXPECT_DOUBLE_EQ(plan->frames.back()[i], m.servo_deg(i));
+  for (int i = 0; i < 6; ++i) EXPECT_DOUBLE_EQ(plan->frames.back()[i], m.servo_deg[i]);
   expect_within_limits(*plan, home());
   // The base travels 70 deg: no faster than the time-optimal profile at its speed and
   // acceleration limits (a trapezoid if it reaches full speed), and not much slower.
@@ -51,28 +51,21 @@ TEST(Planner, AJointMoveEndsAtItsTargetWithinSpeedAndAcceleration) {
 }
 
 TEST(Planner, AJointMoveNamesTheJointOutOfRange) {
-  v1::JointMove m;
-  for (double d : {90.0, 170.0, 90.0, 90.0, 90.0, 73.0}) m.add_servo_deg(d);
+  JointMoveRequest m;
+  m.servo_deg = {90.0, 170.0, 90.0, 90.0, 90.0, 73.0};
   auto plan = planner().joint_move(m, home());
   ASSERT_FALSE(plan);
-  EXPECT_EQ(plan.error().code, v1::INVALID_ARGUMENT);
+  EXPECT_EQ(plan.error().failure, PlanFailure::kInvalidArgument);
   EXPECT_NE(plan.error().message.find("M2"), std::string::npos) << plan.error().message;
-  v1::JointMove four;
-  for (double d : {90.0, 90.0, 90.0, 90.0}) four.add_servo_deg(d);
-  auto p4 = planner().joint_move(four, home());
-  ASSERT_FALSE(p4);
-  EXPECT_NE(p4.error().message.find("expected 6 servo angles M1..M6, got 4"), std::string::npos);
+  // A count other than 6 cannot reach the planner: the mapping refuses it
+  // (JobSpecMapping.AJointMoveNeedsSixAngles).
 }
 
 TEST(Planner, PickPlaceHasTheEightPhasesAndStaysWithinLimits) {
-  v1::PickPlace m;
-  m.mutable_pick()->set_x_mm(-130);
-  m.mutable_pick()->set_y_mm(-130);
-  m.mutable_pick()->set_z_mm(20);
-  m.mutable_place()->set_x_mm(-130);
-  m.mutable_place()->set_y_mm(130);
-  m.mutable_place()->set_z_mm(20);
-  m.set_object(v1::OBJECT_KIND_BALL);
+  PickPlaceRequest m;
+  m.p_pick_m = {-0.130, -0.130, 0.020};
+  m.p_place_m = {-0.130, 0.130, 0.020};
+  m.object = ObjectKind::kBall;
   auto plan = planner().pick_place(m, home(), std::nullopt);
   ASSERT_TRUE(plan) << plan.error().message;
   std::vector<std::string> names;
@@ -90,44 +83,38 @@ TEST(Planner, PickPlaceHasTheEightPhasesAndStaysWithinLimits) {
 }
 
 TEST(Planner, AnUnreachableTrajectorySampleIsNamed) {
-  v1::Trajectory t;
+  TrajectoryRequest t;
   auto add = [&](double x, double y, double z) {
-    auto* w = t.add_waypoints();
-    w->set_x_mm(x);
-    w->set_y_mm(y);
-    w->set_z_mm(z);
+    t.waypoints_m.push_back(Eigen::Vector3d(x, y, z) * 1e-3);
   };
   add(150, 0, 150);
   add(380, 0, 200);  // 429 mm from the base's foot: outside the workspace
   add(150, 60, 150);
   auto plan = planner().trajectory(t, home());
   ASSERT_FALSE(plan);
-  EXPECT_EQ(plan.error().code, v1::OUTSIDE_WORKSPACE) << plan.error().message;
+  EXPECT_EQ(plan.error().failure, PlanFailure::kOutsideWorkspace) << plan.error().message;
   EXPECT_NE(plan.error().message.find("sample "), std::string::npos) << plan.error().message;
   EXPECT_NE(plan.error().message.find("between waypoints[0] and waypoints[1]"), std::string::npos)
       << plan.error().message;
 }
 
 TEST(Planner, ACartesianTrajectoryIsSmoothAndWithinLimits) {
-  v1::Trajectory t;
+  TrajectoryRequest t;
   for (auto [x, y, z] : {std::array{150.0, -80.0, 120.0},
                          {200.0, -20.0, 90.0},
                          {210.0, 40.0, 110.0},
                          {160.0, 90.0, 140.0}}) {
-    auto* w = t.add_waypoints();
-    w->set_x_mm(x);
-    w->set_y_mm(y);
-    w->set_z_mm(z);
+    t.waypoints_m.push_back(Eigen::Vector3d(x, y, z) * 1e-3);
   }
-  t.set_speed_fraction(1.0);
+  t.speed_fraction = 1.0;
   auto plan = planner().trajectory(t, home());
   ASSERT_TRUE(plan) << plan.error().message;
   expect_within_limits(*plan, home());
   // Continuous velocity: no frame-to-frame velocity change above the acceleration limit (checked
   // above) and the path passes through every waypoint.
-  for (const auto& w : t.waypoints()) {
+  for (const Eigen::Vector3d& w : t.waypoints_m) {
     // Distance from the waypoint to the gripper's path (the polyline through the frames' poses).
-    const Eigen::Vector3d p(w.x_mm(), w.y_mm(), w.z_mm());
+    const Eigen::Vector3d p = w * 1e3;
     std::vector<Eigen::Vector3d> path;
     for (const auto& f : plan->frames) {
       auto q = model::servo_to_joints(arm(), f);
@@ -147,18 +134,14 @@ TEST(Planner, ACartesianTrajectoryIsSmoothAndWithinLimits) {
 }
 
 TEST(Planner, JointWaypointsTooFastAreRefusedNamingTheSegment) {
-  v1::Trajectory t;
-  auto add = [&](double time, std::array<double, 6> s) {
-    auto* w = t.add_joint_waypoints();
-    w->set_time_s(time);
-    for (double d : s) w->add_servo_deg(d);
-  };
+  TrajectoryRequest t;
+  auto add = [&](double time, model::ServoDegrees s) { t.joint_waypoints.push_back({time, s}); };
   add(0.0, {90, 90, 90, 90, 90, 73});
   add(1.0, {100, 90, 90, 90, 90, 73});
   add(1.1, {170, 90, 90, 90, 90, 73});  // 70 deg in 0.1 s
   auto plan = planner().trajectory(t, home());
   ASSERT_FALSE(plan);
-  EXPECT_EQ(plan.error().code, v1::LIMIT_EXCEEDED);
+  EXPECT_EQ(plan.error().failure, PlanFailure::kLimitExceeded);
   EXPECT_NE(plan.error().message.find("M1"), std::string::npos) << plan.error().message;
 }
 

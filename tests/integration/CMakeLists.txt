@@ -1,7 +1,7 @@
 # Integration: a real braccio-gateway process, over TCP only.
 braccio_add_test(gateway_integration_test
   SOURCES gateway_integration_test.cpp
-  LIBS braccio::client braccio_framing braccio_gateway_core yaml-cpp
+  LIBS braccio::client braccio::api braccio::planning yaml-cpp
   LABELS integration slow)
 target_compile_definitions(gateway_integration_test PRIVATE
   BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"

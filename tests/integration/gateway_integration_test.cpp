@@ -22,7 +22,7 @@
 #include <thread>
 
 #include "braccio/client/client.hpp"
-#include "braccio/gateway/spline.hpp"
+#include "braccio/planning/spline.hpp"
 #include "gateway_process.hpp"
 #include "test_support.hpp"
 
@@ -412,17 +412,16 @@ INSTANTIATE_TEST_SUITE_P(Backends, Gateway, ::testing::ValuesIn(configs()),
 namespace {
 
 /// The YAML config `path` with limits overridden, written to a temporary file; relative paths
-/// in backend.twin are made absolute (the copy lives elsewhere).
+/// (arm.urdf, backend.twin.scene) are made absolute (the copy lives elsewhere).
 std::string config_with_small_event_bound(const std::string& path) {
   YAML::Node root = YAML::LoadFile(path);
   const std::filesystem::path dir = std::filesystem::absolute(path).parent_path();
-  if (root["backend"] && root["backend"]["twin"]) {
-    for (const char* key : {"urdf", "scene"}) {
-      YAML::Node n = root["backend"]["twin"][key];
-      if (n && std::filesystem::path(n.as<std::string>()).is_relative())
-        n = (dir / n.as<std::string>()).string();
-    }
-  }
+  auto absolute = [&](YAML::Node n) {
+    if (n && std::filesystem::path(n.as<std::string>()).is_relative())
+      n = (dir / n.as<std::string>()).string();
+  };
+  if (root["arm"]) absolute(root["arm"]["urdf"]);
+  if (root["backend"] && root["backend"]["twin"]) absolute(root["backend"]["twin"]["scene"]);
   root["limits"]["max_pending_events"] = 16;
   root["limits"]["slow_client_grace_s"] = 10.0;
   root["limits"]["max_frame_bytes"] = 2 << 20;
@@ -465,16 +464,16 @@ TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobod
   m.set_request_id(++rid);
   m.mutable_hello()->set_client_name("stalled");
   m.mutable_hello()->set_protocol_version(1);
-  send_all(gateway::encode_frame(m));
+  send_all(gateway::encode_wire_frame(m));
   m.Clear();
   m.set_request_id(++rid);
   m.mutable_subscribe()->set_rate_hz(1);
-  send_all(gateway::encode_frame(m));
+  send_all(gateway::encode_wire_frame(m));
   for (int i = 0; i < 8; ++i) {
     m.Clear();
     m.set_request_id(++rid);
     m.mutable_ping()->set_payload(std::string(1 << 20, 'x'));
-    send_all(gateway::encode_frame(m));
+    send_all(gateway::encode_wire_frame(m));
   }
 
   // Meanwhile another client runs jobs: each is at least 3 events (queued, running, done) for
@@ -494,7 +493,7 @@ TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobod
   // SLOW_CONSUMER, then the end of the stream.
   timeval tv{10, 0};
   setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  gateway::FrameDecoder decoder(64u << 20);
+  gateway::WireFrameDecoder decoder(64u << 20);
   std::optional<v1::Error> goodbye;
   std::size_t pongs = 0, events = 0;
   bool eof = false;
@@ -508,8 +507,8 @@ TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobod
     std::string_view data(buf.data(), static_cast<std::size_t>(n));
     while (!data.empty()) {
       const auto st = decoder.next(data);
-      if (st == gateway::FrameDecoder::Status::kNeedMore) break;
-      ASSERT_EQ(st, gateway::FrameDecoder::Status::kFrame);
+      if (st == gateway::WireFrameDecoder::Status::kNeedMore) break;
+      ASSERT_EQ(st, gateway::WireFrameDecoder::Status::kFrame);
       v1::ServerMessage s;
       ASSERT_TRUE(s.ParseFromString(decoder.body()));
       if (s.has_pong()) ++pongs;

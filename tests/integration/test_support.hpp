@@ -13,7 +13,7 @@
 #include <utility>
 
 #include "braccio/api.hpp"
-#include "braccio/gateway/framing.hpp"
+#include "braccio/api/wire_frame.hpp"
 
 namespace braccio::testing {
 
@@ -27,20 +27,20 @@ class RawConnection {
   void send_bytes(const std::string& bytes) {
     boost::asio::write(socket_, boost::asio::buffer(bytes));
   }
-  void send(const v1::ClientMessage& m) { send_bytes(gateway::encode_frame(m)); }
+  void send(const v1::ClientMessage& m) { send_bytes(gateway::encode_wire_frame(m)); }
   /// The next whole ServerMessage, or empty on close or after 5 s; telemetry is skipped.
   std::optional<v1::ServerMessage> receive() {
     while (true) {
       std::string_view data(pending_);
       auto st = decoder_.next(data);
       pending_ = std::string(data);
-      if (st == gateway::FrameDecoder::Status::kFrame) {
+      if (st == gateway::WireFrameDecoder::Status::kFrame) {
         v1::ServerMessage m;
         if (!m.ParseFromString(decoder_.body())) return std::nullopt;
         if (m.has_telemetry()) continue;
         return m;
       }
-      if (st != gateway::FrameDecoder::Status::kNeedMore) return std::nullopt;
+      if (st != gateway::WireFrameDecoder::Status::kNeedMore) return std::nullopt;
       std::array<char, 4096> buf;
       boost::system::error_code ec;
       const std::size_t n = socket_.read_some(boost::asio::buffer(buf), ec);
@@ -59,7 +59,7 @@ class RawConnection {
  private:
   boost::asio::io_context io_;
   boost::asio::ip::tcp::socket socket_;
-  gateway::FrameDecoder decoder_{64u << 20};
+  gateway::WireFrameDecoder decoder_{64u << 20};
   std::string pending_;
 };
 

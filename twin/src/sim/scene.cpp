@@ -6,82 +6,18 @@
 #include <fstream>
 #include <sstream>
 
+#include "braccio/common/yaml_reader.hpp"
 #include "braccio/model/units.hpp"
 
 namespace braccio::sim {
 namespace {
 
-// Errors name the file and the key path ("default.yaml: objects[1].mass_kg: ...").
-class Reader {
- public:
-  explicit Reader(std::string source) : source_(std::move(source)) {}
-
-  [[noreturn]] void fail(const std::string& key, const std::string& what) const {
-    throw SceneError(source_ + ": " + key + ": " + what);
-  }
-
-  YAML::Node child(const YAML::Node& node, const std::string& key, const std::string& path) const {
-    const YAML::Node value = node[key];
-    if (!value) fail(path + key, "missing");
-    return value;
-  }
-
-  double number(const YAML::Node& node, const std::string& key, const std::string& path) const {
-    const YAML::Node value = child(node, key, path);
-    try {
-      const double x = value.as<double>();
-      if (!std::isfinite(x)) fail(path + key, "expected a finite number");
-      return x;
-    } catch (const YAML::Exception&) {
-      fail(path + key, "expected a number, got '" + YAML::Dump(value) + "'");
-    }
-  }
-
-  double number_or(const YAML::Node& node, const std::string& key, const std::string& path,
-                   double fallback) const {
-    return node[key] ? number(node, key, path) : fallback;
-  }
-
-  double positive(const YAML::Node& node, const std::string& key, const std::string& path) const {
-    const double x = number(node, key, path);
-    if (!(x > 0.0)) fail(path + key, "expected a positive number, got " + std::to_string(x));
-    return x;
-  }
-
-  Eigen::Vector3d vector3(const YAML::Node& node, const std::string& key,
-                          const std::string& path) const {
-    const YAML::Node value = child(node, key, path);
-    if (!value.IsSequence() || value.size() != 3) fail(path + key, "expected [x, y, z]");
-    Eigen::Vector3d v;
-    for (std::size_t i = 0; i < 3; ++i) {
-      try {
-        v[static_cast<Eigen::Index>(i)] = value[i].as<double>();
-      } catch (const YAML::Exception&) {
-        fail(path + key, "expected three numbers");
-      }
-    }
-    if (!v.allFinite()) fail(path + key, "expected finite numbers");
-    return v;
-  }
-
-  bool flag_or(const YAML::Node& node, const std::string& key, const std::string& path,
-               bool fallback) const {
-    if (!node[key]) return fallback;
-    try {
-      return node[key].as<bool>();
-    } catch (const YAML::Exception&) {
-      fail(path + key, "expected true or false");
-    }
-  }
-
- private:
-  std::string source_;
-};
+using Reader = YamlReader<SceneError>;
 
 ObjectSpec read_object(const Reader& r, const YAML::Node& node, const std::string& path) {
   ObjectSpec o;
-  o.name = r.child(node, "name", path).as<std::string>();
-  const std::string shape = r.child(node, "shape", path).as<std::string>();
+  o.name = r.text(node, "name", path);
+  const std::string shape = r.text(node, "shape", path);
   if (shape == "sphere") {
     o.shape = ObjectSpec::Shape::kSphere;
     o.diameter_m = r.positive(node, "diameter_m", path);
@@ -128,12 +64,7 @@ const ObjectSpec& Scene::object(std::string_view name) const {
 
 Scene parse_scene(std::string_view yaml, std::string_view source_name) {
   const Reader r{std::string(source_name)};
-  YAML::Node root;
-  try {
-    root = YAML::Load(std::string(yaml));
-  } catch (const YAML::Exception& e) {
-    r.fail("(file)", std::string("not valid YAML: ") + e.what());
-  }
+  const YAML::Node root = r.load(std::string(yaml));
   Scene scene;
   scene.source = std::string(source_name);
 

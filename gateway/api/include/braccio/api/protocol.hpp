@@ -1,0 +1,21 @@
+#pragma once
+// The api room: what the server and every client share about the wire, and nothing else.
+//
+// Owns: wire framing (wire_frame.hpp), the protocol constants below, the API's Error builder
+// (error.hpp) and the helpers on the API's own enums (job_states.hpp). It speaks only the
+// generated messages of proto/braccio/v1/api.proto; it knows nothing of the arm, the planner,
+// the backends or the server. May call: protobuf. Everything else in the gateway, and the
+// client library, may include it.
+
+#include <cstdint>
+
+namespace braccio::gateway {
+
+inline constexpr std::uint32_t kProtocolVersion = 1;
+inline constexpr const char* kServerVersion = "braccio-gateway 0.1.0";
+
+/// Telemetry subscriptions: Subscribe.rate_hz must lie in this range.
+inline constexpr std::uint32_t kMinTelemetryRateHz = 1;
+inline constexpr std::uint32_t kMaxTelemetryRateHz = 100;
+
+}  // namespace braccio::gateway

@@ -1,0 +1,110 @@
+#pragma once
+// The backends room: what executes timed joint setpoints and reports the arm. It plans nothing.
+//
+// Owns: the Backend contract (this file), the factory that builds the backend the config names
+// (backend_factory.hpp), and one folder per backend: twin/ (the Bullet twin); mega/ comes with
+// the Mega. May call: the arm model (braccio::model), the twin (braccio::sim), YAML reading.
+// No protobuf: the server maps BackendState to telemetry.
+//
+// The contract, for every backend:
+// - Servo frames. The backend owns the servo frame period (servo_frame_s(): the twin's scene,
+//   the firmware's timer); the planner, the job engine and the API take it from here and write
+//   it nowhere else. It plays at most one setpoint per servo frame and reports one
+//   BackendState per servo frame.
+// - Streaming window. push() appends to the backend's queue; a whole job's motion may be
+//   queued at once (the twin takes any length; a backend with a bounded window, such as a
+//   serial link's, keeps the rest on the host side and streams it ahead). Setpoints play in
+//   order from the frame after they arrive, each reported back by its seq as executed_seq.
+// - Queue dry. When the queue runs dry the arm holds the last setpoint played; nothing moves
+//   by itself. hold() drops whatever is queued and holds the arm where it is commanded now.
+// - Faults. A backend that cannot go on (physics diverged, link silent past its watchdog)
+//   holds the arm where it is and reports healthy = false with the fault for a person, from
+//   the next state on; a setpoint it refuses (out of range) is named in `refusal` in the
+//   state of the frame it was due. Nothing ever drops the arm limp.
+// - Threads. The backend runs its own thread from start() to stop(); states reach the
+//   callback on that thread, so the receiver must hand them off quickly. push(), hold(),
+//   queued(), last_commanded() and latest() may be called from any thread.
+
+#include <Eigen/Geometry>
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "braccio/model/arm_model.hpp"
+
+namespace braccio::gateway {
+
+enum class BackendKind { kTwin, kMega };
+const char* to_string(BackendKind kind);  // "twin", "mega"
+
+struct Setpoint {
+  std::uint64_t seq = 0;            // increasing; reported back as it is executed
+  model::ServoDegrees servo_deg{};  // M1..M6
+};
+
+/// What a backend can say about an object in the gripper (kUnknown: it cannot tell).
+enum class ObjectGrasp { kUnknown, kFree, kTouched, kHeld, kSlipping, kDropped };
+const char* to_string(ObjectGrasp grasp);  // "unknown", "free", ...
+
+struct ObjectReport {
+  std::string name;
+  Eigen::Isometry3d X_WO = Eigen::Isometry3d::Identity();  // metres, world
+  ObjectGrasp grasp = ObjectGrasp::kUnknown;
+};
+
+struct BackendState {
+  double time_s = 0.0;                          // the backend's clock (sim time on the twin)
+  std::int64_t servo_frame = 0;                 // servo frames since start
+  model::ServoDegrees commanded{};              // latched this servo frame
+  std::optional<model::ServoDegrees> measured;  // only where the arm can measure its joints
+  std::uint64_t executed_seq = 0;               // last setpoint played (0: none yet)
+  std::size_t queued = 0;                       // setpoints still queued after this frame
+  double gripper_opening_m = 0.0;               // between the pads (measured, or from the command)
+  Eigen::Isometry3d X_WG = Eigen::Isometry3d::Identity();  // gripper centre
+  std::vector<ObjectReport> objects;
+  bool healthy = true;
+  std::string fault;    // what went wrong, for a person
+  std::string refusal;  // the last setpoint refused this frame, if any
+};
+
+struct BackendCapabilities {
+  bool measured_joints = false;
+  bool object_poses = false;
+  bool grasp_state = false;
+  bool gripper_pose = false;
+};
+
+class Backend {
+ public:
+  using StateCallback = std::function<void(const BackendState&)>;
+
+  virtual ~Backend() = default;
+
+  virtual BackendKind kind() const = 0;
+  virtual std::string description() const = 0;
+  virtual BackendCapabilities capabilities() const = 0;
+  virtual std::vector<std::string> object_names() const { return {}; }
+  /// The servo frame period, seconds; constant for the backend's life.
+  virtual double servo_frame_s() const = 0;
+
+  /// Starts the backend's thread; `on_state` gets every servo frame's state until stop().
+  virtual void start(StateCallback on_state) = 0;
+  /// Stops the thread (holding the arm) and returns once it has ended. Idempotent.
+  virtual void stop() = 0;
+
+  /// Appends setpoints to the queue.
+  virtual void push(const std::vector<Setpoint>& setpoints) = 0;
+  /// Drops the queue; the arm holds its present command.
+  virtual void hold() = 0;
+  virtual std::size_t queued() const = 0;
+  /// The setpoint the arm was last commanded to (played, not merely queued); where a new
+  /// motion must start after hold() or once the queue has run dry.
+  virtual model::ServoDegrees last_commanded() const = 0;
+  /// The state of the last servo frame (before start(): the initial state).
+  virtual BackendState latest() const = 0;
+};
+
+}  // namespace braccio::gateway

@@ -1,0 +1,68 @@
+#pragma once
+// TwinBackend: the Backend on the Bullet twin (braccio::sim::TwinWorld), in its own thread.
+//
+// The thread plays one queued setpoint per servo frame and reports the twin's state after
+// each frame. Pacing (TwinBackendConfig::pacing): while setpoints are queued the twin runs at
+// `pacing` sim seconds per wall second, or as fast as the CPU allows (speed 0, "max"); an idle twin
+// runs at wall-clock pace so that telemetry goes on at 50 Hz and the CPU stays free.
+// A thin adapter: every physical decision is the twin's.
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "braccio/backends/backend.hpp"
+#include "braccio/backends/twin/twin_config.hpp"
+
+namespace braccio::sim {
+class TwinWorld;
+struct Scene;
+}  // namespace braccio::sim
+
+namespace braccio::gateway {
+
+class TwinBackend final : public Backend {
+ public:
+  /// Builds the twin (throws sim::SceneError / sim::SimError if it cannot). The model must
+  /// outlive the backend.
+  TwinBackend(const model::ArmModel& model, const TwinBackendConfig& config);
+  ~TwinBackend() override;
+
+  BackendKind kind() const override { return BackendKind::kTwin; }
+  std::string description() const override;
+  BackendCapabilities capabilities() const override;
+  std::vector<std::string> object_names() const override;
+  double servo_frame_s() const override;
+
+  void start(StateCallback on_state) override;
+  void stop() override;
+  void push(const std::vector<Setpoint>& setpoints) override;
+  void hold() override;
+  std::size_t queued() const override;
+  model::ServoDegrees last_commanded() const override;
+  BackendState latest() const override;
+
+ private:
+  void run();
+  BackendState convert() const;
+
+  const model::ArmModel& model_;
+  TwinBackendConfig config_;
+  std::unique_ptr<sim::Scene> scene_;
+  std::unique_ptr<sim::TwinWorld> world_;
+  StateCallback on_state_;
+
+  mutable std::mutex mutex_;
+  std::condition_variable wake_;
+  std::deque<Setpoint> queue_;
+  model::ServoDegrees last_commanded_{};
+  BackendState latest_;
+  std::uint64_t executed_seq_ = 0;
+  bool stop_ = false;
+  std::thread thread_;
+};
+
+}  // namespace braccio::gateway

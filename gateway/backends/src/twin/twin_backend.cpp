@@ -1,0 +1,175 @@
+#include "braccio/backends/twin/twin_backend.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <optional>
+
+#include "braccio/model/servo_calibration.hpp"
+#include "braccio/sim/scene.hpp"
+#include "braccio/sim/twin_world.hpp"
+
+namespace braccio::gateway {
+namespace {
+
+ObjectGrasp convert_grasp(sim::GraspState g) {
+  switch (g) {
+    case sim::GraspState::kFree:
+      return ObjectGrasp::kFree;
+    case sim::GraspState::kTouched:
+      return ObjectGrasp::kTouched;
+    case sim::GraspState::kHeld:
+      return ObjectGrasp::kHeld;
+    case sim::GraspState::kSlipping:
+      return ObjectGrasp::kSlipping;
+    case sim::GraspState::kDropped:
+      return ObjectGrasp::kDropped;
+  }
+  return ObjectGrasp::kUnknown;
+}
+
+}  // namespace
+
+TwinBackend::TwinBackend(const model::ArmModel& model, const TwinBackendConfig& config)
+    : model_(model), config_(config) {
+  scene_ = std::make_unique<sim::Scene>(sim::load_scene(config.scene));
+  world_ = std::make_unique<sim::TwinWorld>(model_, *scene_);
+  world_->set_pacing(sim::Pacing::kAsFastAsPossible);
+  last_commanded_ = model::joints_to_servo(model_, world_->state().commanded);
+  latest_ = convert();
+}
+
+TwinBackend::~TwinBackend() { stop(); }
+
+std::string TwinBackend::description() const {
+  return "twin: scene " + config_.scene.string() + ", pacing " +
+         (config_.pacing == 0.0 ? std::string("max") : std::to_string(config_.pacing) + "x");
+}
+
+BackendCapabilities TwinBackend::capabilities() const {
+  return {.measured_joints = true, .object_poses = true, .grasp_state = true, .gripper_pose = true};
+}
+
+std::vector<std::string> TwinBackend::object_names() const {
+  std::vector<std::string> names;
+  for (const sim::ObjectSpec& o : scene_->objects) names.push_back(o.name);
+  return names;
+}
+
+double TwinBackend::servo_frame_s() const { return scene_->physics.servo_frame_s; }
+
+BackendState TwinBackend::convert() const {
+  const sim::TwinState& ts = world_->state();
+  BackendState s;
+  s.time_s = ts.sim_time_s;
+  s.servo_frame = ts.frame;
+  s.commanded = model::joints_to_servo(model_, ts.commanded);
+  s.measured = model::joints_to_servo(model_, ts.measured);
+  s.gripper_opening_m = ts.gripper_opening_m;
+  s.X_WG = ts.X_WG;
+  for (const sim::ObjectState& o : ts.objects)
+    s.objects.push_back({o.name, o.X_WO, convert_grasp(o.grasp)});
+  s.healthy = ts.health.ok;
+  s.fault = ts.health.fault;
+  return s;
+}
+
+void TwinBackend::start(StateCallback on_state) {
+  if (thread_.joinable()) return;
+  on_state_ = std::move(on_state);
+  thread_ = std::thread([this] { run(); });
+}
+
+void TwinBackend::stop() {
+  {
+    std::lock_guard lock(mutex_);
+    queue_.clear();
+    stop_ = true;
+  }
+  wake_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void TwinBackend::push(const std::vector<Setpoint>& setpoints) {
+  {
+    std::lock_guard lock(mutex_);
+    queue_.insert(queue_.end(), setpoints.begin(), setpoints.end());
+  }
+  wake_.notify_all();
+}
+
+void TwinBackend::hold() {
+  std::lock_guard lock(mutex_);
+  queue_.clear();
+}
+
+std::size_t TwinBackend::queued() const {
+  std::lock_guard lock(mutex_);
+  return queue_.size();
+}
+
+model::ServoDegrees TwinBackend::last_commanded() const {
+  std::lock_guard lock(mutex_);
+  return last_commanded_;
+}
+
+BackendState TwinBackend::latest() const {
+  std::lock_guard lock(mutex_);
+  return latest_;
+}
+
+void TwinBackend::run() {
+  using clock = std::chrono::steady_clock;
+  const double frame = servo_frame_s();
+  auto next = clock::now();
+  while (true) {
+    std::optional<Setpoint> sp;
+    {
+      std::lock_guard lock(mutex_);
+      if (stop_) break;
+      if (!queue_.empty()) {
+        sp = queue_.front();
+        queue_.pop_front();
+        last_commanded_ = sp->servo_deg;
+      }
+    }
+    std::string refusal;
+    if (sp) {
+      auto r = world_->command_servo(sp->servo_deg);
+      if (r) {
+        executed_seq_ = sp->seq;
+      } else {
+        refusal = std::string(sim::to_string(r.error().reason)) + ": " + r.error().message;
+      }
+    }
+    world_->advance_frame();
+    BackendState s = convert();
+    s.executed_seq = executed_seq_;
+    s.refusal = refusal;
+    bool busy = false;
+    {
+      std::lock_guard lock(mutex_);
+      s.queued = queue_.size();
+      busy = !queue_.empty();
+      latest_ = s;
+    }
+    if (on_state_) on_state_(s);
+
+    const bool fast = busy && config_.pacing == 0.0;
+    const double period_s = busy ? frame / (config_.pacing == 0.0 ? 1.0 : config_.pacing) : frame;
+    const auto now = clock::now();
+    if (fast) {
+      next = now;
+      continue;
+    }
+    next += std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(period_s));
+    if (next < now - std::chrono::milliseconds(100)) next = now;  // fell behind: do not race
+    std::unique_lock lock(mutex_);
+    // An idle twin wakes at once when a job is queued (or the backend stops).
+    wake_.wait_until(lock, next, [&] { return stop_ || (!busy && !queue_.empty()); });
+    if (!busy && !queue_.empty()) next = clock::now();
+  }
+  spdlog::debug("twin thread ended at t = {:.3f} s", world_->sim_time_s());
+}
+
+}  // namespace braccio::gateway

@@ -1,0 +1,55 @@
+#pragma once
+// Supervision of a running job by what the backend can measure, keyed on its capabilities:
+// - perception: the yaw of the object near a pick point (object poses), for a box's grasp;
+// - the grasp: from the end of the lift to the release an object must be held, and the one
+//   held must stay held (grasp state);
+// - arrival: a job ends once the arm has reached its last setpoint (measured joints), or as
+//   soon as the last setpoint is played where the joints cannot be measured.
+// A backend that cannot measure something is never failed for it.
+
+#include <optional>
+#include <string>
+
+#include "braccio/api.hpp"
+#include "braccio/backends/backend.hpp"
+#include "braccio/planning/motion_request.hpp"
+#include "braccio/planning/plan.hpp"
+
+namespace braccio::gateway {
+
+struct JobFailure {
+  v1::ErrorCode code = v1::ERROR_CODE_UNSPECIFIED;
+  std::string message;
+};
+
+class Supervisor {
+ public:
+  /// What one running job has seen so far.
+  struct Watch {
+    std::string held_object;  // the object held since the lift
+    int settle_frames = 0;    // servo frames since the last setpoint was played
+  };
+
+  explicit Supervisor(BackendCapabilities caps) : caps_(caps) {}
+  const BackendCapabilities& capabilities() const { return caps_; }
+
+  /// The yaw of the object within 40 mm of a pick/place's pick point, if the backend reports
+  /// object poses; nothing for any other request.
+  std::optional<double> object_yaw_near(const MotionRequest& request,
+                                        const BackendState& state) const;
+
+  /// The grasp check at servo frame `index` of `plan`: a failure, or nothing if all is well
+  /// (or the backend cannot tell).
+  std::optional<JobFailure> check_grasp(const Plan& plan, int index, const BackendState& state,
+                                        Watch& watch) const;
+
+  /// After the last setpoint has been played: true once the arm has arrived (within 1 servo
+  /// degree on M1..M5, or after half a second of settling at most), at once where the joints
+  /// cannot be measured.
+  bool arrived(const BackendState& state, Watch& watch) const;
+
+ private:
+  BackendCapabilities caps_;
+};
+
+}  // namespace braccio::gateway

@@ -1,0 +1,37 @@
+#include "braccio/jobs/job_store.hpp"
+
+#include "braccio/api/job_states.hpp"
+
+namespace braccio::gateway {
+
+void InMemoryJobStore::put(const JobRecord& record) {
+  const std::uint64_t id = record.job.job_id();
+  auto it = jobs_.find(id);
+  const bool was_final = it != jobs_.end() && is_final(it->second.job.state());
+  jobs_.insert_or_assign(id, record);
+  if (was_final || !is_final(record.job.state())) return;
+  finished_.push_back(id);
+  while (finished_.size() > history_) {
+    jobs_.erase(finished_.front());
+    finished_.pop_front();
+  }
+}
+
+std::optional<v1::Job> InMemoryJobStore::get(std::uint64_t job_id) const {
+  auto it = jobs_.find(job_id);
+  if (it == jobs_.end()) return std::nullopt;
+  return it->second.job;
+}
+
+v1::JobList InMemoryJobStore::list(const v1::ListJobs& request) const {
+  v1::JobList out;
+  const std::uint32_t max = request.max_jobs() == 0 ? 100 : request.max_jobs();
+  for (auto it = jobs_.rbegin(); it != jobs_.rend() && out.jobs_size() < static_cast<int>(max);
+       ++it) {
+    if (!request.include_finished() && is_final(it->second.job.state())) continue;
+    *out.add_jobs() = it->second.job;
+  }
+  return out;
+}
+
+}  // namespace braccio::gateway

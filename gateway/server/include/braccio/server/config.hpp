@@ -1,0 +1,52 @@
+#pragma once
+// The gateway's configuration, read from YAML (assets/config/twin.yaml and the like).
+// Changing the backend is an edit of `backend:` and nothing else. Paths in the file are
+// relative to the file's directory. Loading throws ConfigError naming the file, the key and
+// what is allowed; keys not given take the defaults below.
+//
+//   listen: {address, port}   auth: {token}   log: {level}
+//   arm: {urdf}               the arm, shared by every backend and the planner
+//   backend: {kind, twin: {...}}   parsed by the backends (backend_config.hpp)
+//   limits: {...}             below
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <string_view>
+
+#include "braccio/backends/backend_config.hpp"
+
+namespace braccio::gateway {
+
+struct ArmConfig {
+  std::filesystem::path urdf;  // default: the build's BRACCIO_DEFAULT_URDF
+};
+
+struct LimitsConfig {
+  std::uint32_t max_queue_depth = 16;       // queued jobs, the running one not counted
+  std::uint32_t max_frame_bytes = 1 << 20;  // a request's wire frame body
+  std::uint32_t max_pending_events = 1024;  // per client, responses and job events
+  double slow_client_grace_s = 1.0;         // to flush a Goodbye before the socket is closed
+  double accel_deg_s2 = 0.0;  // the planner's acceleration limit; 0 = each servo's own (URDF)
+  double default_speed_fraction = 0.6;  // of the rated speed, when a job gives 0
+  std::uint32_t max_trajectory_waypoints = 2000;
+  std::uint32_t max_trajectory_samples = 20000;
+  std::uint32_t job_history = 1000;  // finished jobs kept for GetJob / ListJobs
+};
+
+struct Config {
+  std::filesystem::path source;  // the file, for messages
+  std::string listen_address = "127.0.0.1";
+  std::uint16_t port = 7447;
+  std::string token;               // empty: no token required
+  std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
+  ArmConfig arm;
+  BackendConfig backend;
+  LimitsConfig limits;
+};
+
+Config load_config(const std::filesystem::path& path);
+Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir,
+                    std::string_view source_name = "<string>");
+
+}  // namespace braccio::gateway

@@ -1,0 +1,79 @@
+#pragma once
+// The server room: the gateway's network side and the one place its rooms are put together.
+//
+// Owns: the config (config.hpp), the acceptor and the assembly of planner, job store, job
+// engine, hub and dispatcher (this file), the hub of peers and telemetry rates (hub.hpp), the
+// Peer seam (peer.hpp) and its TCP implementation (tcp_session.hpp), request dispatch
+// (dispatcher.hpp), and the mapping of backend states to telemetry (telemetry.hpp). May call:
+// jobs, planning, backends (the contract), api. Boost.Asio with C++20 coroutines, one io
+// thread.
+//
+// Server: the backend's servo frames come in on its thread and are posted to the io thread,
+// where the job engine and the telemetry see them in order.
+
+// <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
+// awaitable.hpp uses std::exchange without including it.
+#include <utility>
+
+#include <boost/asio.hpp>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "braccio/api.hpp"
+#include "braccio/backends/backend.hpp"
+#include "braccio/jobs/job_engine.hpp"
+#include "braccio/jobs/job_store.hpp"
+#include "braccio/planning/planner.hpp"
+#include "braccio/server/config.hpp"
+#include "braccio/server/dispatcher.hpp"
+#include "braccio/server/hub.hpp"
+
+namespace braccio::gateway {
+
+/// The planner's options from the config, at the backend's servo frame period.
+Planner::Options planner_options(const LimitsConfig& limits, double servo_frame_s);
+
+class Server {
+ public:
+  /// Binds the listening socket (throws boost::system::system_error if it cannot) but accepts
+  /// nothing until start(). The model and the backend must outlive the server.
+  Server(boost::asio::io_context& io, const Config& config, const model::ArmModel& model,
+         Backend& backend);
+  ~Server();
+
+  /// The bound port (the config's, or the one the OS chose for port 0).
+  std::uint16_t port() const;
+  /// Starts accepting and the backend's thread.
+  void start();
+  /// Holds the arm, ends the jobs with `reason`, says goodbye to every client, and stops the
+  /// io_context once the goodbyes are flushed (at most 1 s). Call on the io thread.
+  void shutdown(const std::string& reason);
+
+  std::size_t session_count() const { return hub_.peer_count(); }
+
+ private:
+  boost::asio::awaitable<void> accept_loop();
+  /// This beat's telemetry: the latest state, with `seq` and the wall clock stamped now.
+  WireFrame telemetry_frame(std::uint64_t seq);
+  void build_telemetry();
+  void on_backend_state(const BackendState& state);
+
+  boost::asio::io_context& io_;
+  Config config_;
+  Backend& backend_;
+  Planner planner_;
+  InMemoryJobStore store_;
+  JobEngine engine_;
+  Hub hub_;
+  Dispatcher dispatcher_;
+  boost::asio::ip::tcp::acceptor acceptor_;
+  std::uint64_t next_session_id_ = 1;
+  BackendState state_;
+  bool state_dirty_ = true;
+  v1::ServerMessage telemetry_msg_;  // the latest state's telemetry, rebuilt when dirty
+  bool shutting_down_ = false;
+  std::shared_ptr<bool> alive_ = std::make_shared<bool>(true);
+};
+
+}  // namespace braccio::gateway

@@ -1,0 +1,72 @@
+#pragma once
+// TcpSession: a Peer on one accepted TCP connection, with a reader and a writer coroutine, as
+// in the Asio chat example: one write in flight; operation_aborted means shutdown; any other
+// error closes this session only. Its outgoing messages are of two kinds:
+//   - responses and job events, kept in order up to max_pending_events; past that the client
+//     is told SLOW_CONSUMER and disconnected (after a grace to flush the goodbye);
+//   - telemetry, conflated: one slot, the latest beat wins. When nothing else is on the way
+//     to the client (the usual case for a client that keeps up) a beat is written at once
+//     with one non-blocking send, with no wake-up of the writer.
+
+// <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
+// awaitable.hpp uses std::exchange without including it.
+#include <utility>
+
+#include <boost/asio.hpp>
+#include <deque>
+#include <memory>
+
+#include "braccio/server/peer.hpp"
+
+namespace braccio::gateway {
+
+class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSession> {
+ public:
+  struct Limits {
+    std::size_t max_frame_bytes = 1 << 20;
+    std::size_t max_pending_events = 1024;
+    double slow_client_grace_s = 1.0;
+  };
+
+  TcpSession(boost::asio::ip::tcp::socket socket, RequestHandler& handler, std::uint64_t id,
+             Limits limits);
+
+  /// Starts the reader and the writer.
+  void start();
+
+  std::uint64_t id() const override { return id_; }
+  const std::string& name() const override { return name_; }
+  const std::string& address() const override { return address_; }
+  bool welcomed() const override { return welcomed_; }
+  void set_welcomed(const std::string& client_name) override;
+  bool closed() const override { return closed_; }
+  void send(WireFrame frame) override;
+  void push_telemetry(const WireFrame& frame) override;
+  void drop_telemetry() override { telemetry_.reset(); }
+  void goodbye(const v1::Error& reason) override;
+  void close() override;
+
+ private:
+  boost::asio::awaitable<void> reader();
+  boost::asio::awaitable<void> writer();
+  void reply(const v1::ServerMessage& m) { send(wire_frame_of(m)); }
+
+  boost::asio::ip::tcp::socket socket_;
+  RequestHandler& handler_;
+  std::uint64_t id_;
+  Limits limits_;
+  std::string address_;
+  std::string name_;
+  bool welcomed_ = false;
+  bool closed_ = false;
+  bool closing_ = false;
+  bool writing_ = false;
+  boost::asio::steady_timer signal_;
+  boost::asio::steady_timer grace_;
+  std::deque<WireFrame> queue_;
+  WireFrame telemetry_;
+  WireFrame partial_;  // a frame the socket took in part
+  std::size_t partial_offset_ = 0;
+};
+
+}  // namespace braccio::gateway

@@ -1,0 +1,22 @@
+#pragma once
+// The backend's domain types as the API's messages: BackendState as Telemetry, the backend
+// and the arm as Welcome. Millimetres and degrees on the wire; every enum mapping once.
+
+#include "braccio/api.hpp"
+#include "braccio/backends/backend.hpp"
+#include "braccio/planning/motion_timing.hpp"
+#include "braccio/server/config.hpp"
+
+namespace braccio::gateway {
+
+v1::GraspState to_proto(ObjectGrasp grasp);
+v1::BackendKind to_proto(BackendKind kind);
+
+/// The arm's part of a telemetry frame (the job, e-stop and queue fields are the server's).
+void fill_telemetry(const BackendState& state, v1::Telemetry& out);
+
+/// What a client learns on Hello: the backend and what it measures, the limits, the workspace.
+v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
+                         const MotionLimits& motion, const LimitsConfig& limits);
+
+}  // namespace braccio::gateway

@@ -1,0 +1,85 @@
+#include "braccio/server/config.hpp"
+
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+namespace braccio::gateway {
+namespace {
+
+constexpr long long kU32Max = std::numeric_limits<std::uint32_t>::max();
+
+std::filesystem::path resolve(const std::filesystem::path& base, const std::string& p) {
+  std::filesystem::path path(p);
+  return path.is_absolute() ? path : (base / path).lexically_normal();
+}
+
+void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
+  const std::string p = "limits.";
+  auto u32 = [&](const char* key, std::uint32_t fallback, long long low) {
+    return static_cast<std::uint32_t>(r.integer_or(l, key, p, fallback, low, kU32Max));
+  };
+  m.max_queue_depth = u32("max_queue_depth", m.max_queue_depth, 0);
+  m.max_frame_bytes = u32("max_frame_bytes", m.max_frame_bytes, 64);
+  m.max_pending_events = u32("max_pending_events", m.max_pending_events, 1);
+  m.slow_client_grace_s = r.positive_or(l, "slow_client_grace_s", p, m.slow_client_grace_s);
+  m.accel_deg_s2 = r.number_or(l, "accel_deg_s2", p, m.accel_deg_s2);
+  if (m.accel_deg_s2 < 0.0)
+    r.fail(p + "accel_deg_s2", "must be 0 (the servos' own) or a positive number of deg/s^2");
+  m.default_speed_fraction =
+      r.positive_or(l, "default_speed_fraction", p, m.default_speed_fraction);
+  if (m.default_speed_fraction > 1.0) r.fail(p + "default_speed_fraction", "must be in (0, 1]");
+  m.max_trajectory_waypoints = u32("max_trajectory_waypoints", m.max_trajectory_waypoints, 0);
+  m.max_trajectory_samples = u32("max_trajectory_samples", m.max_trajectory_samples, 0);
+  m.job_history = u32("job_history", m.job_history, 0);
+}
+
+}  // namespace
+
+Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir,
+                    std::string_view source_name) {
+  const ConfigReader r{std::string(source_name)};
+  Config c;
+  c.source = std::string(source_name);
+  c.arm.urdf = BRACCIO_DEFAULT_URDF;
+  const YAML::Node root = r.load(std::string(yaml));
+  if (root && !root.IsNull() && !root.IsMap())
+    r.fail("(file)", "expected a mapping at the top level");
+  if (!root || root.IsNull()) {
+    c.backend = parse_backend_config(r, YAML::Node(), base_dir);
+    return c;
+  }
+  if (const YAML::Node listen = r.section(root, "listen", "")) {
+    c.listen_address = r.text_or(listen, "address", "listen.", c.listen_address);
+    c.port = static_cast<std::uint16_t>(r.integer_or(listen, "port", "listen.", c.port, 0, 65535));
+  }
+  if (const YAML::Node auth = r.section(root, "auth", "")) {
+    c.token = r.text_or(auth, "token", "auth.", "");
+  }
+  if (const YAML::Node log = r.section(root, "log", "")) {
+    c.log_level = r.text_or(log, "level", "log.", c.log_level);
+    static const char* levels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
+    bool ok = false;
+    for (const char* l : levels) ok = ok || c.log_level == l;
+    if (!ok)
+      r.fail("log.level",
+             "'" + c.log_level +
+                 "' is not a level: use trace, debug, info, warn, error, critical, off");
+  }
+  if (const YAML::Node arm = r.section(root, "arm", "")) {
+    if (arm["urdf"]) c.arm.urdf = resolve(base_dir, r.text(arm, "urdf", "arm."));
+  }
+  c.backend = parse_backend_config(r, r.section(root, "backend", ""), base_dir);
+  if (const YAML::Node l = r.section(root, "limits", "")) read_limits(r, l, c.limits);
+  return c;
+}
+
+Config load_config(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError(path.string() + ": cannot open the config file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return parse_config(ss.str(), path.parent_path(), path.string());
+}
+
+}  // namespace braccio::gateway

@@ -1,0 +1,147 @@
+#include "braccio/server/dispatcher.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+
+#include "braccio/api/error.hpp"
+#include "braccio/api/protocol.hpp"
+
+namespace braccio::gateway {
+namespace {
+
+std::uint64_t unix_ns() {
+  return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                        std::chrono::system_clock::now().time_since_epoch())
+                                        .count());
+}
+
+}  // namespace
+
+Dispatcher::Dispatcher(boost::asio::io_context& io, const Config& config, JobEngine& engine,
+                       Hub& hub, v1::Welcome welcome, std::function<void()> on_jobs_changed)
+    : io_(io),
+      config_(config),
+      engine_(engine),
+      hub_(hub),
+      welcome_(std::move(welcome)),
+      on_jobs_changed_(std::move(on_jobs_changed)) {}
+
+void Dispatcher::closed(Peer& peer) {
+  // Posted: a peer closes from inside the hub's loops.
+  boost::asio::post(io_, [this, id = peer.id(), alive = std::weak_ptr<bool>(alive_)] {
+    if (!alive.lock()) return;
+    hub_.remove(id);
+    spdlog::debug("session {} closed; {} open", id, hub_.peer_count());
+  });
+}
+
+void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
+  v1::ServerMessage out;
+  out.set_request_id(m.request_id());
+  auto error = [&](v1::ErrorCode code, std::string message, std::string field = {}) {
+    *out.mutable_error() = make_error(code, std::move(message), std::move(field));
+  };
+  const auto send = [&] { peer.send(wire_frame_of(out)); };
+  if (m.body_case() != v1::ClientMessage::kHello &&
+      m.body_case() != v1::ClientMessage::BODY_NOT_SET && !peer.welcomed()) {
+    error(v1::HELLO_REQUIRED, "send Hello (with protocol_version 1) before any other request");
+    return send();
+  }
+  switch (m.body_case()) {
+    case v1::ClientMessage::kHello: {
+      const v1::Hello& h = m.hello();
+      if (h.protocol_version() != kProtocolVersion) {
+        error(v1::PROTOCOL_VERSION_MISMATCH,
+              "hello.protocol_version = " + std::to_string(h.protocol_version()) +
+                  ": this server speaks " + std::to_string(kProtocolVersion),
+              "hello.protocol_version");
+      } else if (!config_.token.empty() && h.token() != config_.token) {
+        error(v1::UNAUTHENTICATED, "hello.token does not match the gateway's auth.token",
+              "hello.token");
+      } else {
+        peer.set_welcomed(h.client_name());
+        *out.mutable_welcome() = welcome_;
+        out.mutable_welcome()->set_session_id(peer.id());
+        spdlog::info("session {}: hello from {} ({})", peer.id(), peer.name(), peer.address());
+      }
+      break;
+    }
+    case v1::ClientMessage::kSubmitJob: {
+      if (shutting_down_) {
+        error(v1::SHUTTING_DOWN, "the gateway is shutting down: no new jobs");
+        break;
+      }
+      *out.mutable_submit_job_reply() =
+          engine_.submit(m.submit_job().spec(), peer.name(), peer.id());
+      on_jobs_changed_();
+      break;
+    }
+    case v1::ClientMessage::kCancelJob: {
+      auto r = engine_.cancel(m.cancel_job().job_id(), peer.name());
+      if (r) {
+        *out.mutable_job() = *r;
+      } else {
+        *out.mutable_error() = r.error();
+      }
+      break;
+    }
+    case v1::ClientMessage::kGetJob: {
+      auto r = engine_.get(m.get_job().job_id());
+      if (r) {
+        *out.mutable_job() = *r;
+      } else {
+        *out.mutable_error() = r.error();
+      }
+      break;
+    }
+    case v1::ClientMessage::kListJobs:
+      *out.mutable_job_list() = engine_.list(m.list_jobs());
+      break;
+    case v1::ClientMessage::kEstop:
+      engine_.estop(m.estop().reason(), peer.name());
+      on_jobs_changed_();
+      out.mutable_ack();
+      break;
+    case v1::ClientMessage::kResetEstop:
+      engine_.reset_estop(peer.name());
+      on_jobs_changed_();
+      out.mutable_ack();
+      break;
+    case v1::ClientMessage::kSubscribe: {
+      const std::uint32_t rate = m.subscribe().rate_hz();
+      if (rate < kMinTelemetryRateHz || rate > kMaxTelemetryRateHz) {
+        error(v1::INVALID_ARGUMENT,
+              "subscribe.rate_hz = " + std::to_string(rate) + " is outside " +
+                  std::to_string(kMinTelemetryRateHz) + ".." + std::to_string(kMaxTelemetryRateHz) +
+                  " Hz",
+              "subscribe.rate_hz");
+      } else {
+        hub_.subscribe(peer.id(), rate);
+        out.mutable_ack();
+      }
+      break;
+    }
+    case v1::ClientMessage::kUnsubscribe:
+      hub_.unsubscribe(peer.id());
+      out.mutable_ack();
+      break;
+    case v1::ClientMessage::kPing: {
+      v1::Pong* p = out.mutable_pong();
+      p->set_client_time_ns(m.ping().client_time_ns());
+      p->set_server_time_ns(unix_ns());
+      p->set_payload(m.ping().payload());
+      break;
+    }
+    case v1::ClientMessage::BODY_NOT_SET:
+      error(v1::UNKNOWN_MESSAGE, "the message carries no request this server knows (protocol " +
+                                     std::to_string(kProtocolVersion) +
+                                     "): set one of hello, submit_job, cancel_job, get_job, "
+                                     "list_jobs, estop, reset_estop, "
+                                     "subscribe, unsubscribe, ping");
+      break;
+  }
+  send();
+}
+
+}  // namespace braccio::gateway

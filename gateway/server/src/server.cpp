@@ -1,0 +1,160 @@
+#include "braccio/server/server.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+
+#include "braccio/api/error.hpp"
+#include "braccio/server/tcp_session.hpp"
+#include "braccio/server/telemetry.hpp"
+
+namespace braccio::gateway {
+
+namespace asio = boost::asio;
+using asio::ip::tcp;
+
+namespace {
+
+std::uint64_t unix_ns() {
+  return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                        std::chrono::system_clock::now().time_since_epoch())
+                                        .count());
+}
+
+}  // namespace
+
+Planner::Options planner_options(const LimitsConfig& limits, double servo_frame_s) {
+  Planner::Options o;
+  o.servo_frame_s = servo_frame_s;
+  o.accel_deg_s2 = limits.accel_deg_s2;
+  o.default_speed_fraction = limits.default_speed_fraction;
+  o.max_waypoints = limits.max_trajectory_waypoints;
+  o.max_samples = limits.max_trajectory_samples;
+  return o;
+}
+
+Server::Server(asio::io_context& io, const Config& config, const model::ArmModel& model,
+               Backend& backend)
+    : io_(io),
+      config_(config),
+      backend_(backend),
+      planner_(model, planner_options(config.limits, backend.servo_frame_s())),
+      store_(config.limits.job_history),
+      engine_(planner_, backend, store_, JobEngine::Options{config.limits.max_queue_depth},
+              [this](const v1::Job& job, std::uint64_t owner) {
+                // After the request that caused it has been answered.
+                asio::post(io_, [this, job, owner, alive = std::weak_ptr<bool>(alive_)] {
+                  if (!alive.lock()) return;
+                  state_dirty_ = true;  // the telemetry's job fields changed
+                  hub_.broadcast_job(job, owner);
+                });
+              }),
+      hub_(io, [this](std::uint64_t seq) { return telemetry_frame(seq); }),
+      dispatcher_(io, config_, engine_, hub_,
+                  make_welcome(model, backend, planner_.limits(), config.limits),
+                  [this] { state_dirty_ = true; }),
+      acceptor_(io) {
+  const tcp::endpoint ep(asio::ip::make_address(config.listen_address), config.port);
+  acceptor_.open(ep.protocol());
+  acceptor_.set_option(tcp::acceptor::reuse_address(true));
+  acceptor_.bind(ep);
+  acceptor_.listen(asio::socket_base::max_listen_connections);
+  state_ = backend_.latest();
+}
+
+Server::~Server() { *alive_ = false; }
+
+std::uint16_t Server::port() const { return acceptor_.local_endpoint().port(); }
+
+void Server::start() {
+  asio::co_spawn(io_, accept_loop(), asio::detached);
+  std::weak_ptr<bool> alive = alive_;
+  backend_.start([this, alive](const BackendState& s) {
+    asio::post(io_, [this, alive, s] {
+      if (alive.lock()) on_backend_state(s);
+    });
+  });
+}
+
+asio::awaitable<void> Server::accept_loop() {
+  const TcpSession::Limits limits{config_.limits.max_frame_bytes, config_.limits.max_pending_events,
+                                  config_.limits.slow_client_grace_s};
+  while (acceptor_.is_open()) {
+    boost::system::error_code ec;
+    tcp::socket socket =
+        co_await acceptor_.async_accept(asio::redirect_error(asio::use_awaitable, ec));
+    if (ec) {
+      if (ec == asio::error::operation_aborted) co_return;
+      spdlog::warn("accept: {}", ec.message());
+      continue;
+    }
+    auto session =
+        std::make_shared<TcpSession>(std::move(socket), dispatcher_, next_session_id_++, limits);
+    spdlog::debug("session {} from {}", session->id(), session->address());
+    hub_.add(session);
+    session->start();
+  }
+}
+
+void Server::on_backend_state(const BackendState& s) {
+  state_ = s;
+  state_dirty_ = true;
+  engine_.on_state(s);
+}
+
+WireFrame Server::telemetry_frame(std::uint64_t seq) {
+  if (state_dirty_) build_telemetry();
+  v1::Telemetry* t = telemetry_msg_.mutable_telemetry();
+  t->set_seq(seq);
+  const std::uint64_t now = unix_ns();
+  t->set_wall_time_s(static_cast<double>(now) * 1e-9);
+  t->set_sent_unix_ns(now);
+  return wire_frame_of(telemetry_msg_);
+}
+
+void Server::build_telemetry() {
+  telemetry_msg_.Clear();
+  v1::Telemetry* t = telemetry_msg_.mutable_telemetry();
+  fill_telemetry(state_, *t);
+  t->set_estop(engine_.estopped());
+  if (const v1::Job* j = engine_.running()) {
+    t->set_job_id(j->job_id());
+    t->set_job_phase(j->phase());
+    t->set_job_progress(j->progress());
+  }
+  t->set_queued_jobs(static_cast<std::uint32_t>(engine_.queued()));
+  state_dirty_ = false;
+}
+
+void Server::shutdown(const std::string& reason) {
+  if (shutting_down_) return;
+  shutting_down_ = true;
+  dispatcher_.set_shutting_down();
+  spdlog::info("shutting down: {}", reason);
+  boost::system::error_code ec;
+  acceptor_.close(ec);
+  engine_.shutdown(reason);
+  // Let the job events posted by the engine go out first, then the goodbyes.
+  asio::co_spawn(
+      io_,
+      [this, reason]() -> asio::awaitable<void> {
+        asio::steady_timer timer(io_);
+        timer.expires_after(std::chrono::milliseconds(20));
+        co_await timer.async_wait(asio::use_awaitable);
+        hub_.stop();
+        for (const auto& p : hub_.peers()) {
+          p->goodbye(make_error(v1::SHUTTING_DOWN, "the gateway is shutting down: " + reason));
+        }
+        const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+        while (hub_.peer_count() > 0 && std::chrono::steady_clock::now() < deadline) {
+          timer.expires_after(std::chrono::milliseconds(10));
+          co_await timer.async_wait(asio::use_awaitable);
+        }
+        for (const auto& p : hub_.peers()) p->close();
+        backend_.stop();
+        io_.stop();
+      },
+      asio::detached);
+}
+
+}  // namespace braccio::gateway

@@ -1,0 +1,215 @@
+#include "braccio/server/tcp_session.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <array>
+#include <chrono>
+#include <string_view>
+
+#include "braccio/api/error.hpp"
+#include "braccio/api/wire_frame.hpp"
+
+namespace braccio::gateway {
+
+namespace asio = boost::asio;
+using asio::ip::tcp;
+
+TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_t id, Limits limits)
+    : socket_(std::move(socket)),
+      handler_(handler),
+      id_(id),
+      limits_(limits),
+      signal_(socket_.get_executor()),
+      grace_(socket_.get_executor()) {
+  signal_.expires_at(std::chrono::steady_clock::time_point::max());
+  boost::system::error_code ec;
+  const auto ep = socket_.remote_endpoint(ec);
+  address_ = ec ? std::string("?") : ep.address().to_string() + ":" + std::to_string(ep.port());
+  name_ = address_;
+  socket_.set_option(tcp::no_delay(true), ec);
+  // Synchronous writes (telemetry from the rate tick) must never block the io thread; the
+  // asynchronous reads and writes are not affected by this.
+  socket_.non_blocking(true, ec);
+}
+
+void TcpSession::start() {
+  auto self = shared_from_this();
+  asio::co_spawn(
+      socket_.get_executor(), [self] { return self->reader(); }, asio::detached);
+  asio::co_spawn(
+      socket_.get_executor(), [self] { return self->writer(); }, asio::detached);
+}
+
+void TcpSession::set_welcomed(const std::string& client_name) {
+  welcomed_ = true;
+  name_ = client_name.empty() ? address_ : client_name;
+}
+
+void TcpSession::send(WireFrame frame) {
+  if (closed_ || closing_) return;
+  if (queue_.size() >= limits_.max_pending_events) {
+    spdlog::warn("session {} ({}): {} messages unread, disconnecting (slow consumer)", id_, name_,
+                 queue_.size());
+    queue_.clear();
+    goodbye(make_error(v1::SLOW_CONSUMER,
+                       "this client fell " + std::to_string(limits_.max_pending_events) +
+                           " messages behind on responses and job events and is disconnected: "
+                           "read faster, or subscribe at a lower rate"));
+    return;
+  }
+  queue_.push_back(std::move(frame));
+  signal_.cancel_one();
+}
+
+void TcpSession::push_telemetry(const WireFrame& frame) {
+  if (closed_ || closing_) return;
+  if (!writing_ && queue_.empty() && !telemetry_ && !partial_) {
+    boost::system::error_code ec;
+    const std::size_t n = socket_.write_some(asio::buffer(*frame), ec);
+    if (!ec && n == frame->size()) return;
+    if (ec && ec != asio::error::would_block && ec != asio::error::try_again) {
+      spdlog::debug("session {} ({}): write: {}", id_, name_, ec.message());
+      close();
+      return;
+    }
+    if (!ec && n > 0) {  // the socket took part of it: finish that first
+      partial_ = frame;
+      partial_offset_ = n;
+      signal_.cancel_one();
+      return;
+    }
+  }
+  telemetry_ = frame;
+  signal_.cancel_one();
+}
+
+void TcpSession::goodbye(const v1::Error& reason) {
+  if (closed_ || closing_) return;
+  v1::ServerMessage m;
+  *m.mutable_goodbye()->mutable_reason() = reason;
+  queue_.push_back(wire_frame_of(m));
+  closing_ = true;
+  telemetry_.reset();
+  signal_.cancel_one();
+  auto self = shared_from_this();
+  grace_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(limits_.slow_client_grace_s)));
+  grace_.async_wait([self](boost::system::error_code ec) {
+    if (!ec) self->close();
+  });
+}
+
+void TcpSession::close() {
+  if (closed_) return;
+  closed_ = true;
+  boost::system::error_code ec;
+  socket_.shutdown(tcp::socket::shutdown_both, ec);
+  socket_.close(ec);
+  signal_.cancel();
+  grace_.cancel();
+  handler_.closed(*this);
+}
+
+// g++ 12 reports Asio's coroutine frame allocator (unsized new, sized delete) as mismatched
+// once the reader is inlined this way: a known false positive (GCC PR middle-end/109224).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
+asio::awaitable<void> TcpSession::reader() {
+  auto self = shared_from_this();
+  std::array<char, 16384> buffer;
+  WireFrameDecoder decoder(limits_.max_frame_bytes);
+  try {
+    while (!closed_) {
+      const std::size_t n =
+          co_await socket_.async_read_some(asio::buffer(buffer), asio::use_awaitable);
+      std::string_view data(buffer.data(), n);
+      while (!data.empty() && !closed_ && !closing_) {
+        const WireFrameDecoder::Status st = decoder.next(data);
+        if (st == WireFrameDecoder::Status::kNeedMore) break;
+        if (st == WireFrameDecoder::Status::kFrame) {
+          v1::ClientMessage m;
+          if (!m.ParseFromString(decoder.body())) {
+            spdlog::info("session {} ({}): malformed frame of {} bytes", id_, name_,
+                         decoder.body().size());
+            v1::ServerMessage out;
+            *out.mutable_error() =
+                make_error(v1::MALFORMED_FRAME,
+                           "a frame of " + std::to_string(decoder.body().size()) +
+                               " bytes is not a braccio.v1.ClientMessage; it was ignored");
+            reply(out);
+            continue;
+          }
+          handler_.handle(*this, m);
+          continue;
+        }
+        const bool too_large = st == WireFrameDecoder::Status::kTooLarge;
+        spdlog::info("session {} ({}): {}, closing", id_, name_,
+                     too_large ? "oversized length prefix" : "invalid length prefix");
+        goodbye(make_error(
+            v1::FRAME_TOO_LARGE,
+            too_large ? "a frame announces " + std::to_string(decoder.announced_length()) +
+                            " bytes, more than the limit of " +
+                            std::to_string(decoder.max_frame_bytes()) + "; the connection is closed"
+                      : std::string("a length prefix is longer than 5 bytes (not a 32-bit "
+                                    "varint); the connection is closed")));
+        co_return;
+      }
+    }
+  } catch (const boost::system::system_error& e) {
+    if (e.code() != asio::error::operation_aborted && e.code() != asio::error::eof) {
+      spdlog::debug("session {} ({}): read: {}", id_, name_, e.code().message());
+    }
+  }
+  if (!closing_) close();
+}
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+asio::awaitable<void> TcpSession::writer() {
+  auto self = shared_from_this();
+  std::vector<WireFrame> batch;
+  std::vector<asio::const_buffer> buffers;
+  try {
+    while (!closed_) {
+      if (queue_.empty() && !telemetry_ && !partial_) {
+        if (closing_) {
+          close();
+          break;
+        }
+        boost::system::error_code ec;
+        co_await signal_.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+        continue;
+      }
+      batch.clear();
+      buffers.clear();
+      if (partial_) {
+        buffers.emplace_back(asio::buffer(*partial_) + partial_offset_);
+        batch.push_back(std::move(partial_));
+        partial_.reset();
+      }
+      const std::size_t first = batch.size();
+      while (!queue_.empty() && batch.size() < 256) {
+        batch.push_back(std::move(queue_.front()));
+        queue_.pop_front();
+      }
+      if (telemetry_) batch.push_back(std::move(telemetry_)), telemetry_.reset();
+      for (std::size_t i = first; i < batch.size(); ++i)
+        buffers.emplace_back(asio::buffer(*batch[i]));
+      writing_ = true;
+      co_await asio::async_write(socket_, buffers, asio::use_awaitable);
+      writing_ = false;
+    }
+  } catch (const boost::system::system_error& e) {
+    writing_ = false;
+    if (e.code() != asio::error::operation_aborted) {
+      spdlog::debug("session {} ({}): write: {}", id_, name_, e.code().message());
+    }
+    close();
+  }
+}
+
+}  // namespace braccio::gateway

@@ -1,0 +1,112 @@
+#include "braccio/server/telemetry.hpp"
+
+#include "braccio/api/protocol.hpp"
+#include "braccio/model/servo_calibration.hpp"
+
+namespace braccio::gateway {
+namespace {
+
+void set_pose(v1::PoseMm* out, const Eigen::Isometry3d& X) {
+  const Eigen::Vector3d p = X.translation() * 1e3;
+  const Eigen::Quaterniond q(X.rotation());
+  out->set_x_mm(p.x());
+  out->set_y_mm(p.y());
+  out->set_z_mm(p.z());
+  out->set_qw(q.w());
+  out->set_qx(q.x());
+  out->set_qy(q.y());
+  out->set_qz(q.z());
+}
+
+}  // namespace
+
+v1::GraspState to_proto(ObjectGrasp g) {
+  switch (g) {
+    case ObjectGrasp::kFree:
+      return v1::GRASP_STATE_FREE;
+    case ObjectGrasp::kTouched:
+      return v1::GRASP_STATE_TOUCHED;
+    case ObjectGrasp::kHeld:
+      return v1::GRASP_STATE_HELD;
+    case ObjectGrasp::kSlipping:
+      return v1::GRASP_STATE_SLIPPING;
+    case ObjectGrasp::kDropped:
+      return v1::GRASP_STATE_DROPPED;
+    case ObjectGrasp::kUnknown:
+      break;
+  }
+  return v1::GRASP_STATE_UNSPECIFIED;
+}
+
+v1::BackendKind to_proto(BackendKind kind) {
+  switch (kind) {
+    case BackendKind::kTwin:
+      return v1::BACKEND_KIND_TWIN;
+    case BackendKind::kMega:
+      return v1::BACKEND_KIND_MEGA;
+  }
+  return v1::BACKEND_KIND_UNSPECIFIED;
+}
+
+void fill_telemetry(const BackendState& s, v1::Telemetry& t) {
+  t.set_sim_time_s(s.time_s);
+  for (double d : s.commanded) t.add_commanded_servo_deg(d);
+  if (s.measured) {
+    for (double d : *s.measured) t.add_measured_servo_deg(d);
+  }
+  set_pose(t.mutable_gripper(), s.X_WG);
+  t.set_gripper_opening_mm(s.gripper_opening_m * 1e3);
+  for (const ObjectReport& o : s.objects) {
+    v1::ObjectTelemetry* ot = t.add_objects();
+    ot->set_name(o.name);
+    set_pose(ot->mutable_pose(), o.X_WO);
+    ot->set_grasp(to_proto(o.grasp));
+  }
+  t.mutable_health()->set_ok(s.healthy);
+  t.mutable_health()->set_fault(s.fault);
+}
+
+v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
+                         const MotionLimits& motion, const LimitsConfig& limits) {
+  v1::Welcome w;
+  w.set_server_version(kServerVersion);
+  w.set_protocol_version(kProtocolVersion);
+  w.set_backend(to_proto(backend.kind()));
+  w.set_backend_description(backend.description());
+  const BackendCapabilities caps = backend.capabilities();
+  w.mutable_capabilities()->set_measured_joints(caps.measured_joints);
+  w.mutable_capabilities()->set_object_poses(caps.object_poses);
+  w.mutable_capabilities()->set_grasp_state(caps.grasp_state);
+  w.mutable_capabilities()->set_gripper_pose(caps.gripper_pose);
+  v1::Limits* l = w.mutable_limits();
+  const model::ServoDegrees home = model::joints_to_servo(model, model.home());
+  for (int i = 0; i < model::kJointCount; ++i) {
+    const model::Joint& j = model.actuated_joint(i);
+    const model::ServoRange r = model::servo_range(model, i);
+    v1::JointLimit* jl = l->add_joints();
+    jl->set_name(j.name);
+    jl->set_channel(j.servo ? j.servo->channel : "M" + std::to_string(i + 1));
+    jl->set_min_servo_deg(r.low_deg);
+    jl->set_max_servo_deg(r.high_deg);
+    jl->set_home_servo_deg(home[i]);
+    jl->set_max_speed_deg_s(motion.max_speed_deg_s[i]);
+    jl->set_max_accel_deg_s2(motion.max_accel_deg_s2[i]);
+  }
+  l->set_max_queue_depth(limits.max_queue_depth);
+  l->set_max_frame_bytes(limits.max_frame_bytes);
+  l->set_min_telemetry_rate_hz(kMinTelemetryRateHz);
+  l->set_max_telemetry_rate_hz(kMaxTelemetryRateHz);
+  l->set_max_pending_events(limits.max_pending_events);
+  l->set_servo_frame_s(backend.servo_frame_s());
+  l->set_max_trajectory_waypoints(limits.max_trajectory_waypoints);
+  const model::Workspace& ws = model.workspace();
+  w.mutable_workspace()->set_radius_mm(ws.radius * 1e3);
+  w.mutable_workspace()->set_cylinder_radius_mm(ws.cylinder_radius * 1e3);
+  w.mutable_workspace()->set_cylinder_height_mm(ws.cylinder_height * 1e3);
+  w.mutable_workspace()->set_floor_z_mm((model.floor_guard().table_z + model.floor_guard().margin) *
+                                        1e3);
+  for (const std::string& n : backend.object_names()) w.add_objects(n);
+  return w;
+}
+
+}  // namespace braccio::gateway

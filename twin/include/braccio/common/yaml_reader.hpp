@@ -1,0 +1,137 @@
+#pragma once
+// YamlReader: typed reads of a YAML file's keys, every error naming the file and the key path
+// ("default.yaml: objects[1].mass_kg: expected a positive number, got -1") and thrown as
+// `Error` (the loader's own exception: sim::SceneError, gateway::ConfigError). One helper for
+// every YAML file the project reads. Keys are read as (node, key, path), where `path` is the
+// dotted prefix of `node` in the file ("physics.", "" at the top).
+
+#include <yaml-cpp/yaml.h>
+
+#include <Eigen/Core>
+#include <cmath>
+#include <limits>
+#include <string>
+
+namespace braccio {
+
+template <class Error>
+class YamlReader {
+ public:
+  explicit YamlReader(std::string source) : source_(std::move(source)) {}
+
+  const std::string& source() const { return source_; }
+
+  [[noreturn]] void fail(const std::string& key, const std::string& what) const {
+    throw Error(source_ + ": " + key + ": " + what);
+  }
+
+  /// Parses a whole file; an empty file is a null node.
+  YAML::Node load(const std::string& text) const {
+    try {
+      return YAML::Load(text);
+    } catch (const YAML::Exception& e) {
+      fail("(file)", std::string("not valid YAML: ") + e.what());
+    }
+  }
+
+  /// A mapping (or nothing): anything else fails.
+  YAML::Node section(const YAML::Node& node, const std::string& key,
+                     const std::string& path) const {
+    const YAML::Node value = node[key];
+    if (value && !value.IsMap() && !value.IsNull()) fail(path + key, "expected a mapping of keys");
+    return value;
+  }
+
+  YAML::Node child(const YAML::Node& node, const std::string& key, const std::string& path) const {
+    const YAML::Node value = node[key];
+    if (!value) fail(path + key, "missing");
+    return value;
+  }
+
+  double number(const YAML::Node& node, const std::string& key, const std::string& path) const {
+    const YAML::Node value = child(node, key, path);
+    double x = 0.0;
+    try {
+      x = value.as<double>();
+    } catch (const YAML::Exception&) {
+      fail(path + key, "expected a number, got '" + YAML::Dump(value) + "'");
+    }
+    if (!std::isfinite(x)) fail(path + key, "expected a finite number");
+    return x;
+  }
+
+  double number_or(const YAML::Node& node, const std::string& key, const std::string& path,
+                   double fallback) const {
+    return node[key] ? number(node, key, path) : fallback;
+  }
+
+  double positive(const YAML::Node& node, const std::string& key, const std::string& path) const {
+    const double x = number(node, key, path);
+    if (!(x > 0.0)) fail(path + key, "expected a positive number, got " + std::to_string(x));
+    return x;
+  }
+
+  double positive_or(const YAML::Node& node, const std::string& key, const std::string& path,
+                     double fallback) const {
+    return node[key] ? positive(node, key, path) : fallback;
+  }
+
+  /// A whole number in [low, high].
+  long long integer_or(const YAML::Node& node, const std::string& key, const std::string& path,
+                       long long fallback, long long low, long long high) const {
+    if (!node[key]) return fallback;
+    long long x = 0;
+    try {
+      x = node[key].as<long long>();
+    } catch (const YAML::Exception&) {
+      fail(path + key, "expected a whole number, got '" + YAML::Dump(node[key]) + "'");
+    }
+    if (x < low || x > high) {
+      fail(path + key, "expected " + std::to_string(low) + ".." + std::to_string(high) + ", got " +
+                           std::to_string(x));
+    }
+    return x;
+  }
+
+  std::string text(const YAML::Node& node, const std::string& key, const std::string& path) const {
+    const YAML::Node value = child(node, key, path);
+    if (!value.IsScalar()) fail(path + key, "expected a string, got '" + YAML::Dump(value) + "'");
+    return value.as<std::string>();
+  }
+
+  std::string text_or(const YAML::Node& node, const std::string& key, const std::string& path,
+                      const std::string& fallback) const {
+    return node[key] ? text(node, key, path) : fallback;
+  }
+
+  Eigen::Vector3d vector3(const YAML::Node& node, const std::string& key,
+                          const std::string& path) const {
+    const YAML::Node value = child(node, key, path);
+    if (!value.IsSequence() || value.size() != 3) fail(path + key, "expected [x, y, z]");
+    Eigen::Vector3d v;
+    for (std::size_t i = 0; i < 3; ++i) {
+      try {
+        v[static_cast<Eigen::Index>(i)] = value[i].as<double>();
+      } catch (const YAML::Exception&) {
+        fail(path + key, "expected three numbers");
+      }
+    }
+    if (!v.allFinite()) fail(path + key, "expected finite numbers");
+    return v;
+  }
+
+  bool flag_or(const YAML::Node& node, const std::string& key, const std::string& path,
+               bool fallback) const {
+    if (!node[key]) return fallback;
+    try {
+      return node[key].as<bool>();
+    } catch (const YAML::Exception&) {
+      fail(path + key, "expected true or false");
+    }
+  }
+
+ private:
+  std::string source_;
+};
+
+}  // namespace braccio
