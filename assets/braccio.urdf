@@ -9,7 +9,7 @@
   the world frame. The arm plane at base 0 is the x-z plane; shoulder, elbow and wrist pitch
   turn about +y, so a positive angle tips the arm towards +x.
 
-  Masses: 792 g in all (seed). Servos SR431 62 g (M1..M4), SR311 27 g (M5, M6); each servo is
+  Masses: 792 g in all (the lab report). Servos SR431 62 g (M1..M4), SR311 27 g (M5, M6); each servo is
   counted in the link that carries its body. Inertias are those of the collision shape with the
   link's mass, uniform density; tests/twin/model/urdf_consistency_test.cpp recomputes them.
 

@@ -10,7 +10,7 @@ add_library(braccio_model
   src/model/inverse_kinematics.cpp
   src/model/workspace.cpp
   src/model/floor_guard.cpp
-  src/model/seed_convention.cpp
+  src/model/lab_report_convention.cpp
   src/model/grasp_alignment.cpp)
 add_library(braccio::model ALIAS braccio_model)
 target_include_directories(braccio_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -1,4 +1,4 @@
-# The default scene: the seed's worked example on a table. The ball sits under the seed's
+# The default scene: the lab report's worked example on a table. The ball sits under the lab report's
 # first pick point (-130, -130) mm and the box under its second (160, -200) mm.
 #
 # Units are SI and named in the keys (m, kg, s, deg). World frame as in braccio.urdf: z up,

@@ -2,7 +2,7 @@
 # a real braccio-gateway process and measures its peer in the same run; see each file's header.
 #   braccio-rtt-bench      request round trip vs a raw TCP echo of the same bytes
 #   braccio-fanout-bench   telemetry fan-out at 50 Hz to N clients vs mosquitto
-#   braccio-cycle-bench    the seed's worked task in sim seconds vs the seed's 1 deg / 20 ms pacing
+#   braccio-cycle-bench    the lab report's worked task in sim seconds vs the lab report's 1 deg / 20 ms pacing
 set(_bench_defs
   BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
   BRACCIO_BENCH_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin.yaml"
@@ -15,5 +15,5 @@ foreach(_bench rtt fanout cycle)
   braccio_warnings(braccio-${_bench}-bench)
   add_dependencies(braccio-${_bench}-bench braccio-gateway)
 endforeach()
-# The cycle bench plans the same jobs locally to get the joint waypoints for the seed's pacing.
+# The cycle bench plans the same jobs locally to get the joint waypoints for the lab report's pacing.
 target_link_libraries(braccio-cycle-bench PRIVATE braccio::server)

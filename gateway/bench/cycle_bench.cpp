@@ -1,17 +1,18 @@
-// braccio-cycle-bench: the seed's worked task, in sim seconds, run as PickPlace jobs through a
-// real braccio-gateway on the twin (pacing max): the ball from the seed's pick point
+// braccio-cycle-bench: the lab report's worked task, in sim seconds, run as PickPlace jobs through
+// a real braccio-gateway on the twin (pacing max): the ball from the lab report's pick point
 // (-130, -130) to its place point (-130, 130), then the box from its second pick point
 // (160, -200) to beside the ball. Both objects must be held throughout their carries: the job
 // engine fails a pick/place on any frame where the object is not held (so SUCCEEDED says it),
 // and this bench also checks every telemetry frame it sees during the carries.
 //
-// The peer, in the same run: the seed's pacing on the same joint paths. The seed moved every
-// servo 1 degree per 20 ms tick towards its target (nextStep), so a segment of the path from
+// The peer, in the same run: the lab report's pacing on the same joint paths. The lab report moved
+// every servo 1 degree per 20 ms tick towards its target (nextStep), so a segment of the path from
 // waypoint A to waypoint B takes max over joints of |B - A| (servo degrees) x 20 ms. The joint
 // waypoints are the ends of the jobs' phases (approach, descend, close, lift, transfer,
 // descend, open, retreat) from the very plans the gateway ran: this bench plans the same jobs
 // from the same start with the gateway's planner and checks that the durations agree. (The
-// dense path, every 20 ms frame a waypoint, is printed too; it can only make the seed slower.)
+// dense path, every 20 ms frame a waypoint, is printed too; it can only make the lab report
+// slower.)
 //
 //   braccio-cycle-bench [--speed 1.0] [--box-place X,Y] [--gateway EXE] [--config FILE]
 
@@ -49,9 +50,9 @@ struct Leg {
   v1::PointMm pick, place;
 };
 
-/// The seed's pacing (1 servo degree per 20 ms tick per joint) from `start` through `points`.
-double seed_pacing_s(const model::ServoDegrees& start,
-                     const std::vector<model::ServoDegrees>& points) {
+/// The lab report's pacing (1 servo degree per 20 ms tick per joint) from `start` through `points`.
+double lab_report_pacing_s(const model::ServoDegrees& start,
+                           const std::vector<model::ServoDegrees>& points) {
   double ticks = 0.0;
   model::ServoDegrees a = start;
   for (const model::ServoDegrees& b : points) {
@@ -92,7 +93,7 @@ int main(int argc, char** argv) {
   std::string config_path = BRACCIO_BENCH_MAX_CONFIG;
   double speed = 1.0;
   double box_x = -60.0, box_y = 150.0;
-  CLI::App app{"the seed's worked task through the gateway, against the seed's pacing"};
+  CLI::App app{"the lab report's worked task through the gateway, against the lab report's pacing"};
   app.add_option("--speed", speed, "fraction of the servos' rated speed");
   std::vector<double> box_place{box_x, box_y};
   app.add_option("--box-place", box_place, "where the box goes, X,Y mm")
@@ -114,7 +115,8 @@ int main(int argc, char** argv) {
         arm, gateway::planner_options(config.limits, c->welcome().limits().servo_frame_s()));
     c->subscribe(100);
     std::printf(
-        "braccio-cycle-bench: the seed's worked task on the twin (%s, pacing max), speed fraction "
+        "braccio-cycle-bench: the lab report's worked task on the twin (%s, pacing max), speed "
+        "fraction "
         "%.2f\n\n",
         config_path.c_str(), speed);
 
@@ -122,7 +124,7 @@ int main(int argc, char** argv) {
         {"ball", v1::OBJECT_KIND_BALL, point(-130, -130, 20), point(-130, 130, 20)},
         {"box", v1::OBJECT_KIND_BOX, point(160, -200, 20), point(box_x, box_y, 20)},
     };
-    double total_sim = 0, total_seed = 0, total_seed_dense = 0;
+    double total_sim = 0, total_lab_report = 0, total_lab_report_dense = 0;
     bool all_ok = true;
     for (const Leg& leg : legs) {
       auto t0 = c->next_telemetry(std::chrono::seconds(5));
@@ -189,14 +191,14 @@ int main(int argc, char** argv) {
         if (last >= 0) ends.push_back(plan->frames[static_cast<std::size_t>(last)]);
       }
       const double sim_s = job.finished_s() - job.started_s();
-      const double seed_s = seed_pacing_s(start, ends);
-      const double seed_dense_s = seed_pacing_s(start, plan->frames);
+      const double lab_report_s = lab_report_pacing_s(start, ends);
+      const double lab_report_dense_s = lab_report_pacing_s(start, plan->frames);
       const bool ok =
           job.state() == v1::JOB_STATE_SUCCEEDED && carry_not_held == 0 && carry_frames > 0;
       all_ok = all_ok && ok;
       total_sim += sim_s;
-      total_seed += seed_s;
-      total_seed_dense += seed_dense_s;
+      total_lab_report += lab_report_s;
+      total_lab_report_dense += lab_report_dense_s;
       std::printf("%-4s (%.0f, %.0f) -> (%.0f, %.0f) mm: job %" PRIu64 " %s%s%s\n", leg.object,
                   leg.pick.x_mm(), leg.pick.y_mm(), leg.place.x_mm(), leg.place.y_mm(),
                   job.job_id(), v1::JobState_Name(job.state()).c_str(), job.has_error() ? ": " : "",
@@ -206,20 +208,21 @@ int main(int argc, char** argv) {
                   std::abs(plan->duration_s() - job.planned_duration_s()) < 1e-9 ? ", same"
                                                                                  : ", DIFFERENT");
       std::printf(
-          "     seed pacing on the %zu phase-end waypoints %.3f s (on all %zu frames %.3f s): "
+          "     lab report pacing on the %zu phase-end waypoints %.3f s (on all %zu frames %.3f "
+          "s): "
           "%.2fx faster\n",
-          ends.size(), seed_s, plan->frames.size(), seed_dense_s, seed_s / sim_s);
+          ends.size(), lab_report_s, plan->frames.size(), lab_report_dense_s, lab_report_s / sim_s);
       {
         model::ServoDegrees a = start;
-        std::printf("     per phase (sim s / seed s):");
+        std::printf("     per phase (sim s / lab report s):");
         for (std::size_t p = 0; p < plan->phases.size(); ++p) {
           const int first = plan->phases[p].first_frame;
           const int end = p + 1 < plan->phases.size() ? plan->phases[p + 1].first_frame
                                                       : static_cast<int>(plan->frames.size());
-          const double seed = seed_pacing_s(a, {ends[p]});
+          const double report_s = lab_report_pacing_s(a, {ends[p]});
           a = ends[p];
           std::printf(" %s %.2f/%.2f", plan->phases[p].name.c_str(),
-                      (end - first) * plan->servo_frame_s, seed);
+                      (end - first) * plan->servo_frame_s, report_s);
         }
         std::printf("\n");
       }
@@ -232,11 +235,12 @@ int main(int argc, char** argv) {
           o ? v1::GraspState_Name(o->grasp()).c_str() : "?");
     }
     std::printf(
-        "task: %.3f sim s through the gateway vs %.3f s at the seed's pacing (%.3f s on every "
+        "task: %.3f sim s through the gateway vs %.3f s at the lab report's pacing (%.3f s on "
+        "every "
         "frame): "
         "%.2fx faster (goal >= 4x, both held throughout): %s\n",
-        total_sim, total_seed, total_seed_dense, total_seed / total_sim,
-        all_ok && total_seed / total_sim >= 4.0 ? "met" : "NOT met");
+        total_sim, total_lab_report, total_lab_report_dense, total_lab_report / total_sim,
+        all_ok && total_lab_report / total_sim >= 4.0 ? "met" : "NOT met");
     c.reset();
     gw.stop();
     return all_ok ? 0 : 1;

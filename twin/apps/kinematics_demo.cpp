@@ -1,4 +1,4 @@
-// Prints the seed's worked example (chapter 4.4.2) solved by this project's IK, both
+// Prints the lab report's worked example (chapter 4.4.2) solved by this project's IK, both
 // strategies, and what happens to a target out of reach.
 
 #include <cmath>
@@ -9,7 +9,7 @@
 #include "braccio/model/arm_model.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/inverse_kinematics.hpp"
-#include "braccio/model/seed_convention.hpp"
+#include "braccio/model/lab_report_convention.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/model/units.hpp"
 
@@ -22,22 +22,23 @@ void show(const ArmModel& model, const char* label, const Eigen::Vector3d& targe
   IkRequest request;
   request.p_WG = target_mm * 1e-3;
   request.strategy = strategy;
-  request.check_floor = false;  // the seed's targets are 10 mm above the table: show them all
+  request.check_floor = false;  // the lab report's targets are 10 mm above the table: show them all
   const IkResult result = solve_ik(model, request);
   std::printf("  %-6s (%6.1f, %6.1f, %5.1f) mm  %-10s ", label, target_mm.x(), target_mm.y(),
-              target_mm.z(), strategy == IkStrategy::kSeedSweep ? "seed_sweep" : "top_down");
+              target_mm.z(),
+              strategy == IkStrategy::kLabReportSweep ? "lab_report_sweep" : "top_down");
   if (!result) {
     std::printf("refused (%s): %s\n", to_string(result.error().reason),
                 result.error().message.c_str());
     return;
   }
-  const SeedDegrees logical = to_seed_degrees(model, result->q);
+  const LabReportDegrees logical = to_lab_report_degrees(model, result->q);
   const ServoDegrees servo = joints_to_servo(model, result->q);
   const Eigen::Vector3d reached = gripper_centre_pose(model, result->q).translation() * 1e3;
-  SeedDegrees truncated;
+  LabReportDegrees truncated;
   for (size_t i = 0; i < 4; ++i) truncated[i] = std::trunc(logical[i]);
   const Eigen::Vector3d truncated_reach =
-      gripper_centre_pose(model, from_seed_degrees(model, truncated)).translation() * 1e3;
+      gripper_centre_pose(model, from_lab_report_degrees(model, truncated)).translation() * 1e3;
   std::printf(
       "phi %7.2f deg  logical %7.3f %7.3f %7.3f %7.3f  servo M1..M4 %6.2f %6.2f %6.2f %6.2f"
       "  FK error %.1e mm  (truncated to whole degrees: misses by %.1f mm)\n",
@@ -61,7 +62,8 @@ int main(int argc, char** argv) {
     std::printf("home (servo 90 everywhere): gripper centre at (%.1f, %.1f, %.1f) mm\n\n", home.x(),
                 home.y(), home.z());
     std::printf(
-        "The seed's worked example (seed's answers: pick 135 93 179 160, place 44 93 179 "
+        "The lab report's worked example (lab report's answers: pick 135 93 179 160, place 44 93 "
+        "179 "
         "160, pick2 38 46 56 1):\n");
     const struct {
       const char* label;
@@ -71,7 +73,7 @@ int main(int argc, char** argv) {
                    {"pick2", {160, -200, 10}},
                    {"far", {500, 0, 0}}};
     for (const auto& t : targets) {
-      show(model, t.label, t.target, IkStrategy::kSeedSweep);
+      show(model, t.label, t.target, IkStrategy::kLabReportSweep);
       show(model, t.label, t.target, IkStrategy::kTopDown);
     }
     return 0;

@@ -55,7 +55,7 @@ int main(int argc, char** argv) {
     sim::TwinWorld world(arm, scene);
     if (pace > 0.0) world.set_pacing(sim::Pacing::kWallClock, pace);
 
-    // Ball: from (-130, -130) to the seed's place point (-130, 130) mm, base turning -90 deg;
+    // Ball: from (-130, -130) to the lab report's place point (-130, 130) mm, base turning -90 deg;
     // box: from (160, -200) a quarter turn the other way, to (200, 160) mm.
     const std::vector<sim::PickPlaceTask> tasks = sim::quarter_turn_tasks(scene);
     std::vector<Eigen::Vector2d> targets;

@@ -78,7 +78,7 @@ int main(int argc, char** argv) {
   const size_t count = argc > 1 ? static_cast<size_t>(std::atol(argv[1])) : 20000;
   const ArmModel model = ArmModel::load(BRACCIO_DEFAULT_URDF);
 
-  // Random reachable targets in the seed's workspace (the same for every solver).
+  // Random reachable targets in the lab report's workspace (the same for every solver).
   std::mt19937_64 rng(1);
   std::uniform_real_distribution<double> xy(-0.4, 0.4), z(0.0, 0.4);
   std::vector<Eigen::Vector3d> targets;
@@ -123,9 +123,9 @@ int main(int argc, char** argv) {
     });
   };
   const Figures top_down = ik(IkStrategy::kTopDown, false);
-  const Figures seed_sweep = ik(IkStrategy::kSeedSweep, false);
+  const Figures lab_report_sweep = ik(IkStrategy::kLabReportSweep, false);
   row("IK top_down (closed form)", top_down);
-  row("IK seed_sweep (closed form)", seed_sweep);
+  row("IK lab_report_sweep (closed form)", lab_report_sweep);
   row("IK top_down + floor guard", ik(IkStrategy::kTopDown, true));
 
   // KDL: Levenberg-Marquardt, position only, cold start at the home pose for every target.
@@ -157,9 +157,9 @@ int main(int argc, char** argv) {
         std::max(ours_worst_mm,
                  (gripper_centre_pose(model, poses[i]).translation() - targets[i]).norm() * 1e3);
   }
-  std::printf("\nKDL / top_down median ratio: %.1fx   KDL / seed_sweep: %.1fx\n",
+  std::printf("\nKDL / top_down median ratio: %.1fx   KDL / lab_report_sweep: %.1fx\n",
               kdl_figures.median_ns / top_down.median_ns,
-              kdl_figures.median_ns / seed_sweep.median_ns);
+              kdl_figures.median_ns / lab_report_sweep.median_ns);
   std::printf(
       "worst position error: closed form %.2g mm; KDL %.2g mm, %d of %zu solves reported "
       "failure (KDL ignores joint limits)\n",

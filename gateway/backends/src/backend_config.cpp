@@ -38,7 +38,6 @@ TwinBackendConfig parse_twin_config(const ConfigReader& r, const YAML::Node& twi
     const std::filesystem::path p(r.text(twin, "scene", path));
     c.scene = p.is_absolute() ? p : (base_dir / p).lexically_normal();
   }
-  if (twin["speed"]) r.fail(path + "speed", "is called pacing: realtime, max, or a factor");
   if (twin["pacing"]) {
     const std::string p = r.text(twin, "pacing", path);
     if (p == "max") {

@@ -22,7 +22,7 @@ std::string urdf_text() {
   return text.str();
 }
 
-TEST(ArmModel, LinkLengthsAreTheSeedsFromTheUrdf) {
+TEST(ArmModel, LinkLengthsAreTheLabReportsFromTheUrdf) {
   const PlanarChain& chain = braccio().planar_chain();
   EXPECT_NEAR(m_to_mm(chain.shoulder_height), 70.0, 1e-12);
   EXPECT_NEAR(m_to_mm(chain.upper_arm), 125.0, 1e-12);

@@ -36,7 +36,7 @@ TEST(FloorGuard, RefusesTheForearmThroughTheTable) {
   EXPECT_NE(violation->message.find("margin 3.00 mm"), std::string::npos) << violation->message;
 }
 
-TEST(FloorGuard, RefusesTheGripperWithinTheMarginLikeTheSeedsRescue) {
+TEST(FloorGuard, RefusesTheGripperWithinTheMarginLikeTheLabReportsRescue) {
   // Pointing straight down, the fingertips are 12 mm beyond the gripper centre: a centre
   // 14 mm above the table puts them 2 mm up, under the 3 mm margin.
   JointPositions q = braccio().home();

@@ -4,7 +4,7 @@
 
 #include <random>
 
-#include "braccio/model/seed_convention.hpp"
+#include "braccio/model/lab_report_convention.hpp"
 #include "braccio/model/units.hpp"
 #include "test_model.hpp"
 
@@ -13,7 +13,7 @@ namespace {
 
 using testing::braccio;
 
-// The seed's homogeneous transform of one DH row (chapter 2.3, computeT), in millimetres.
+// The lab report's homogeneous transform of one DH row (chapter 2.3, computeT), in millimetres.
 Eigen::Matrix4d dh_transform(double d, double theta, double a, double alpha) {
   const double ct = std::cos(theta), st = std::sin(theta);
   const double ca = std::cos(alpha), sa = std::sin(alpha);
@@ -25,21 +25,22 @@ Eigen::Matrix4d dh_transform(double d, double theta, double a, double alpha) {
   return T;
 }
 
-// The seed's DH table (braccio-facts.md; AD dBraccioDhParam.mat): d, a, alpha, theta offset.
+// The lab report's DH table (braccio-facts.md; AD dBraccioDhParam.mat): d, a, alpha, theta offset.
 struct DhRow {
   double d, a, alpha, offset;
 };
-constexpr DhRow kSeedDh[5] = {{70, 0, kPi / 2, -kPi / 2},
-                              {0, 125, 0, 0},
-                              {0, 125, 0, -kPi / 2},
-                              {0, 185, 0, -kPi / 2},
-                              {0, 0, kPi / 2, 0}};
+constexpr DhRow kLabReportDh[5] = {{70, 0, kPi / 2, -kPi / 2},
+                                   {0, 125, 0, 0},
+                                   {0, 125, 0, -kPi / 2},
+                                   {0, 185, 0, -kPi / 2},
+                                   {0, 0, kPi / 2, 0}};
 
-Eigen::Matrix4d seed_forward(const SeedDegrees& logical, double theta5) {
+Eigen::Matrix4d lab_report_forward(const LabReportDegrees& logical, double theta5) {
   Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
   for (size_t i = 0; i < 5; ++i) {
     const double q = i < 4 ? deg_to_rad(logical[i]) : theta5;
-    T = T * dh_transform(kSeedDh[i].d, q + kSeedDh[i].offset, kSeedDh[i].a, kSeedDh[i].alpha);
+    T = T * dh_transform(kLabReportDh[i].d, q + kLabReportDh[i].offset, kLabReportDh[i].a,
+                         kLabReportDh[i].alpha);
   }
   return T;
 }
@@ -111,7 +112,7 @@ TEST(ForwardKinematics, GripperPoseMatchesTheFullChain) {
   }
 }
 
-TEST(ForwardKinematics, SeedDhTableAndUrdfChainAgreeOn10000RandomPoses) {
+TEST(ForwardKinematics, LabReportDhTableAndUrdfChainAgreeOn10000RandomPoses) {
   std::mt19937_64 rng(2022);
   const ArmModel& model = braccio();
   const JointPositions lo = model.lower_limits(), hi = model.upper_limits();
@@ -121,14 +122,14 @@ TEST(ForwardKinematics, SeedDhTableAndUrdfChainAgreeOn10000RandomPoses) {
     for (int i = 0; i < kJointCount; ++i) {
       q[i] = std::uniform_real_distribution<double>(lo[i], hi[i])(rng);
     }
-    const Eigen::Matrix4d T = seed_forward(to_seed_degrees(model, q), q[kWristRoll]);
+    const Eigen::Matrix4d T = lab_report_forward(to_lab_report_degrees(model, q), q[kWristRoll]);
     const Eigen::Isometry3d X_WG = gripper_centre_pose(model, q);
     worst_mm = std::max(worst_mm, (T.block<3, 1>(0, 3) - m_to_mm(1) * X_WG.translation()).norm());
     // The DH frame 4's x axis is the hand's direction, the URDF gripper frame's z axis. (The
-    // seed's fifth row turns about the pitch axis z4, not the hand's axis, so it is not the
+    // lab report's fifth row turns about the pitch axis z4, not the hand's axis, so it is not the
     // wrist roll: only positions and the hand's direction can agree.)
-    const Eigen::Matrix4d T4 =
-        seed_forward(to_seed_degrees(model, q), 0.0) * dh_transform(0, 0, 0, kPi / 2).inverse();
+    const Eigen::Matrix4d T4 = lab_report_forward(to_lab_report_degrees(model, q), 0.0) *
+                               dh_transform(0, 0, 0, kPi / 2).inverse();
     worst_direction =
         std::max(worst_direction, (T4.block<3, 1>(0, 0) - X_WG.linear().col(2)).norm());
   }

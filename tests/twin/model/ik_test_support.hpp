@@ -40,7 +40,7 @@ inline std::optional<double> dense_best_distance_from_down(const ArmModel& model
   const int steps = static_cast<int>(std::lround(360.0 / step_deg));
   for (int k = 0; k < steps; ++k) {
     const double phi = deg_to_rad(-180.0 + k * step_deg);
-    for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+    for (ElbowBranch branch : {ElbowBranch::kLabReport, ElbowBranch::kMirror}) {
       if (solve_at_approach_angle(model, p, phi, branch)) {
         const double distance = std::abs(std::remainder(phi + kPi / 2, 2 * kPi));
         if (!best || distance < *best) best = distance;
@@ -50,11 +50,12 @@ inline std::optional<double> dense_best_distance_from_down(const ArmModel& model
   return best;
 }
 
-/// The seed's sweep done literally: phi = -360..360 degrees, seed branch then mirror.
-inline std::optional<IkSolution> literal_seed_sweep(const ArmModel& model,
-                                                    const Eigen::Vector3d& p) {
+/// The lab report's sweep done literally: phi = -360..360 degrees, the lab report's branch then
+/// mirror.
+inline std::optional<IkSolution> literal_lab_report_sweep(const ArmModel& model,
+                                                          const Eigen::Vector3d& p) {
   for (int degree = -360; degree <= 360; ++degree) {
-    for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+    for (ElbowBranch branch : {ElbowBranch::kLabReport, ElbowBranch::kMirror}) {
       const auto solution = solve_at_approach_angle(model, p, deg_to_rad(degree), branch);
       if (solution && std::abs(solution->approach_angle - deg_to_rad(degree)) < 1e-6) {
         return solution;

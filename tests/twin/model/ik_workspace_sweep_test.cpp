@@ -32,7 +32,7 @@ std::vector<Eigen::Vector3d> random_workspace_points(int count, uint64_t seed) {
 
 TEST(IkWorkspaceSweep, TopDownOn100000RandomPointsFailsOnlyWhereNoSolutionExists) {
   const std::vector<Eigen::Vector3d> points = random_workspace_points(100000, 42);
-  int solved = 0, refused = 0, seed_solved = 0;
+  int solved = 0, refused = 0, lab_report_solved = 0;
   double worst_mm = 0.0;
   std::vector<Eigen::Vector3d> refused_points;
   for (const Eigen::Vector3d& p : points) {
@@ -40,14 +40,14 @@ TEST(IkWorkspaceSweep, TopDownOn100000RandomPointsFailsOnlyWhereNoSolutionExists
     request.p_WG = p;
     request.check_floor = false;  // kinematics only: many random points lie on the table
     const IkResult result = solve_ik(braccio(), request);
-    request.strategy = IkStrategy::kSeedSweep;
-    const IkResult seed = solve_ik(braccio(), request);
-    if (seed) {
-      ++seed_solved;
-      ASSERT_TRUE(result) << "the seed's sweep solves (" << p.transpose() * 1e3
+    request.strategy = IkStrategy::kLabReportSweep;
+    const IkResult swept = solve_ik(braccio(), request);
+    if (swept) {
+      ++lab_report_solved;
+      ASSERT_TRUE(result) << "the lab report's sweep solves (" << p.transpose() * 1e3
                           << ") mm but top_down refuses it";
-      worst_mm = std::max(worst_mm,
-                          (gripper_centre_pose(braccio(), seed->q).translation() - p).norm() * 1e3);
+      worst_mm = std::max(
+          worst_mm, (gripper_centre_pose(braccio(), swept->q).translation() - p).norm() * 1e3);
     }
     if (result) {
       ++solved;
@@ -62,12 +62,12 @@ TEST(IkWorkspaceSweep, TopDownOn100000RandomPointsFailsOnlyWhereNoSolutionExists
       refused_points.push_back(p);
     }
   }
-  // The seed's whole-degree sweep misses the points whose feasible approach angles lie
+  // The lab report's whole-degree sweep misses the points whose feasible approach angles lie
   // between two whole degrees.
   std::printf(
-      "top_down: %d solved, %d refused; seed_sweep: %d solved; worst |FK(IK(p)) - p| = "
+      "top_down: %d solved, %d refused; lab_report_sweep: %d solved; worst |FK(IK(p)) - p| = "
       "%.3g mm\n",
-      solved, refused, seed_solved, worst_mm);
+      solved, refused, lab_report_solved, worst_mm);
   EXPECT_LT(worst_mm, 1e-6);
   // Every refusal: no approach angle on a 0.05-degree grid has a solution either.
   for (const Eigen::Vector3d& p : refused_points) {
@@ -90,15 +90,15 @@ TEST(IkWorkspaceSweep, TopDownIsAsCloseToDownAsADenseSearch) {
   }
 }
 
-TEST(IkWorkspaceSweep, SeedSweepEqualsTheLiteralSweepDegreeByDegree) {
+TEST(IkWorkspaceSweep, LabReportSweepEqualsTheLiteralSweepDegreeByDegree) {
   int solved = 0;
   for (const Eigen::Vector3d& p : random_workspace_points(3000, 11)) {
     IkRequest request;
     request.p_WG = p;
-    request.strategy = IkStrategy::kSeedSweep;
+    request.strategy = IkStrategy::kLabReportSweep;
     request.check_floor = false;
     const IkResult fast = solve_ik(braccio(), request);
-    const auto literal = testing::literal_seed_sweep(braccio(), p);
+    const auto literal = testing::literal_lab_report_sweep(braccio(), p);
     ASSERT_EQ(fast.has_value(), literal.has_value()) << (p.transpose() * 1e3);
     if (!fast) continue;
     ++solved;

@@ -7,7 +7,7 @@
 
 #include "braccio/model/floor_guard.hpp"
 #include "braccio/model/forward_kinematics.hpp"
-#include "braccio/model/seed_convention.hpp"
+#include "braccio/model/lab_report_convention.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/model/units.hpp"
 #include "ik_test_support.hpp"
@@ -31,42 +31,42 @@ double fk_error_mm(const Eigen::Vector3d& p, const JointPositions& q) {
   return m_to_mm((gripper_centre_pose(braccio(), q).translation() - p).norm());
 }
 
-TEST(InverseKinematics, SeedSweepReproducesTheSeedsWorkedExample) {
-  // Chapter 4.4.2: the seed prints its IK's logical degrees truncated to whole degrees.
+TEST(InverseKinematics, LabReportSweepReproducesTheLabReportsWorkedExample) {
+  // Chapter 4.4.2: the lab report prints its IK's logical degrees truncated to whole degrees.
   const struct {
     Eigen::Vector3d target;
-    SeedDegrees seed;
+    LabReportDegrees lab_report;
   } rows[] = {{mm(-130, -130, 10), {135, 93, 179, 160}},
               {mm(-130, 130, 10), {44, 93, 179, 160}},
               {mm(160, -200, 10), {38, 46, 56, 1}}};
   for (const auto& row : rows) {
-    const IkResult result = solve(row.target, IkStrategy::kSeedSweep);
+    const IkResult result = solve(row.target, IkStrategy::kLabReportSweep);
     ASSERT_TRUE(result) << result.error().message;
     EXPECT_LT(fk_error_mm(row.target, result->q), 1e-9);
-    const SeedDegrees logical = to_seed_degrees(braccio(), result->q);
+    const LabReportDegrees logical = to_lab_report_degrees(braccio(), result->q);
     for (size_t i = 0; i < 4; ++i) {
       const bool place_base = row.target.y() > 0 && i == 0;
       if (place_base) {
         // The one that differs: the place point's base angle is atan2(130, -130) - 180 + 90 =
-        // exactly 45 degrees. The seed prints 44 because MATLAB's floating-point result is
-        // 44.99999999999999 and the seed truncates; ours is 45 to rounding either way.
+        // exactly 45 degrees. The lab report prints 44 because MATLAB's floating-point result is
+        // 44.99999999999999 and the lab report truncates; ours is 45 to rounding either way.
         EXPECT_NEAR(logical[i], 45.0, 1e-12);
       } else {
-        EXPECT_EQ(std::trunc(logical[i]), row.seed[i]) << "joint " << i << ": " << logical[i];
+        EXPECT_EQ(std::trunc(logical[i]), row.lab_report[i]) << "joint " << i << ": " << logical[i];
       }
     }
   }
 }
 
-TEST(InverseKinematics, SeedsWorkedExampleApproachAngles) {
+TEST(InverseKinematics, LabReportsWorkedExampleApproachAngles) {
   // Both pick points are solved behind the base (the flip) at phi = 254 degrees; pick2 in
   // front at phi = -75.
-  const IkResult pick = solve(mm(-130, -130, 10), IkStrategy::kSeedSweep);
+  const IkResult pick = solve(mm(-130, -130, 10), IkStrategy::kLabReportSweep);
   ASSERT_TRUE(pick);
   EXPECT_TRUE(pick->base_flipped);
   EXPECT_NEAR(rad_to_deg(pick->approach_angle), 254.0, 1e-9);
-  EXPECT_EQ(pick->branch, ElbowBranch::kSeed);
-  const IkResult pick2 = solve(mm(160, -200, 10), IkStrategy::kSeedSweep);
+  EXPECT_EQ(pick->branch, ElbowBranch::kLabReport);
+  const IkResult pick2 = solve(mm(160, -200, 10), IkStrategy::kLabReportSweep);
   ASSERT_TRUE(pick2);
   EXPECT_FALSE(pick2->base_flipped);
   EXPECT_NEAR(rad_to_deg(pick2->approach_angle), -75.0, 1e-9);
@@ -88,14 +88,14 @@ TEST(InverseKinematics, Refuses500_0_0WithItsReason) {
   EXPECT_EQ(beyond.error().reason, IkFailureReason::kBeyondReach);
   EXPECT_NE(beyond.error().message.find("reaches 435 mm"), std::string::npos)
       << beyond.error().message;
-  request.strategy = IkStrategy::kSeedSweep;
+  request.strategy = IkStrategy::kLabReportSweep;
   EXPECT_EQ(solve_ik(braccio(), request).error().reason, IkFailureReason::kBeyondReach);
 }
 
 TEST(InverseKinematics, RefusesNonFiniteInputWithAMessage) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const double inf = std::numeric_limits<double>::infinity();
-  for (IkStrategy strategy : {IkStrategy::kTopDown, IkStrategy::kSeedSweep}) {
+  for (IkStrategy strategy : {IkStrategy::kTopDown, IkStrategy::kLabReportSweep}) {
     const IkResult x = solve(Eigen::Vector3d(nan, 0.1, 0.1), strategy);
     ASSERT_FALSE(x);
     EXPECT_EQ(x.error().reason, IkFailureReason::kNonFiniteInput);
@@ -180,8 +180,8 @@ TEST(InverseKinematics, GivenApproachSolvesAtThatAngle) {
 }
 
 TEST(InverseKinematics, CommonApproachKeepsAHeldObjectsAttitudeFromPickToPlace) {
-  // The seed's second pick point (256 mm out) to a place 209 mm out: top_down alone would tilt
-  // the hand 7 degrees differently at the two, and a box would land on its edge.
+  // The lab report's second pick point (256 mm out) to a place 209 mm out: top_down alone would
+  // tilt the hand 7 degrees differently at the two, and a box would land on its edge.
   std::vector<IkRequest> requests(2);
   requests[0].p_WG = mm(160, -200, 20);
   requests[1].p_WG = mm(200, 60, 20);
@@ -203,7 +203,7 @@ TEST(InverseKinematics, CommonApproachKeepsAHeldObjectsAttitudeFromPickToPlace) 
       bool all = true;
       for (const IkRequest& r : requests) {
         bool any = false;
-        for (ElbowBranch b : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+        for (ElbowBranch b : {ElbowBranch::kLabReport, ElbowBranch::kMirror}) {
           any = any || solve_at_approach_angle(braccio(), r.p_WG, phi, b).has_value();
         }
         all = all && any;
@@ -239,7 +239,7 @@ TEST(InverseKinematics, WristRollAndGripperPassThroughAndAreChecked) {
 }
 
 TEST(InverseKinematics, RefusesATargetOnTheTableWithTheFloorGuard) {
-  for (IkStrategy strategy : {IkStrategy::kTopDown, IkStrategy::kSeedSweep}) {
+  for (IkStrategy strategy : {IkStrategy::kTopDown, IkStrategy::kLabReportSweep}) {
     const IkResult result = solve(mm(200, 0, 1), strategy, true);
     ASSERT_FALSE(result);
     EXPECT_EQ(result.error().reason, IkFailureReason::kBelowFloor);
@@ -248,15 +248,15 @@ TEST(InverseKinematics, RefusesATargetOnTheTableWithTheFloorGuard) {
   }
 }
 
-TEST(InverseKinematics, SeedSweepMovesOnWhenItsFirstSolutionIsUnderTheFloor) {
+TEST(InverseKinematics, LabReportSweepMovesOnWhenItsFirstSolutionIsUnderTheFloor) {
   // At (-130, -130, 16) mm the sweep's first solution (phi = 253) tips a finger pad's edge
   // under the 3 mm margin; the sweep goes on to the first degree that clears the table.
   const Eigen::Vector3d target = mm(-130, -130, 16);
-  const IkResult kinematic = solve(target, IkStrategy::kSeedSweep, false);
+  const IkResult kinematic = solve(target, IkStrategy::kLabReportSweep, false);
   ASSERT_TRUE(kinematic);
   EXPECT_NEAR(rad_to_deg(kinematic->approach_angle), 253.0, 1e-9);
   EXPECT_TRUE(check_floor(braccio(), kinematic->q));
-  const IkResult guarded = solve(target, IkStrategy::kSeedSweep, true);
+  const IkResult guarded = solve(target, IkStrategy::kLabReportSweep, true);
   ASSERT_TRUE(guarded) << guarded.error().message;
   EXPECT_GT(guarded->approach_angle, kinematic->approach_angle);
   EXPECT_FALSE(check_floor(braccio(), guarded->q));
@@ -266,7 +266,7 @@ TEST(InverseKinematics, SeedSweepMovesOnWhenItsFirstSolutionIsUnderTheFloor) {
 TEST(InverseKinematics, FkOfIkIsTheTargetOnTheSeeds165MakeWsPoints) {
   const std::vector<Eigen::Vector3d> points = testing::make_ws_points();
   ASSERT_EQ(points.size(), 165u);
-  for (IkStrategy strategy : {IkStrategy::kSeedSweep, IkStrategy::kTopDown}) {
+  for (IkStrategy strategy : {IkStrategy::kLabReportSweep, IkStrategy::kTopDown}) {
     int failures = 0;
     double worst = 0.0;
     for (const Eigen::Vector3d& p : points) {

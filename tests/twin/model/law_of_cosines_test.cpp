@@ -39,7 +39,7 @@ TEST(LawOfCosines, ThinTrianglesKeepTheirPrecision) {
   ASSERT_TRUE(thin);
   const double expected = kPi - 2.0 * std::asin(std::sqrt(gap * (4 - gap)) / 2.0);
   EXPECT_NEAR(thin->radians(), expected, 1e-15);
-  // Folded nearly shut (an opposite side of 1e-5), acos of the cosine, as the seed's
+  // Folded nearly shut (an opposite side of 1e-5), acos of the cosine, as the lab report's
   // carnotRule does, keeps only half the digits; the area formula keeps them all.
   const double short_side = 1e-5;
   const auto folded = law_of_cosines(short_side, 1.0, 1.0);

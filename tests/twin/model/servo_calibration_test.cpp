@@ -30,7 +30,7 @@ TEST(ServoCalibration, GripperServoDegreesToFingerOpening) {
 
 TEST(ServoCalibration, BaseServoTurnsClockwiseSeenFromAbove) {
   // Shoulder tipped forward so the gripper leaves the axis; M1 = 0, 90, 180 point it to +y, +x,
-  // -y: clockwise as M1 grows (the seed: the base's engraved scale runs the other way).
+  // -y: clockwise as M1 grows (the lab report: the base's engraved scale runs the other way).
   const auto direction = [](double m1) {
     const JointPositions q = *servo_to_joints(braccio(), {m1, 135, 90, 90, 90, 73});
     const Eigen::Vector3d p = gripper_centre_pose(braccio(), q).translation();

@@ -13,7 +13,7 @@ using testing::mm;
 
 const Workspace& workspace() { return testing::braccio().workspace(); }
 
-TEST(Workspace, IsTheSeedsHemisphereMinusTheCylinder) {
+TEST(Workspace, IsTheLabReportsHemisphereMinusTheCylinder) {
   EXPECT_NEAR(workspace().radius, 0.400, 1e-15);
   EXPECT_NEAR(workspace().cylinder_radius, 0.120, 1e-15);
   EXPECT_NEAR(workspace().cylinder_height, 0.220, 1e-15);

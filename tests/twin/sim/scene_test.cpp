@@ -7,7 +7,7 @@
 namespace braccio::sim {
 namespace {
 
-TEST(Scene, DefaultSceneHasTheBallAndTheBoxUnderTheSeedsPickPoints) {
+TEST(Scene, DefaultSceneHasTheBallAndTheBoxUnderTheLabReportsPickPoints) {
   const Scene scene = load_scene(BRACCIO_DEFAULT_SCENE);
   const ObjectSpec& ball = scene.object("ball");
   EXPECT_EQ(ball.shape, ObjectSpec::Shape::kSphere);

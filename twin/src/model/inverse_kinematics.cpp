@@ -54,7 +54,7 @@ struct Vec2 {  // plain data: arrays of them are not zeroed on every call
   double y;
 };
 
-// The planar problem's constants, in the seed's DH angles: theta2 is the upper arm's angle
+// The planar problem's constants, in the lab report's DH angles: theta2 is the upper arm's angle
 // from the planar x axis, theta3 the forearm's relative to the upper arm, theta4 the hand's
 // relative to the forearm. URDF joints relate to them as
 //   q2 = s2 (pi/2 - theta2),  q3 = -s3 theta3,  q4 = -s4 theta4,  q1 = sb theta1.
@@ -77,15 +77,15 @@ struct Planar {
     theta2 = from_range(chain.dh_range[1]);
     theta3 = from_range(chain.dh_range[2]);
     theta4 = from_range(chain.dh_range[3]);
-    // |wrist|^2 = l2^2 + l3^2 + 2 l2 l3 cos(theta3); the seed branch has theta3 in [0, pi], so its
-    // shortest wrist distance is at min(hi3, pi); the mirror's at max(lo3, -pi).
-    const double seed_cos = theta3.hi >= 0 ? theta3.cos_hi : 1.0;
+    // |wrist|^2 = l2^2 + l3^2 + 2 l2 l3 cos(theta3); the lab report branch has theta3 in [0, pi],
+    // so its shortest wrist distance is at min(hi3, pi); the mirror's at max(lo3, -pi).
+    const double lab_report_cos = theta3.hi >= 0 ? theta3.cos_hi : 1.0;
     const double mirror_cos = theta3.lo <= 0 ? theta3.cos_lo : 1.0;
-    min_wrist_sq[0] = l2 * l2 + l3 * l3 + 2 * l2 * l3 * seed_cos;
+    min_wrist_sq[0] = l2 * l2 + l3 * l3 + 2 * l2 * l3 * lab_report_cos;
     min_wrist_sq[1] = l2 * l2 + l3 * l3 + 2 * l2 * l3 * mirror_cos;
     max_wrist_sq = (l2 + l3) * (l2 + l3);
   }
-  double min_wrist_sq[2];  // seed, mirror
+  double min_wrist_sq[2];  // the lab report's branch, mirror
   double max_wrist_sq;
   double reach() const { return l2 + l3 + l4; }
 };
@@ -105,7 +105,7 @@ std::optional<PlanarPose> solve_planar(const Planar& P, Vec2 t, Vec2 u, ElbowBra
   const double d2 = wx * wx + wy * wy;
   // Cheap rejection before any root: beyond the stretched arm, or nearer than the elbow's
   // limit allows (generous slack: the exact test follows).
-  const int b = branch == ElbowBranch::kSeed ? 0 : 1;
+  const int b = branch == ElbowBranch::kLabReport ? 0 : 1;
   if (d2 > P.max_wrist_sq * (1 + 1e-9) || d2 < P.min_wrist_sq[b] * (1 - 1e-9)) return std::nullopt;
   const double d = std::sqrt(d2);
   if (!(d > 1e-12)) return std::nullopt;
@@ -118,7 +118,7 @@ std::optional<PlanarPose> solve_planar(const Planar& P, Vec2 t, Vec2 u, ElbowBra
   const double sin_gamma = 2.0 * *area / (P.l2 * P.l3);
   const double cos_gamma = (P.l2 * P.l2 + P.l3 * P.l3 - d * d) / (2.0 * P.l2 * P.l3);
 
-  const double sign = branch == ElbowBranch::kSeed ? 1.0 : -1.0;
+  const double sign = branch == ElbowBranch::kLabReport ? 1.0 : -1.0;
   // Upper arm: the wrist direction turned by -sign * beta. Forearm: that turned by
   // theta3 = sign * (pi - gamma). Hand relative to the forearm: what is left to u.
   const double ux = wx / d, uy = wy / d;
@@ -164,21 +164,21 @@ int intersect_circles(Vec2 c1, double r1, Vec2 c2, double r2, Vec2 out[2]) {
 }
 
 constexpr int kMaxCandidates = 16;
-constexpr unsigned kSeedBranch = 1, kMirrorBranch = 2, kBothBranches = 3;
+constexpr unsigned kLabReportBranch = 1, kMirrorBranch = 2, kBothBranches = 3;
 
 struct Boundary {
   Vec2 u;             // hand direction
   unsigned branches;  // the branches whose feasible set this can bound
 };
 
-// The branch whose elbow, for wrist w, is at e: the seed's elbow lies clockwise of the
+// The branch whose elbow, for wrist w, is at e: the lab report's elbow lies clockwise of the
 // shoulder-to-wrist line.
 unsigned branch_of_elbow(Vec2 w, Vec2 e) {
   // |cross| = |w| |e| sin(beta), |w| and |e| a few tenths of a metre: under 1e-14 m^2 the
   // arm is stretched to rounding and both branches coincide.
   const double cross = w.x * e.y - w.y * e.x;
   if (std::abs(cross) <= 1e-14) return kBothBranches;
-  return cross < 0 ? kSeedBranch : kMirrorBranch;
+  return cross < 0 ? kLabReportBranch : kMirrorBranch;
 }
 
 // Every hand direction (unit vector) at which a constraint of a branch is exactly active.
@@ -281,7 +281,7 @@ struct Solver {
   }
 
   // The base angles that put the target in the arm's plane within the base's range: the
-  // direct one, else the seed's flip (and both only when the target is on the range's edge).
+  // direct one, else the lab report's flip (and both only when the target is on the range's edge).
   int planar_targets(PlanarTarget out[2]) const {
     const Eigen::Vector3d& p = request.p_WG;
     const double radial = std::sqrt(p.x() * p.x() + p.y() * p.y());  // hypot is 4x dearer
@@ -291,7 +291,8 @@ struct Solver {
     int count = 0;
     if (P.base.contains(direct)) out[count++] = {P.base.clamp(direct), false, {radial, height}};
     const double flipped = direct < 0 ? direct + kPi : direct - kPi;
-    if (P.base.contains(flipped) && (count == 0 || request.strategy != IkStrategy::kSeedSweep)) {
+    if (P.base.contains(flipped) &&
+        (count == 0 || request.strategy != IkStrategy::kLabReportSweep)) {
       out[count++] = {P.base.clamp(flipped), true, {-radial, height}};
     }
     return count;
@@ -382,8 +383,9 @@ struct Solver {
             (c.u.y > leader.u.y + kTieUy || c.from_down() > leader.from_down() + kTie)) {
           break;
         }
-        for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
-          if (!(c.branches & (branch == ElbowBranch::kSeed ? kSeedBranch : kMirrorBranch)))
+        for (ElbowBranch branch : {ElbowBranch::kLabReport, ElbowBranch::kMirror}) {
+          if (!(c.branches &
+                (branch == ElbowBranch::kLabReport ? kLabReportBranch : kMirrorBranch)))
             continue;
           const std::optional<PlanarPose> pose = solve_planar(P, targets[c.target].t, c.u, branch);
           if (!pose) continue;
@@ -435,7 +437,7 @@ struct Solver {
     double best_distance = 0.0;
     std::optional<FloorViolation> first_floor;
     for (int k = 0; k < target_count; ++k) {
-      for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+      for (ElbowBranch branch : {ElbowBranch::kLabReport, ElbowBranch::kMirror}) {
         const std::optional<PlanarPose> pose = solve_planar(P, targets[k].t, u, branch);
         if (!pose) continue;
         IkSolution solution = to_solution(targets[k], *pose);
@@ -454,13 +456,13 @@ struct Solver {
     return unexpected(no_solution(targets, target_count, first_floor));
   }
 
-  IkResult seed_sweep(const PlanarTarget* targets, int target_count) const {
-    // The seed tries phi = -360, -359, ..., 360 degrees and keeps the first solution. The
+  IkResult lab_report_sweep(const PlanarTarget* targets, int target_count) const {
+    // The lab report tries phi = -360, -359, ..., 360 degrees and keeps the first solution. The
     // feasible set of each branch is a union of arcs bounded by the boundary candidates, and
-    // along one arc the seed's unwrapped phi (theta2 + theta3 + theta4) is the wrapped one plus
-    // a fixed number of turns; so only the first whole degree of each arc needs solving.
+    // along one arc the lab report's unwrapped phi (theta2 + theta3 + theta4) is the wrapped one
+    // plus a fixed number of turns; so only the first whole degree of each arc needs solving.
     if (target_count == 0) return unexpected(no_solution(targets, 0, std::nullopt));
-    const PlanarTarget& target = targets[0];  // the seed's base angle: direct, else flipped
+    const PlanarTarget& target = targets[0];  // the lab report's base angle: direct, else flipped
     Boundary boundaries[kMaxCandidates];
     const int n_boundaries = boundary_candidates(P, target.t, boundaries);
     double phis[kMaxCandidates + 1];
@@ -477,7 +479,7 @@ struct Solver {
       const double end = i + 1 < n ? phis[i + 1] : phis[0] + kTwoPi;
       if (!(end - start > 1e-12)) continue;
       const double middle = 0.5 * (start + end);
-      for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+      for (ElbowBranch branch : {ElbowBranch::kLabReport, ElbowBranch::kMirror}) {
         const std::optional<PlanarPose> mid = solve_planar(P, target.t, middle, branch);
         if (!mid) continue;
         const double turns = std::round((mid->phi_unwrapped - middle) / kTwoPi) * kTwoPi;
@@ -489,8 +491,9 @@ struct Solver {
           const double phi = deg_to_rad(degree);
           const std::optional<PlanarPose> pose = solve_planar(P, target.t, phi, branch);
           if (!pose || std::abs(pose->phi_unwrapped - phi) > 1e-6) continue;  // rounding at an end
-          // At equal degrees the seed's branch (tried first) wins.
-          if (degree < best_degree || (degree == best_degree && branch == ElbowBranch::kSeed)) {
+          // At equal degrees the lab report's branch (tried first) wins.
+          if (degree < best_degree ||
+              (degree == best_degree && branch == ElbowBranch::kLabReport)) {
             best_degree = degree;
             best = to_solution(target, *pose);
           }
@@ -503,9 +506,9 @@ struct Solver {
     if (!first_floor) return *best;
 
     // The first solution is under the floor guard: go on sweeping, degree by degree as the
-    // seed does, for the first one that clears it. Rare, and bounded by 1442 planar solves.
+    // lab report does, for the first one that clears it. Rare, and bounded by 1442 planar solves.
     for (int degree = best_degree; degree <= 360; ++degree) {
-      for (ElbowBranch branch : {ElbowBranch::kSeed, ElbowBranch::kMirror}) {
+      for (ElbowBranch branch : {ElbowBranch::kLabReport, ElbowBranch::kMirror}) {
         const double phi = deg_to_rad(degree);
         const std::optional<PlanarPose> pose = solve_planar(P, target.t, phi, branch);
         if (!pose || std::abs(pose->phi_unwrapped - phi) > 1e-6) continue;
@@ -618,8 +621,8 @@ IkResult solve_ik(const ArmModel& model, const IkRequest& request) {
   PlanarTarget targets[2];
   const int count = solver.planar_targets(targets);
   switch (request.strategy) {
-    case IkStrategy::kSeedSweep:
-      return solver.seed_sweep(targets, count);
+    case IkStrategy::kLabReportSweep:
+      return solver.lab_report_sweep(targets, count);
     case IkStrategy::kGivenApproach:
       return solver.given_approach(targets, count);
     case IkStrategy::kTopDown:
@@ -636,7 +639,7 @@ std::optional<IkSolution> solve_at_approach_angle(const ArmModel& model,
   request.p_WG = p_WG;
   request.wrist_roll = wrist_roll;
   request.gripper = gripper;
-  request.strategy = IkStrategy::kSeedSweep;  // the seed's base angle choice
+  request.strategy = IkStrategy::kLabReportSweep;  // the lab report's base angle choice
   if (!p_WG.allFinite() || !std::isfinite(phi)) return std::nullopt;
   const Solver solver(model, request);
   PlanarTarget targets[2];

@@ -23,7 +23,7 @@ std::string format_mm(double metres) {
 
 }  // namespace
 
-// Rounding slack so that the seed's points on the boundary (r = 400 mm) count as inside.
+// Rounding slack so that the lab report's points on the boundary (r = 400 mm) count as inside.
 constexpr double kSlack = 1e-12;
 
 bool inside_workspace(const Workspace& workspace, const Eigen::Vector3d& p_W) {

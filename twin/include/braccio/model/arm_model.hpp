@@ -101,7 +101,7 @@ struct Joint {
   std::optional<ServoCalibration> servo;
 };
 
-/// The seed's workspace: the upper half of a sphere about the base's foot, minus a vertical
+/// The lab report's workspace: the upper half of a sphere about the base's foot, minus a vertical
 /// cylinder about the base axis.
 struct Workspace {
   double radius = 0.0;
@@ -132,9 +132,9 @@ struct PlanarChain {
   // +1 if the URDF axis is +z (base) or +y (pitch joints), -1 if reversed.
   double base_axis_sign = 1.0;
   std::array<double, 3> pitch_axis_sign{1.0, 1.0, 1.0};  // shoulder, elbow, wrist pitch
-  /// The joint limits as ranges of the seed's DH angles: theta1 (base, about +z), theta2 (upper
-  /// arm from the horizontal), theta3 and theta4 (forearm and hand, each relative to the link
-  /// before). theta1 = sb q1, theta2 = 90 deg - s2 q2, theta3 = -s3 q3, theta4 = -s4 q4.
+  /// The joint limits as ranges of the lab report's DH angles: theta1 (base, about +z), theta2
+  /// (upper arm from the horizontal), theta3 and theta4 (forearm and hand, each relative to the
+  /// link before). theta1 = sb q1, theta2 = 90 deg - s2 q2, theta3 = -s3 q3, theta4 = -s4 q4.
   std::array<AngleRange, 4> dh_range{};
 };
 

@@ -1,5 +1,5 @@
 #pragma once
-// The floor guard: the seed's rescue model (refuse a pose whose gripper centre is too low),
+// The floor guard: the lab report's rescue model (refuse a pose whose gripper centre is too low),
 // extended to the whole arm: every collision shape of every link that does not rest on the
 // table, and the gripper centre, must stay above table_z + margin.
 

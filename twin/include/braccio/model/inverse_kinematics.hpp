@@ -1,14 +1,15 @@
 #pragma once
-// The seed's closed-form inverse kinematics (chapter 4.2.1) for the gripper centre's position.
+// The lab report's closed-form inverse kinematics (chapter 4.2.1) for the gripper centre's
+// position.
 //
 // The base angle comes from atan2(y, x); if that is outside the base's range the base turns
-// half a turn and the arm reaches behind itself (the seed's flip: the planar reach becomes
+// half a turn and the arm reaches behind itself (the lab report's flip: the planar reach becomes
 // negative). What is left is a planar three-link problem in the arm's plane: given the
 // approach angle phi of the hand, the wrist point is fixed, and the shoulder and elbow follow
 // from the law of cosines, in one of two elbow branches. phi is the free parameter; the
 // strategy chooses it.
 //
-// Planar frame and phi (the seed's convention): x along the base's forward direction (which
+// Planar frame and phi (the lab report's convention): x along the base's forward direction (which
 // points away from a target behind the base), y up from the shoulder axis; phi is the hand's
 // direction from +x towards +y, so phi = -90 deg is the gripper pointing straight down.
 //
@@ -26,8 +27,9 @@ namespace braccio::model {
 
 enum class IkStrategy {
   /// phi from -360 to +360 degrees ascending in 1-degree steps, the first phi with a solution
-  /// within the limits (seed branch first at each phi). Reproduces the seed's table.
-  kSeedSweep,
+  /// within the limits (the lab report's branch first at each phi). Reproduces the lab report's
+  /// table.
+  kLabReportSweep,
   /// The gripper as close to pointing straight down as the arm allows; ties (equally close
   /// phi, or both elbow branches) go to the solution nearest the current pose.
   kTopDown,
@@ -36,13 +38,13 @@ enum class IkStrategy {
   kGivenApproach,
 };
 
-/// The two elbow branches of the planar problem. kSeed is the seed's: the upper arm turned
-/// clockwise from the shoulder-to-wrist line by the triangle's shoulder angle.
-enum class ElbowBranch { kSeed, kMirror };
+/// The two elbow branches of the planar problem. kLabReport is the lab report's: the upper arm
+/// turned clockwise from the shoulder-to-wrist line by the triangle's shoulder angle.
+enum class ElbowBranch { kLabReport, kMirror };
 
 enum class IkFailureReason {
   kNonFiniteInput,    // NaN or infinity in the request
-  kOutsideWorkspace,  // outside the seed's workspace
+  kOutsideWorkspace,  // outside the lab report's workspace
   kBeyondReach,       // farther from the shoulder than the stretched arm
   kJointLimit,        // within reach, but no approach keeps every joint within its limits
   kBelowFloor,        // every solution would put a link or the gripper under the floor guard
@@ -64,14 +66,15 @@ struct IkRequest {
   /// The arm's present pose: breaks top_down's ties and sets the base angle when the target is
   /// on the base axis. Home (all 0) if empty.
   std::optional<JointPositions> current;
-  bool check_workspace = true;  // refuse targets outside the seed's workspace
+  bool check_workspace = true;  // refuse targets outside the lab report's workspace
   bool check_floor = true;      // refuse poses under the floor guard
 };
 
 struct IkSolution {
   JointPositions q = JointPositions::Zero();
-  double approach_angle = 0.0;  // phi, rad, unwrapped as in the seed (phi = theta2+theta3+theta4)
-  ElbowBranch branch = ElbowBranch::kSeed;
+  double approach_angle =
+      0.0;  // phi, rad, unwrapped as in the lab report (phi = theta2+theta3+theta4)
+  ElbowBranch branch = ElbowBranch::kLabReport;
   bool base_flipped = false;  // the arm reaches behind the base
 };
 

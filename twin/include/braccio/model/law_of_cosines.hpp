@@ -1,5 +1,5 @@
 #pragma once
-// The law of cosines (the seed's carnotRule), computed so that thin triangles keep their
+// The law of cosines (the lab report's carnotRule), computed so that thin triangles keep their
 // precision: the sine comes from the triangle's area by Kahan's formula, not from acos.
 
 #include <optional>

@@ -1,6 +1,6 @@
 #pragma once
 // Unit conversions. The model works in SI (metres, radians) like the URDF and Bullet; people,
-// the API and the seed speak millimetres and degrees.
+// the API and the lab report speak millimetres and degrees.
 
 #include <numbers>
 

@@ -1,5 +1,5 @@
 #pragma once
-// The seed's workspace check (chapter 2.2): inside the upper hemisphere of the workspace
+// The lab report's workspace check (chapter 2.2): inside the upper hemisphere of the workspace
 // radius about the base's foot, and outside the cylinder about the base axis.
 
 #include <Eigen/Core>
@@ -11,7 +11,7 @@
 namespace braccio::model {
 
 /// Why p_W (metres, world) is outside the workspace, in millimetres; empty if inside.
-/// The boundary surfaces belong to the workspace (the seed's makeWS puts points on them).
+/// The boundary surfaces belong to the workspace (the lab report's makeWS puts points on them).
 std::optional<std::string> workspace_violation(const Workspace& workspace,
                                                const Eigen::Vector3d& p_W);
 

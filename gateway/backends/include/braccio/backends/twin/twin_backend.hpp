@@ -3,9 +3,9 @@
 //
 // The thread plays one queued setpoint per servo frame and reports the twin's state after
 // each frame. Pacing (TwinBackendConfig::pacing): while setpoints are queued the twin runs at
-// `pacing` sim seconds per wall second, or as fast as the CPU allows (speed 0, "max"); an idle twin
-// runs at wall-clock pace so that telemetry goes on at 50 Hz and the CPU stays free.
-// A thin adapter: every physical decision is the twin's.
+// `pacing` sim seconds per wall second, or as fast as the CPU allows (pacing 0, "max"); an idle
+// twin runs at wall-clock pace so that telemetry goes on at 50 Hz and the CPU stays free. A thin
+// adapter: every physical decision is the twin's.
 
 #include <atomic>
 #include <condition_variable>

@@ -1,4 +1,4 @@
-#include "braccio/model/seed_convention.hpp"
+#include "braccio/model/lab_report_convention.hpp"
 
 #include "braccio/model/units.hpp"
 
@@ -6,7 +6,7 @@ namespace braccio::model {
 
 // q1 = sb theta1, q2 = s2 (90 - theta2), q3 = -s3 theta3, q4 = -s4 theta4 (degrees), with
 // theta = logical + offset and the axis signs s of the URDF.
-SeedDegrees to_seed_degrees(const ArmModel& model, const JointPositions& q) {
+LabReportDegrees to_lab_report_degrees(const ArmModel& model, const JointPositions& q) {
   const PlanarChain& c = model.planar_chain();
   return {rad_to_deg(c.base_axis_sign * q[kBase]) + 90.0,
           90.0 - rad_to_deg(c.pitch_axis_sign[0] * q[kShoulder]),
@@ -14,7 +14,7 @@ SeedDegrees to_seed_degrees(const ArmModel& model, const JointPositions& q) {
           -rad_to_deg(c.pitch_axis_sign[2] * q[kWristPitch]) + 90.0};
 }
 
-JointPositions from_seed_degrees(const ArmModel& model, const SeedDegrees& logical) {
+JointPositions from_lab_report_degrees(const ArmModel& model, const LabReportDegrees& logical) {
   const PlanarChain& c = model.planar_chain();
   JointPositions q = JointPositions::Zero();
   q[kBase] = c.base_axis_sign * deg_to_rad(logical[0] - 90.0);
