@@ -4,7 +4,21 @@
 #   apps -> server -> jobs -> planning -> (braccio::model)
 #                  \      \-> backends -> (braccio::model, braccio::sim)
 #                   \-> api (the wire)     client -> api
+find_package(Boost 1.74 REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(Threads REQUIRED)
+
+# braccio_room(<room> SOURCES ... [PUBLIC ...] [PRIVATE ...]): the room's library braccio_<room>
+# (alias braccio::<room>), with its headers in <room>/include.
+function(braccio_room room)
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
+  add_library(braccio_${room} ${ARG_SOURCES})
+  add_library(braccio::${room} ALIAS braccio_${room})
+  target_include_directories(braccio_${room} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_link_libraries(braccio_${room} PUBLIC ${ARG_PUBLIC} PRIVATE ${ARG_PRIVATE})
+  braccio_warnings(braccio_${room})
+endfunction()
 
 add_subdirectory(api)
 add_subdirectory(planning)

@@ -6,18 +6,9 @@
 
 #include "braccio/api/error.hpp"
 #include "braccio/api/protocol.hpp"
+#include "braccio/server/telemetry.hpp"
 
 namespace braccio::gateway {
-namespace {
-
-std::uint64_t unix_ns() {
-  return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
-                                        std::chrono::system_clock::now().time_since_epoch())
-                                        .count());
-}
-
-}  // namespace
-
 Dispatcher::Dispatcher(boost::asio::io_context& io, const Config& config, JobEngine& engine,
                        Hub& hub, v1::Welcome welcome, std::function<void()> on_jobs_changed)
     : io_(io),
@@ -129,7 +120,7 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
     case v1::ClientMessage::kPing: {
       v1::Pong* p = out.mutable_pong();
       p->set_client_time_ns(m.ping().client_time_ns());
-      p->set_server_time_ns(unix_ns());
+      p->set_server_time_ns(unix_time_ns());
       p->set_payload(m.ping().payload());
       break;
     }

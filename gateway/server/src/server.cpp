@@ -13,16 +13,6 @@ namespace braccio::gateway {
 namespace asio = boost::asio;
 using asio::ip::tcp;
 
-namespace {
-
-std::uint64_t unix_ns() {
-  return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
-                                        std::chrono::system_clock::now().time_since_epoch())
-                                        .count());
-}
-
-}  // namespace
-
 Planner::Options planner_options(const LimitsConfig& limits, double servo_frame_s) {
   Planner::Options o;
   o.servo_frame_s = servo_frame_s;
@@ -106,7 +96,7 @@ WireFrame Server::telemetry_frame(std::uint64_t seq) {
   if (state_dirty_) build_telemetry();
   v1::Telemetry* t = telemetry_msg_.mutable_telemetry();
   t->set_seq(seq);
-  const std::uint64_t now = unix_ns();
+  const std::uint64_t now = unix_time_ns();
   t->set_wall_time_s(static_cast<double>(now) * 1e-9);
   t->set_sent_unix_ns(now);
   return wire_frame_of(telemetry_msg_);

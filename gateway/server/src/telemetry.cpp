@@ -1,5 +1,7 @@
 #include "braccio/server/telemetry.hpp"
 
+#include <chrono>
+
 #include "braccio/api/protocol.hpp"
 #include "braccio/model/servo_calibration.hpp"
 
@@ -19,6 +21,12 @@ void set_pose(v1::PoseMm* out, const Eigen::Isometry3d& X) {
 }
 
 }  // namespace
+
+std::uint64_t unix_time_ns() {
+  return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                        std::chrono::system_clock::now().time_since_epoch())
+                                        .count());
+}
 
 v1::GraspState to_proto(ObjectGrasp g) {
   switch (g) {

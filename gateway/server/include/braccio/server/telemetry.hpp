@@ -2,12 +2,17 @@
 // The backend's domain types as the API's messages: BackendState as Telemetry, the backend
 // and the arm as Welcome. Millimetres and degrees on the wire; every enum mapping once.
 
+#include <cstdint>
+
 #include "braccio/api.hpp"
 #include "braccio/backends/backend.hpp"
 #include "braccio/planning/motion_timing.hpp"
 #include "braccio/server/config.hpp"
 
 namespace braccio::gateway {
+
+/// The wall clock, nanoseconds since the Unix epoch (telemetry and pongs are stamped with it).
+std::uint64_t unix_time_ns();
 
 v1::GraspState to_proto(ObjectGrasp grasp);
 v1::BackendKind to_proto(BackendKind kind);
