@@ -10,6 +10,7 @@ BackendConfig parse_backend_config(const ConfigReader& r, const YAML::Node& back
   BackendConfig c;
   c.twin.scene = BRACCIO_DEFAULT_SCENE;
   if (!backend || backend.IsNull()) return c;
+  r.only_keys(backend, "backend.", {"kind", "twin"});
   const std::string kind = r.text_or(backend, "kind", "backend.", "twin");
   if (kind == "twin") {
     c.kind = BackendKind::kTwin;
@@ -34,6 +35,7 @@ TwinBackendConfig parse_twin_config(const ConfigReader& r, const YAML::Node& twi
     r.fail(path + "urdf",
            "the arm's URDF is shared by every backend and the planner: give it as arm.urdf");
   }
+  r.only_keys(twin, path, {"scene", "pacing"});
   if (twin["scene"]) {
     const std::filesystem::path p(r.text(twin, "scene", path));
     c.scene = p.is_absolute() ? p : (base_dir / p).lexically_normal();

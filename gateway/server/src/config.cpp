@@ -16,6 +16,10 @@ std::filesystem::path resolve(const std::filesystem::path& base, const std::stri
 
 void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   const std::string p = "limits.";
+  r.only_keys(l, p,
+              {"max_queue_depth", "max_frame_bytes", "max_pending_events", "slow_client_grace_s",
+               "accel_deg_s2", "default_speed_fraction", "max_trajectory_waypoints",
+               "max_trajectory_samples", "job_history"});
   auto u32 = [&](const char* key, std::uint32_t fallback, long long low) {
     return static_cast<std::uint32_t>(r.integer_or(l, key, p, fallback, low, kU32Max));
   };
@@ -49,14 +53,18 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
     c.backend = parse_backend_config(r, YAML::Node(), base_dir);
     return c;
   }
+  r.only_keys(root, "", {"listen", "auth", "log", "arm", "backend", "limits"});
   if (const YAML::Node listen = r.section(root, "listen", "")) {
+    r.only_keys(listen, "listen.", {"address", "port"});
     c.listen_address = r.text_or(listen, "address", "listen.", c.listen_address);
     c.port = static_cast<std::uint16_t>(r.integer_or(listen, "port", "listen.", c.port, 0, 65535));
   }
   if (const YAML::Node auth = r.section(root, "auth", "")) {
+    r.only_keys(auth, "auth.", {"token"});
     c.token = r.text_or(auth, "token", "auth.", "");
   }
   if (const YAML::Node log = r.section(root, "log", "")) {
+    r.only_keys(log, "log.", {"level"});
     c.log_level = r.text_or(log, "level", "log.", c.log_level);
     static const char* levels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
     bool ok = false;
@@ -67,6 +75,7 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
                  "' is not a level: use trace, debug, info, warn, error, critical, off");
   }
   if (const YAML::Node arm = r.section(root, "arm", "")) {
+    r.only_keys(arm, "arm.", {"urdf"});
     if (arm["urdf"]) c.arm.urdf = resolve(base_dir, r.text(arm, "urdf", "arm."));
   }
   c.backend = parse_backend_config(r, r.section(root, "backend", ""), base_dir);

@@ -9,6 +9,7 @@
 
 #include <Eigen/Core>
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 #include <string>
 
@@ -40,6 +41,21 @@ class YamlReader {
     const YAML::Node value = node[key];
     if (value && !value.IsMap() && !value.IsNull()) fail(path + key, "expected a mapping of keys");
     return value;
+  }
+
+  /// Fails on a key of the mapping `node` that is not in `known` (a typo is never ignored).
+  void only_keys(const YAML::Node& node, const std::string& path,
+                 std::initializer_list<const char*> known) const {
+    if (!node || !node.IsMap()) return;
+    for (const auto& entry : node) {
+      const std::string key = entry.first.Scalar();
+      bool ok = false;
+      for (const char* k : known) ok = ok || key == k;
+      if (ok) continue;
+      std::string list;
+      for (const char* k : known) list += (list.empty() ? "" : ", ") + std::string(k);
+      fail(path + key, "is not a key here: use " + list);
+    }
   }
 
   YAML::Node child(const YAML::Node& node, const std::string& key, const std::string& path) const {
