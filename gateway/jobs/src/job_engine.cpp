@@ -154,8 +154,8 @@ void JobEngine::start_next() {
   starting_ = false;
 }
 
-void JobEngine::finish(std::uint64_t id, v1::JobState state, v1::ErrorCode code,
-                       const std::string& message) {
+v1::Job JobEngine::finish(std::uint64_t id, v1::JobState state, v1::ErrorCode code,
+                          const std::string& message) {
   auto node = active_.extract(id);
   Active& a = node.mapped();
   v1::Job& job = a.record.job;
@@ -172,6 +172,7 @@ void JobEngine::finish(std::uint64_t id, v1::JobState state, v1::ErrorCode code,
     spdlog::warn("job {} {}: {}", id, to_string(state), message);
   }
   emit(a);  // the motion goes with the node; the store keeps the record
+  return std::move(job);
 }
 
 void JobEngine::fail_running(const JobFailure& failure) {
@@ -190,10 +191,10 @@ Expected<v1::Job, v1::Error> JobEngine::cancel(std::uint64_t job_id, const std::
         "job_id"));
   }
   if (it->second.record.job.state() == v1::JOB_STATE_QUEUED) std::erase(queue_, job_id);
-  finish(job_id, v1::JOB_STATE_CANCELLED, v1::CANCELLED_BY_CLIENT, "cancelled by " + client);
-  const std::optional<v1::Job> out = store_.get(job_id);
+  v1::Job out =
+      finish(job_id, v1::JOB_STATE_CANCELLED, v1::CANCELLED_BY_CLIENT, "cancelled by " + client);
   start_next();
-  return *out;
+  return out;
 }
 
 Expected<v1::Job, v1::Error> JobEngine::get(std::uint64_t job_id) const {

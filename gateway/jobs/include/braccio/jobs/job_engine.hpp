@@ -85,7 +85,9 @@ class JobEngine {
 
   void emit(const Active& a);
   void start_next();
-  void finish(std::uint64_t id, v1::JobState state, v1::ErrorCode code, const std::string& message);
+  /// Ends an active job (recorded, announced) and returns its final record.
+  v1::Job finish(std::uint64_t id, v1::JobState state, v1::ErrorCode code,
+                 const std::string& message);
   void fail_running(const JobFailure& failure);
   void set_plan(Active& a, Plan plan);
   Expected<Plan, PlanError> plan_for(const Active& a, const model::ServoDegrees& start) const;
