@@ -23,7 +23,7 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   auto u32 = [&](const char* key, std::uint32_t fallback, long long low) {
     return static_cast<std::uint32_t>(r.integer_or(l, key, p, fallback, low, kU32Max));
   };
-  m.max_queue_depth = u32("max_queue_depth", m.max_queue_depth, 0);
+  m.max_queue_depth = u32("max_queue_depth", m.max_queue_depth, 1);
   m.max_frame_bytes = u32("max_frame_bytes", m.max_frame_bytes, 64);
   m.max_pending_events = u32("max_pending_events", m.max_pending_events, 1);
   m.slow_client_grace_s = r.positive_or(l, "slow_client_grace_s", p, m.slow_client_grace_s);

@@ -1,0 +1,246 @@
+#include "braccio/server/config.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "braccio/backends/backend_factory.hpp"
+
+namespace braccio::gateway {
+namespace {
+
+const std::filesystem::path kBase = "/etc/braccio/config";
+
+Config parse(const std::string& yaml) { return parse_config(yaml, kBase, "test.yaml"); }
+
+/// The ConfigError `yaml` gives (empty if it parses).
+std::string error_of(const std::string& yaml) {
+  try {
+    parse(yaml);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return {};
+}
+
+// The message names the file and the key, then says what is wrong and what is allowed.
+void expect_error(const std::string& yaml, const std::string& key,
+                  const std::vector<std::string>& says) {
+  const std::string m = error_of(yaml);
+  ASSERT_FALSE(m.empty()) << "no error for: " << yaml;
+  EXPECT_EQ(m.rfind("test.yaml: " + key + ": ", 0), 0u) << m;
+  for (const std::string& s : says)
+    EXPECT_NE(m.find(s), std::string::npos) << m << "\n(" << s << ")";
+}
+
+TEST(Config, AnEmptyFileGivesTheDefaults) {
+  for (const char* yaml : {"", "# nothing but a comment\n", "~"}) {
+    const Config c = parse(yaml);
+    EXPECT_EQ(c.source, "test.yaml");
+    EXPECT_EQ(c.listen_address, "127.0.0.1");
+    EXPECT_EQ(c.port, 7447);
+    EXPECT_EQ(c.token, "");
+    EXPECT_EQ(c.log_level, "info");
+    EXPECT_EQ(c.arm.urdf, std::filesystem::path(BRACCIO_DEFAULT_URDF));
+    EXPECT_EQ(c.backend.kind, BackendKind::kTwin);
+    // The build's default scene, next to the URDF in the assets.
+    EXPECT_EQ(c.backend.twin.scene,
+              std::filesystem::path(BRACCIO_DEFAULT_URDF).parent_path() / "scenes/default.yaml");
+    EXPECT_DOUBLE_EQ(c.backend.twin.pacing, 1.0);
+    const LimitsConfig d;
+    EXPECT_EQ(c.limits.max_queue_depth, 16u);
+    EXPECT_EQ(c.limits.max_frame_bytes, 1u << 20);
+    EXPECT_EQ(c.limits.max_pending_events, 1024u);
+    EXPECT_DOUBLE_EQ(c.limits.slow_client_grace_s, 1.0);
+    EXPECT_DOUBLE_EQ(c.limits.accel_deg_s2, 0.0);
+    EXPECT_DOUBLE_EQ(c.limits.default_speed_fraction, 0.6);
+    EXPECT_EQ(c.limits.max_trajectory_waypoints, d.max_trajectory_waypoints);
+    EXPECT_EQ(c.limits.max_trajectory_samples, d.max_trajectory_samples);
+    EXPECT_EQ(c.limits.job_history, d.job_history);
+  }
+}
+
+TEST(Config, EveryKeyIsRead) {
+  const Config c = parse(R"(
+listen:
+  address: 0.0.0.0
+  port: 9001
+auth:
+  token: s3cret
+log:
+  level: debug
+arm:
+  urdf: ../arms/braccio.urdf
+backend:
+  kind: mega
+  twin:
+    scene: scenes/table.yaml
+    pacing: 2.5
+limits:
+  max_queue_depth: 3
+  max_frame_bytes: 4096
+  max_pending_events: 64
+  slow_client_grace_s: 0.25
+  accel_deg_s2: 300
+  default_speed_fraction: 0.8
+  max_trajectory_waypoints: 50
+  max_trajectory_samples: 500
+  job_history: 7
+)");
+  EXPECT_EQ(c.listen_address, "0.0.0.0");
+  EXPECT_EQ(c.port, 9001);
+  EXPECT_EQ(c.token, "s3cret");
+  EXPECT_EQ(c.log_level, "debug");
+  EXPECT_EQ(c.arm.urdf, std::filesystem::path("/etc/braccio/arms/braccio.urdf"));
+  EXPECT_EQ(c.backend.kind, BackendKind::kMega);
+  EXPECT_EQ(c.backend.twin.scene, std::filesystem::path("/etc/braccio/config/scenes/table.yaml"));
+  EXPECT_DOUBLE_EQ(c.backend.twin.pacing, 2.5);
+  EXPECT_EQ(c.limits.max_queue_depth, 3u);
+  EXPECT_EQ(c.limits.max_frame_bytes, 4096u);
+  EXPECT_EQ(c.limits.max_pending_events, 64u);
+  EXPECT_DOUBLE_EQ(c.limits.slow_client_grace_s, 0.25);
+  EXPECT_DOUBLE_EQ(c.limits.accel_deg_s2, 300.0);
+  EXPECT_DOUBLE_EQ(c.limits.default_speed_fraction, 0.8);
+  EXPECT_EQ(c.limits.max_trajectory_waypoints, 50u);
+  EXPECT_EQ(c.limits.max_trajectory_samples, 500u);
+  EXPECT_EQ(c.limits.job_history, 7u);
+}
+
+TEST(Config, PathsMayBeAbsoluteAndPacingHasNames) {
+  const Config c = parse(R"(
+arm: {urdf: /opt/arm.urdf}
+backend: {kind: twin, twin: {scene: /opt/scene.yaml, pacing: max}}
+)");
+  EXPECT_EQ(c.arm.urdf, std::filesystem::path("/opt/arm.urdf"));
+  EXPECT_EQ(c.backend.kind, BackendKind::kTwin);
+  EXPECT_EQ(c.backend.twin.scene, std::filesystem::path("/opt/scene.yaml"));
+  EXPECT_DOUBLE_EQ(c.backend.twin.pacing, 0.0);
+  EXPECT_DOUBLE_EQ(parse("backend: {twin: {pacing: realtime}}").backend.twin.pacing, 1.0);
+  // A limit of 0 where 0 means "none" or "the default" is allowed.
+  EXPECT_EQ(parse("limits: {job_history: 0}").limits.job_history, 0u);
+  EXPECT_DOUBLE_EQ(parse("limits: {default_speed_fraction: 1}").limits.default_speed_fraction, 1.0);
+}
+
+TEST(Config, AnInvalidListenOrLogValueNamesTheKey) {
+  expect_error("listen: {port: 70000}", "listen.port", {"0..65535", "70000"});
+  expect_error("listen: {port: http}", "listen.port", {"whole number"});
+  expect_error("listen: {address: [a, b]}", "listen.address", {"string"});
+  expect_error("log: {level: loud}", "log.level",
+               {"'loud'", "trace", "debug", "info", "warn", "error", "critical", "off"});
+}
+
+TEST(Config, AnInvalidBackendValueNamesTheKey) {
+  expect_error("backend: {kind: arm}", "backend.kind", {"'arm'", "twin", "mega"});
+  expect_error("backend: {twin: {pacing: fast}}", "backend.twin.pacing",
+               {"'fast'", "realtime", "max", "positive"});
+  expect_error("backend: {twin: {pacing: -1}}", "backend.twin.pacing",
+               {"'-1'", "realtime", "max", "positive"});
+  expect_error("backend: {twin: {pacing: 0}}", "backend.twin.pacing", {"positive"});
+  expect_error("backend: {twin: {urdf: braccio.urdf}}", "backend.twin.urdf", {"arm.urdf"});
+  expect_error("backend: {twin: {speed: 2}}", "backend.twin.speed", {"pacing"});
+  expect_error("backend: {twin: 5}", "backend.twin", {"mapping"});
+}
+
+TEST(Config, AnInvalidLimitNamesTheKeyAndTheRange) {
+  expect_error("limits: {max_frame_bytes: 10}", "limits.max_frame_bytes", {"64..", "10"});
+  expect_error("limits: {max_pending_events: 0}", "limits.max_pending_events", {"1..", "got 0"});
+  expect_error("limits: {slow_client_grace_s: 0}", "limits.slow_client_grace_s", {"positive"});
+  expect_error("limits: {slow_client_grace_s: soon}", "limits.slow_client_grace_s",
+               {"number", "soon"});
+  expect_error("limits: {accel_deg_s2: -1}", "limits.accel_deg_s2", {"0", "positive"});
+  expect_error("limits: {default_speed_fraction: 1.5}", "limits.default_speed_fraction",
+               {"(0, 1]"});
+  expect_error("limits: {default_speed_fraction: 0}", "limits.default_speed_fraction",
+               {"positive"});
+  expect_error("limits: {max_queue_depth: -1}", "limits.max_queue_depth", {"1..", "-1"});
+  // 0 would refuse every job, even on an idle arm.
+  expect_error("limits: {max_queue_depth: 0}", "limits.max_queue_depth", {"1..", "0"});
+  expect_error("limits: {max_queue_depth: many}", "limits.max_queue_depth",
+               {"whole number", "many"});
+  expect_error("limits: {max_queue_depth: 2.5}", "limits.max_queue_depth", {"whole number"});
+  expect_error("limits: {max_trajectory_waypoints: -3}", "limits.max_trajectory_waypoints",
+               {"0.."});
+  expect_error("limits: {max_trajectory_samples: x}", "limits.max_trajectory_samples",
+               {"whole number"});
+  expect_error("limits: {job_history: -1}", "limits.job_history", {"0.."});
+}
+
+TEST(Config, AFileThatIsNotAMappingOfSectionsIsRefused) {
+  expect_error("- a\n- b\n", "(file)", {"mapping"});
+  expect_error("just text", "(file)", {"mapping"});
+  expect_error("listen: {port: 1\n", "(file)", {"not valid YAML"});
+  expect_error("listen: 5", "listen", {"mapping"});
+  expect_error("limits: [1, 2]", "limits", {"mapping"});
+  expect_error("backend: twin", "backend", {"mapping"});
+  expect_error("arm: braccio.urdf", "arm", {"mapping"});
+}
+
+TEST(Config, AMisspeltKeyIsRefusedWithTheKeysAllowed) {
+  expect_error("lisen: {port: 1}", "lisen", {"listen", "limits"});
+  expect_error("listen: {prot: 1}", "listen.prot", {"address", "port"});
+  expect_error("auth: {tokn: x}", "auth.tokn", {"token"});
+  expect_error("log: {lvl: info}", "log.lvl", {"level"});
+  expect_error("arm: {udrf: a.urdf}", "arm.udrf", {"urdf"});
+  expect_error("backend: {knd: twin}", "backend.knd", {"kind", "twin"});
+  expect_error("backend: {twin: {sceen: a.yaml}}", "backend.twin.sceen", {"scene", "pacing"});
+  expect_error("limits: {max_queue_dept: 3}", "limits.max_queue_dept", {"max_queue_depth"});
+}
+
+TEST(Config, LoadingReadsTheFileWithPathsRelativeToIt) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() /
+      ("braccio_config_test_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
+  std::filesystem::create_directories(dir);
+  const std::filesystem::path file = dir / "gw.yaml";
+  {
+    std::ofstream out(file);
+    out << "arm: {urdf: arm.urdf}\nlimits: {max_frame_bytes: 5}\n";
+  }
+  try {
+    load_config(file);
+    ADD_FAILURE() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind(file.string() + ": limits.max_frame_bytes: ", 0), 0u)
+        << e.what();
+  }
+  {
+    std::ofstream out(file);
+    out << "arm: {urdf: arm.urdf}\n";
+  }
+  const Config c = load_config(file);
+  EXPECT_EQ(c.source, file);
+  EXPECT_EQ(c.arm.urdf, dir / "arm.urdf");
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Config, LoadingAMissingFileNamesIt) {
+  const std::filesystem::path missing = "/nonexistent/braccio/gateway.yaml";
+  try {
+    load_config(missing);
+    ADD_FAILURE() << "no error";
+  } catch (const ConfigError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(missing.string()), std::string::npos) << m;
+    EXPECT_NE(m.find("cannot open"), std::string::npos) << m;
+  }
+}
+
+TEST(BackendFactory, TheMegaIsNotInThisBuild) {
+  const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  BackendConfig config;
+  config.kind = BackendKind::kMega;
+  try {
+    make_backend(config, arm);
+    ADD_FAILURE() << "no error";
+  } catch (const ConfigError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("mega"), std::string::npos) << m;
+    EXPECT_NE(m.find("backend.kind"), std::string::npos) << m;
+  }
+}
+
+}  // namespace
+}  // namespace braccio::gateway
