@@ -4,7 +4,7 @@
 //
 // Once it listens it prints one line to stdout, "listening on ADDRESS:PORT" (with the port the
 // OS chose for --port 0), so that a test or a script can start it and read where it is.
-// SIGINT or SIGTERM holds the arm, ends the running job with the reason, tells every client
+// SIGINT, SIGTERM or SIGHUP holds the arm, ends the running job with the reason, tells every client
 // and exits with status 0.
 
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -63,7 +63,14 @@ int main(int argc, char** argv) {
   try {
     gateway::Config config = gateway::load_config(config_path);
     if (port >= 0) config.port = static_cast<std::uint16_t>(port);
-    if (!log_level.empty()) config.log_level = log_level;
+    if (!log_level.empty()) {
+      if (!gateway::is_log_level(log_level)) {
+        spdlog::error("--log-level {}: use trace, debug, info, warn, error, critical or off",
+                      log_level);
+        return 1;
+      }
+      config.log_level = log_level;
+    }
     spdlog::set_level(spdlog::level::from_str(config.log_level));
     raise_open_file_limit();
 
@@ -78,10 +85,13 @@ int main(int argc, char** argv) {
 
     boost::asio::io_context io(1);
     gateway::Server server(io, config, arm, *backend);
-    boost::asio::signal_set signals(io, SIGINT, SIGTERM);
+    // SIGHUP too: a closed terminal must hold the arm and say goodbye, not kill the gateway.
+    boost::asio::signal_set signals(io, SIGINT, SIGTERM, SIGHUP);
     signals.async_wait([&](const boost::system::error_code& ec, int signo) {
       if (ec) return;
-      server.shutdown(signo == SIGINT ? "SIGINT received" : "SIGTERM received");
+      server.shutdown(signo == SIGINT   ? "SIGINT received"
+                      : signo == SIGHUP ? "SIGHUP received"
+                                        : "SIGTERM received");
     });
     server.start();
     spdlog::info("{} on {} ({}), listening on {}:{}", gateway::kServerVersion,

@@ -4,6 +4,7 @@ braccio_add_test(gateway_test
     wire_frame_test.cpp
     planner_test.cpp
     job_spec_mapping_test.cpp
+    server_test.cpp
     job_engine_test.cpp
     config_test.cpp
     hub_test.cpp

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
+
 #include "braccio/backends/backend_factory.hpp"
 
 namespace braccio::gateway {
@@ -135,10 +137,10 @@ TEST(Config, AnInvalidListenOrLogValueNamesTheKey) {
 TEST(Config, AnInvalidBackendValueNamesTheKey) {
   expect_error("backend: {kind: arm}", "backend.kind", {"'arm'", "twin", "mega"});
   expect_error("backend: {twin: {pacing: fast}}", "backend.twin.pacing",
-               {"'fast'", "realtime", "max", "positive"});
+               {"'fast'", "realtime", "max", "0.01..1000"});
   expect_error("backend: {twin: {pacing: -1}}", "backend.twin.pacing",
-               {"'-1'", "realtime", "max", "positive"});
-  expect_error("backend: {twin: {pacing: 0}}", "backend.twin.pacing", {"positive"});
+               {"'-1'", "realtime", "max", "0.01..1000"});
+  expect_error("backend: {twin: {pacing: 0}}", "backend.twin.pacing", {"0.01..1000"});
   expect_error("backend: {twin: {urdf: braccio.urdf}}", "backend.twin.urdf", {"arm.urdf"});
   expect_error("backend: {twin: {speed: 2}}", "backend.twin.speed", {"pacing"});
   expect_error("backend: {twin: 5}", "backend.twin", {"mapping"});
@@ -152,7 +154,7 @@ TEST(Config, AnInvalidLimitNamesTheKeyAndTheRange) {
                {"number", "soon"});
   expect_error("limits: {accel_deg_s2: -1}", "limits.accel_deg_s2", {"0", "positive"});
   expect_error("limits: {default_speed_fraction: 1.5}", "limits.default_speed_fraction",
-               {"(0, 1]"});
+               {"[0.01, 1]"});
   expect_error("limits: {default_speed_fraction: 0}", "limits.default_speed_fraction",
                {"positive"});
   expect_error("limits: {max_queue_depth: -1}", "limits.max_queue_depth", {"1..", "-1"});
@@ -226,6 +228,51 @@ TEST(Config, LoadingAMissingFileNamesIt) {
     EXPECT_NE(m.find(missing.string()), std::string::npos) << m;
     EXPECT_NE(m.find("cannot open"), std::string::npos) << m;
   }
+}
+
+// --- What once started silently on nonsense ---------------------------------------------------
+
+std::string load_error(const std::filesystem::path& path) {
+  try {
+    load_config(path);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return {};
+}
+
+TEST(Config, AnEmptyFileOrADirectoryIsNotAConfig) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("braccio-config-test-" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  const std::filesystem::path empty = dir / "empty.yaml";
+  std::ofstream(empty) << "\n  \n";
+  EXPECT_NE(load_error(empty).find("empty"), std::string::npos) << load_error(empty);
+  EXPECT_NE(load_error(dir).find("is a directory"), std::string::npos) << load_error(dir);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Config, NonsensicalLimitsAndPacingAreRefused) {
+  expect_error("backend: {twin: {pacing: 1e-300}}", "backend.twin.pacing", {"0.01..1000"});
+  expect_error("backend: {twin: {pacing: 1e9}}", "backend.twin.pacing", {"0.01..1000"});
+  expect_error("limits: {default_speed_fraction: 0.001}", "limits.default_speed_fraction",
+               {"[0.01, 1]"});
+  expect_error("limits: {max_job_duration_s: 0.5}", "limits.max_job_duration_s", {"1..3600"});
+  expect_error("limits: {max_job_duration_s: 1e9}", "limits.max_job_duration_s", {"1..3600"});
+  EXPECT_DOUBLE_EQ(parse("limits: {max_job_duration_s: 120}").limits.max_job_duration_s, 120.0);
+}
+
+TEST(Config, AHostNameIsNotAListenAddress) {
+  expect_error("listen: {address: localhost}", "listen.address",
+               {"not an IP address", "127.0.0.1"});
+  EXPECT_EQ(parse("listen: {address: '::1'}").listen_address, "::1");
+}
+
+TEST(Config, LogLevelsAreOneList) {
+  for (const char* l : {"trace", "debug", "info", "warn", "error", "critical", "off"})
+    EXPECT_TRUE(is_log_level(l)) << l;
+  EXPECT_FALSE(is_log_level("warning"));
+  EXPECT_FALSE(is_log_level(""));
 }
 
 TEST(BackendFactory, TheMegaIsNotInThisBuild) {

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <functional>
 #include <memory>
+#include <new>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -259,7 +260,11 @@ TEST_F(HubTest, AJobEventReachesTheSubscribedWelcomedPeersAndTheOwner) {
 
 class RecordingHandler final : public RequestHandler {
  public:
-  void handle(Peer&, const v1::ClientMessage& message) override { requests.push_back(message); }
+  void handle(Peer&, const v1::ClientMessage& message) override {
+    requests.push_back(message);
+    if (throw_on_request) throw std::bad_alloc();
+  }
+  bool throw_on_request = false;
   void closed(Peer& peer) override {
     ++closed_calls;
     closed_id = peer.id();
@@ -378,6 +383,50 @@ TEST(TcpSession, AClientThatReadsGetsEveryFrameInOrder) {
   EXPECT_TRUE(run_until(
       io, [&] { return c.session->closed(); }, 2000ms));
   EXPECT_EQ(handler.closed_calls, 1);
+}
+
+// A handler that throws (a bug, or std::bad_alloc) once vanished in the detached coroutine:
+// no reply, no log, the socket left open. Now the client is answered INTERNAL and told
+// goodbye, and that session alone ends.
+TEST(TcpSession, AnExceptionInAHandlerIsAnsweredInternalAndEndsThatSession) {
+  asio::io_context io;
+  RecordingHandler handler;
+  handler.throw_on_request = true;
+  TcpSession::Limits limits;
+  limits.slow_client_grace_s = 0.5;
+  Connection c(io, handler, limits);
+  v1::ClientMessage ping;
+  ping.set_request_id(41);
+  ping.mutable_ping()->set_payload("boom");
+  asio::write(c.client, asio::buffer(encode_wire_frame(ping)));
+  EXPECT_TRUE(run_until(
+      io, [&] { return c.session->closed(); }, 2000ms));
+  ASSERT_EQ(handler.requests.size(), 1u);
+  EXPECT_EQ(handler.closed_calls, 1);
+
+  // What the client got before the close: the request's Error, then the Goodbye.
+  std::string bytes;
+  std::array<char, 4096> buffer{};
+  boost::system::error_code ec;
+  while (!ec) {
+    const std::size_t n = c.client.read_some(asio::buffer(buffer), ec);
+    bytes.append(buffer.data(), n);
+  }
+  std::vector<v1::ServerMessage> got;
+  WireFrameDecoder decoder(1 << 20);
+  std::string_view data(bytes);
+  while (!data.empty() && decoder.next(data) == WireFrameDecoder::Status::kFrame) {
+    got.emplace_back();
+    ASSERT_TRUE(got.back().ParseFromString(decoder.body()));
+  }
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_EQ(got[0].request_id(), 41u);
+  ASSERT_TRUE(got[0].has_error());
+  EXPECT_EQ(got[0].error().code(), v1::INTERNAL);
+  EXPECT_NE(got[0].error().message().find("bad_alloc"), std::string::npos)
+      << got[0].error().message();
+  ASSERT_TRUE(got[1].has_goodbye());
+  EXPECT_EQ(got[1].goodbye().reason().code(), v1::INTERNAL);
 }
 
 }  // namespace

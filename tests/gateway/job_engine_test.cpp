@@ -424,6 +424,30 @@ TEST(JobEngine, ABackendFaultFailsTheRunningJobWithTheFault) {
   EXPECT_EQ(rig.events.back().job.state(), v1::JOB_STATE_FAILED);
 }
 
+TEST(JobEngine, ABackendFaultEndsTheQueueTooAndNothingStartsUntilItClears) {
+  Rig rig;
+  const std::uint64_t a = rig.submit(joint_move(kTargetA));
+  const std::uint64_t b = rig.submit(joint_move(kTargetB));
+  rig.steps(3);
+  const std::size_t pushed = rig.backend.pushed().size();
+  rig.backend.inject_fault("serial link silent for 200 ms");
+  rig.step();
+  EXPECT_EQ(rig.state(a), v1::JOB_STATE_FAILED);
+  const v1::Job jb = rig.job(b);
+  EXPECT_EQ(jb.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(jb.error().code(), v1::BACKEND_FAULT);
+  EXPECT_NE(jb.error().message().find("not started"), std::string::npos) << jb.error().message();
+  EXPECT_EQ(rig.backend.pushed().size(), pushed) << "nothing was pushed to the faulted backend";
+  EXPECT_EQ(rig.engine.queued(), 0u);
+  const v1::SubmitJobReply refused = rig.engine.submit(joint_move(kTargetB), "alice", 7);
+  EXPECT_EQ(refused.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(refused.error().code(), v1::BACKEND_FAULT);
+  EXPECT_NE(refused.error().message().find("serial link silent"), std::string::npos);
+  rig.backend.clear_fault();
+  rig.step();
+  rig.submit(joint_move(kTargetB));
+}
+
 TEST(JobEngine, ARefusedSetpointFailsTheRunningJobNamingTheRefusal) {
   Rig rig;
   const std::uint64_t a = rig.submit(joint_move(kTargetA));

@@ -114,6 +114,29 @@ TEST(JobSpecMapping, EveryKindMapsAndNoKindIsRefused) {
   EXPECT_EQ(none.error().field(), "spec");
 }
 
+TEST(JobSpecMapping, AnEnumValueTheProtoDoesNotDefineIsRefused) {
+  v1::JobSpec spec;
+  spec.mutable_pick_place()->mutable_pick();
+  spec.mutable_pick_place()->mutable_place();
+  spec.mutable_pick_place()->set_object(static_cast<v1::ObjectKind>(99));
+  auto r = to_motion_request(spec);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().field(), "pick_place.object");
+  EXPECT_NE(r.error().message().find("99"), std::string::npos) << r.error().message();
+}
+
+TEST(JobSpecMapping, ALabelIsBoundedInBytes) {
+  v1::JobSpec spec;
+  spec.mutable_home();
+  spec.set_label(std::string(256, 'x'));
+  EXPECT_TRUE(to_motion_request(spec));
+  spec.set_label(std::string(257, 'x'));
+  auto r = to_motion_request(spec);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().field(), "label");
+  EXPECT_NE(r.error().message().find("257 bytes"), std::string::npos) << r.error().message();
+}
+
 TEST(JobSpecMapping, EveryPlanFailureHasItsErrorCode) {
   EXPECT_EQ(to_error_code(PlanFailure::kInvalidArgument), v1::INVALID_ARGUMENT);
   EXPECT_EQ(to_error_code(PlanFailure::kOutsideWorkspace), v1::OUTSIDE_WORKSPACE);

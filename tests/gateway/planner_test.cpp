@@ -145,6 +145,79 @@ TEST(Planner, JointWaypointsTooFastAreRefusedNamingTheSegment) {
   EXPECT_NE(plan.error().message.find("M1"), std::string::npos) << plan.error().message;
 }
 
+// --- Numbers that once got around the limits or crashed the planner -------------------------
+
+TEST(Planner, AWaypointWhoseSquareOverflowsIsOutsideTheWorkspaceBox) {
+  TrajectoryRequest t;
+  t.waypoints_m = {{0.150, 0.0, 0.150}, {1e305, 1e305, 0.150}, {0.150, 0.060, 0.150}};
+  auto plan = planner().trajectory(t, home());
+  ASSERT_FALSE(plan);
+  EXPECT_EQ(plan.error().failure, PlanFailure::kOutsideWorkspace) << plan.error().message;
+  EXPECT_EQ(plan.error().field, "trajectory.waypoints[1]");
+  EXPECT_NE(plan.error().message.find("bounding box"), std::string::npos) << plan.error().message;
+  PickPlaceRequest m;
+  m.p_pick_m = {-0.130, -0.130, 0.020};
+  m.p_place_m = {-0.130, 1e300, 0.020};
+  auto pp = planner().pick_place(m, home(), std::nullopt);
+  ASSERT_FALSE(pp);
+  EXPECT_EQ(pp.error().field, "pick_place.place");
+}
+
+TEST(Planner, ASpeedFractionBelowTheMinimumIsRefusedNotPlannedInOneFrame) {
+  JointMoveRequest m;
+  m.servo_deg = {20.0, 60.0, 120.0, 60.0, 90.0, 40.0};
+  for (double tiny : {1e-15, 1e-6, 0.009}) {
+    m.speed_fraction = tiny;
+    auto plan = planner().joint_move(m, home());
+    ASSERT_FALSE(plan) << tiny << " gave " << plan->frames.size() << " frames";
+    EXPECT_EQ(plan.error().failure, PlanFailure::kInvalidArgument);
+    EXPECT_EQ(plan.error().field, "joint_move.speed_fraction");
+    EXPECT_NE(plan.error().message.find("0.01..1"), std::string::npos) << plan.error().message;
+  }
+  // At the minimum the move takes as long as the speed says: M1's 70 deg at 1 % of its speed.
+  m.speed_fraction = Planner::kMinSpeedFraction;
+  auto slow = planner().joint_move(m, home());
+  ASSERT_TRUE(slow) << slow.error().message;
+  EXPECT_GE(slow->duration_s(), 70.0 / (0.01 * planner().limits().max_speed_deg_s[0]) - 1e-9);
+  expect_within_limits(*slow, home());
+}
+
+TEST(Planner, ATinyGripperSpeedCapIsRefused) {
+  TrajectoryRequest t;
+  t.waypoints_m = {{0.150, -0.080, 0.120}, {0.200, -0.020, 0.090}};
+  t.max_speed_m_s = 1e-12;
+  auto plan = planner().trajectory(t, home());
+  ASSERT_FALSE(plan);
+  EXPECT_EQ(plan.error().field, "trajectory.max_speed_mm_s");
+}
+
+TEST(Planner, NoPlanIsLongerThanTheMaximumJobDuration) {
+  Planner::Options o;
+  o.servo_frame_s = 0.02;
+  o.max_job_duration_s = 2.0;
+  const Planner short_planner(arm(), o);
+  JointMoveRequest m;
+  m.servo_deg = {20.0, 60.0, 120.0, 60.0, 90.0, 40.0};
+  m.speed_fraction = 0.05;  // M1's 70 deg at 15 deg/s: about 5 s
+  auto plan = short_planner.joint_move(m, home());
+  ASSERT_FALSE(plan);
+  EXPECT_EQ(plan.error().failure, PlanFailure::kLimitExceeded);
+  EXPECT_NE(plan.error().message.find("limits.max_job_duration_s"), std::string::npos)
+      << plan.error().message;
+  m.speed_fraction = 1.0;
+  EXPECT_TRUE(short_planner.joint_move(m, home()));
+  // Joint waypoints at absurd times: refused before any frame is counted in an int.
+  TrajectoryRequest t;
+  t.joint_waypoints = {{0.0, {90, 90, 90, 90, 90, 73}}, {1e300, {100, 90, 90, 90, 90, 73}}};
+  auto tp = planner().trajectory(t, home());
+  ASSERT_FALSE(tp);
+  EXPECT_EQ(tp.error().failure, PlanFailure::kLimitExceeded);
+  EXPECT_EQ(tp.error().field, "trajectory.joint_waypoints[1].time_s");
+  // A default speed fraction below the minimum cannot be configured.
+  o.default_speed_fraction = 1e-15;
+  EXPECT_THROW(Planner(arm(), o), std::invalid_argument);
+}
+
 TEST(Spline, InterpolatesItsPointsWithCentripetalBreaks) {
   std::vector<Eigen::Vector3d> pts{{0, 0, 0}, {4, 0, 0}, {4, 9, 0}, {0, 9, 1}};
   CubicSplineCurve c(pts);
@@ -153,6 +226,8 @@ TEST(Spline, InterpolatesItsPointsWithCentripetalBreaks) {
   EXPECT_DOUBLE_EQ(c.breaks()[2], 5.0);  // + sqrt(9)
   for (std::size_t i = 0; i < pts.size(); ++i) EXPECT_LT((c(c.breaks()[i]) - pts[i]).norm(), 1e-9);
   EXPECT_THROW(CubicSplineCurve({{0, 0, 0}, {0, 0, 0}}), std::invalid_argument);
+  // Chords that overflow are refused, not solved.
+  EXPECT_THROW(CubicSplineCurve({{0, 0, 0}, {1e300, 1e300, 0}, {0, 1, 0}}), std::invalid_argument);
 }
 
 }  // namespace

@@ -392,6 +392,42 @@ TEST_P(Gateway, SigtermHoldsTheArmEndsTheJobAndTellsTheClients) {
   EXPECT_EQ(c->goodbye()->code(), v1::SHUTTING_DOWN);
 }
 
+// A closed terminal (SIGHUP) takes the same road as SIGTERM: hold, end the job, say goodbye.
+TEST_P(Gateway, SighupHoldsTheArmAndSaysGoodbyeLikeSigterm) {
+  auto c = connect("hangup");
+  auto r = c->submit(joint_move({20, 60, 120, 60, 90, 73}, 0.02));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED);
+  std::this_thread::sleep_for(100ms);
+  EXPECT_EQ(gateway_->stop(SIGHUP), 0) << "the gateway did not exit cleanly on SIGHUP";
+  const v1::Job j = c->wait_job(r.job_id(), 5s);
+  EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED);
+  EXPECT_EQ(j.error().code(), v1::SHUTTING_DOWN);
+  EXPECT_NE(j.error().message().find("SIGHUP"), std::string::npos) << j.error().message();
+  for (int i = 0; i < 100 && c->connected(); ++i) std::this_thread::sleep_for(10ms);
+  ASSERT_TRUE(c->goodbye());
+  EXPECT_EQ(c->goodbye()->code(), v1::SHUTTING_DOWN);
+}
+
+// A coordinate whose square overflows once crashed the gateway (the spline's chords overflowed
+// and a failed factorisation was solved anyway); it is refused naming the waypoint, and the
+// gateway goes on serving.
+TEST_P(Gateway, AWaypointFarBeyondTheWorkspaceIsRefusedAndTheGatewayLives) {
+  auto c = connect("huge");
+  v1::JobSpec spec;
+  v1::Trajectory* t = spec.mutable_trajectory();
+  for (double x : {150.0, 1e308, 150.0}) {
+    v1::PointMm* w = t->add_waypoints();
+    w->set_x_mm(x);
+    w->set_y_mm(x == 150.0 ? 0.0 : 1e308);
+    w->set_z_mm(150.0);
+  }
+  const v1::SubmitJobReply r = c->submit(spec);
+  EXPECT_EQ(r.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(r.error().code(), v1::OUTSIDE_WORKSPACE) << r.error().message();
+  EXPECT_EQ(r.error().field(), "trajectory.waypoints[1]");
+  EXPECT_NO_THROW(c->ping("still here"));
+}
+
 INSTANTIATE_TEST_SUITE_P(Backends, Gateway, ::testing::ValuesIn(configs()),
                          [](const ::testing::TestParamInfo<std::string>& param) {
                            std::string name = std::filesystem::path(param.param).stem().string();

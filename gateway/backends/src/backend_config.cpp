@@ -49,9 +49,9 @@ TwinBackendConfig parse_twin_config(const ConfigReader& r, const YAML::Node& twi
     } else {
       char* end = nullptr;
       const double f = std::strtod(p.c_str(), &end);
-      if (end == p.c_str() || *end != '\0' || !std::isfinite(f) || f <= 0.0) {
+      if (end == p.c_str() || *end != '\0' || !std::isfinite(f) || f < 0.01 || f > 1000.0) {
         r.fail(path + "pacing",
-               "'" + p + "' is not a pacing: use realtime, max, or a positive speed factor");
+               "'" + p + "' is not a pacing: use realtime, max, or a speed factor 0.01..1000");
       }
       c.pacing = f;
     }

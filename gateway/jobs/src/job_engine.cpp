@@ -71,6 +71,11 @@ v1::SubmitJobReply JobEngine::submit(const v1::JobSpec& spec, const std::string&
     return reject(make_error(v1::ESTOP_ACTIVE,
                              "the e-stop is engaged: send ResetEStop before submitting jobs"));
   }
+  if (!latest_.healthy) {
+    return reject(make_error(v1::BACKEND_FAULT,
+                             "the backend reports a fault and holds the arm: " + latest_.fault +
+                                 "; no job starts until it is healthy again"));
+  }
   if (queue_.size() >= options_.max_queue_depth) {
     return reject(make_error(v1::QUEUE_FULL,
                              "the job queue is full (" + std::to_string(options_.max_queue_depth) +
@@ -239,8 +244,17 @@ void JobEngine::shutdown(const std::string& reason) {
 void JobEngine::on_state(const BackendState& s) {
   latest_ = s;
   if (!running_) return;
-  if (!s.healthy)
-    return fail_running({v1::BACKEND_FAULT, "the backend reported a fault: " + s.fault});
+  if (!s.healthy) {
+    // One road: hold, end the running job and every queued one; nothing starts on a faulted arm.
+    const std::string why = "the backend reported a fault: " + s.fault;
+    finish(*running_, v1::JOB_STATE_FAILED, v1::BACKEND_FAULT, why);
+    while (!queue_.empty()) {
+      const std::uint64_t id = queue_.front();
+      queue_.pop_front();
+      finish(id, v1::JOB_STATE_CANCELLED, v1::BACKEND_FAULT, "not started: " + why);
+    }
+    return;
+  }
   if (!s.refusal.empty())
     return fail_running({v1::BACKEND_FAULT, "the backend refused a setpoint: " + s.refusal});
   Active& a = active_.at(*running_);

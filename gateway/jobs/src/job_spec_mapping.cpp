@@ -4,6 +4,7 @@
 #include <string>
 
 #include "braccio/api/error.hpp"
+#include "braccio/api/protocol.hpp"
 #include "braccio/model/units.hpp"
 
 namespace braccio::gateway {
@@ -49,6 +50,12 @@ Expected<MotionRequest, v1::Error> pick_place(const v1::PickPlace& m) {
   if (!place) return unexpected(place.error());
   r.p_pick_m = *pick;
   r.p_place_m = *place;
+  if (!v1::ObjectKind_IsValid(m.object())) {
+    return invalid("pick_place.object = " + std::to_string(m.object()) +
+                       " is not an ObjectKind: give OBJECT_KIND_BALL, OBJECT_KIND_BOX, or leave "
+                       "it unset for any object",
+                   "pick_place.object");
+  }
   r.object = to_object_kind(m.object());
   if (m.has_object_yaw_deg()) r.object_yaw_rad = model::deg_to_rad(m.object_yaw_deg());
   r.approach_height_m = model::mm_to_m(m.approach_height_mm());
@@ -95,6 +102,11 @@ ObjectKind to_object_kind(v1::ObjectKind kind) {
 }
 
 Expected<MotionRequest, v1::Error> to_motion_request(const v1::JobSpec& spec) {
+  if (spec.label().size() > kMaxLabelBytes) {
+    return invalid("label is " + std::to_string(spec.label().size()) + " bytes: give at most " +
+                       std::to_string(kMaxLabelBytes),
+                   "label");
+  }
   switch (spec.kind_case()) {
     case v1::JobSpec::kPickPlace:
       return pick_place(spec.pick_place());

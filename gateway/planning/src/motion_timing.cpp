@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <sstream>
 #include <stdexcept>
 
 #include "braccio/model/units.hpp"
@@ -71,10 +72,21 @@ LimitUsage measure_limits(const ServoDegrees& start, const std::vector<ServoDegr
   return u;
 }
 
-MotionTiming::MotionTiming(MotionLimits limits, double servo_frame_s)
-    : limits_(limits), servo_frame_s_(servo_frame_s) {
+MotionTiming::MotionTiming(MotionLimits limits, double servo_frame_s, double max_duration_s)
+    : limits_(limits), servo_frame_s_(servo_frame_s), max_duration_s_(max_duration_s) {
   if (!(servo_frame_s > 0.0) || !std::isfinite(servo_frame_s))
     throw std::invalid_argument("motion timing: the servo frame period must be positive");
+  if (!(max_duration_s > 0.0) || !std::isfinite(max_duration_s))
+    throw std::invalid_argument("motion timing: the maximum duration must be positive");
+}
+
+Expected<bool, PlanError> MotionTiming::check_frame_count(double frames) const {
+  if (frames * servo_frame_s_ <= max_duration_s_ + 1e-9) return true;  // false for NaN
+  std::ostringstream s;
+  s.precision(3);
+  s << "the motion would take " << frames * servo_frame_s_ << " s, more than the limit of "
+    << max_duration_s_ << " s (limits.max_job_duration_s): raise the speed, or split the job";
+  return unexpected(PlanError{PlanFailure::kLimitExceeded, s.str(), {}});
 }
 
 ServoDegrees MotionTiming::speed_at(double fraction) const {
@@ -83,9 +95,8 @@ ServoDegrees MotionTiming::speed_at(double fraction) const {
   return v;
 }
 
-std::vector<ServoDegrees> MotionTiming::straight_move(const ServoDegrees& from,
-                                                      const ServoDegrees& to,
-                                                      double fraction) const {
+TimedFrames MotionTiming::straight_move(const ServoDegrees& from, const ServoDegrees& to,
+                                        double fraction) const {
   const ServoDegrees v = speed_at(fraction);
   double vn = kInf, an = kInf;
   for (int i = 0; i < kN; ++i) {
@@ -94,7 +105,7 @@ std::vector<ServoDegrees> MotionTiming::straight_move(const ServoDegrees& from,
     vn = std::min(vn, v[i] / d);
     an = std::min(an, limits_.max_accel_deg_s2[i] / d);
   }
-  if (!std::isfinite(vn)) return {};
+  if (!std::isfinite(vn)) return std::vector<ServoDegrees>{};  // nothing moves
   const bool triangular = vn * vn / an >= 1.0;
   const double T = triangular ? 2.0 / std::sqrt(an) : 1.0 / vn + vn / an;
   auto s_of = [&](double t) {
@@ -110,7 +121,9 @@ std::vector<ServoDegrees> MotionTiming::straight_move(const ServoDegrees& from,
   double c = 1.0;
   std::vector<ServoDegrees> frames;
   for (int iteration = 0; iteration < 12; ++iteration) {
-    const int n = std::max(1, static_cast<int>(std::ceil(c * T / dt - 1e-9)));
+    const double count = std::ceil(c * T / dt - 1e-9);  // NaN or huge: refused, never cast
+    if (auto ok = check_frame_count(count); !ok) return unexpected(ok.error());
+    const int n = std::max(1, static_cast<int>(count));
     const double sigma = n * dt / T;  // time stretch
     frames.clear();
     for (int k = 1; k <= n; ++k)
@@ -123,12 +136,11 @@ std::vector<ServoDegrees> MotionTiming::straight_move(const ServoDegrees& from,
   return frames;
 }
 
-std::vector<ServoDegrees> MotionTiming::time_path(const std::vector<ServoDegrees>& q,
-                                                  double fraction,
-                                                  const std::vector<Eigen::Vector3d>* cart,
-                                                  double max_speed_m_s) const {
+TimedFrames MotionTiming::time_path(const std::vector<ServoDegrees>& q, double fraction,
+                                    const std::vector<Eigen::Vector3d>* cart,
+                                    double max_speed_m_s) const {
   const int N = static_cast<int>(q.size()) - 1;
-  if (N < 1) return {};
+  if (N < 1) return std::vector<ServoDegrees>{};
   if (N == 1 && !(cart && max_speed_m_s > 0.0)) return straight_move(q[0], q[1], fraction);
   const ServoDegrees v = speed_at(fraction);
   const ServoDegrees& a = limits_.max_accel_deg_s2;
@@ -170,7 +182,9 @@ std::vector<ServoDegrees> MotionTiming::time_path(const std::vector<ServoDegrees
   double c = 1.0;
   std::vector<ServoDegrees> frames;
   for (int iteration = 0; iteration < 12; ++iteration) {
-    const int n = std::max(1, static_cast<int>(std::ceil(c * T / dt - 1e-9)));
+    const double count = std::ceil(c * T / dt - 1e-9);  // NaN or huge: refused, never cast
+    if (auto ok = check_frame_count(count); !ok) return unexpected(ok.error());
+    const int n = std::max(1, static_cast<int>(count));
     const double sigma = n * dt / T;
     frames.clear();
     int k = 0;

@@ -84,6 +84,10 @@ Expected<Grip, PlanError> grip_for(const model::ArmModel& model, const PickPlace
 
 Expected<Plan, PlanError> Planner::pick_place(const PickPlaceRequest& m, const ServoDegrees& start,
                                               std::optional<double> object_yaw_rad) const {
+  if (auto ok = check_in_bounds(model_, m.p_pick_m, "the pick point", "pick_place.pick"); !ok)
+    return unexpected(ok.error());
+  if (auto ok = check_in_bounds(model_, m.p_place_m, "the place point", "pick_place.place"); !ok)
+    return unexpected(ok.error());
   auto f = speed_fraction(m.speed_fraction, "pick_place.speed_fraction");
   if (!f) return unexpected(f.error());
   const double approach_m = m.approach_height_m == 0.0 ? kDefaultApproachM : m.approach_height_m;
@@ -258,7 +262,9 @@ Expected<Plan, PlanError> Planner::pick_place(const PickPlaceRequest& m, const S
       !r)
     return unexpected(r.error());
 
-  Plan plan = b.take(frame_s);
+  auto taken = b.take(timing_);
+  if (!taken) return unexpected(taken.error());
+  Plan plan = std::move(*taken);
   GraspCheck check;
   check.held_from = held_from;
   check.held_until = held_until;

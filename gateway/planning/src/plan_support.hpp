@@ -2,6 +2,7 @@
 // The planner's private helpers: messages, refusals, and the phase-by-phase plan builder.
 
 #include <cmath>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -9,6 +10,7 @@
 #include "braccio/model/floor_guard.hpp"
 #include "braccio/model/inverse_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
+#include "braccio/planning/motion_timing.hpp"
 #include "braccio/planning/plan.hpp"
 
 namespace braccio::gateway::planning_detail {
@@ -26,6 +28,13 @@ inline std::string fmt(double v, int digits = 1) {
 /// A point given in metres, written in millimetres for a person.
 inline std::string fmt_mm(const Eigen::Vector3d& p_m) {
   return "(" + fmt(p_m.x() * 1e3) + ", " + fmt(p_m.y() * 1e3) + ", " + fmt(p_m.z() * 1e3) + ") mm";
+}
+
+/// A point in millimetres as a person would write it, however large ("(1e+308, 0, 20) mm").
+inline std::string fmt_mm_any(const Eigen::Vector3d& p_m) {
+  std::ostringstream s;
+  s << "(" << p_m.x() * 1e3 << ", " << p_m.y() * 1e3 << ", " << p_m.z() * 1e3 << ") mm";
+  return s.str();
 }
 
 inline Unexpected<PlanError> refuse(PlanFailure failure, std::string message,
@@ -48,12 +57,37 @@ inline PlanFailure failure_for(model::IkFailureReason r) {
   return PlanFailure::kUnreachable;
 }
 
-// Builds a plan phase by phase, tracking the arm's command at the end of what is planned.
+// A point must lie in the bounding box of the workspace's sphere (about the base's foot) before
+// any arithmetic is done with it: a coordinate of 1e308 mm is finite, but its square is not.
+// Points under the table stay in the box so that the floor guard names them.
+inline Expected<bool, PlanError> check_in_bounds(const model::ArmModel& model,
+                                                 const Eigen::Vector3d& p_m,
+                                                 const std::string& what,
+                                                 const std::string& field) {
+  const double r = model.workspace().radius;
+  if (std::abs(p_m.x()) <= r && std::abs(p_m.y()) <= r && std::abs(p_m.z()) <= r) return true;
+  return refuse(PlanFailure::kOutsideWorkspace,
+                what + " " + fmt_mm_any(p_m) +
+                    " is outside the workspace's bounding box: x, y and z within +-" +
+                    fmt(r * 1e3, 0) + " mm",
+                field);
+}
+
+// Builds a plan phase by phase, tracking the arm's command at the end of what is planned. The
+// first motion that cannot be timed is kept and returned by take(), so the phases read as a
+// plain sequence.
 class Builder {
  public:
   explicit Builder(const ServoDegrees& start) : now_(start) { plan_.end = start; }
   void phase(std::string name) {
     plan_.phases.push_back({std::move(name), static_cast<int>(plan_.frames.size())});
+  }
+  void append(const TimedFrames& frames) {
+    if (!frames) {
+      if (!failure_) failure_ = frames.error();
+      return;
+    }
+    append(*frames);
   }
   void append(const std::vector<ServoDegrees>& frames) {
     plan_.frames.insert(plan_.frames.end(), frames.begin(), frames.end());
@@ -65,8 +99,12 @@ class Builder {
   }
   const ServoDegrees& now() const { return now_; }
   int frame_count() const { return static_cast<int>(plan_.frames.size()); }
-  Plan take(double servo_frame_s) {
-    plan_.servo_frame_s = servo_frame_s;
+  /// The plan, or the first failure; the whole plan is held to the maximum duration too.
+  Expected<Plan, PlanError> take(const MotionTiming& timing) {
+    if (failure_) return unexpected(*failure_);
+    if (auto ok = timing.check_frame_count(static_cast<double>(plan_.frames.size())); !ok)
+      return unexpected(ok.error());
+    plan_.servo_frame_s = timing.servo_frame_s();
     plan_.end = now_;
     if (plan_.phases.empty()) plan_.phases.push_back({"move", 0});
     return std::move(plan_);
@@ -75,6 +113,7 @@ class Builder {
  private:
   ServoDegrees now_;
   Plan plan_;
+  std::optional<PlanError> failure_;
 };
 
 // Checks every frame against the joint ranges and the floor guard; the message names the

@@ -1,6 +1,7 @@
 #include "braccio/planning/planner.hpp"
 
 #include <cmath>
+#include <sstream>
 #include <stdexcept>
 
 #include "braccio/model/units.hpp"
@@ -31,18 +32,27 @@ int Plan::phase_at(int frame) const {
 Planner::Planner(const model::ArmModel& model, Options options)
     : model_(model),
       options_(options),
-      timing_(servo_limits(model, options.accel_deg_s2), options.servo_frame_s) {}
+      timing_(servo_limits(model, options.accel_deg_s2), options.servo_frame_s,
+              options.max_job_duration_s) {
+  if (!(options.default_speed_fraction >= kMinSpeedFraction) ||
+      !(options.default_speed_fraction <= 1.0)) {
+    throw std::invalid_argument("planner: the default speed fraction must be in [" +
+                                fmt(kMinSpeedFraction, 2) + ", 1]");
+  }
+}
 
 Expected<double, PlanError> Planner::speed_fraction(double requested,
                                                     const std::string& field) const {
   if (requested == 0.0) return options_.default_speed_fraction;
-  if (!std::isfinite(requested) || requested < 0.0 || requested > 1.0) {
-    return refuse(
-        PlanFailure::kInvalidArgument,
-        field + " = " + fmt(requested, 3) +
-            " is not a fraction of the servos' rated speed: give (0, 1], or 0 for the default " +
-            fmt(options_.default_speed_fraction, 2),
-        field);
+  if (!std::isfinite(requested) || requested < kMinSpeedFraction || requested > 1.0) {
+    std::ostringstream given;
+    given << requested;  // as given, however small
+    return refuse(PlanFailure::kInvalidArgument,
+                  field + " = " + given.str() +
+                      " is not a fraction of the servos' rated speed: give " +
+                      fmt(kMinSpeedFraction, 2) + ".." + "1, or 0 for the default " +
+                      fmt(options_.default_speed_fraction, 2),
+                  field);
   }
   return requested;
 }
@@ -86,8 +96,9 @@ Expected<Plan, PlanError> Planner::joint_move(const JointMoveRequest& m,
   Builder b(start);
   b.phase("move");
   b.append(timing_.straight_move(start, target, *f));
-  Plan plan = b.take(options_.servo_frame_s);
-  if (auto ok = check_frames(model_, plan, "joint_move.servo_deg"); !ok)
+  auto plan = b.take(timing_);
+  if (!plan) return unexpected(plan.error());
+  if (auto ok = check_frames(model_, *plan, "joint_move.servo_deg"); !ok)
     return unexpected(ok.error());
   return plan;
 }
@@ -99,8 +110,9 @@ Expected<Plan, PlanError> Planner::home(const HomeRequest& m, const ServoDegrees
   Builder b(start);
   b.phase("home");
   b.append(timing_.straight_move(start, target, *f));
-  Plan plan = b.take(options_.servo_frame_s);
-  if (auto ok = check_frames(model_, plan, "home"); !ok) return unexpected(ok.error());
+  auto plan = b.take(timing_);
+  if (!plan) return unexpected(plan.error());
+  if (auto ok = check_frames(model_, *plan, "home"); !ok) return unexpected(ok.error());
   return plan;
 }
 
@@ -121,7 +133,7 @@ Expected<Plan, PlanError> Planner::gripper(const GripperRequest& m,
   Builder b(start);
   b.phase(m.opening_m > 0.0 ? "open" : "close");
   b.append(timing_.straight_move(start, target, *f));
-  return b.take(options_.servo_frame_s);
+  return b.take(timing_);
 }
 
 }  // namespace braccio::gateway

@@ -12,7 +12,14 @@ CubicSplineCurve::CubicSplineCurve(const std::vector<Eigen::Vector3d>& points) :
   if (n < 1) throw std::invalid_argument("a spline needs at least 2 points");
   breaks_.assign(points.size(), 0.0);
   for (int i = 0; i < n; ++i) {
+    if (!points[i].allFinite()) {
+      throw std::invalid_argument("waypoints[" + std::to_string(i) + "] is not finite");
+    }
     const double chord = (points[i + 1] - points[i]).norm();
+    if (!std::isfinite(chord)) {
+      throw std::invalid_argument("waypoints[" + std::to_string(i) + "] to [" +
+                                  std::to_string(i + 1) + "] is too long to compute");
+    }
     if (!(chord > 1e-9)) {
       throw std::invalid_argument("waypoints[" + std::to_string(i + 1) + "] repeats waypoints[" +
                                   std::to_string(i) + "]");
@@ -49,7 +56,12 @@ CubicSplineCurve::CubicSplineCurve(const std::vector<Eigen::Vector3d>& points) :
   A.setFromTriplets(t.begin(), t.end());
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   lu.compute(A);
+  if (lu.info() != Eigen::Success) {
+    throw std::invalid_argument("the spline's system cannot be solved (" + lu.lastErrorMessage() +
+                                ")");
+  }
   const Eigen::MatrixXd M = lu.solve(b);
+  if (!M.allFinite()) throw std::invalid_argument("the spline's system has no finite solution");
   for (int i = 0; i < m; ++i) second_[i] = M.row(i).transpose();
   if (closed_) second_[n] = second_[0];
 }

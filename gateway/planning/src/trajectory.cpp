@@ -131,6 +131,11 @@ Expected<Plan, PlanError> Planner::joint_trajectory(const TrajectoryRequest& m, 
     const double t0 = times.front();
     for (double& t : times) t -= t0;
     const double T = times.back();
+    if (auto ok = timing_.check_frame_count(std::round(T / frame_s)); !ok) {
+      PlanError e = ok.error();
+      e.field = "trajectory.joint_waypoints[" + std::to_string(times.size() - 1) + "].time_s";
+      return unexpected(e);
+    }
     const int n = std::max(1, static_cast<int>(std::lround(T / frame_s)));
     std::vector<ClampedSpline> splines;
     for (int i = 0; i < kN; ++i) {
@@ -166,8 +171,9 @@ Expected<Plan, PlanError> Planner::joint_trajectory(const TrajectoryRequest& m, 
     }
     b.append(frames);
   }
-  Plan plan = b.take(frame_s);
-  if (auto ok = check_frames(model_, plan, "trajectory.joint_waypoints"); !ok)
+  auto plan = b.take(timing_);
+  if (!plan) return unexpected(plan.error());
+  if (auto ok = check_frames(model_, *plan, "trajectory.joint_waypoints"); !ok)
     return unexpected(ok.error());
   return plan;
 }
@@ -179,6 +185,11 @@ Expected<Plan, PlanError> Planner::cartesian_trajectory(const TrajectoryRequest&
                   "trajectory.waypoints: give at least 2 waypoints, got 1", "trajectory.waypoints");
   }
   const std::vector<Eigen::Vector3d>& points = m.waypoints_m;
+  for (std::size_t w = 0; w < points.size(); ++w) {
+    const std::string field = "trajectory.waypoints[" + std::to_string(w) + "]";
+    if (auto ok = check_in_bounds(model_, points[w], field, field); !ok)
+      return unexpected(ok.error());
+  }
   const double step_m = m.sample_step_m == 0.0 ? kDefaultSampleStepM : m.sample_step_m;
   if (!std::isfinite(step_m) || step_m < 0.0001 - 1e-12 || step_m > 0.050 + 1e-12) {
     return refuse(PlanFailure::kInvalidArgument,
@@ -186,9 +197,11 @@ Expected<Plan, PlanError> Planner::cartesian_trajectory(const TrajectoryRequest&
                       " is outside 0.1..50 mm (0 = 2 mm)",
                   "trajectory.sample_step_mm");
   }
-  if (!std::isfinite(m.max_speed_m_s) || m.max_speed_m_s < 0.0) {
+  if (!std::isfinite(m.max_speed_m_s) || m.max_speed_m_s < 0.0 ||
+      (m.max_speed_m_s > 0.0 && m.max_speed_m_s < kMinGripperSpeedMS)) {
     return refuse(PlanFailure::kInvalidArgument,
-                  "trajectory.max_speed_mm_s must be >= 0 (0 = servo limits only)",
+                  "trajectory.max_speed_mm_s must be 0 (servo limits only) or at least " +
+                      fmt(model::m_to_mm(kMinGripperSpeedMS), 0) + " mm/s",
                   "trajectory.max_speed_mm_s");
   }
   const model::Joint& roll_joint = model_.actuated_joint(model::kWristRoll);
@@ -293,8 +306,9 @@ Expected<Plan, PlanError> Planner::cartesian_trajectory(const TrajectoryRequest&
   b.append(timing_.straight_move(start, joint_samples.front(), fraction));
   b.phase("track");
   b.append(timing_.time_path(joint_samples, fraction, &cart, m.max_speed_m_s));
-  Plan plan = b.take(options_.servo_frame_s);
-  if (auto ok = check_frames(model_, plan, "trajectory.waypoints"); !ok)
+  auto plan = b.take(timing_);
+  if (!plan) return unexpected(plan.error());
+  if (auto ok = check_frames(model_, *plan, "trajectory.waypoints"); !ok)
     return unexpected(ok.error());
   return plan;
 }

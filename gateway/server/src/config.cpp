@@ -1,8 +1,11 @@
 #include "braccio/server/config.hpp"
 
+#include <boost/asio/ip/address.hpp>
 #include <fstream>
 #include <limits>
 #include <sstream>
+
+#include "braccio/planning/planner.hpp"
 
 namespace braccio::gateway {
 namespace {
@@ -19,7 +22,7 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   r.only_keys(l, p,
               {"max_queue_depth", "max_frame_bytes", "max_pending_events", "slow_client_grace_s",
                "accel_deg_s2", "default_speed_fraction", "max_trajectory_waypoints",
-               "max_trajectory_samples", "job_history"});
+               "max_trajectory_samples", "job_history", "max_job_duration_s"});
   auto u32 = [&](const char* key, std::uint32_t fallback, long long low) {
     return static_cast<std::uint32_t>(r.integer_or(l, key, p, fallback, low, kU32Max));
   };
@@ -32,7 +35,11 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
     r.fail(p + "accel_deg_s2", "must be 0 (the servos' own) or a positive number of deg/s^2");
   m.default_speed_fraction =
       r.positive_or(l, "default_speed_fraction", p, m.default_speed_fraction);
-  if (m.default_speed_fraction > 1.0) r.fail(p + "default_speed_fraction", "must be in (0, 1]");
+  if (m.default_speed_fraction < Planner::kMinSpeedFraction || m.default_speed_fraction > 1.0)
+    r.fail(p + "default_speed_fraction", "must be in [0.01, 1] (of the servos' rated speed)");
+  m.max_job_duration_s = r.positive_or(l, "max_job_duration_s", p, m.max_job_duration_s);
+  if (m.max_job_duration_s < 1.0 || m.max_job_duration_s > 3600.0)
+    r.fail(p + "max_job_duration_s", "must be 1..3600 s");
   m.max_trajectory_waypoints = u32("max_trajectory_waypoints", m.max_trajectory_waypoints, 0);
   m.max_trajectory_samples = u32("max_trajectory_samples", m.max_trajectory_samples, 0);
   m.job_history = u32("job_history", m.job_history, 0);
@@ -57,6 +64,13 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
   if (const YAML::Node listen = r.section(root, "listen", "")) {
     r.only_keys(listen, "listen.", {"address", "port"});
     c.listen_address = r.text_or(listen, "address", "listen.", c.listen_address);
+    boost::system::error_code ec;
+    boost::asio::ip::make_address(c.listen_address, ec);
+    if (ec) {
+      r.fail("listen.address", "'" + c.listen_address +
+                                   "' is not an IP address: give one such as 127.0.0.1 (loopback), "
+                                   "0.0.0.0 (every interface) or ::1; host names are not resolved");
+    }
     c.port = static_cast<std::uint16_t>(r.integer_or(listen, "port", "listen.", c.port, 0, 65535));
   }
   if (const YAML::Node auth = r.section(root, "auth", "")) {
@@ -66,10 +80,7 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
   if (const YAML::Node log = r.section(root, "log", "")) {
     r.only_keys(log, "log.", {"level"});
     c.log_level = r.text_or(log, "level", "log.", c.log_level);
-    static const char* levels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
-    bool ok = false;
-    for (const char* l : levels) ok = ok || c.log_level == l;
-    if (!ok)
+    if (!is_log_level(c.log_level))
       r.fail("log.level",
              "'" + c.log_level +
                  "' is not a level: use trace, debug, info, warn, error, critical, off");
@@ -83,12 +94,28 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
   return c;
 }
 
+bool is_log_level(std::string_view level) {
+  for (const char* l : {"trace", "debug", "info", "warn", "error", "critical", "off"}) {
+    if (level == l) return true;
+  }
+  return false;
+}
+
 Config load_config(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw ConfigError(path.string() + ": is a directory, not a config file");
   std::ifstream in(path);
   if (!in) throw ConfigError(path.string() + ": cannot open the config file");
   std::stringstream ss;
   ss << in.rdbuf();
-  return parse_config(ss.str(), path.parent_path(), path.string());
+  if (in.bad()) throw ConfigError(path.string() + ": cannot read the config file");
+  const std::string text = ss.str();
+  if (text.find_first_not_of(" \t\r\n") == std::string::npos) {
+    throw ConfigError(path.string() +
+                      ": the config file is empty (assets/config/twin.yaml shows every key)");
+  }
+  return parse_config(text, path.parent_path(), path.string());
 }
 
 }  // namespace braccio::gateway

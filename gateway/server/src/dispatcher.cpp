@@ -47,6 +47,11 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
               "hello.protocol_version = " + std::to_string(h.protocol_version()) +
                   ": this server speaks " + std::to_string(kProtocolVersion),
               "hello.protocol_version");
+      } else if (h.client_name().size() > kMaxClientNameBytes) {
+        error(v1::INVALID_ARGUMENT,
+              "hello.client_name is " + std::to_string(h.client_name().size()) +
+                  " bytes: give at most " + std::to_string(kMaxClientNameBytes),
+              "hello.client_name");
       } else if (!config_.token.empty() && h.token() != config_.token) {
         error(v1::UNAUTHENTICATED, "hello.token does not match the gateway's auth.token",
               "hello.token");

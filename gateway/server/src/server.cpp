@@ -20,6 +20,7 @@ Planner::Options planner_options(const LimitsConfig& limits, double servo_frame_
   o.default_speed_fraction = limits.default_speed_fraction;
   o.max_waypoints = limits.max_trajectory_waypoints;
   o.max_samples = limits.max_trajectory_samples;
+  o.max_job_duration_s = limits.max_job_duration_s;
   return o;
 }
 
@@ -44,11 +45,18 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
                   make_welcome(model, backend, planner_.limits(), config.limits),
                   [this] { state_dirty_ = true; }),
       acceptor_(io) {
-  const tcp::endpoint ep(asio::ip::make_address(config.listen_address), config.port);
-  acceptor_.open(ep.protocol());
-  acceptor_.set_option(tcp::acceptor::reuse_address(true));
-  acceptor_.bind(ep);
-  acceptor_.listen(asio::socket_base::max_listen_connections);
+  const std::string where =
+      "listen on " + config.listen_address + " port " + std::to_string(config.port);
+  boost::system::error_code ec;
+  const asio::ip::address address = asio::ip::make_address(config.listen_address, ec);
+  if (ec) throw std::runtime_error("cannot " + where + ": not an IP address");
+  const tcp::endpoint ep(address, config.port);
+  if (acceptor_.open(ep.protocol(), ec) ||
+      acceptor_.set_option(tcp::acceptor::reuse_address(true), ec) || acceptor_.bind(ep, ec) ||
+      acceptor_.listen(asio::socket_base::max_listen_connections, ec)) {
+    throw std::runtime_error("cannot " + where +
+                             " (listen: in the config, or --port): " + ec.message());
+  }
   state_ = backend_.latest();
 }
 

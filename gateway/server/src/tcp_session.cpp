@@ -141,7 +141,22 @@ asio::awaitable<void> TcpSession::reader() {
             reply(out);
             continue;
           }
-          handler_.handle(*this, m);
+          try {
+            handler_.handle(*this, m);
+          } catch (const std::exception& e) {
+            // A bug (or std::bad_alloc): say so, end this session alone, keep the gateway.
+            spdlog::error("session {} ({}): request {} failed: {}", id_, name_, m.request_id(),
+                          e.what());
+            const v1::Error internal = make_error(
+                v1::INTERNAL, std::string("the gateway failed on this request (") + e.what() +
+                                  "): the session is closed; please report it");
+            v1::ServerMessage out;
+            out.set_request_id(m.request_id());
+            *out.mutable_error() = internal;
+            reply(out);
+            goodbye(internal);
+            co_return;
+          }
           continue;
         }
         const bool too_large = st == WireFrameDecoder::Status::kTooLarge;
@@ -161,6 +176,8 @@ asio::awaitable<void> TcpSession::reader() {
     if (e.code() != asio::error::operation_aborted && e.code() != asio::error::eof) {
       spdlog::debug("session {} ({}): read: {}", id_, name_, e.code().message());
     }
+  } catch (const std::exception& e) {
+    spdlog::error("session {} ({}): closed: {}", id_, name_, e.what());
   }
   if (!closing_) close();
 }
@@ -208,6 +225,10 @@ asio::awaitable<void> TcpSession::writer() {
     if (e.code() != asio::error::operation_aborted) {
       spdlog::debug("session {} ({}): write: {}", id_, name_, e.code().message());
     }
+    close();
+  } catch (const std::exception& e) {
+    writing_ = false;
+    spdlog::error("session {} ({}): closed: {}", id_, name_, e.what());
     close();
   }
 }

@@ -130,7 +130,6 @@ void TwinBackend::run() {
       if (!queue_.empty()) {
         sp = queue_.front();
         queue_.pop_front();
-        last_commanded_ = sp->servo_deg;
       }
     }
     std::string refusal;
@@ -138,6 +137,8 @@ void TwinBackend::run() {
       auto r = world_->command_servo(sp->servo_deg);
       if (r) {
         executed_seq_ = sp->seq;
+        std::lock_guard lock(mutex_);
+        last_commanded_ = sp->servo_deg;  // played: a refused one never becomes the command
       } else {
         refusal = std::string(sim::to_string(r.error().reason)) + ": " + r.error().message;
       }

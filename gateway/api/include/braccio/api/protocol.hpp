@@ -7,6 +7,7 @@
 // the backends or the server. May call: protobuf. Everything else in the gateway, and the
 // client library, may include it.
 
+#include <cstddef>
 #include <cstdint>
 
 namespace braccio::gateway {
@@ -17,5 +18,9 @@ inline constexpr const char* kServerVersion = "braccio-gateway 0.1.0";
 /// Telemetry subscriptions: Subscribe.rate_hz must lie in this range.
 inline constexpr std::uint32_t kMinTelemetryRateHz = 1;
 inline constexpr std::uint32_t kMaxTelemetryRateHz = 100;
+
+/// Free text the gateway keeps and repeats (Hello.client_name, JobSpec.label), in bytes.
+inline constexpr std::size_t kMaxClientNameBytes = 64;
+inline constexpr std::size_t kMaxLabelBytes = 256;
 
 }  // namespace braccio::gateway

@@ -19,8 +19,9 @@
 // backend (push, hold) and learns of it only through on_state().
 //
 // Every fault goes the same road: the backend holds, the job ends FAILED (or CANCELLED) with
-// its reason, the store records it and the event is pushed. The e-stop holds, ends the running
-// job and every queued one, and refuses new jobs until reset.
+// its reason, the store records it and the event is pushed. A backend fault (healthy = false)
+// also ends every queued job, and new jobs are refused while the backend reports it. The
+// e-stop holds, ends the running job and every queued one, and refuses new jobs until reset.
 //
 // Not thread-safe: it lives on the server's io thread; on_state() must be called there too.
 

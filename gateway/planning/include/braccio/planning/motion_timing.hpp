@@ -8,7 +8,9 @@
 #include <Eigen/Core>
 #include <vector>
 
+#include "braccio/common/expected.hpp"
 #include "braccio/model/arm_model.hpp"
+#include "braccio/planning/plan.hpp"
 
 namespace braccio::gateway {
 
@@ -34,30 +36,38 @@ LimitUsage measure_limits(const model::ServoDegrees& start,
                           const model::ServoDegrees& speed_deg_s,
                           const model::ServoDegrees& accel_deg_s2, double servo_frame_s);
 
+/// Timed frames, or why they cannot be made (a motion longer than the maximum duration).
+using TimedFrames = Expected<std::vector<model::ServoDegrees>, PlanError>;
+
 class MotionTiming {
  public:
-  MotionTiming(MotionLimits limits, double servo_frame_s);
+  /// Throws std::invalid_argument unless servo_frame_s and max_duration_s are positive. No
+  /// motion is sampled into more frames than max_duration_s allows: frame counts are computed
+  /// in floating point and checked before any is allocated.
+  MotionTiming(MotionLimits limits, double servo_frame_s, double max_duration_s);
 
   const MotionLimits& limits() const { return limits_; }
   double servo_frame_s() const { return servo_frame_s_; }
+  double max_duration_s() const { return max_duration_s_; }
+  /// Fails with kLimitExceeded if `frames` servo frames would exceed the maximum duration.
+  Expected<bool, PlanError> check_frame_count(double frames) const;
   /// The rated speeds times `fraction`.
   model::ServoDegrees speed_at(double fraction) const;
 
   // Frames exclude `from` and end exactly at the target.
   /// All joints arriving together, a synchronised trapezoidal (or triangular) profile.
-  std::vector<model::ServoDegrees> straight_move(const model::ServoDegrees& from,
-                                                 const model::ServoDegrees& to,
-                                                 double speed_fraction) const;
+  TimedFrames straight_move(const model::ServoDegrees& from, const model::ServoDegrees& to,
+                            double speed_fraction) const;
   /// Time a dense joint path (samples[0] is the start) from rest to rest as fast as the limits
   /// allow; `cartesian_m` (same length, optional) caps the gripper's speed at max_speed_m_s.
-  std::vector<model::ServoDegrees> time_path(const std::vector<model::ServoDegrees>& samples,
-                                             double speed_fraction,
-                                             const std::vector<Eigen::Vector3d>* cartesian_m,
-                                             double max_speed_m_s) const;
+  TimedFrames time_path(const std::vector<model::ServoDegrees>& samples, double speed_fraction,
+                        const std::vector<Eigen::Vector3d>* cartesian_m,
+                        double max_speed_m_s) const;
 
  private:
   MotionLimits limits_;
   double servo_frame_s_;
+  double max_duration_s_;
 };
 
 }  // namespace braccio::gateway

@@ -28,13 +28,21 @@ namespace braccio::gateway {
 class Planner {
  public:
   struct Options {
-    double servo_frame_s = 0.0;  // the backend's (Backend::servo_frame_s()); must be > 0
-    double accel_deg_s2 = 0.0;   // 0 = each servo's own (URDF); else the lower of the two
-    double default_speed_fraction = 0.6;
+    double servo_frame_s = 0.0;           // the backend's (Backend::servo_frame_s()); must be > 0
+    double accel_deg_s2 = 0.0;            // 0 = each servo's own (URDF); else the lower of the two
+    double default_speed_fraction = 0.6;  // in [kMinSpeedFraction, 1]
     std::size_t max_waypoints = 2000;
     std::size_t max_samples = 20000;
+    double max_job_duration_s = 600.0;  // no plan is longer (its frames are bounded by it)
   };
-  /// Throws std::invalid_argument if options.servo_frame_s is not positive. The model must
+  /// The slowest a job may ask for, of each servo's rated speed: slower would make plans of
+  /// unbounded length out of harmless-looking numbers.
+  static constexpr double kMinSpeedFraction = 0.01;
+  /// The slowest gripper speed a trajectory may cap at (m/s), for the same reason.
+  static constexpr double kMinGripperSpeedMS = 0.001;
+
+  /// Throws std::invalid_argument if options.servo_frame_s or max_job_duration_s is not
+  /// positive or default_speed_fraction is outside [kMinSpeedFraction, 1]. The model must
   /// outlive the planner.
   Planner(const model::ArmModel& model, Options options);
 
@@ -58,7 +66,7 @@ class Planner {
   Expected<Plan, PlanError> trajectory(const TrajectoryRequest& m,
                                        const model::ServoDegrees& start) const;
 
-  /// `requested` checked against (0, 1] (0: the configured default).
+  /// `requested` checked against [kMinSpeedFraction, 1] (0: the configured default).
   Expected<double, PlanError> speed_fraction(double requested, const std::string& field) const;
 
  private:

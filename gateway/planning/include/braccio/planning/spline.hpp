@@ -13,8 +13,8 @@ namespace braccio::gateway {
 
 class CubicSplineCurve {
  public:
-  /// Throws std::invalid_argument if there are fewer than 2 points or two consecutive points
-  /// coincide (the message names the index).
+  /// Throws std::invalid_argument if there are fewer than 2 points, a point is not finite, two
+  /// consecutive points coincide (the message names the index) or the system cannot be solved.
   explicit CubicSplineCurve(const std::vector<Eigen::Vector3d>& points);
 
   double end_parameter() const { return breaks_.back(); }

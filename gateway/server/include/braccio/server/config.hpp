@@ -28,7 +28,8 @@ struct LimitsConfig {
   std::uint32_t max_pending_events = 1024;  // per client, responses and job events
   double slow_client_grace_s = 1.0;         // to flush a Goodbye before the socket is closed
   double accel_deg_s2 = 0.0;  // the planner's acceleration limit; 0 = each servo's own (URDF)
-  double default_speed_fraction = 0.6;  // of the rated speed, when a job gives 0
+  double default_speed_fraction = 0.6;  // of the rated speed, when a job gives 0; 0.01..1
+  double max_job_duration_s = 600.0;    // no job's motion is planned longer (1..3600 s)
   std::uint32_t max_trajectory_waypoints = 2000;
   std::uint32_t max_trajectory_samples = 20000;
   std::uint32_t job_history = 1000;  // finished jobs kept for GetJob / ListJobs
@@ -45,8 +46,13 @@ struct Config {
   LimitsConfig limits;
 };
 
+/// Refuses a missing, unreadable or empty file and a directory.
 Config load_config(const std::filesystem::path& path);
+/// An empty string gives the defaults.
 Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir,
                     std::string_view source_name = "<string>");
+
+/// trace, debug, info, warn, error, critical or off.
+bool is_log_level(std::string_view level);
 
 }  // namespace braccio::gateway

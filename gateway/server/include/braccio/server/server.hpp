@@ -36,8 +36,8 @@ Planner::Options planner_options(const LimitsConfig& limits, double servo_frame_
 
 class Server {
  public:
-  /// Binds the listening socket (throws boost::system::system_error if it cannot) but accepts
-  /// nothing until start(). The model and the backend must outlive the server.
+  /// Binds the listening socket (throws std::runtime_error naming the address and port if it
+  /// cannot) but accepts nothing until start(). The model and the backend must outlive the server.
   Server(boost::asio::io_context& io, const Config& config, const model::ArmModel& model,
          Backend& backend);
   ~Server();
