@@ -20,6 +20,11 @@ limits:
   max_pending_events: 1024     # per client; past it the client is disconnected (SLOW_CONSUMER)
   slow_client_grace_s: 1.0
   accel_deg_s2: 0              # planner's acceleration, servo deg/s^2; 0 = the servos' own (URDF)
-  default_speed_fraction: 0.6  # of the servos' rated speed, when a job gives 0
+  default_speed_fraction: 0.6  # of the servos' rated speed, when a job gives 0 (0.01..1)
   max_trajectory_waypoints: 2000
   max_trajectory_samples: 20000
+  max_job_duration_s: 600      # no job's motion is planned longer (1..3600)
+  max_pending_bytes: 8388608   # per client, unread responses and events in bytes (>= 2 x max_frame_bytes)
+  max_connections: 4096        # past it a new client is told OVERLOADED
+  hello_timeout_s: 10          # a connection must send Hello within this
+  frame_timeout_s: 10          # a wire frame begun must be complete within this

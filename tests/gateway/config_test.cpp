@@ -262,6 +262,24 @@ TEST(Config, NonsensicalLimitsAndPacingAreRefused) {
   EXPECT_DOUBLE_EQ(parse("limits: {max_job_duration_s: 120}").limits.max_job_duration_s, 120.0);
 }
 
+TEST(Config, ConnectionLimitsAreReadAndRangeChecked) {
+  const Config c = parse(
+      "limits: {max_pending_bytes: 4194304, max_connections: 10, hello_timeout_s: 2, "
+      "frame_timeout_s: 3}");
+  EXPECT_EQ(c.limits.max_pending_bytes, 4194304u);
+  EXPECT_EQ(c.limits.max_connections, 10u);
+  EXPECT_DOUBLE_EQ(c.limits.hello_timeout_s, 2.0);
+  EXPECT_DOUBLE_EQ(c.limits.frame_timeout_s, 3.0);
+  expect_error("limits: {max_pending_bytes: 1000}", "limits.max_pending_bytes", {"65536.."});
+  expect_error("limits: {max_frame_bytes: 4194304, max_pending_bytes: 4194304}",
+               "limits.max_pending_bytes", {"twice", "8388608"});
+  expect_error("limits: {max_frame_bytes: 1073741824}", "limits.max_frame_bytes", {"64.."});
+  expect_error("limits: {max_connections: 0}", "limits.max_connections", {"1.."});
+  expect_error("limits: {hello_timeout_s: 0}", "limits.hello_timeout_s", {"positive"});
+  expect_error("limits: {frame_timeout_s: 7200}", "limits.frame_timeout_s", {"3600"});
+  expect_error("limits: {job_history: 1000000}", "limits.job_history", {"0..100000"});
+}
+
 TEST(Config, AHostNameIsNotAListenAddress) {
   expect_error("listen: {address: localhost}", "listen.address",
                {"not an IP address", "127.0.0.1"});

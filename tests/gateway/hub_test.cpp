@@ -429,5 +429,98 @@ TEST(TcpSession, AnExceptionInAHandlerIsAnsweredInternalAndEndsThatSession) {
   EXPECT_EQ(got[1].goodbye().reason().code(), v1::INTERNAL);
 }
 
+// The pending bound once counted messages only: a client that sent large Pings and never read
+// held about 1 GB. It counts bytes too.
+TEST(TcpSession, TheBacklogIsBoundedInBytesAsWellAsInMessages) {
+  asio::io_context io;
+  RecordingHandler handler;
+  TcpSession::Limits limits;
+  limits.max_pending_events = 100000;   // never the one that trips here
+  limits.max_pending_bytes = 2u << 20;  // 2 MiB
+  limits.slow_client_grace_s = 0.2;
+  Connection c(io, handler, limits, 64 * 1024);
+  const WireFrame frame = pong(1, 64 << 10);  // 64 KiB each
+  int sent = 0;
+  for (; sent < 1000 && !c.session->leaving(); ++sent) {
+    c.session->send(frame);
+    io.restart();
+    io.poll();
+  }
+  EXPECT_TRUE(run_until(
+      io, [&] { return c.session->closed(); }, 3000ms))
+      << "still open after " << sent << " frames of 64 KiB";
+  // 2 MiB of backlog plus what the socket and one 256 KiB write hold: far under 1000 frames.
+  EXPECT_LT(sent, 200) << "the byte bound did not trip";
+  EXPECT_GT(sent, 32) << "closed before 2 MiB were pending";
+  EXPECT_EQ(handler.closed_calls, 1);
+}
+
+std::vector<v1::ServerMessage> read_until_closed(tcp::socket& client) {
+  std::string bytes;
+  std::array<char, 4096> buffer{};
+  boost::system::error_code ec;
+  while (!ec) {
+    const std::size_t n = client.read_some(asio::buffer(buffer), ec);
+    bytes.append(buffer.data(), n);
+  }
+  std::vector<v1::ServerMessage> got;
+  WireFrameDecoder decoder(1 << 20);
+  std::string_view data(bytes);
+  while (!data.empty() && decoder.next(data) == WireFrameDecoder::Status::kFrame) {
+    got.emplace_back();
+    if (!got.back().ParseFromString(decoder.body())) got.pop_back();
+  }
+  return got;
+}
+
+// A connection that never says Hello once stayed open for ever.
+TEST(TcpSession, NoHelloInTimeClosesTheConnectionSayingWhy) {
+  asio::io_context io;
+  RecordingHandler handler;
+  TcpSession::Limits limits;
+  limits.hello_timeout_s = 0.2;
+  limits.slow_client_grace_s = 0.2;
+  Connection c(io, handler, limits);
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_TRUE(run_until(
+      io, [&] { return c.session->closed(); }, 2000ms));
+  EXPECT_GE(std::chrono::steady_clock::now() - t0, 190ms) << "closed before its timeout";
+  const auto got = read_until_closed(c.client);
+  ASSERT_EQ(got.size(), 1u);
+  ASSERT_TRUE(got[0].has_goodbye());
+  EXPECT_EQ(got[0].goodbye().reason().code(), v1::HELLO_REQUIRED);
+  EXPECT_NE(got[0].goodbye().reason().message().find("limits.hello_timeout_s"), std::string::npos);
+}
+
+// A welcomed client that sends half a frame and stops once held its session (and the frame's
+// buffer) for ever.
+TEST(TcpSession, AFrameLeftHalfSentClosesTheConnectionSayingWhy) {
+  asio::io_context io;
+  RecordingHandler handler;
+  TcpSession::Limits limits;
+  limits.frame_timeout_s = 0.2;
+  limits.slow_client_grace_s = 0.2;
+  Connection c(io, handler, limits);
+  c.session->set_welcomed("half");
+  v1::ClientMessage ping;
+  ping.set_request_id(5);
+  ping.mutable_ping()->set_payload(std::string(1000, 'p'));
+  const std::string whole = encode_wire_frame(ping);
+  // A whole frame first: no timeout between frames, however long the client then waits.
+  asio::write(c.client, asio::buffer(whole));
+  run_for(io, 400ms);
+  EXPECT_FALSE(c.session->closed()) << "an idle, welcomed client was closed";
+  ASSERT_EQ(handler.requests.size(), 1u);
+  asio::write(c.client, asio::buffer(whole.data(), whole.size() / 2));
+  EXPECT_TRUE(run_until(
+      io, [&] { return c.session->closed(); }, 2000ms));
+  const auto got = read_until_closed(c.client);
+  ASSERT_FALSE(got.empty());
+  ASSERT_TRUE(got.back().has_goodbye());
+  EXPECT_EQ(got.back().goodbye().reason().code(), v1::MALFORMED_FRAME);
+  EXPECT_NE(got.back().goodbye().reason().message().find("half-sent"), std::string::npos);
+  EXPECT_EQ(handler.requests.size(), 1u);
+}
+
 }  // namespace
 }  // namespace braccio::gateway

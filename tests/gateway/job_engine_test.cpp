@@ -755,5 +755,22 @@ TEST(JobEngine, AnInvalidSpecIsRejectedNamingTheField) {
   EXPECT_TRUE(rig.backend.pushed().empty());
 }
 
+// ListJobs once answered everything asked for, past what a client reads in one frame.
+TEST(InMemoryJobStore, OneListAnswersAtMostAThousandJobs) {
+  InMemoryJobStore store(5000);
+  for (int i = 0; i < 1500; ++i) {
+    JobRecord r;
+    r.job.set_job_id(store.next_id());
+    r.job.set_state(v1::JOB_STATE_SUCCEEDED);
+    store.put(r);
+  }
+  v1::ListJobs all;
+  all.set_include_finished(true);
+  all.set_max_jobs(100000);
+  const v1::JobList list = store.list(all);
+  ASSERT_EQ(list.jobs_size(), 1000);
+  EXPECT_EQ(list.jobs(0).job_id(), 1500u);
+}
+
 }  // namespace
 }  // namespace braccio::gateway

@@ -1,5 +1,7 @@
 #include "braccio/jobs/job_store.hpp"
 
+#include <algorithm>
+
 #include "braccio/api/job_states.hpp"
 
 namespace braccio::gateway {
@@ -25,7 +27,9 @@ std::optional<v1::Job> InMemoryJobStore::get(std::uint64_t job_id) const {
 
 v1::JobList InMemoryJobStore::list(const v1::ListJobs& request) const {
   v1::JobList out;
-  const std::uint32_t max = request.max_jobs() == 0 ? 100 : request.max_jobs();
+  // At most 1000 in one answer: with bounded labels and names that stays far under any frame
+  // limit a client accepts.
+  const std::uint32_t max = request.max_jobs() == 0 ? 100 : std::min(request.max_jobs(), 1000u);
   for (auto it = jobs_.rbegin(); it != jobs_.rend() && out.jobs_size() < static_cast<int>(max);
        ++it) {
     if (!request.include_finished() && is_final(it->second.job.state())) continue;

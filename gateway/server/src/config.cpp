@@ -22,12 +22,15 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   r.only_keys(l, p,
               {"max_queue_depth", "max_frame_bytes", "max_pending_events", "slow_client_grace_s",
                "accel_deg_s2", "default_speed_fraction", "max_trajectory_waypoints",
-               "max_trajectory_samples", "job_history", "max_job_duration_s"});
+               "max_trajectory_samples", "job_history", "max_job_duration_s", "max_pending_bytes",
+               "max_connections", "hello_timeout_s", "frame_timeout_s"});
   auto u32 = [&](const char* key, std::uint32_t fallback, long long low) {
     return static_cast<std::uint32_t>(r.integer_or(l, key, p, fallback, low, kU32Max));
   };
   m.max_queue_depth = u32("max_queue_depth", m.max_queue_depth, 1);
-  m.max_frame_bytes = u32("max_frame_bytes", m.max_frame_bytes, 64);
+  // At most what braccio::Client reads (64 MiB).
+  m.max_frame_bytes = static_cast<std::uint32_t>(
+      r.integer_or(l, "max_frame_bytes", p, m.max_frame_bytes, 64, 64LL << 20));
   m.max_pending_events = u32("max_pending_events", m.max_pending_events, 1);
   m.slow_client_grace_s = r.positive_or(l, "slow_client_grace_s", p, m.slow_client_grace_s);
   m.accel_deg_s2 = r.number_or(l, "accel_deg_s2", p, m.accel_deg_s2);
@@ -42,7 +45,21 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
     r.fail(p + "max_job_duration_s", "must be 1..3600 s");
   m.max_trajectory_waypoints = u32("max_trajectory_waypoints", m.max_trajectory_waypoints, 0);
   m.max_trajectory_samples = u32("max_trajectory_samples", m.max_trajectory_samples, 0);
-  m.job_history = u32("job_history", m.job_history, 0);
+  m.job_history =
+      static_cast<std::uint32_t>(r.integer_or(l, "job_history", p, m.job_history, 0, 100000));
+  m.max_pending_bytes = static_cast<std::uint64_t>(r.integer_or(
+      l, "max_pending_bytes", p, static_cast<long long>(m.max_pending_bytes), 65536, 1LL << 32));
+  if (m.max_pending_bytes < 2ull * m.max_frame_bytes) {
+    r.fail(p + "max_pending_bytes", "must be at least twice limits.max_frame_bytes (" +
+                                        std::to_string(2ull * m.max_frame_bytes) +
+                                        "): one answer may be as large as a request");
+  }
+  m.max_connections = static_cast<std::uint32_t>(
+      r.integer_or(l, "max_connections", p, m.max_connections, 1, 1000000));
+  m.hello_timeout_s = r.positive_or(l, "hello_timeout_s", p, m.hello_timeout_s);
+  if (m.hello_timeout_s > 3600.0) r.fail(p + "hello_timeout_s", "must be at most 3600 s");
+  m.frame_timeout_s = r.positive_or(l, "frame_timeout_s", p, m.frame_timeout_s);
+  if (m.frame_timeout_s > 3600.0) r.fail(p + "frame_timeout_s", "must be at most 3600 s");
 }
 
 }  // namespace

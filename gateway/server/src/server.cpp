@@ -75,15 +75,28 @@ void Server::start() {
 }
 
 asio::awaitable<void> Server::accept_loop() {
-  const TcpSession::Limits limits{config_.limits.max_frame_bytes, config_.limits.max_pending_events,
-                                  config_.limits.slow_client_grace_s};
+  const LimitsConfig& l = config_.limits;
+  const TcpSession::Limits limits{l.max_frame_bytes,     l.max_pending_events, l.max_pending_bytes,
+                                  l.slow_client_grace_s, l.hello_timeout_s,    l.frame_timeout_s};
+  asio::steady_timer backoff(io_);
+  std::uint64_t failures = 0;
+  auto last_log = std::chrono::steady_clock::time_point{};
   while (acceptor_.is_open()) {
     boost::system::error_code ec;
     tcp::socket socket =
         co_await acceptor_.async_accept(asio::redirect_error(asio::use_awaitable, ec));
     if (ec) {
       if (ec == asio::error::operation_aborted) co_return;
-      spdlog::warn("accept: {}", ec.message());
+      // Out of descriptors (EMFILE) and the like: wait before trying again, and say so once a
+      // second at most instead of spinning and flooding the log.
+      ++failures;
+      const auto now = std::chrono::steady_clock::now();
+      if (now - last_log >= std::chrono::seconds(1)) {
+        spdlog::warn("accept: {} ({} failures so far); retrying in 100 ms", ec.message(), failures);
+        last_log = now;
+      }
+      backoff.expires_after(std::chrono::milliseconds(100));
+      co_await backoff.async_wait(asio::redirect_error(asio::use_awaitable, ec));
       continue;
     }
     auto session =
@@ -91,6 +104,13 @@ asio::awaitable<void> Server::accept_loop() {
     spdlog::debug("session {} from {}", session->id(), session->address());
     hub_.add(session);
     session->start();
+    if (hub_.peer_count() > l.max_connections) {
+      spdlog::warn("session {} from {} refused: {} connections is the limit", session->id(),
+                   session->address(), l.max_connections);
+      session->goodbye(make_error(
+          v1::OVERLOADED, "the gateway serves at most " + std::to_string(l.max_connections) +
+                              " connections (limits.max_connections): try again later"));
+    }
   }
 }
 

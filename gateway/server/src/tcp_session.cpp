@@ -20,7 +20,8 @@ TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_
       id_(id),
       limits_(limits),
       signal_(socket_.get_executor()),
-      grace_(socket_.get_executor()) {
+      grace_(socket_.get_executor()),
+      deadline_(socket_.get_executor()) {
   signal_.expires_at(std::chrono::steady_clock::time_point::max());
   boost::system::error_code ec;
   const auto ep = socket_.remote_endpoint(ec);
@@ -33,6 +34,10 @@ TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_
 }
 
 void TcpSession::start() {
+  hello_by_ = std::chrono::steady_clock::now() +
+              std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                  std::chrono::duration<double>(limits_.hello_timeout_s));
+  update_deadline(false);
   auto self = shared_from_this();
   asio::co_spawn(
       socket_.get_executor(), [self] { return self->reader(); }, asio::detached);
@@ -45,18 +50,59 @@ void TcpSession::set_welcomed(const std::string& client_name) {
   name_ = client_name.empty() ? address_ : client_name;
 }
 
+void TcpSession::update_deadline(bool mid_frame) {
+  using clock = std::chrono::steady_clock;
+  const Deadline want = !welcomed_  ? Deadline::kHello
+                        : mid_frame ? Deadline::kFrame
+                                    : Deadline::kNone;
+  if (want == deadline_kind_) return;  // the usual case: no timer work per read
+  deadline_kind_ = want;
+  if (want == Deadline::kNone) {
+    deadline_.cancel();
+    return;
+  }
+  deadline_.expires_at(want == Deadline::kHello
+                           ? hello_by_
+                           : clock::now() +
+                                 std::chrono::duration_cast<clock::duration>(
+                                     std::chrono::duration<double>(limits_.frame_timeout_s)));
+  auto self = shared_from_this();
+  deadline_.async_wait([self, want](boost::system::error_code ec) {
+    if (!ec && self->deadline_kind_ == want) self->on_deadline();
+  });
+}
+
+void TcpSession::on_deadline() {
+  if (closed_ || closing_) return;
+  const bool hello = deadline_kind_ == Deadline::kHello;
+  spdlog::info("session {} ({}): {}, closing", id_, name_,
+               hello ? "no Hello in time" : "a frame left half-sent");
+  goodbye(hello ? make_error(v1::HELLO_REQUIRED,
+                             "no Hello within " + std::to_string(limits_.hello_timeout_s) +
+                                 " s of connecting (limits.hello_timeout_s): the connection is "
+                                 "closed")
+                : make_error(v1::MALFORMED_FRAME,
+                             "a wire frame was left half-sent for " +
+                                 std::to_string(limits_.frame_timeout_s) +
+                                 " s (limits.frame_timeout_s): the connection is closed"));
+}
+
 void TcpSession::send(WireFrame frame) {
   if (closed_ || closing_) return;
-  if (queue_.size() >= limits_.max_pending_events) {
-    spdlog::warn("session {} ({}): {} messages unread, disconnecting (slow consumer)", id_, name_,
-                 queue_.size());
+  if (queue_.size() >= limits_.max_pending_events ||
+      queued_bytes_ + frame->size() > limits_.max_pending_bytes) {
+    spdlog::warn("session {} ({}): {} messages ({} bytes) unread, disconnecting (slow consumer)",
+                 id_, name_, queue_.size(), queued_bytes_);
     queue_.clear();
+    queued_bytes_ = 0;
     goodbye(make_error(v1::SLOW_CONSUMER,
                        "this client fell " + std::to_string(limits_.max_pending_events) +
-                           " messages behind on responses and job events and is disconnected: "
+                           " messages or " + std::to_string(limits_.max_pending_bytes) +
+                           " bytes behind on responses and job events and is disconnected: "
                            "read faster, or subscribe at a lower rate"));
     return;
   }
+  queued_bytes_ += frame->size();
   queue_.push_back(std::move(frame));
   signal_.cancel_one();
 }
@@ -107,6 +153,8 @@ void TcpSession::close() {
   socket_.close(ec);
   signal_.cancel();
   grace_.cancel();
+  deadline_kind_ = Deadline::kNone;
+  deadline_.cancel();
   handler_.closed(*this);
 }
 
@@ -127,7 +175,10 @@ asio::awaitable<void> TcpSession::reader() {
       std::string_view data(buffer.data(), n);
       while (!data.empty() && !closed_ && !closing_) {
         const WireFrameDecoder::Status st = decoder.next(data);
-        if (st == WireFrameDecoder::Status::kNeedMore) break;
+        if (st == WireFrameDecoder::Status::kNeedMore) {
+          update_deadline(decoder.mid_frame());
+          break;
+        }
         if (st == WireFrameDecoder::Status::kFrame) {
           v1::ClientMessage m;
           if (!m.ParseFromString(decoder.body())) {
@@ -157,6 +208,7 @@ asio::awaitable<void> TcpSession::reader() {
             goodbye(internal);
             co_return;
           }
+          update_deadline(decoder.mid_frame());
           continue;
         }
         const bool too_large = st == WireFrameDecoder::Status::kTooLarge;
@@ -209,7 +261,11 @@ asio::awaitable<void> TcpSession::writer() {
         partial_.reset();
       }
       const std::size_t first = batch.size();
-      while (!queue_.empty() && batch.size() < 256) {
+      // Up to 256 frames or 256 KiB in one write: what is in flight stays bounded too.
+      std::size_t batch_bytes = 0;
+      while (!queue_.empty() && batch.size() < 256 && batch_bytes < (256u << 10)) {
+        batch_bytes += queue_.front()->size();
+        queued_bytes_ -= queue_.front()->size();
         batch.push_back(std::move(queue_.front()));
         queue_.pop_front();
       }

@@ -107,6 +107,10 @@ v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
   l->set_max_pending_events(limits.max_pending_events);
   l->set_servo_frame_s(backend.servo_frame_s());
   l->set_max_trajectory_waypoints(limits.max_trajectory_waypoints);
+  l->set_max_pending_bytes(limits.max_pending_bytes);
+  l->set_hello_timeout_s(limits.hello_timeout_s);
+  l->set_frame_timeout_s(limits.frame_timeout_s);
+  l->set_max_job_duration_s(limits.max_job_duration_s);
   const model::Workspace& ws = model.workspace();
   w.mutable_workspace()->set_radius_mm(ws.radius * 1e3);
   w.mutable_workspace()->set_cylinder_radius_mm(ws.cylinder_radius * 1e3);

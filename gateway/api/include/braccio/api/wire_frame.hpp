@@ -43,6 +43,8 @@ class WireFrameDecoder {
   /// The announced length of the last prefix (for kTooLarge messages).
   std::uint64_t announced_length() const { return length_; }
   bool failed() const { return failed_; }
+  /// True between a frame's first byte and its last (a frame is half-received).
+  bool mid_frame() const { return in_body_ || prefix_bytes_ > 0; }
   std::size_t max_frame_bytes() const { return max_; }
 
  private:

@@ -25,7 +25,8 @@ class JobStore {
   /// Inserts or replaces the record of record.job.job_id().
   virtual void put(const JobRecord& record) = 0;
   virtual std::optional<v1::Job> get(std::uint64_t job_id) const = 0;
-  /// Newest first, at most request.max_jobs() (0: 100), finished ones only if asked.
+  /// Newest first, at most request.max_jobs() (0: 100; never more than 1000), finished ones
+  /// only if asked.
   virtual v1::JobList list(const v1::ListJobs& request) const = 0;
 };
 

@@ -23,16 +23,20 @@ struct ArmConfig {
 };
 
 struct LimitsConfig {
-  std::uint32_t max_queue_depth = 16;       // queued jobs, the running one not counted
-  std::uint32_t max_frame_bytes = 1 << 20;  // a request's wire frame body
-  std::uint32_t max_pending_events = 1024;  // per client, responses and job events
-  double slow_client_grace_s = 1.0;         // to flush a Goodbye before the socket is closed
+  std::uint32_t max_queue_depth = 16;         // queued jobs, the running one not counted
+  std::uint32_t max_frame_bytes = 1 << 20;    // a request's wire frame body
+  std::uint32_t max_pending_events = 1024;    // per client, responses and job events
+  std::uint64_t max_pending_bytes = 8 << 20;  // the same in bytes (>= 2 x max_frame_bytes)
+  std::uint32_t max_connections = 4096;       // past it a new client is told OVERLOADED
+  double hello_timeout_s = 10.0;              // to send Hello after connecting
+  double frame_timeout_s = 10.0;              // to finish a wire frame once begun
+  double slow_client_grace_s = 1.0;           // to flush a Goodbye before the socket is closed
   double accel_deg_s2 = 0.0;  // the planner's acceleration limit; 0 = each servo's own (URDF)
   double default_speed_fraction = 0.6;  // of the rated speed, when a job gives 0; 0.01..1
   double max_job_duration_s = 600.0;    // no job's motion is planned longer (1..3600 s)
   std::uint32_t max_trajectory_waypoints = 2000;
   std::uint32_t max_trajectory_samples = 20000;
-  std::uint32_t job_history = 1000;  // finished jobs kept for GetJob / ListJobs
+  std::uint32_t job_history = 1000;  // finished jobs kept for GetJob / ListJobs (<= 100000)
 };
 
 struct Config {

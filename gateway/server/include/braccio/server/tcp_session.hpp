@@ -2,17 +2,21 @@
 // TcpSession: a Peer on one accepted TCP connection, with a reader and a writer coroutine, as
 // in the Asio chat example: one write in flight; operation_aborted means shutdown; any other
 // error closes this session only. Its outgoing messages are of two kinds:
-//   - responses and job events, kept in order up to max_pending_events; past that the client
-//     is told SLOW_CONSUMER and disconnected (after a grace to flush the goodbye);
+//   - responses and job events, kept in order up to max_pending_events and max_pending_bytes;
+//     past either the client is told SLOW_CONSUMER and disconnected (after a grace to flush
+//     the goodbye);
 //   - telemetry, conflated: one slot, the latest beat wins. When nothing else is on the way
 //     to the client (the usual case for a client that keeps up) a beat is written at once
 //     with one non-blocking send, with no wake-up of the writer.
+// A connection that sends no Hello within hello_timeout_s, or leaves a wire frame half-sent
+// for frame_timeout_s, is told why and closed.
 
 // <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
 // awaitable.hpp uses std::exchange without including it.
 #include <utility>
 
 #include <boost/asio.hpp>
+#include <chrono>
 #include <deque>
 #include <memory>
 
@@ -25,7 +29,10 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
   struct Limits {
     std::size_t max_frame_bytes = 1 << 20;
     std::size_t max_pending_events = 1024;
+    std::size_t max_pending_bytes = 8 << 20;  // responses and events not yet written
     double slow_client_grace_s = 1.0;
+    double hello_timeout_s = 10.0;  // no Hello by then: closed
+    double frame_timeout_s = 10.0;  // a frame begun and not finished by then: closed
   };
 
   TcpSession(boost::asio::ip::tcp::socket socket, RequestHandler& handler, std::uint64_t id,
@@ -40,6 +47,8 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
   bool welcomed() const override { return welcomed_; }
   void set_welcomed(const std::string& client_name) override;
   bool closed() const override { return closed_; }
+  /// Told goodbye (closing once it is flushed), or closed.
+  bool leaving() const { return closing_ || closed_; }
   void send(WireFrame frame) override;
   void push_telemetry(const WireFrame& frame) override;
   void drop_telemetry() override { telemetry_.reset(); }
@@ -49,6 +58,9 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
  private:
   boost::asio::awaitable<void> reader();
   boost::asio::awaitable<void> writer();
+  /// (Re)arms the one deadline that applies now: the Hello's, or the half-read frame's.
+  void update_deadline(bool mid_frame);
+  void on_deadline();
   void reply(const v1::ServerMessage& m) { send(wire_frame_of(m)); }
 
   boost::asio::ip::tcp::socket socket_;
@@ -63,7 +75,11 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
   bool writing_ = false;
   boost::asio::steady_timer signal_;
   boost::asio::steady_timer grace_;
+  boost::asio::steady_timer deadline_;
+  enum class Deadline { kNone, kHello, kFrame } deadline_kind_ = Deadline::kNone;
+  std::chrono::steady_clock::time_point hello_by_;
   std::deque<WireFrame> queue_;
+  std::size_t queued_bytes_ = 0;  // in queue_
   WireFrame telemetry_;
   WireFrame partial_;  // a frame the socket took in part
   std::size_t partial_offset_ = 0;
