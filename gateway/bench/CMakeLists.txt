@@ -3,12 +3,13 @@
 #   braccio-rtt-bench      request round trip vs a raw TCP echo of the same bytes
 #   braccio-fanout-bench   telemetry fan-out at 50 Hz to N clients vs mosquitto
 #   braccio-cycle-bench    the lab report's worked task in sim seconds vs the lab report's 1 deg / 20 ms pacing
+#   braccio-estop-bench    e-stop latency while the largest job is planned vs on an idle gateway
 set(_bench_defs
   BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
   BRACCIO_BENCH_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin.yaml"
   BRACCIO_BENCH_MAX_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin-max.yaml")
 
-foreach(_bench rtt fanout cycle)
+foreach(_bench rtt fanout cycle estop)
   add_executable(braccio-${_bench}-bench ${_bench}_bench.cpp)
   target_link_libraries(braccio-${_bench}-bench PRIVATE braccio::client braccio::api Threads::Threads CLI11::CLI11)
   target_compile_definitions(braccio-${_bench}-bench PRIVATE ${_bench_defs})
