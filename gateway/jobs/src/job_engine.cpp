@@ -108,13 +108,15 @@ v1::SubmitJobReply JobEngine::submit(const v1::JobSpec& spec, const std::string&
   job.set_label(spec.label());
   job.set_submitted_by(client);
   set_plan(a, std::move(*plan));
+  // A queued job is planned again when it starts: keep where it ends, not its frames.
+  a.plan->frames = {};
   auto [it, _] = active_.emplace(id, std::move(a));
   queue_.push_back(id);
   reply.set_job_id(id);
   reply.set_state(v1::JOB_STATE_QUEUED);
   spdlog::info("job {} ({}) from {} queued: {:.2f} s of motion", id,
                v1::JobKind_Name(it->second.record.job.kind()), client,
-               it->second.plan->duration_s());
+               it->second.record.job.planned_duration_s());
   emit(it->second);
   start_next();
   return reply;
