@@ -3,6 +3,7 @@ braccio_add_test(gateway_test
   SOURCES
     wire_frame_test.cpp
     planner_test.cpp
+    planner_limits_test.cpp
     job_spec_mapping_test.cpp
     server_test.cpp
     job_engine_test.cpp

@@ -3,20 +3,27 @@
 // Parametrised by the gateway's config so that the same suite runs against every backend:
 // set BRACCIO_INTEGRATION_CONFIGS to a colon-separated list of configs (default: the twin at
 // speed max). Checks that need what a backend cannot measure are skipped on it.
+// Every wait has its own deadline and fails the test with a message when it passes (the
+// client's request timeout, wait_job's, poll() on raw sockets): none is left to CTest's timeout.
 
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
 #include <array>
+#include <cerrno>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <memory>
+#include <mutex>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -54,6 +61,61 @@ const v1::ObjectTelemetry* object(const v1::Telemetry& t, const std::string& nam
 std::optional<v1::Telemetry> fresh_telemetry(Client& c) {
   c.next_telemetry(std::chrono::milliseconds(0));
   return c.next_telemetry(std::chrono::seconds(2));
+}
+
+/// The first telemetry frame (received from now on) for which `good` holds, within `timeout`.
+std::optional<v1::Telemetry> telemetry_until(Client& c,
+                                             const std::function<bool(const v1::Telemetry&)>& good,
+                                             Duration timeout = std::chrono::seconds(5)) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  c.next_telemetry(std::chrono::milliseconds(0));
+  while (std::chrono::steady_clock::now() < deadline) {
+    auto t = c.next_telemetry(deadline - std::chrono::steady_clock::now());
+    if (t && good(*t)) return t;
+  }
+  return std::nullopt;
+}
+
+/// Polls `done` every millisecond until it holds or `timeout` passes; returns whether it held.
+bool eventually(const std::function<bool()>& done, Duration timeout = std::chrono::seconds(5)) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (!done()) {
+    if (std::chrono::steady_clock::now() >= deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  return true;
+}
+
+/// The directory of the project's assets (the suite's config is assets/config/...).
+std::filesystem::path assets_dir() {
+  return std::filesystem::absolute(BRACCIO_TEST_CONFIG).parent_path().parent_path();
+}
+
+bool is_twin(const std::string& config) {
+  const YAML::Node root = YAML::LoadFile(config);
+  return root["backend"] && root["backend"]["kind"] &&
+         root["backend"]["kind"].as<std::string>() == "twin";
+}
+
+/// The YAML config `path` changed by `edit`, written to a temporary file named after `tag`;
+/// relative paths (arm.urdf, backend.twin.scene) are made absolute (the copy lives elsewhere).
+/// The caller removes it once the gateway has started (it reads its config before it listens).
+std::string edited_config(const std::string& path, const std::string& tag,
+                          const std::function<void(YAML::Node&)>& edit) {
+  YAML::Node root = YAML::LoadFile(path);
+  const std::filesystem::path dir = std::filesystem::absolute(path).parent_path();
+  auto absolute = [&](YAML::Node n) {
+    if (n && std::filesystem::path(n.as<std::string>()).is_relative())
+      n = (dir / n.as<std::string>()).string();
+  };
+  if (root["arm"]) absolute(root["arm"]["urdf"]);
+  if (root["backend"] && root["backend"]["twin"]) absolute(root["backend"]["twin"]["scene"]);
+  edit(root);
+  const std::string out = (std::filesystem::temp_directory_path() /
+                           ("braccio-" + tag + "-" + std::to_string(getpid()) + ".yaml"))
+                              .string();
+  std::ofstream(out) << root;
+  return out;
 }
 
 class Gateway : public ::testing::TestWithParam<std::string> {
@@ -302,6 +364,29 @@ TEST_P(Gateway, TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHold
     EXPECT_EQ(states.back(), v1::JOB_STATE_SUCCEEDED);
     EXPECT_GT(m->telemetry_count(), 5u);
   }
+  // The eleventh read nothing all along: its few events are far under the bound
+  // (limits.max_pending_events), so it is still connected and told nothing; once it reads again
+  // it gets every event it missed, gapless and in order, ending with the job's success.
+  EXPECT_TRUE(stalled->connected()) << "the stalled monitor was disconnected: "
+                                    << (stalled->goodbye() ? stalled->goodbye()->message() : "");
+  EXPECT_FALSE(stalled->goodbye()) << stalled->goodbye()->message();
+  stalled->pause_reading(false);
+  const v1::Job seen = stalled->wait_job(r.job_id(), 5s);
+  EXPECT_EQ(seen.state(), v1::JOB_STATE_SUCCEEDED);
+  std::vector<v1::JobState> states;
+  std::uint64_t last_seq = 0;
+  for (const auto& e : stalled->job_events()) {
+    if (last_seq) {
+      EXPECT_EQ(e.seq(), last_seq + 1) << "the stalled monitor missed a job event";
+    }
+    last_seq = e.seq();
+    if (e.job().job_id() == r.job_id()) states.push_back(e.job().state());
+  }
+  ASSERT_GE(states.size(), 3u);
+  EXPECT_EQ(states.front(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(states.back(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_TRUE(stalled->connected());
+  EXPECT_GT(stalled->ping().server_time_ns(), 0u);
   EXPECT_GT(worker->ping().server_time_ns(), 0u);
 }
 
@@ -341,7 +426,7 @@ TEST_P(Gateway, BadFramesEachGetAnErrorAndTheServerStaysUpForOthers) {
     ASSERT_TRUE(m);
     ASSERT_TRUE(m->has_goodbye());
     EXPECT_EQ(m->goodbye().reason().code(), v1::FRAME_TOO_LARGE);
-    EXPECT_FALSE(raw.receive()) << "the connection should be closed";
+    EXPECT_TRUE(raw.closed_by_peer()) << "the connection should be closed";
   }
   {  // A message with no body this server knows (field 99, from a newer client).
     RawConnection raw(gateway_->port());
@@ -428,6 +513,525 @@ TEST_P(Gateway, AWaypointFarBeyondTheWorkspaceIsRefusedAndTheGatewayLives) {
   EXPECT_NO_THROW(c->ping("still here"));
 }
 
+// --- Refusals through the gateway ---------------------------------------------------------------
+
+TEST_P(Gateway, AFullQueueRefusesTheNextJobAsQueueFullUntilOneIsCancelled) {
+  auto c = connect("filler");
+  const std::uint32_t depth = c->welcome().limits().max_queue_depth();
+  ASSERT_GE(depth, 1u);
+  ASSERT_LE(depth, 64u) << "too deep a queue to fill in a test";
+  // Slow moves at 1 % of the rated speed: the first runs 30 s of motion (M1 90 -> 0 at
+  // 3 deg/s), the others 60 s each (M1 0 <-> 180), so none ends while the queue fills (a few
+  // milliseconds; the twin at speed max runs about 30 times the wall clock: 1 s for the first).
+  const std::array<double, 6> a{0, 90, 90, 90, 90, 73}, b{180, 90, 90, 90, 90, 73};
+  std::vector<std::uint64_t> ids;
+  for (std::uint32_t i = 0; i <= depth; ++i) {  // the running one, then `depth` queued
+    auto r = c->submit(joint_move(i % 2 ? b : a, 0.01));
+    ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << "job " << i << ": " << r.error().message();
+    ids.push_back(r.job_id());
+  }
+  auto full = c->submit(joint_move(b, 0.01));
+  EXPECT_EQ(full.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(full.job_id(), 0u);
+  EXPECT_EQ(full.error().code(), v1::QUEUE_FULL) << full.error().message();
+  EXPECT_NE(full.error().message().find(std::to_string(depth)), std::string::npos)
+      << full.error().message();
+  EXPECT_EQ(c->get_job(ids.front()).state(), v1::JOB_STATE_RUNNING)
+      << "the first job ended while the queue filled: the refusal above proves nothing";
+  EXPECT_EQ(c->list_jobs(false).jobs_size(), static_cast<int>(depth) + 1);
+  // Cancelling a queued job makes room for exactly one.
+  const v1::Job cancelled = c->cancel(ids.back());
+  EXPECT_EQ(cancelled.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(cancelled.error().code(), v1::CANCELLED_BY_CLIENT);
+  ids.pop_back();
+  auto again = c->submit(joint_move(depth % 2 ? b : a, 0.01));
+  ASSERT_EQ(again.state(), v1::JOB_STATE_QUEUED) << again.error().message();
+  ids.push_back(again.job_id());
+  EXPECT_EQ(c->submit(joint_move(b, 0.01)).error().code(), v1::QUEUE_FULL);
+  // Every one cancelled, newest first, the running one last: nothing is left to run.
+  for (auto it = ids.rbegin(); it != ids.rend(); ++it) {
+    const v1::Job j = c->cancel(*it);
+    EXPECT_EQ(j.state(), v1::JOB_STATE_CANCELLED) << "job " << *it;
+  }
+  EXPECT_EQ(c->list_jobs(false).jobs_size(), 0);
+}
+
+TEST_P(Gateway, AHelloWithoutTheConfiguredTokenIsRefusedAsUnauthenticated) {
+  const std::string config = edited_config(
+      GetParam(), "token", [](YAML::Node& root) { root["auth"]["token"] = "s3cret"; });
+  gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
+  std::filesystem::remove(config);
+  Client::Options o;
+  o.port = gateway_->port();
+  o.client_name = "intruder";
+  o.timeout = 5s;
+  for (const char* token : {"", "wrong", "s3cret "}) {
+    o.token = token;
+    try {
+      Client::connect(o);
+      ADD_FAILURE() << "Hello with token '" << token << "' was welcomed";
+    } catch (const ClientError& e) {
+      EXPECT_EQ(e.code(), v1::UNAUTHENTICATED) << "token '" << token << "': " << e.what();
+      EXPECT_EQ(e.error().field(), "hello.token");
+    }
+  }
+  {  // A refused Hello leaves the session unwelcomed: nothing else is served on it.
+    RawConnection raw(gateway_->port());
+    raw.hello("raw", 1, "wrong");
+    auto refused = raw.receive();
+    ASSERT_TRUE(refused && refused->has_error());
+    EXPECT_EQ(refused->error().code(), v1::UNAUTHENTICATED);
+    EXPECT_EQ(refused->request_id(), 1u);
+    v1::ClientMessage ping;
+    ping.set_request_id(2);
+    ping.mutable_ping();
+    raw.send(ping);
+    auto later = raw.receive();
+    ASSERT_TRUE(later && later->has_error());
+    EXPECT_EQ(later->error().code(), v1::HELLO_REQUIRED);
+    raw.hello("raw", 1, "s3cret");
+    auto welcome = raw.receive();
+    ASSERT_TRUE(welcome);
+    EXPECT_TRUE(welcome->has_welcome()) << welcome->DebugString();
+  }
+  o.token = "s3cret";
+  auto c = Client::connect(o);
+  EXPECT_EQ(c->welcome().protocol_version(), 1u);
+  EXPECT_GT(c->ping("in").server_time_ns(), 0u);
+}
+
+TEST_P(Gateway, AHelloOfAnotherProtocolVersionIsRefusedNamingBoth) {
+  RawConnection raw(gateway_->port());
+  raw.hello("future", 2);
+  auto m = raw.receive();
+  ASSERT_TRUE(m && m->has_error());
+  EXPECT_EQ(m->error().code(), v1::PROTOCOL_VERSION_MISMATCH) << m->error().message();
+  EXPECT_EQ(m->error().field(), "hello.protocol_version");
+  EXPECT_NE(m->error().message().find("= 2"), std::string::npos) << m->error().message();
+  EXPECT_NE(m->error().message().find("speaks 1"), std::string::npos) << m->error().message();
+  v1::ClientMessage ping;
+  ping.set_request_id(2);
+  ping.mutable_ping();
+  raw.send(ping);
+  auto later = raw.receive();
+  ASSERT_TRUE(later && later->has_error());
+  EXPECT_EQ(later->error().code(), v1::HELLO_REQUIRED);
+  raw.hello("present", 1);
+  auto w = raw.receive();
+  ASSERT_TRUE(w && w->has_welcome());
+  EXPECT_EQ(w->welcome().protocol_version(), 1u);
+}
+
+TEST_P(Gateway, AJobIdNobodyWasGivenIsNotFoundAndAnEndedOneIsFinished) {
+  auto c = connect("lost");
+  auto expect_not_found = [](const std::function<void()>& call, const std::string& what) {
+    try {
+      call();
+      ADD_FAILURE() << what << " of an unknown job was answered";
+    } catch (const ClientError& e) {
+      EXPECT_EQ(e.code(), v1::JOB_NOT_FOUND) << what << ": " << e.what();
+      EXPECT_EQ(e.error().field(), "job_id") << what;
+      EXPECT_NE(std::string(e.what()).find("987654"), std::string::npos) << e.what();
+    }
+  };
+  expect_not_found([&] { c->get_job(987654); }, "GetJob");
+  expect_not_found([&] { c->cancel(987654); }, "CancelJob");
+  auto r = c->submit(joint_move({80, 95, 85, 95, 90, 60}, 1.0));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  ASSERT_EQ(c->wait_job(r.job_id(), 10s).state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(c->get_job(r.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  try {
+    c->cancel(r.job_id());
+    ADD_FAILURE() << "cancelling an ended job was answered";
+  } catch (const ClientError& e) {
+    EXPECT_EQ(e.code(), v1::JOB_FINISHED) << e.what();
+  }
+}
+
+TEST_P(Gateway, PosesIntoTheTableAreRefusedAsBelowFloorAndNothingMoves) {
+  auto c = connect("floor");
+  c->subscribe(50);
+  const auto before = fresh_telemetry(*c);
+  ASSERT_TRUE(before);
+  // The forearm through the table (the gripper centre itself 29.5 mm up).
+  auto j = c->submit(joint_move({90, 165, 180, 0, 90, 73}));
+  EXPECT_EQ(j.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(j.error().code(), v1::BELOW_FLOOR) << j.error().message();
+  EXPECT_EQ(j.error().field(), "joint_move.servo_deg");
+  EXPECT_NE(j.error().message().find("forearm"), std::string::npos) << j.error().message();
+  EXPECT_NE(j.error().message().find("margin 3.00 mm"), std::string::npos) << j.error().message();
+  // A pick 2 mm above the table: the fingertips would go 12 mm further down.
+  auto p = c->submit(pick_place(point(150, 0, 2), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
+  EXPECT_EQ(p.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(p.error().code(), v1::BELOW_FLOOR) << p.error().message();
+  EXPECT_EQ(p.error().field(), "pick_place.pick");
+  EXPECT_NE(p.error().message().find("floor guard"), std::string::npos) << p.error().message();
+  // A joint-space trajectory whose second waypoint is that pose.
+  v1::JobSpec t;
+  for (const auto& [time, servo] :
+       {std::pair{0.0, std::array<double, 6>{90, 90, 90, 90, 90, 73}},
+        std::pair{1.0, std::array<double, 6>{90, 165, 180, 0, 90, 73}}}) {
+    v1::JointWaypoint* w = t.mutable_trajectory()->add_joint_waypoints();
+    w->set_time_s(time);
+    for (double d : servo) w->add_servo_deg(d);
+  }
+  auto tr = c->submit(t);
+  EXPECT_EQ(tr.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(tr.error().code(), v1::BELOW_FLOOR) << tr.error().message();
+  EXPECT_EQ(tr.error().field(), "trajectory.joint_waypoints[1]");
+  EXPECT_EQ(c->list_jobs(true).jobs_size(), 0);
+  const auto after = fresh_telemetry(*c);
+  ASSERT_TRUE(after);
+  for (int i = 0; i < 6; ++i)
+    EXPECT_EQ(before->commanded_servo_deg(i), after->commanded_servo_deg(i)) << "M" << i + 1;
+}
+
+TEST_P(Gateway, APointInTheWorkspaceNoPoseReachesIsRefusedAsUnreachable) {
+  auto c = connect("unreachable");
+  // (121, 0, 10) mm: inside the workspace (just outside its cylinder) and within reach, but so
+  // close to the base and so low that no approach angle keeps every joint within its range.
+  auto r = c->submit(pick_place(point(121, 0, 10), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
+  EXPECT_EQ(r.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(r.error().code(), v1::UNREACHABLE) << r.error().message();
+  EXPECT_EQ(r.error().field(), "pick_place.pick");
+  EXPECT_NE(r.error().message().find("(121.0, 0.0, 10.0) mm"), std::string::npos)
+      << r.error().message();
+  EXPECT_NE(r.error().message().find("servo range"), std::string::npos) << r.error().message();
+  auto place = c->submit(pick_place(point(150, 100, 20), point(121, 0, 10), v1::OBJECT_KIND_BALL));
+  EXPECT_EQ(place.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(place.error().code(), v1::UNREACHABLE) << place.error().message();
+  EXPECT_EQ(place.error().field(), "pick_place.place");
+  EXPECT_EQ(c->list_jobs(true).jobs_size(), 0);
+}
+
+// --- Jobs ---------------------------------------------------------------------------------------
+
+TEST_P(Gateway, ListJobsWithoutFinishedJobsShowsOnlyTheRunningAndTheQueued) {
+  auto c = connect("lister");
+  auto done = c->submit(joint_move({80, 95, 85, 95, 90, 60}, 1.0));
+  ASSERT_EQ(done.state(), v1::JOB_STATE_QUEUED) << done.error().message();
+  ASSERT_EQ(c->wait_job(done.job_id(), 10s).state(), v1::JOB_STATE_SUCCEEDED);
+  auto running = c->submit(joint_move({20, 60, 120, 60, 90, 73}, 0.01));  // 20 s of motion
+  ASSERT_EQ(running.state(), v1::JOB_STATE_QUEUED) << running.error().message();
+  auto queued = c->submit(home(0.5));
+  ASSERT_EQ(queued.state(), v1::JOB_STATE_QUEUED) << queued.error().message();
+  ASSERT_TRUE(
+      eventually([&] { return c->get_job(running.job_id()).state() == v1::JOB_STATE_RUNNING; }));
+
+  const v1::JobList live = c->list_jobs(false);
+  ASSERT_EQ(live.jobs_size(), 2) << live.DebugString();
+  // Most recent first.
+  EXPECT_EQ(live.jobs(0).job_id(), queued.job_id());
+  EXPECT_EQ(live.jobs(0).state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(live.jobs(1).job_id(), running.job_id());
+  EXPECT_EQ(live.jobs(1).state(), v1::JOB_STATE_RUNNING);
+  const v1::JobList all = c->list_jobs(true);
+  ASSERT_EQ(all.jobs_size(), 3) << all.DebugString();
+  EXPECT_EQ(all.jobs(2).job_id(), done.job_id());
+  EXPECT_EQ(all.jobs(2).state(), v1::JOB_STATE_SUCCEEDED);
+
+  EXPECT_EQ(c->cancel(queued.job_id()).state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(c->cancel(running.job_id()).state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(c->list_jobs(false).jobs_size(), 0);
+  EXPECT_EQ(c->list_jobs(true).jobs_size(), 3);
+}
+
+TEST_P(Gateway, AGripperJobOpensThePadsToTheWidthAskedAndClosesThem) {
+  auto c = connect("gripper");
+  c->subscribe(50);
+  const auto before = fresh_telemetry(*c);
+  ASSERT_TRUE(before);
+  // 60 mm between the pads: 30 mm per finger at 0.714 mm per servo degree from 73 (closed).
+  const double open_servo = 73.0 - 30.0 / (5.0 / 7.0);
+  auto r = c->submit(gripper(60.0, 1.0));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  const v1::Job opened = c->wait_job(r.job_id(), 10s);
+  ASSERT_EQ(opened.state(), v1::JOB_STATE_SUCCEEDED) << opened.error().message();
+  EXPECT_EQ(opened.kind(), v1::JOB_KIND_GRIPPER);
+  ASSERT_EQ(opened.phases_size(), 1);
+  EXPECT_EQ(opened.phases(0), "open");
+  EXPECT_GT(opened.planned_duration_s(), 0.0);
+  const bool measured = c->welcome().capabilities().gripper_pose();
+  const auto open = telemetry_until(*c, [&](const v1::Telemetry& t) {
+    return std::abs(t.commanded_servo_deg(5) - open_servo) < 1e-6 &&
+           (!measured || std::abs(t.gripper_opening_mm() - 60.0) < 1.0);
+  });
+  ASSERT_TRUE(open) << "the pads never stood 60 mm apart; last: "
+                    << (c->latest_telemetry() ? c->latest_telemetry()->DebugString() : "none");
+  for (int i = 0; i < 5; ++i)
+    EXPECT_EQ(open->commanded_servo_deg(i), before->commanded_servo_deg(i)) << "M" << i + 1;
+
+  auto shut = c->submit(gripper(0.0, 1.0));
+  ASSERT_EQ(shut.state(), v1::JOB_STATE_QUEUED) << shut.error().message();
+  const v1::Job closed = c->wait_job(shut.job_id(), 10s);
+  ASSERT_EQ(closed.state(), v1::JOB_STATE_SUCCEEDED) << closed.error().message();
+  ASSERT_EQ(closed.phases_size(), 1);
+  EXPECT_EQ(closed.phases(0), "close");
+  EXPECT_TRUE(telemetry_until(*c, [&](const v1::Telemetry& t) {
+    return std::abs(t.commanded_servo_deg(5) - 73.0) < 1e-6 &&
+           (!measured || t.gripper_opening_mm() < 1.0);
+  })) << "the pads never closed";
+
+  auto wide = c->submit(gripper(120.0));
+  EXPECT_EQ(wide.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(wide.error().code(), v1::INVALID_ARGUMENT) << wide.error().message();
+  EXPECT_EQ(wide.error().field(), "gripper.opening_mm");
+}
+
+TEST_P(Gateway, AJointWaypointTrajectoryRunsThroughItsWaypointsToTheLast) {
+  auto c = connect("joint-path");
+  c->subscribe(50);
+  const std::vector<std::pair<double, std::array<double, 6>>> waypoints{
+      {0.0, {80, 100, 80, 95, 90, 73}},
+      {0.5, {90, 110, 70, 100, 100, 60}},
+      {1.0, {100, 100, 80, 90, 90, 50}}};
+  v1::JobSpec spec;
+  for (const auto& [time, servo] : waypoints) {
+    v1::JointWaypoint* w = spec.mutable_trajectory()->add_joint_waypoints();
+    w->set_time_s(time);
+    for (double d : servo) w->add_servo_deg(d);
+  }
+  spec.mutable_trajectory()->set_speed_fraction(1.0);
+  auto r = c->submit(spec);
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  const v1::Job j = c->wait_job(r.job_id(), 10s);
+  ASSERT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << j.error().message();
+  EXPECT_EQ(j.kind(), v1::JOB_KIND_TRAJECTORY);
+  ASSERT_EQ(j.phases_size(), 2);
+  EXPECT_EQ(j.phases(0), "approach");
+  EXPECT_EQ(j.phases(1), "track");
+  // The track takes the waypoints' 1 s; the approach (10 deg at full speed) a few frames more.
+  EXPECT_GE(j.planned_duration_s(), 1.0);
+  EXPECT_LE(j.planned_duration_s(), 1.3);
+  std::vector<std::string> phases;
+  for (const auto& e : c->job_events())
+    if (e.job().job_id() == r.job_id() && e.job().state() == v1::JOB_STATE_RUNNING)
+      phases.push_back(e.job().phase());
+  EXPECT_EQ(phases, (std::vector<std::string>{"approach", "track"}));
+  const auto& last = waypoints.back().second;
+  const bool measured = c->welcome().capabilities().measured_joints();
+  const auto end = telemetry_until(*c, [&](const v1::Telemetry& t) {
+    for (int i = 0; i < 6; ++i) {
+      if (std::abs(t.commanded_servo_deg(i) - last[i]) > 1e-6) return false;
+      if (measured && i < 5 && std::abs(t.measured_servo_deg(i) - last[i]) > 1.0) return false;
+    }
+    return true;
+  });
+  EXPECT_TRUE(end) << "the arm never stood at the last waypoint; last: "
+                   << (c->latest_telemetry() ? c->latest_telemetry()->DebugString() : "none");
+}
+
+// --- Telemetry, shutdown and pacing -------------------------------------------------------------
+
+TEST_P(Gateway, ASubscriberAt20HzGetsBetween15And25FramesASecond) {
+  auto c = connect("rate");
+  c->subscribe(20);
+  ASSERT_TRUE(c->next_telemetry(2s)) << "no telemetry at all";
+  // Count what arrives in one second of wall clock, waiting for frames (never sleeping past).
+  c->clear_telemetry();
+  const std::uint64_t first = c->telemetry_count();
+  const auto start = std::chrono::steady_clock::now(), end = start + 1s;
+  for (auto now = start; now < end; now = std::chrono::steady_clock::now())
+    c->next_telemetry(end - now);
+  const std::uint64_t count = c->telemetry_count() - first;
+  EXPECT_GE(count, 15u);
+  EXPECT_LE(count, 25u);
+  // A client that keeps up gets consecutive frame numbers.
+  const auto frames = c->telemetry();
+  for (std::size_t k = 1; k < frames.size(); ++k)
+    EXPECT_EQ(frames[k].seq(), frames[k - 1].seq() + 1) << "frame " << k;
+}
+
+TEST_P(Gateway, AfterSigtermEndsTheJobTheCommandedPoseNoLongerChanges) {
+  // The gateway sends telemetry for 20 ms after the job's end, before its goodbye: two frames at
+  // 100 Hz. Three subscribers at three rates (three timers) see more of that window between them.
+  // Each keeps its job events and telemetry as they arrive, in one sequence (its reader thread
+  // calls both callbacks).
+  struct Item {
+    std::optional<v1::JobEvent> event;
+    std::optional<v1::Telemetry> telemetry;
+  };
+  struct Seen {
+    std::mutex mutex;
+    std::vector<Item> stream;
+  };
+  const std::array<std::uint32_t, 3> rates{100, 97, 91};
+  std::array<Seen, 3> seen;
+  std::vector<std::unique_ptr<Client>> clients;
+  for (std::size_t i = 0; i < rates.size(); ++i) {
+    clients.push_back(connect("hold-" + std::to_string(i)));
+    Seen& mine = seen[i];
+    clients.back()->on_job_event([&mine](const v1::JobEvent& e) {
+      std::lock_guard lock(mine.mutex);
+      mine.stream.push_back({e, std::nullopt});
+    });
+    clients.back()->on_telemetry([&mine](const v1::Telemetry& t) {
+      std::lock_guard lock(mine.mutex);
+      mine.stream.push_back({std::nullopt, t});
+    });
+    clients.back()->subscribe(rates[i]);
+  }
+  Client& c = *clients.front();
+  const double fraction = 0.02;  // M1 70 deg at 6 deg/s: 12 s of motion
+  auto r = c.submit(joint_move({20, 60, 120, 60, 90, 73}, fraction));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  ASSERT_TRUE(telemetry_until(c, [&](const v1::Telemetry& t) {
+    return t.job_id() == r.job_id() && t.job_progress() > 0.05;
+  })) << "the job never got under way";
+  EXPECT_EQ(gateway_->stop(SIGTERM), 0);
+  for (auto& client : clients) {
+    // Its reader has called back for everything it read once it is disconnected.
+    ASSERT_TRUE(eventually([&] { return !client->connected(); })) << "connected after the exit";
+    client->on_job_event({});
+    client->on_telemetry({});
+  }
+
+  // Per client: the telemetry before and after the job's FAILED event.
+  std::vector<v1::Telemetry> before, after;
+  for (std::size_t i = 0; i < seen.size(); ++i) {
+    std::vector<Item> stream;
+    {
+      std::lock_guard lock(seen[i].mutex);
+      stream = seen[i].stream;
+    }
+    std::size_t ended = stream.size();
+    for (std::size_t k = 0; k < stream.size() && ended == stream.size(); ++k) {
+      if (stream[k].event && stream[k].event->job().job_id() == r.job_id() &&
+          stream[k].event->job().state() == v1::JOB_STATE_FAILED)
+        ended = k;
+    }
+    ASSERT_LT(ended, stream.size()) << "client " << i << " saw no FAILED event for the job";
+    EXPECT_EQ(stream[ended].event->job().error().code(), v1::SHUTTING_DOWN);
+    for (std::size_t k = 0; k < stream.size(); ++k) {
+      if (!stream[k].telemetry) continue;
+      if (k > ended) {
+        after.push_back(*stream[k].telemetry);
+      } else if (i == 0) {
+        before.push_back(*stream[k].telemetry);
+      }
+    }
+  }
+  // Under way before: the commanded pose changed from frame to frame.
+  ASSERT_GE(before.size(), 2u);
+  EXPECT_NE(before[before.size() - 2].commanded_servo_deg(0), before.back().commanded_servo_deg(0))
+      << "the arm was not moving when SIGTERM came";
+  // Held after: every frame sent after the job's end shows one pose. A frame may still be built
+  // from the state before the setpoint that was playing as the hold came took effect, so two
+  // may differ by one setpoint of the move; at speed max a moving arm covers many setpoints in
+  // the milliseconds between frames.
+  RecordProperty("frames_after_the_end", std::to_string(after.size()));
+  ASSERT_GE(after.size(), 2u) << "too few telemetry frames after the job ended to judge the hold";
+  const double one_setpoint = fraction * c.welcome().limits().joints(0).max_speed_deg_s() *
+                              c.welcome().limits().servo_frame_s();
+  std::uint64_t first_ns = after.front().sent_unix_ns(), last_ns = first_ns;
+  for (const auto& t : after) {
+    first_ns = std::min(first_ns, t.sent_unix_ns());
+    last_ns = std::max(last_ns, t.sent_unix_ns());
+  }
+  for (int i = 0; i < 6; ++i) {
+    double lo = after.front().commanded_servo_deg(i), hi = lo;
+    for (const auto& t : after) {
+      lo = std::min(lo, t.commanded_servo_deg(i));
+      hi = std::max(hi, t.commanded_servo_deg(i));
+    }
+    EXPECT_LE(hi - lo, one_setpoint + 1e-9)
+        << "M" << i + 1 << " moved " << hi - lo << " deg over the " << after.size()
+        << " frames sent in the " << static_cast<double>(last_ns - first_ns) * 1e-6
+        << " ms after the job ended";
+  }
+  EXPECT_GT(std::abs(after.back().commanded_servo_deg(0) - 20.0), 1.0) << "the move ran to its end";
+}
+
+// The twin at pacing realtime (assets/config/twin.yaml) holds a job to the wall clock: its
+// planned duration in sim seconds is its duration in wall seconds, within 0.8x..1.5x (the
+// start, the settle on arrival and a loaded machine's scheduling).
+TEST_P(Gateway, OnTheRealtimeConfigAJobTakesItsPlannedDurationInWallTime) {
+  if (is_twin(GetParam())) {
+    gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE,
+                                                (assets_dir() / "config/twin.yaml").string());
+  }  // any other backend is a real arm: wall time is its nature
+  // When each job event arrives (the reader thread calls back as it reads).
+  std::mutex mutex;
+  std::vector<std::pair<v1::JobEvent, std::chrono::steady_clock::time_point>> arrivals;
+  auto c = connect("wall-clock");
+  c->on_job_event([&](const v1::JobEvent& e) {
+    const auto now = std::chrono::steady_clock::now();
+    std::lock_guard lock(mutex);
+    arrivals.emplace_back(e, now);
+  });
+  // M1 70 deg at 20 % of its rated speed: about 1.2 s of motion.
+  const auto submitted = std::chrono::steady_clock::now();
+  auto r = c->submit(joint_move({20, 90, 90, 90, 90, 73}, 0.2));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  // The final event as the callback saw it (wait_job may return before the callback has run).
+  std::optional<std::chrono::steady_clock::time_point> end;
+  v1::Job j;
+  eventually(
+      [&] {
+        std::lock_guard lock(mutex);
+        for (const auto& [e, at] : arrivals) {
+          if (e.job().job_id() == r.job_id() && is_final(e.job().state())) {
+            end = at;
+            j = e.job();
+            return true;
+          }
+        }
+        return false;
+      },
+      10s);
+  c->on_job_event({});
+  ASSERT_TRUE(end) << "the job did not end within 10 s";
+  ASSERT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << j.error().message();
+  const double planned = j.planned_duration_s();
+  ASSERT_GT(planned, 1.0);
+  ASSERT_LT(planned, 1.5);
+  const double wall = std::chrono::duration<double>(*end - submitted).count();
+  RecordProperty("planned_s", std::to_string(planned));
+  RecordProperty("wall_s", std::to_string(wall));
+  EXPECT_GE(wall, 0.8 * planned) << "faster than the wall clock: planned " << planned << " s";
+  EXPECT_LE(wall, 1.5 * planned) << "slower than the wall clock: planned " << planned << " s";
+}
+
+// --- A dropped object (the twin's test-slippery scene)
+// --------------------------------------------
+
+TEST_P(Gateway, APickOfABallTheGripperCannotHoldFailsSayingWhereItWasLost) {
+  if (!is_twin(GetParam())) GTEST_SKIP() << "the slippery ball is a twin scene";
+  const std::string scene = (assets_dir() / "scenes/test-slippery.yaml").string();
+  const std::string config = edited_config(
+      GetParam(), "slippery", [&](YAML::Node& root) { root["backend"]["twin"]["scene"] = scene; });
+  gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
+  std::filesystem::remove(config);
+  auto c = connect("slippery");
+  ASSERT_TRUE(c->welcome().capabilities().grasp_state());
+  c->subscribe(50);
+  auto r = c->submit(pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  const v1::Job j = c->wait_job(r.job_id(), 30s);
+  ASSERT_EQ(j.state(), v1::JOB_STATE_FAILED) << "the slippery ball was carried to its place";
+  const std::string& message = j.error().message();
+  if (j.error().code() == v1::OBJECT_DROPPED) {
+    // Lost after the lift: the message names the ball and the phase, the job's phase then.
+    EXPECT_NE(message.find("ball"), std::string::npos) << message;
+    EXPECT_NE(message.find("'" + j.phase() + "'"), std::string::npos)
+        << "phase '" << j.phase() << "': " << message;
+  } else {
+    // Not held when the lift ends (this scene: never lifted at all): the grasp failed, and the
+    // message says so where it was judged, once the gripper had closed and lifted.
+    EXPECT_EQ(j.error().code(), v1::GRASP_FAILED) << message;
+    EXPECT_NE(message.find("nothing grasped"), std::string::npos) << message;
+    EXPECT_NE(message.find("closed at (-130.0, -130.0, 20.0) mm and lifted"), std::string::npos)
+        << message;
+    EXPECT_TRUE(j.phase() == "lift" || j.phase() == "transfer") << j.phase();
+  }
+  // And the ball is not at the place point.
+  const auto t = fresh_telemetry(*c);
+  ASSERT_TRUE(t);
+  const auto* ball = object(*t, "ball");
+  ASSERT_TRUE(ball);
+  EXPECT_GT(std::hypot(ball->pose().x_mm() + 130.0, ball->pose().y_mm() - 130.0), 50.0);
+}
+
 INSTANTIATE_TEST_SUITE_P(Backends, Gateway, ::testing::ValuesIn(configs()),
                          [](const ::testing::TestParamInfo<std::string>& param) {
                            std::string name = std::filesystem::path(param.param).stem().string();
@@ -447,25 +1051,13 @@ INSTANTIATE_TEST_SUITE_P(Backends, Gateway, ::testing::ValuesIn(configs()),
 
 namespace {
 
-/// The YAML config `path` with limits overridden, written to a temporary file; relative paths
-/// (arm.urdf, backend.twin.scene) are made absolute (the copy lives elsewhere).
+/// The suite's config with a small bound on pending events and a long grace.
 std::string config_with_small_event_bound(const std::string& path) {
-  YAML::Node root = YAML::LoadFile(path);
-  const std::filesystem::path dir = std::filesystem::absolute(path).parent_path();
-  auto absolute = [&](YAML::Node n) {
-    if (n && std::filesystem::path(n.as<std::string>()).is_relative())
-      n = (dir / n.as<std::string>()).string();
-  };
-  if (root["arm"]) absolute(root["arm"]["urdf"]);
-  if (root["backend"] && root["backend"]["twin"]) absolute(root["backend"]["twin"]["scene"]);
-  root["limits"]["max_pending_events"] = 16;
-  root["limits"]["slow_client_grace_s"] = 10.0;
-  root["limits"]["max_frame_bytes"] = 2 << 20;
-  const std::string out = (std::filesystem::temp_directory_path() /
-                           ("braccio-slow-consumer-" + std::to_string(getpid()) + ".yaml"))
-                              .string();
-  std::ofstream(out) << root;
-  return out;
+  return edited_config(path, "slow-consumer", [](YAML::Node& root) {
+    root["limits"]["max_pending_events"] = 16;
+    root["limits"]["slow_client_grace_s"] = 10.0;
+    root["limits"]["max_frame_bytes"] = 2 << 20;
+  });
 }
 
 }  // namespace
@@ -486,12 +1078,24 @@ TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobod
   a.sin_family = AF_INET;
   a.sin_port = htons(gateway_->port());
   a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
   ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  // Every write and read on it has a deadline (poll), so a gateway that stops reading or never
+  // closes fails the test here, with a message, rather than at CTest's timeout.
   auto send_all = [&](const std::string& bytes) {
+    const auto deadline = std::chrono::steady_clock::now() + 10s;
     std::size_t off = 0;
     while (off < bytes.size()) {
-      const ssize_t n = ::send(fd, bytes.data() + off, bytes.size() - off, MSG_NOSIGNAL);
-      ASSERT_GT(n, 0);
+      ASSERT_TRUE(wait_ready(fd, POLLOUT, deadline))
+          << "the gateway took no more of the stalled client's requests for 10 s (" << off << " of "
+          << bytes.size() << " bytes sent)";
+      const ssize_t n =
+          ::send(fd, bytes.data() + off, bytes.size() - off, MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) continue;
+      ASSERT_GT(n, 0) << std::strerror(errno);
       off += static_cast<std::size_t>(n);
     }
   };
@@ -527,17 +1131,25 @@ TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobod
 
   // The stalled client reads again: what was already on its way, then a Goodbye saying
   // SLOW_CONSUMER, then the end of the stream.
-  timeval tv{10, 0};
-  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  // Within a deadline for the whole drain (the grace is 10 s), not per read.
+  const auto deadline = std::chrono::steady_clock::now() + 15s;
   gateway::WireFrameDecoder decoder(64u << 20);
   std::optional<v1::Error> goodbye;
   std::size_t pongs = 0, events = 0;
   bool eof = false;
   std::array<char, 65536> buf;
   while (!eof) {
-    const ssize_t n = ::read(fd, buf.data(), buf.size());
+    if (!wait_ready(fd, POLLIN, deadline)) {
+      ADD_FAILURE() << "the stalled client's stream did not end within 15 s of reading again "
+                       "(pongs "
+                    << pongs << ", events " << events << ", goodbye "
+                    << (goodbye ? "received" : "not received") << ")";
+      break;
+    }
+    const ssize_t n = ::recv(fd, buf.data(), buf.size(), MSG_DONTWAIT);
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) continue;
     if (n <= 0) {
-      eof = n == 0;
+      eof = n == 0 || errno == ECONNRESET;
       break;
     }
     std::string_view data(buf.data(), static_cast<std::size_t>(n));
@@ -552,7 +1164,6 @@ TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobod
       if (s.has_goodbye()) goodbye = s.goodbye().reason();
     }
   }
-  close(fd);
   EXPECT_TRUE(eof) << "the gateway did not close the stalled client's connection";
   ASSERT_TRUE(goodbye.has_value()) << "no Goodbye (pongs " << pongs << ", events " << events << ")";
   EXPECT_EQ(goodbye->code(), v1::SLOW_CONSUMER) << goodbye->message();

@@ -2,13 +2,14 @@
 // A real braccio-gateway process for a test: started with a config and --port 0, its port read
 // from the "listening on ADDRESS:PORT" line it prints once ready, stopped with SIGTERM.
 
+#include <poll.h>
 #include <signal.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
-#include <cstdio>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -31,24 +32,43 @@ class GatewayProcess {
       _exit(127);
     }
     close(out[1]);
-    stdout_ = fdopen(out[0], "r");
-    char line[256];
-    if (!std::fgets(line, sizeof line, stdout_)) {
-      throw std::runtime_error("braccio-gateway exited before it listened (" + executable + ")");
+    stdout_fd_ = out[0];
+    // Its first line, within a deadline: a gateway that hangs before it listens fails the test
+    // here with what it printed, rather than leaving it to CTest's timeout.
+    std::string s;
+    const auto deadline = std::chrono::steady_clock::now() + kStartTimeout;
+    while (s.empty() || s.back() != '\n') {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+          deadline - std::chrono::steady_clock::now());
+      pollfd p{stdout_fd_, POLLIN, 0};
+      const int ready = left.count() > 0 ? ::poll(&p, 1, static_cast<int>(left.count()) + 1) : 0;
+      if (ready < 0 && errno == EINTR) continue;
+      if (ready <= 0) {
+        kill_now();
+        throw std::runtime_error("braccio-gateway printed no \"listening on\" line within " +
+                                 std::to_string(kStartTimeout.count()) + " ms (" + executable +
+                                 " --config " + config + "); it printed: " + s);
+      }
+      char c = 0;
+      const ssize_t n = ::read(stdout_fd_, &c, 1);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        kill_now();
+        throw std::runtime_error("braccio-gateway exited before it listened (" + executable +
+                                 " --config " + config + ")");
+      }
+      s.push_back(c);
     }
-    const std::string s(line);
     const auto colon = s.rfind(':');
     if (s.rfind("listening on ", 0) != 0 || colon == std::string::npos) {
+      kill_now();
       throw std::runtime_error("unexpected first line from braccio-gateway: " + s);
     }
     port_ = static_cast<std::uint16_t>(std::stoi(s.substr(colon + 1)));
   }
   ~GatewayProcess() {
-    if (pid_ > 0 && !exited_) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-    if (stdout_) std::fclose(stdout_);
+    kill_now();
+    if (stdout_fd_ >= 0) ::close(stdout_fd_);
   }
   GatewayProcess(const GatewayProcess&) = delete;
   GatewayProcess& operator=(const GatewayProcess&) = delete;
@@ -73,9 +93,19 @@ class GatewayProcess {
   }
   bool alive() const { return !exited_ && kill(pid_, 0) == 0; }
 
+  static constexpr std::chrono::milliseconds kStartTimeout{20000};
+
  private:
+  void kill_now() {
+    if (pid_ > 0 && !exited_) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+      exited_ = true;
+    }
+  }
+
   pid_t pid_ = -1;
-  std::FILE* stdout_ = nullptr;
+  int stdout_fd_ = -1;
   std::uint16_t port_ = 0;
   bool exited_ = false;
 };

@@ -1,14 +1,22 @@
 #pragma once
 // Helpers for tests that speak to a gateway over TCP: a raw socket for frames a well-behaved
 // client would never send, and job builders.
+//
+// Every read and write here has a deadline (poll() on the socket, never a blocking call that
+// could wait for ever); one that passes fails the test with a message saying what was awaited.
 
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
-#include <sys/time.h>
+#include <unistd.h>
 
 #include <array>
-#include <boost/asio.hpp>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <utility>
 
@@ -17,48 +25,138 @@
 
 namespace braccio::testing {
 
+/// Waits until `fd` is ready for `events` (POLLIN or POLLOUT) or `deadline` passes; true if
+/// ready (or hung up / in error, which the read or write then reports).
+inline bool wait_ready(int fd, short events, std::chrono::steady_clock::time_point deadline) {
+  while (true) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0) return false;
+    pollfd p{fd, events, 0};
+    const int n = ::poll(&p, 1, static_cast<int>(left.count()) + 1);
+    if (n > 0) return true;
+    if (n < 0 && errno != EINTR) return true;  // let the read or write say what is wrong
+  }
+}
+
 class RawConnection {
  public:
-  explicit RawConnection(std::uint16_t port) : socket_(io_) {
-    socket_.connect({boost::asio::ip::make_address("127.0.0.1"), port});
-    timeval tv{5, 0};
-    setsockopt(socket_.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  }
-  void send_bytes(const std::string& bytes) {
-    boost::asio::write(socket_, boost::asio::buffer(bytes));
-  }
-  void send(const v1::ClientMessage& m) { send_bytes(gateway::encode_wire_frame(m)); }
-  /// The next whole ServerMessage, or empty on close or after 5 s; telemetry is skipped.
-  std::optional<v1::ServerMessage> receive() {
-    while (true) {
-      std::string_view data(pending_);
-      auto st = decoder_.next(data);
-      pending_ = std::string(data);
-      if (st == gateway::WireFrameDecoder::Status::kFrame) {
-        v1::ServerMessage m;
-        if (!m.ParseFromString(decoder_.body())) return std::nullopt;
-        if (m.has_telemetry()) continue;
-        return m;
-      }
-      if (st != gateway::WireFrameDecoder::Status::kNeedMore) return std::nullopt;
-      std::array<char, 4096> buf;
-      boost::system::error_code ec;
-      const std::size_t n = socket_.read_some(boost::asio::buffer(buf), ec);
-      if (ec) return std::nullopt;
-      pending_.append(buf.data(), n);
+  static constexpr std::chrono::milliseconds kTimeout{5000};
+
+  explicit RawConnection(std::uint16_t port) {
+    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    if (fd_ < 0) throw std::runtime_error(std::string("socket: ") + std::strerror(errno));
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(port);
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+      const std::string why = std::strerror(errno);
+      ::close(fd_);
+      throw std::runtime_error("connect to 127.0.0.1:" + std::to_string(port) + ": " + why);
     }
   }
-  void hello(const std::string& name = "raw") {
+  ~RawConnection() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  RawConnection(const RawConnection&) = delete;
+  RawConnection& operator=(const RawConnection&) = delete;
+
+  /// Sends every byte within `timeout`; a failure or a timeout fails the test.
+  void send_bytes(const std::string& bytes, std::chrono::milliseconds timeout = kTimeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    std::size_t off = 0;
+    while (off < bytes.size()) {
+      if (!wait_ready(fd_, POLLOUT, deadline)) {
+        ADD_FAILURE() << "could not send " << bytes.size() - off << " of " << bytes.size()
+                      << " bytes to the gateway within " << timeout.count() << " ms";
+        return;
+      }
+      const ssize_t n =
+          ::send(fd_, bytes.data() + off, bytes.size() - off, MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) continue;
+      if (n <= 0) {
+        ADD_FAILURE() << "send to the gateway failed: " << std::strerror(errno);
+        return;
+      }
+      off += static_cast<std::size_t>(n);
+    }
+  }
+  void send(const v1::ClientMessage& m) { send_bytes(gateway::encode_wire_frame(m)); }
+
+  /// The next whole ServerMessage (telemetry skipped), or empty if the gateway closed the
+  /// connection or sent something unreadable. No message within `timeout` fails the test (and
+  /// returns empty): a timeout is never taken for a close.
+  std::optional<v1::ServerMessage> receive(std::chrono::milliseconds timeout = kTimeout) {
+    const Next n = next(timeout);
+    if (n.outcome == Outcome::kTimeout)
+      ADD_FAILURE() << "no message from the gateway within " << timeout.count() << " ms";
+    if (n.outcome == Outcome::kBad) ADD_FAILURE() << "the gateway sent an unreadable frame";
+    return n.message;
+  }
+
+  /// True once the gateway has closed the connection (end of stream, or reset), with no
+  /// message but telemetry before it; a message first, or nothing within `timeout`, fails the
+  /// test.
+  bool closed_by_peer(std::chrono::milliseconds timeout = kTimeout) {
+    const Next n = next(timeout);
+    switch (n.outcome) {
+      case Outcome::kClosed:
+        return true;
+      case Outcome::kMessage:
+        ADD_FAILURE() << "expected the connection to close, got " << n.message->DebugString();
+        return false;
+      case Outcome::kTimeout:
+        ADD_FAILURE() << "the gateway did not close the connection within " << timeout.count()
+                      << " ms";
+        return false;
+      case Outcome::kBad:
+        ADD_FAILURE() << "the gateway sent an unreadable frame";
+        return false;
+    }
+    return false;
+  }
+
+  void hello(const std::string& name = "raw", std::uint32_t protocol_version = 1,
+             const std::string& token = {}) {
     v1::ClientMessage m;
     m.set_request_id(1);
     m.mutable_hello()->set_client_name(name);
-    m.mutable_hello()->set_protocol_version(1);
+    m.mutable_hello()->set_protocol_version(protocol_version);
+    m.mutable_hello()->set_token(token);
     send(m);
   }
 
  private:
-  boost::asio::io_context io_;
-  boost::asio::ip::tcp::socket socket_;
+  enum class Outcome { kMessage, kClosed, kTimeout, kBad };
+  struct Next {
+    Outcome outcome;
+    std::optional<v1::ServerMessage> message;
+  };
+
+  Next next(std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (true) {
+      std::string_view data(pending_);
+      const auto st = decoder_.next(data);
+      pending_ = std::string(data);
+      if (st == gateway::WireFrameDecoder::Status::kFrame) {
+        v1::ServerMessage m;
+        if (!m.ParseFromString(decoder_.body())) return {Outcome::kBad, std::nullopt};
+        if (m.has_telemetry()) continue;
+        return {Outcome::kMessage, std::move(m)};
+      }
+      if (st != gateway::WireFrameDecoder::Status::kNeedMore) return {Outcome::kBad, std::nullopt};
+      if (!wait_ready(fd_, POLLIN, deadline)) return {Outcome::kTimeout, std::nullopt};
+      std::array<char, 4096> buf;
+      const ssize_t n = ::recv(fd_, buf.data(), buf.size(), MSG_DONTWAIT);
+      if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) continue;
+      if (n <= 0) return {Outcome::kClosed, std::nullopt};  // end of stream, or reset
+      pending_.append(buf.data(), static_cast<std::size_t>(n));
+    }
+  }
+
+  int fd_ = -1;
   gateway::WireFrameDecoder decoder_{64u << 20};
   std::string pending_;
 };
@@ -89,6 +187,13 @@ inline v1::JobSpec joint_move(std::array<double, 6> servo_deg, double speed_frac
 inline v1::JobSpec home(double speed_fraction = 0.0) {
   v1::JobSpec s;
   s.mutable_home()->set_speed_fraction(speed_fraction);
+  return s;
+}
+
+inline v1::JobSpec gripper(double opening_mm, double speed_fraction = 0.0) {
+  v1::JobSpec s;
+  s.mutable_gripper()->set_opening_mm(opening_mm);
+  s.mutable_gripper()->set_speed_fraction(speed_fraction);
   return s;
 }
 

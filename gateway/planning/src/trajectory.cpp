@@ -150,24 +150,26 @@ Expected<Plan, PlanError> Planner::joint_trajectory(const TrajectoryRequest& m, 
       for (int i = 0; i < kN; ++i) s[i] = k == n ? points.back()[i] : splines[i](t);
       frames.push_back(s);
     }
-    const ServoDegrees full_speed = timing_.speed_at(1.0);
+    // The waypoints' own timing, held to the job's speed fraction like every other motion.
+    const ServoDegrees allowed_speed = timing_.speed_at(fraction);
     const ServoDegrees& accel = limits().max_accel_deg_s2;
-    const LimitUsage u = measure_limits(points.front(), frames, full_speed, accel, frame_s);
+    const LimitUsage u = measure_limits(points.front(), frames, allowed_speed, accel, frame_s);
     if (u.speed > 1.0 + 1e-9 || u.accel > 1.0 + 1e-9) {
       const double t = (u.worst_frame + 1) * T / n;
       int w = 0;
       while (w + 2 < static_cast<int>(times.size()) && times[w + 1] <= t) ++w;
       const std::string field = "trajectory.joint_waypoints[" + std::to_string(w + 1) + "]";
       const int j = u.worst_joint;
-      return refuse(PlanFailure::kLimitExceeded,
-                    "trajectory.joint_waypoints[" + std::to_string(w) + "] to [" +
-                        std::to_string(w + 1) + "]: M" + std::to_string(j + 1) + " would need " +
-                        (u.speed >= u.accel ? fmt(u.speed * full_speed[j], 0) + " deg/s, allowed " +
-                                                  fmt(full_speed[j], 0) + " deg/s"
-                                            : fmt(u.accel * accel[j], 0) + " deg/s^2, allowed " +
-                                                  fmt(accel[j], 0) + " deg/s^2") +
-                        "; stretch the waypoint times",
-                    field);
+      return refuse(
+          PlanFailure::kLimitExceeded,
+          "trajectory.joint_waypoints[" + std::to_string(w) + "] to [" + std::to_string(w + 1) +
+              "]: M" + std::to_string(j + 1) + " would need " +
+              (u.speed >= u.accel ? fmt(u.speed * allowed_speed[j], 0) + " deg/s, allowed " +
+                                        fmt(allowed_speed[j], 0) + " deg/s at this speed fraction"
+                                  : fmt(u.accel * accel[j], 0) + " deg/s^2, allowed " +
+                                        fmt(accel[j], 0) + " deg/s^2") +
+              "; stretch the waypoint times or raise the speed fraction",
+          field);
     }
     b.append(frames);
   }

@@ -16,3 +16,9 @@ braccio_add_test(braccio_sim_grasp_tests
   SOURCES pick_place_test.cpp
   LIBS braccio::sim
   LABELS slow)
+
+# A dropped object, made honestly: a scene whose ball the gripper cannot hold.
+braccio_add_test(braccio_sim_drop_tests
+  SOURCES drop_test.cpp
+  LIBS braccio::sim
+  LABELS slow)
