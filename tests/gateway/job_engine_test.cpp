@@ -552,6 +552,30 @@ TEST(JobEngine, ADropDuringTheTransferFailsObjectDroppedNamingTheObjectAndPhase)
   EXPECT_EQ(rig.backend.queued(), 0u);
 }
 
+// A ball held at the close and lost during the lift was once reported "nothing grasped".
+TEST(JobEngine, ADropDuringTheLiftIsObjectDroppedNotNothingGrasped) {
+  Rig rig(kAllCaps);
+  rig.backend.set_objects({ball(ObjectGrasp::kFree)});
+  const Plan plan = pick_place_plan(home());
+  ASSERT_EQ(plan.phases[3].name, "lift");
+  const int close = plan.phases[2].first_frame;
+  const int lift = plan.phases[3].first_frame;
+  const int drop = lift + (plan.grasp->held_from - lift) / 2;
+  ASSERT_GT(drop, lift);
+  ASSERT_LT(drop, plan.grasp->held_from);
+  const std::uint64_t id = rig.submit(pick_place());
+  play_pick_place(rig, id, plan.frames.size(), [&](int k) {
+    if (k < close) return ObjectGrasp::kFree;
+    return k < drop ? ObjectGrasp::kHeld : ObjectGrasp::kDropped;
+  });
+  const v1::Job j = rig.job(id);
+  EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED);
+  EXPECT_EQ(j.error().code(), v1::OBJECT_DROPPED) << j.error().message();
+  EXPECT_NE(j.error().message().find("'lift'"), std::string::npos) << j.error().message();
+  EXPECT_EQ(j.phase(), "lift");
+  EXPECT_EQ(rig.backend.played().size(), static_cast<std::size_t>(drop + 1));
+}
+
 TEST(JobEngine, APickPlaceThatHoldsTheObjectThroughoutSucceeds) {
   Rig rig(kAllCaps);
   rig.backend.set_objects({ball(ObjectGrasp::kFree)});

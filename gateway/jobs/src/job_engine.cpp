@@ -266,13 +266,15 @@ void JobEngine::on_state(const BackendState& s) {
   const int n = static_cast<int>(plan.frames.size());
   v1::Job& job = a.record.job;
   job.set_progress(static_cast<double>(idx + 1) / n);
-  if (auto failure = supervisor_.check_grasp(plan, idx, s, a.watch)) return fail_running(*failure);
+  // The phase first, so that a failure on this frame is recorded in the phase it happened in.
   const int phase = plan.phase_at(idx);
-  if (static_cast<std::uint32_t>(phase) != job.phase_index()) {
+  const bool new_phase = static_cast<std::uint32_t>(phase) != job.phase_index();
+  if (new_phase) {
     job.set_phase_index(static_cast<std::uint32_t>(phase));
     job.set_phase(plan.phases[phase].name);
-    emit(a);
   }
+  if (auto failure = supervisor_.check_grasp(plan, idx, s, a.watch)) return fail_running(*failure);
+  if (new_phase) emit(a);
   if (s.executed_seq >= a.last_seq && supervisor_.arrived(s, a.watch)) {
     finish(*running_, v1::JOB_STATE_SUCCEEDED, v1::ERROR_CODE_UNSPECIFIED, "");
     start_next();

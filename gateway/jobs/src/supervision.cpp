@@ -41,7 +41,7 @@ std::optional<JobFailure> Supervisor::check_grasp(const Plan& plan, int idx, con
                                                   Watch& watch) const {
   if (!plan.grasp || !caps_.grasp_state) return {};
   const GraspCheck& g = *plan.grasp;
-  if (idx < g.held_from || idx >= g.held_until) return {};
+  if (idx < g.lift_from || idx >= g.held_until) return {};
   if (watch.held_object.empty()) {
     const ObjectReport* held = nullptr;
     for (const ObjectReport& o : s.objects) {
@@ -49,6 +49,7 @@ std::optional<JobFailure> Supervisor::check_grasp(const Plan& plan, int idx, con
         if (!held || o.name == g.object_hint) held = &o;
       }
     }
+    if (!held && idx < g.held_from) return {};  // the squeeze may still be building
     if (!held) {
       std::string seen;
       for (const ObjectReport& o : s.objects) {

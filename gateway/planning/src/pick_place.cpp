@@ -241,6 +241,7 @@ Expected<Plan, PlanError> Planner::pick_place(const PickPlaceRequest& m, const S
   b.hold(kSettleS, frame_s);
   b.phase("close");
   grip_to(grip_m, kSqueezeS);
+  const int lift_from = b.frame_count();
   b.phase("lift");
   if (auto r = line(p_pick, p_pick + up, grip_m, "above the pick point", "pick_place.pick"); !r)
     return unexpected(r.error());
@@ -266,6 +267,7 @@ Expected<Plan, PlanError> Planner::pick_place(const PickPlaceRequest& m, const S
   if (!taken) return unexpected(taken.error());
   Plan plan = std::move(*taken);
   GraspCheck check;
+  check.lift_from = lift_from;
   check.held_from = held_from;
   check.held_until = held_until;
   check.p_pick_m = p_pick;

@@ -1,8 +1,9 @@
 #pragma once
 // Supervision of a running job by what the backend can measure, keyed on its capabilities:
 // - perception: the yaw of the object near a pick point (object poses), for a box's grasp;
-// - the grasp: from the end of the lift to the release an object must be held, and the one
-//   held must stay held (grasp state);
+// - the grasp: from the end of the lift to the release an object must be held, and one held
+//   from the start of the lift on must stay held (grasp state): a drop during the lift is
+//   OBJECT_DROPPED, not "nothing grasped";
 // - arrival: a job ends once the arm has reached its last setpoint (measured joints), or as
 //   soon as the last setpoint is played where the joints cannot be measured.
 // A backend that cannot measure something is never failed for it.

@@ -33,9 +33,11 @@ struct PlanPhase {
   int first_frame = 0;  // servo frame index
 };
 
-/// Pick/place: the object must be held from `held_from` (the end of the lift) to
-/// `held_until` (the start of the opening), servo frame indices into Plan::frames.
+/// Pick/place: an object held from `lift_from` (the start of the lift) on must stay held until
+/// `held_until` (the start of the opening), and one must be held from `held_from` (the end of
+/// the lift); servo frame indices into Plan::frames.
 struct GraspCheck {
+  int lift_from = 0;
   int held_from = 0;
   int held_until = 0;
   Eigen::Vector3d p_pick_m = Eigen::Vector3d::Zero();
