@@ -18,6 +18,15 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // the rest is for its curvature. time_path checks the frames and stretches time if needed.
 constexpr double kPathAccelShare = 0.7;
 
+/// Never seen: the stretching did not bring a motion within the limits; refused rather than
+/// played too fast.
+Unexpected<PlanError> unfitted() {
+  return unexpected(PlanError{PlanFailure::kLimitExceeded,
+                              "the motion could not be timed within the servos' speed and "
+                              "acceleration (a gateway bug: please report the job)",
+                              {}});
+}
+
 ServoDegrees lerp(const ServoDegrees& a, const ServoDegrees& b, double s) {
   ServoDegrees out{};
   for (int i = 0; i < kN; ++i) out[i] = a[i] + s * (b[i] - a[i]);
@@ -130,10 +139,10 @@ TimedFrames MotionTiming::straight_move(const ServoDegrees& from, const ServoDeg
       frames.push_back(k == n ? to : lerp(from, to, s_of(k * dt / sigma)));
     const LimitUsage u = measure_limits(from, frames, v, limits_.max_accel_deg_s2, dt);
     const double need = std::max(u.speed, std::sqrt(u.accel));
-    if (need <= 1.0 + 1e-9) break;
+    if (need <= 1.0 + 1e-9) return frames;
     c = sigma * need * 1.01;
   }
-  return frames;
+  return unfitted();
 }
 
 TimedFrames MotionTiming::time_path(const std::vector<ServoDegrees>& q, double fraction,
@@ -202,10 +211,10 @@ TimedFrames MotionTiming::time_path(const std::vector<ServoDegrees>& q, double f
     }
     const LimitUsage use = measure_limits(q[0], frames, v, a, dt);
     const double need = std::max(use.speed, std::sqrt(use.accel));
-    if (need <= 1.0 + 1e-9) break;
+    if (need <= 1.0 + 1e-9) return frames;
     c = sigma * need * 1.01;
   }
-  return frames;
+  return unfitted();
 }
 
 }  // namespace braccio::gateway
