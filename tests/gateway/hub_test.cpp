@@ -385,6 +385,30 @@ TEST(TcpSession, AClientThatReadsGetsEveryFrameInOrder) {
   EXPECT_EQ(handler.closed_calls, 1);
 }
 
+// The bound is max_pending_events itself, not some multiple: the client is told SLOW_CONSUMER on
+// the send after the writer's frame in flight, what the kernel's buffers took (at most its 4 MiB
+// send buffer: four of these frames) and max_pending_events queued ones.
+TEST(TcpSession, ASlowConsumerIsCutAtExactlyItsBound) {
+  asio::io_context io;
+  RecordingHandler handler;
+  TcpSession::Limits limits;
+  limits.max_pending_events = 8;
+  limits.max_pending_bytes = std::size_t{1} << 32;  // the count is what trips here
+  limits.slow_client_grace_s = 0.2;
+  Connection c(io, handler, limits, 16 * 1024);
+  const WireFrame big = pong(1, 1 << 20);  // far more than the socket buffers hold
+  int sent = 0;
+  for (; sent < 100 && !c.session->leaving(); ++sent) {
+    c.session->send(big);
+    io.restart();
+    io.poll();
+  }
+  // 1 in flight + 0..4 in the kernel + 8 queued + the one that trips: 10..15 (twice the bound
+  // would be 18 or more).
+  EXPECT_GE(sent, 10);
+  EXPECT_LE(sent, 15) << "the bound of 8 let " << sent << " through";
+}
+
 // A handler that throws (a bug, or std::bad_alloc) once vanished in the detached coroutine:
 // no reply, no log, the socket left open. Now the client is answered INTERNAL and told
 // goodbye, and that session alone ends.

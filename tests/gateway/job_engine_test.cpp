@@ -424,6 +424,16 @@ TEST(JobEngine, ABackendFaultFailsTheRunningJobWithTheFault) {
   EXPECT_EQ(rig.events.back().job.state(), v1::JOB_STATE_FAILED);
 }
 
+// An e-stop holds the arm even with no job running (the arm may still be settling, or moving
+// on a backend's own queue).
+TEST(JobEngine, AnEStopWithNoJobRunningStillHoldsTheArm) {
+  Rig rig;
+  ASSERT_EQ(rig.engine.running(), nullptr);
+  rig.engine.estop("nothing running", "bob");
+  EXPECT_EQ(rig.backend.holds(), 1);
+  EXPECT_TRUE(rig.engine.estopped());
+}
+
 TEST(JobEngine, ABackendFaultEndsTheQueueTooAndNothingStartsUntilItClears) {
   Rig rig;
   const std::uint64_t a = rig.submit(joint_move(kTargetA));

@@ -35,6 +35,16 @@ TEST(GraspMonitor, PickLiftAndRelease) {
   EXPECT_EQ(feed(m, {.table = true, .opening = true}), GraspState::kFree);
 }
 
+// The threshold itself, from both sides: 5 mm/s relative to the hand (0.1 mm in a 20 ms frame).
+TEST(GraspMonitor, SlipStartsJustAboveFiveMillimetresASecond) {
+  GraspMonitor m;
+  feed(m, {.left = true, .right = true});
+  // 0.09 mm in a frame (4.5 mm/s): held.
+  EXPECT_EQ(feed(m, {.left = true, .right = true, .p_GO = {0, 0, 0.00009}}), GraspState::kHeld);
+  // 0.12 mm more in the next (6 mm/s): slipping.
+  EXPECT_EQ(feed(m, {.left = true, .right = true, .p_GO = {0, 0, 0.00021}}), GraspState::kSlipping);
+}
+
 TEST(GraspMonitor, SlippingThenDropped) {
   GraspMonitor m;
   feed(m, {.left = true, .right = true});
