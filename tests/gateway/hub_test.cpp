@@ -17,6 +17,7 @@
 
 #include "braccio/api/wire_frame.hpp"
 #include "braccio/server/tcp_session.hpp"
+#include "read_until_closed.hpp"
 
 namespace braccio::gateway {
 namespace {
@@ -429,20 +430,7 @@ TEST(TcpSession, AnExceptionInAHandlerIsAnsweredInternalAndEndsThatSession) {
   EXPECT_EQ(handler.closed_calls, 1);
 
   // What the client got before the close: the request's Error, then the Goodbye.
-  std::string bytes;
-  std::array<char, 4096> buffer{};
-  boost::system::error_code ec;
-  while (!ec) {
-    const std::size_t n = c.client.read_some(asio::buffer(buffer), ec);
-    bytes.append(buffer.data(), n);
-  }
-  std::vector<v1::ServerMessage> got;
-  WireFrameDecoder decoder(1 << 20);
-  std::string_view data(bytes);
-  while (!data.empty() && decoder.next(data) == WireFrameDecoder::Status::kFrame) {
-    got.emplace_back();
-    ASSERT_TRUE(got.back().ParseFromString(decoder.body()));
-  }
+  const std::vector<v1::ServerMessage> got = test_support::read_until_closed(c.client);
   ASSERT_EQ(got.size(), 2u);
   EXPECT_EQ(got[0].request_id(), 41u);
   ASSERT_TRUE(got[0].has_error());
@@ -479,24 +467,6 @@ TEST(TcpSession, TheBacklogIsBoundedInBytesAsWellAsInMessages) {
   EXPECT_EQ(handler.closed_calls, 1);
 }
 
-std::vector<v1::ServerMessage> read_until_closed(tcp::socket& client) {
-  std::string bytes;
-  std::array<char, 4096> buffer{};
-  boost::system::error_code ec;
-  while (!ec) {
-    const std::size_t n = client.read_some(asio::buffer(buffer), ec);
-    bytes.append(buffer.data(), n);
-  }
-  std::vector<v1::ServerMessage> got;
-  WireFrameDecoder decoder(1 << 20);
-  std::string_view data(bytes);
-  while (!data.empty() && decoder.next(data) == WireFrameDecoder::Status::kFrame) {
-    got.emplace_back();
-    if (!got.back().ParseFromString(decoder.body())) got.pop_back();
-  }
-  return got;
-}
-
 // A connection that never says Hello once stayed open for ever.
 TEST(TcpSession, NoHelloInTimeClosesTheConnectionSayingWhy) {
   asio::io_context io;
@@ -509,7 +479,7 @@ TEST(TcpSession, NoHelloInTimeClosesTheConnectionSayingWhy) {
   EXPECT_TRUE(run_until(
       io, [&] { return c.session->closed(); }, 2000ms));
   EXPECT_GE(std::chrono::steady_clock::now() - t0, 190ms) << "closed before its timeout";
-  const auto got = read_until_closed(c.client);
+  const auto got = test_support::read_until_closed(c.client);
   ASSERT_EQ(got.size(), 1u);
   ASSERT_TRUE(got[0].has_goodbye());
   EXPECT_EQ(got[0].goodbye().reason().code(), v1::HELLO_REQUIRED);
@@ -538,7 +508,7 @@ TEST(TcpSession, AFrameLeftHalfSentClosesTheConnectionSayingWhy) {
   asio::write(c.client, asio::buffer(whole.data(), whole.size() / 2));
   EXPECT_TRUE(run_until(
       io, [&] { return c.session->closed(); }, 2000ms));
-  const auto got = read_until_closed(c.client);
+  const auto got = test_support::read_until_closed(c.client);
   ASSERT_FALSE(got.empty());
   ASSERT_TRUE(got.back().has_goodbye());
   EXPECT_EQ(got.back().goodbye().reason().code(), v1::MALFORMED_FRAME);

@@ -17,6 +17,7 @@
 
 #include "braccio/api/wire_frame.hpp"
 #include "fake_backend.hpp"
+#include "read_until_closed.hpp"
 
 namespace braccio::gateway {
 namespace {
@@ -47,27 +48,6 @@ TEST(Server, ABindFailureNamesTheAddressAndThePort) {
   }
 }
 
-/// What a raw client reads until the server closes the connection (or 3 s pass).
-std::vector<v1::ServerMessage> read_until_closed(boost::asio::ip::tcp::socket& client) {
-  timeval tv{3, 0};
-  setsockopt(client.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  std::string bytes;
-  std::array<char, 4096> buffer{};
-  boost::system::error_code ec;
-  while (!ec) {
-    const std::size_t n = client.read_some(boost::asio::buffer(buffer), ec);
-    bytes.append(buffer.data(), n);
-  }
-  std::vector<v1::ServerMessage> got;
-  WireFrameDecoder decoder(1 << 20);
-  std::string_view data(bytes);
-  while (!data.empty() && decoder.next(data) == WireFrameDecoder::Status::kFrame) {
-    got.emplace_back();
-    if (!got.back().ParseFromString(decoder.body())) got.pop_back();
-  }
-  return got;
-}
-
 // Connections once had no cap: past limits.max_connections a client is told OVERLOADED and
 // closed, and those already connected are not disturbed.
 TEST(Server, PastTheConnectionLimitANewClientIsToldOverloaded) {
@@ -94,7 +74,7 @@ TEST(Server, PastTheConnectionLimitANewClientIsToldOverloaded) {
   EXPECT_EQ(server.session_count(), 2u);
   asio::ip::tcp::socket third(client_io);
   third.connect(at);
-  const std::vector<v1::ServerMessage> got = read_until_closed(third);
+  const std::vector<v1::ServerMessage> got = test_support::read_until_closed(third);
   ASSERT_EQ(got.size(), 1u);
   ASSERT_TRUE(got[0].has_goodbye());
   EXPECT_EQ(got[0].goodbye().reason().code(), v1::OVERLOADED);
