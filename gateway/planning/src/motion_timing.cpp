@@ -33,6 +33,30 @@ ServoDegrees lerp(const ServoDegrees& a, const ServoDegrees& b, double s) {
   return out;
 }
 
+// Samples a motion of nominal duration T at the servo frame rate, stretching time until its
+// frames fit `speed` and the acceleration limit. sample(n, sigma, frames) writes the n frames,
+// frame k at k * dt / sigma on the unstretched clock; the last must be the motion's end.
+template <class Sample>
+TimedFrames stretch_to_fit(const MotionTiming& timing, const ServoDegrees& start, double T,
+                           const ServoDegrees& speed, Sample sample) {
+  const double dt = timing.servo_frame_s();
+  double c = 1.0;
+  std::vector<ServoDegrees> frames;
+  for (int iteration = 0; iteration < 12; ++iteration) {
+    const double count = std::ceil(c * T / dt - 1e-9);  // NaN or huge: refused, never cast
+    if (auto ok = timing.check_frame_count(count); !ok) return unexpected(ok.error());
+    const int n = std::max(1, static_cast<int>(count));
+    const double sigma = n * dt / T;  // time stretch
+    frames.clear();
+    sample(n, sigma, frames);
+    const LimitUsage u = measure_limits(start, frames, speed, timing.limits().max_accel_deg_s2, dt);
+    const double need = std::max(u.speed, std::sqrt(u.accel));
+    if (need <= 1.0 + 1e-9) return frames;
+    c = sigma * need * 1.01;
+  }
+  return unfitted();
+}
+
 }  // namespace
 
 MotionLimits servo_limits(const model::ArmModel& model, double accel_cap_deg_s2) {
@@ -127,22 +151,10 @@ TimedFrames MotionTiming::straight_move(const ServoDegrees& from, const ServoDeg
     return 1.0 - 0.5 * an * (T - t) * (T - t);
   };
   const double dt = servo_frame_s_;
-  double c = 1.0;
-  std::vector<ServoDegrees> frames;
-  for (int iteration = 0; iteration < 12; ++iteration) {
-    const double count = std::ceil(c * T / dt - 1e-9);  // NaN or huge: refused, never cast
-    if (auto ok = check_frame_count(count); !ok) return unexpected(ok.error());
-    const int n = std::max(1, static_cast<int>(count));
-    const double sigma = n * dt / T;  // time stretch
-    frames.clear();
+  return stretch_to_fit(*this, from, T, v, [&](int n, double sigma, auto& frames) {
     for (int k = 1; k <= n; ++k)
       frames.push_back(k == n ? to : lerp(from, to, s_of(k * dt / sigma)));
-    const LimitUsage u = measure_limits(from, frames, v, limits_.max_accel_deg_s2, dt);
-    const double need = std::max(u.speed, std::sqrt(u.accel));
-    if (need <= 1.0 + 1e-9) return frames;
-    c = sigma * need * 1.01;
-  }
-  return unfitted();
+  });
 }
 
 TimedFrames MotionTiming::time_path(const std::vector<ServoDegrees>& q, double fraction,
@@ -188,20 +200,9 @@ TimedFrames MotionTiming::time_path(const std::vector<ServoDegrees>& q, double f
   }
   const double T = node_t[N];
   const double dt = servo_frame_s_;
-  double c = 1.0;
-  std::vector<ServoDegrees> frames;
-  for (int iteration = 0; iteration < 12; ++iteration) {
-    const double count = std::ceil(c * T / dt - 1e-9);  // NaN or huge: refused, never cast
-    if (auto ok = check_frame_count(count); !ok) return unexpected(ok.error());
-    const int n = std::max(1, static_cast<int>(count));
-    const double sigma = n * dt / T;
-    frames.clear();
+  return stretch_to_fit(*this, q[0], T, v, [&](int n, double sigma, auto& frames) {
     int k = 0;
-    for (int j = 1; j <= n; ++j) {
-      if (j == n) {
-        frames.push_back(q[N]);
-        break;
-      }
+    for (int j = 1; j < n; ++j) {
       const double t = j * dt / sigma;  // in the unstretched clock
       while (k + 1 < N && node_t[k + 1] <= t) ++k;
       const double tau = std::clamp(t - node_t[k], 0.0, seg_t[k]);
@@ -209,12 +210,8 @@ TimedFrames MotionTiming::time_path(const std::vector<ServoDegrees>& q, double f
       const double u = std::clamp(sd[k] * tau + 0.5 * acc_s * tau * tau, 0.0, 1.0);
       frames.push_back(lerp(q[k], q[k + 1], u));
     }
-    const LimitUsage use = measure_limits(q[0], frames, v, a, dt);
-    const double need = std::max(use.speed, std::sqrt(use.accel));
-    if (need <= 1.0 + 1e-9) return frames;
-    c = sigma * need * 1.01;
-  }
-  return unfitted();
+    frames.push_back(q[N]);
+  });
 }
 
 }  // namespace braccio::gateway
