@@ -33,3 +33,4 @@ braccio_add_test(model_sweep_test
 
 add_subdirectory(gateway)
 add_subdirectory(integration)
+add_subdirectory(firmware)

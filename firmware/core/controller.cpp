@@ -1,0 +1,200 @@
+#include "braccio_fw/controller.h"
+
+namespace braccio {
+namespace fw {
+
+Controller::Controller(BlockSink sink, void* sink_context)
+    : sink_(sink), sink_context_(sink_context) {
+  for (uint8_t i = 0; i < kServoCount; ++i) commanded_[i] = kServoHomeCdeg[i];
+}
+
+uint8_t Controller::flags() const {
+  return static_cast<uint8_t>(hold_flags_ | (soft_start_ ? kFlagSoftStart : 0) |
+                              (link_seen_ ? kFlagLinkSeen : 0));
+}
+
+void Controller::send_block() {
+  // Every block to the host carries the next seq expected from it, so each one acknowledges.
+  const uint8_t length = writer_.finish(receiver_.expected_seq());
+  if (length == 0 || !sink_(sink_context_, writer_.data(), length)) ++command_errors_;
+}
+
+void Controller::send(uint8_t id, const int32_t* args, uint8_t argc) {
+  writer_.begin();
+  encode_message(writer_, id, args, argc);
+  send_block();
+}
+
+void Controller::send_identity(uint8_t id) {
+  const int32_t args[] = {kVersionMajor,      kVersionMinor,
+                          kVersionPatch,      static_cast<int32_t>(kCommandTableHash),
+                          kQueueCapacity,     static_cast<int32_t>(kFramePeriodUs),
+                          kReceiveWindowBytes};
+  send(id, args, sizeof args / sizeof args[0]);
+}
+
+void Controller::send_banner() { send_identity(kMsg_banner); }
+
+uint8_t Controller::receive(const uint8_t* rx, uint8_t length) {
+  const LinkReceiver::Step step = receiver_.step(rx, length);
+  if (step.action == LinkReceiver::Action::kDispatch) {
+    link_seen_ = true;
+    frames_since_block_ = 0;
+    dispatch(rx + kBlockHeader, step.payload_len);
+  }
+  if (step.action != LinkReceiver::Action::kNone) {  // ACK after the replies, or NAK
+    writer_.begin();
+    send_block();
+  }
+  return step.consumed;
+}
+
+void Controller::dispatch(const uint8_t* payload, uint8_t length) {
+  uint8_t pos = 0;
+  for (;;) {
+    Message message;
+    const DecodeResult r = decode_message(payload, length, &pos, &message);
+    if (r == DecodeResult::kEnd) return;
+    if (r != DecodeResult::kMessage) {
+      ++command_errors_;
+      const int32_t args[] = {r == DecodeResult::kUnknown ? kErrorUnknownCommand : kErrorTruncated,
+                              message.id};
+      send(kMsg_command_error, args, 2);
+      return;  // the rest of the payload cannot be parsed
+    }
+    handle(message);
+  }
+}
+
+void Controller::handle(const Message& message) {
+  switch (message.id) {
+    case kMsg_identify:
+      send_identity(kMsg_identify_reply);
+      return;
+    case kMsg_get_status: {
+      int32_t args[11] = {static_cast<int32_t>(frame_), queue_.size(),
+                          static_cast<int32_t>(last_played_frame_), flags(),
+                          static_cast<int32_t>(frame_ * (kFramePeriodUs / 1000))};
+      for (uint8_t i = 0; i < kServoCount; ++i) args[5 + i] = commanded_[i];
+      send(kMsg_status, args, 11);
+      return;
+    }
+    case kMsg_get_counters: {
+      const int32_t args[] = {static_cast<int32_t>(receiver_.bad_blocks()),
+                              static_cast<int32_t>(receiver_.out_of_sequence()),
+                              static_cast<int32_t>(receiver_.naks_sent()),
+                              static_cast<int32_t>(refused_),
+                              static_cast<int32_t>(late_frames_),
+                              static_cast<int32_t>(watchdog_trips_),
+                              static_cast<int32_t>(rx_overflows_),
+                              static_cast<int32_t>(command_errors_)};
+      send(kMsg_counters, args, 8);
+      return;
+    }
+    case kMsg_queue_setpoint:
+      queue_setpoint(message);
+      return;
+    case kMsg_flush_queue:
+      queue_.clear();
+      return;
+    case kMsg_emergency_stop:
+      hold(kHoldEstop, kFlagEstop);
+      return;
+    case kMsg_reset_hold:
+      hold_flags_ = 0;
+      return;
+    default: {  // a response id sent to the firmware
+      ++command_errors_;
+      const int32_t args[] = {kErrorUnknownCommand, message.id};
+      send(kMsg_command_error, args, 2);
+      return;
+    }
+  }
+}
+
+void Controller::refuse(uint32_t frame, const Refusal& refusal) {
+  ++refused_;
+  const int32_t args[] = {static_cast<int32_t>(frame), refusal.reason, refusal.channel,
+                          refusal.value, refusal.limit};
+  send(kMsg_setpoint_refused, args, 5);
+}
+
+void Controller::queue_setpoint(const Message& message) {
+  Setpoint setpoint;
+  setpoint.frame = static_cast<uint32_t>(message.args[0]);
+  Refusal refusal;
+  // Out-of-range values are refused as joint limits, before they are narrowed to 16 bits.
+  for (uint8_t i = 0; i < kServoCount; ++i) {
+    const int32_t value = message.args[1 + i];
+    if (value < kServoLowCdeg[i] || value > kServoHighCdeg[i]) {
+      refusal.reason = kRefusedJointLimit;
+      refusal.channel = static_cast<uint8_t>(i + 1);
+      refusal.value = value;
+      refusal.limit = value < kServoLowCdeg[i] ? kServoLowCdeg[i] : kServoHighCdeg[i];
+      refuse(setpoint.frame, refusal);
+      return;
+    }
+    setpoint.cdeg[i] = static_cast<int16_t>(value);
+  }
+  if (hold_flags_ != 0) {
+    refusal.reason = kRefusedHeld;
+    refusal.value = hold_flags_;
+    refuse(setpoint.frame, refusal);
+    return;
+  }
+  // The pose the new one must follow: the last one queued, else the one held now.
+  const bool after_queued = !queue_.empty();
+  const uint32_t from_frame = after_queued ? queue_.back().frame : frame_;
+  const int16_t* from = after_queued ? queue_.back().cdeg : commanded_;
+  if (!frame_before(from_frame, setpoint.frame)) {
+    refusal.reason = after_queued ? kRefusedOutOfOrder : kRefusedLate;
+    refusal.value = static_cast<int32_t>(setpoint.frame);
+    refusal.limit = static_cast<int32_t>(from_frame + 1);
+    refuse(setpoint.frame, refusal);
+    return;
+  }
+  if (queue_.full()) {
+    refusal.reason = kRefusedQueueFull;
+    refusal.value = queue_.size();
+    refusal.limit = kQueueCapacity;
+    refuse(setpoint.frame, refusal);
+    return;
+  }
+  if (!within_joint_limits(setpoint.cdeg, &refusal) ||
+      !within_speed_limits(from, from_frame, setpoint.cdeg, setpoint.frame, &refusal) ||
+      !above_floor(setpoint.cdeg, &refusal)) {
+    refuse(setpoint.frame, refusal);
+    return;
+  }
+  queue_.push(setpoint);
+}
+
+void Controller::hold(uint8_t reason, uint8_t flag) {
+  queue_.clear();  // the arm stays at commanded_: nothing further plays, nothing goes limp
+  hold_flags_ = static_cast<uint8_t>(hold_flags_ | flag);
+  const int32_t args[] = {reason, static_cast<int32_t>(frame_)};
+  send(kMsg_hold_event, args, 2);
+}
+
+void Controller::on_frame() {
+  ++frame_;
+  if (link_seen_ && (hold_flags_ & kFlagWatchdog) == 0 &&
+      ++frames_since_block_ >= kWatchdogFrames) {
+    ++watchdog_trips_;
+    hold(kHoldWatchdog, kFlagWatchdog);
+  }
+  // A stale front (its frame passed while the firmware could not keep up) is dropped, not
+  // played late.
+  while (!queue_.empty() && frame_before(queue_.front().frame, frame_)) {
+    ++late_frames_;
+    queue_.pop();
+  }
+  if (!queue_.empty() && queue_.front().frame == frame_) {
+    for (uint8_t i = 0; i < kServoCount; ++i) commanded_[i] = queue_.front().cdeg[i];
+    last_played_frame_ = frame_;
+    queue_.pop();
+  }
+}
+
+}  // namespace fw
+}  // namespace braccio

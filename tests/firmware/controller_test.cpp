@@ -1,0 +1,253 @@
+// The firmware's logic driven the way the AVR drives it: bytes in, frame ticks, blocks out.
+
+#include "braccio_fw/controller.h"
+
+#include <gtest/gtest.h>
+
+#include <vector>
+
+namespace braccio::fw {
+namespace {
+
+struct Wire {
+  std::vector<std::vector<uint8_t>> blocks;  // what the firmware sent, block by block
+  bool full = false;
+};
+
+bool collect(void* context, const uint8_t* block, uint8_t length) {
+  auto* wire = static_cast<Wire*>(context);
+  if (wire->full) return false;
+  wire->blocks.emplace_back(block, block + length);
+  return true;
+}
+
+struct Decoded {
+  uint8_t seq = 0;
+  std::vector<Message> messages;  // empty: an ACK or NAK
+};
+
+Decoded decode(const std::vector<uint8_t>& block) {
+  BlockScanner scanner;
+  const ScanResult r = scanner.scan(block.data(), static_cast<uint8_t>(block.size()));
+  EXPECT_EQ(r.kind, ScanKind::kBlock);
+  Decoded d;
+  d.seq = r.seq;
+  uint8_t pos = 0;
+  Message m;
+  while (decode_message(block.data() + kBlockHeader, r.payload_len, &pos, &m) ==
+         DecodeResult::kMessage) {
+    d.messages.push_back(m);
+  }
+  return d;
+}
+
+class ControllerTest : public ::testing::Test {
+ protected:
+  Wire wire;
+  Controller fw{collect, &wire};
+  uint8_t seq = 0;
+
+  // Sends one block of messages and returns the messages the firmware answered with; checks
+  // that it acknowledged the block.
+  std::vector<Message> send(const std::vector<std::vector<int32_t>>& messages) {
+    BlockWriter writer;
+    writer.begin();
+    for (const auto& m : messages) {
+      encode_message(writer, static_cast<uint8_t>(m[0]), m.data() + 1,
+                     static_cast<uint8_t>(m.size() - 1));
+    }
+    const uint8_t length = writer.finish(seq++);
+    EXPECT_GT(length, 0);
+    wire.blocks.clear();
+    EXPECT_EQ(fw.receive(writer.data(), length), length);
+    std::vector<Message> replies;
+    EXPECT_FALSE(wire.blocks.empty());
+    for (size_t i = 0; i < wire.blocks.size(); ++i) {
+      const Decoded d = decode(wire.blocks[i]);
+      EXPECT_EQ(d.seq, seq & kSeqMask) << "every reply acknowledges the block";
+      if (i + 1 == wire.blocks.size()) {
+        EXPECT_TRUE(d.messages.empty()) << "the ACK comes last";
+      }
+      replies.insert(replies.end(), d.messages.begin(), d.messages.end());
+    }
+    return replies;
+  }
+
+  static std::vector<int32_t> setpoint(uint32_t frame, std::vector<int32_t> cdeg) {
+    std::vector<int32_t> m = {kMsg_queue_setpoint, static_cast<int32_t>(frame)};
+    m.insert(m.end(), cdeg.begin(), cdeg.end());
+    return m;
+  }
+  static std::vector<int32_t> home_plus(int channel, int32_t delta) {
+    std::vector<int32_t> cdeg(kServoHomeCdeg, kServoHomeCdeg + kServoCount);
+    cdeg[static_cast<size_t>(channel)] += delta;
+    return cdeg;
+  }
+  void frames(int n) {
+    for (int i = 0; i < n; ++i) fw.on_frame();
+  }
+};
+
+TEST_F(ControllerTest, BannerAndIdentifyCarryVersionAndTableHash) {
+  fw.send_banner();
+  ASSERT_EQ(wire.blocks.size(), 1u);
+  const Decoded banner = decode(wire.blocks[0]);
+  ASSERT_EQ(banner.messages.size(), 1u);
+  EXPECT_EQ(banner.messages[0].id, kMsg_banner);
+  EXPECT_EQ(static_cast<uint32_t>(banner.messages[0].args[3]), kCommandTableHash);
+  const auto replies = send({{kMsg_identify}});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(replies[0].id, kMsg_identify_reply);
+  EXPECT_EQ(replies[0].args[0], kVersionMajor);
+  EXPECT_EQ(static_cast<uint32_t>(replies[0].args[3]), kCommandTableHash);
+  EXPECT_EQ(replies[0].args[4], kQueueCapacity);
+  EXPECT_EQ(replies[0].args[5], 20000);
+  EXPECT_EQ(replies[0].args[6], kReceiveWindowBytes);
+}
+
+TEST_F(ControllerTest, PlaysOneSetpointPerFrameAtItsStampAndHoldsWhenDry) {
+  frames(3);  // frame 3
+  EXPECT_TRUE(send({setpoint(5, home_plus(0, 500)), setpoint(6, home_plus(0, 1000)),
+                    setpoint(8, home_plus(0, 1500))})
+                  .empty());
+  EXPECT_EQ(fw.queue_depth(), 3);
+  frames(1);  // 4: nothing stamped, hold home
+  EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0]);
+  frames(1);  // 5
+  EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 500);
+  frames(1);  // 6
+  EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 1000);
+  frames(1);  // 7: a gap holds the last
+  EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 1000);
+  frames(1);  // 8
+  EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 1500);
+  frames(10);  // dry: holds
+  EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 1500);
+  const auto status = send({{kMsg_get_status}});
+  ASSERT_EQ(status.size(), 1u);
+  EXPECT_EQ(status[0].args[0], 18);  // frame
+  EXPECT_EQ(status[0].args[1], 0);   // queue depth
+  EXPECT_EQ(status[0].args[2], 8);   // last played
+  EXPECT_EQ(status[0].args[3], kFlagLinkSeen);
+  EXPECT_EQ(status[0].args[4], 18 * 20);  // uptime ms
+  EXPECT_EQ(status[0].args[5], kServoHomeCdeg[0] + 1500);
+}
+
+TEST_F(ControllerTest, RefusesAndReportsWhatBreaksALimitAndNeverPlaysIt) {
+  const struct {
+    std::vector<int32_t> message;
+    uint8_t reason;
+  } cases[] = {
+      {setpoint(1, home_plus(1, 9000)), kRefusedJointLimit},   // M2 180 > 165
+      {setpoint(1, home_plus(5, 40000)), kRefusedJointLimit},  // beyond int16 too
+      {setpoint(1, home_plus(0, max_step_cdeg(0) + 1)), kRefusedSpeedLimit},
+      {setpoint(100, {9000, 16500, 18000, 0, 9000, 7300}), kRefusedFloorGuard},
+      {setpoint(0, home_plus(0, 0)), kRefusedLate},  // frame 0 is now
+  };
+  for (const auto& c : cases) {
+    const auto replies = send({c.message});
+    ASSERT_EQ(replies.size(), 1u);
+    EXPECT_EQ(replies[0].id, kMsg_setpoint_refused);
+    EXPECT_EQ(replies[0].args[1], c.reason);
+  }
+  EXPECT_EQ(fw.queue_depth(), 0);
+  frames(3);
+  for (uint8_t i = 0; i < kServoCount; ++i) EXPECT_EQ(fw.commanded()[i], kServoHomeCdeg[i]);
+  // Out of order after a queued one, and a full queue.
+  EXPECT_TRUE(send({setpoint(10, home_plus(0, 0))}).empty());
+  auto replies = send({setpoint(10, home_plus(0, 0))});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(replies[0].args[1], kRefusedOutOfOrder);
+  for (uint32_t f = 11; f < 10 + kQueueCapacity; ++f)
+    EXPECT_TRUE(send({setpoint(f, home_plus(0, 0))}).empty());
+  replies = send({setpoint(100, home_plus(0, 0))});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(replies[0].args[1], kRefusedQueueFull);
+  const auto counters = send({{kMsg_get_counters}});
+  EXPECT_EQ(counters[0].args[3], 7);  // refused setpoints
+}
+
+TEST_F(ControllerTest, SpeedIsCheckedAgainstTheLastQueuedPose) {
+  const int32_t step = max_step_cdeg(0);
+  EXPECT_TRUE(send({setpoint(1, home_plus(0, step)), setpoint(2, home_plus(0, 2 * step))}).empty());
+  const auto replies = send({setpoint(3, home_plus(0, 3 * step + 2))});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(replies[0].args[1], kRefusedSpeedLimit);
+  EXPECT_EQ(replies[0].args[3], step + 2);
+}
+
+TEST_F(ControllerTest, WatchdogHoldsWithin500msOfSilenceUntilReset) {
+  EXPECT_TRUE(send({setpoint(2, home_plus(0, 100))}).empty());
+  for (uint32_t f = 30; f < 40; ++f) EXPECT_TRUE(send({setpoint(f, home_plus(0, 200))}).empty());
+  wire.blocks.clear();
+  frames(24);  // 480 ms after the last block: still running
+  EXPECT_EQ(fw.flags() & kFlagWatchdog, 0);
+  EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 100);
+  frames(1);  // 500 ms
+  EXPECT_NE(fw.flags() & kFlagWatchdog, 0);
+  ASSERT_EQ(wire.blocks.size(), 1u);
+  const Decoded event = decode(wire.blocks[0]);
+  EXPECT_EQ(event.messages[0].id, kMsg_hold_event);
+  EXPECT_EQ(event.messages[0].args[0], kHoldWatchdog);
+  EXPECT_EQ(fw.queue_depth(), 0) << "the queued motion is dropped";
+  frames(20);
+  EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 100) << "held, never limp or moving";
+  auto replies = send({setpoint(60, home_plus(0, 100))});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(replies[0].args[1], kRefusedHeld);
+  EXPECT_TRUE(send({{kMsg_reset_hold}, setpoint(60, home_plus(0, 150))}).empty());
+  EXPECT_EQ(fw.flags() & kFlagWatchdog, 0);
+}
+
+TEST_F(ControllerTest, EstopHoldsAndFlagsUntilReset) {
+  EXPECT_TRUE(send({setpoint(1, home_plus(0, 100)), setpoint(2, home_plus(0, 200))}).empty());
+  frames(1);
+  const auto replies = send({{kMsg_emergency_stop}});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(replies[0].id, kMsg_hold_event);
+  EXPECT_EQ(replies[0].args[0], kHoldEstop);
+  frames(5);
+  EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 100);
+  EXPECT_NE(fw.flags() & kFlagEstop, 0);
+  EXPECT_EQ(send({setpoint(20, home_plus(0, 100))})[0].args[1], kRefusedHeld);
+  EXPECT_TRUE(send({{kMsg_reset_hold}}).empty());
+  EXPECT_EQ(fw.flags() & kFlagEstop, 0);
+  EXPECT_TRUE(send({setpoint(20, home_plus(0, 100))}).empty());
+}
+
+TEST_F(ControllerTest, BadBlocksAreNakedAndUnknownCommandsReported) {
+  const uint8_t garbage[] = {0x30, 0x31, kSync};
+  wire.blocks.clear();
+  EXPECT_EQ(fw.receive(garbage, sizeof garbage), sizeof garbage);
+  ASSERT_EQ(wire.blocks.size(), 1u);
+  const Decoded nak = decode(wire.blocks[0]);
+  EXPECT_TRUE(nak.messages.empty());
+  EXPECT_EQ(nak.seq, 0);
+  for (const std::vector<int32_t>& wrong :
+       {std::vector<int32_t>{kMsg_hold_event, 1, 2},  // a response
+        std::vector<int32_t>{7}}) {                   // not in the table
+    const auto replies = send({wrong});
+    ASSERT_EQ(replies.size(), 1u);
+    EXPECT_EQ(replies[0].id, kMsg_command_error);
+    EXPECT_EQ(replies[0].args[0], kErrorUnknownCommand);
+    EXPECT_EQ(replies[0].args[1], wrong[0]);
+  }
+  const auto replies = send({{kMsg_queue_setpoint, 1, 2}});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(replies[0].args[0], kErrorTruncated);
+}
+
+TEST_F(ControllerTest, TransmitBufferFullIsCountedNotFatal) {
+  wire.full = true;
+  BlockWriter writer;
+  writer.begin();
+  encode_message(writer, kMsg_identify, nullptr, 0);
+  const uint8_t length = writer.finish(seq++);
+  EXPECT_EQ(fw.receive(writer.data(), length), length);
+  wire.full = false;
+  const auto counters = send({{kMsg_get_counters}});
+  EXPECT_EQ(counters[0].args[7], 2);  // the identify reply and its ACK
+}
+
+}  // namespace
+}  // namespace braccio::fw
