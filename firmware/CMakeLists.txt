@@ -34,3 +34,4 @@ target_link_libraries(braccio_firmware_logic PUBLIC braccio::firmware_link)
 braccio_warnings(braccio_firmware_logic)
 
 
+include(BraccioFirmware)

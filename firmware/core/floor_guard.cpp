@@ -35,6 +35,22 @@ const FkJoint kJoints[BRACCIO_FK_JOINT_COUNT] BRACCIO_FW_FLASH = BRACCIO_FK_JOIN
 const FkShape kShapes[BRACCIO_FK_SHAPE_COUNT] BRACCIO_FW_FLASH = BRACCIO_FK_SHAPES;
 constexpr uint8_t kLinkCount = BRACCIO_FK_LINK_COUNT;
 
+// avr-libc's float functions are its double ones (double is 32 bits there) under float names;
+// these wrappers keep the types explicit on both builds.
+#if defined(__AVR__)
+inline float sin_f(float x) { return static_cast<float>(sin(static_cast<double>(x))); }
+inline float cos_f(float x) { return static_cast<float>(cos(static_cast<double>(x))); }
+inline float sqrt_f(float x) { return static_cast<float>(sqrt(static_cast<double>(x))); }
+#else
+inline float sin_f(float x) { return sinf(x); }
+inline float cos_f(float x) { return cosf(x); }
+inline float sqrt_f(float x) { return sqrtf(x); }
+#endif
+inline float abs_f(float x) { return x < 0.0f ? -x : x; }
+inline int32_t round_to_int(float x) {
+  return static_cast<int32_t>(x < 0.0f ? x - 0.5f : x + 0.5f);
+}
+
 struct Pose {
   float R[9];
   float t[3];
@@ -55,7 +71,7 @@ void rotate(const float* R, const float* v, float* out) {
 
 // Rotation by `angle` about the unit `axis` (Rodrigues).
 void axis_angle(const float* axis, float angle, float* R) {
-  const float c = cosf(angle), s = sinf(angle), k = 1.0f - c;
+  const float c = cos_f(angle), s = sin_f(angle), k = 1.0f - c;
   const float x = axis[0], y = axis[1], z = axis[2];
   R[0] = c + k * x * x;
   R[1] = k * x * y - s * z;
@@ -84,12 +100,12 @@ float lowest_z(const FkShape& shape, const Pose& link) {
                          link.R[8] * shape.origin[2];
   switch (shape.kind) {
     case 0:
-      return centre_z - (fabsf(row[0]) * shape.dims[0] + fabsf(row[1]) * shape.dims[1] +
-                         fabsf(row[2]) * shape.dims[2]);
+      return centre_z - (abs_f(row[0]) * shape.dims[0] + abs_f(row[1]) * shape.dims[1] +
+                         abs_f(row[2]) * shape.dims[2]);
     case 1: {
-      const float axis_z = fabsf(row[2]);
+      const float axis_z = abs_f(row[2]);
       const float across_sq = 1.0f - axis_z * axis_z;
-      const float across = across_sq > 0.0f ? sqrtf(across_sq) : 0.0f;
+      const float across = across_sq > 0.0f ? sqrt_f(across_sq) : 0.0f;
       return centre_z - axis_z * shape.dims[1] - across * shape.dims[0];
     }
     default:
@@ -153,8 +169,8 @@ bool above_floor(const int16_t* cdeg, Refusal* refusal) {
   if (lowest.lowest_z_m >= kAllowedZ) return true;
   refusal->reason = kRefusedFloorGuard;
   refusal->channel = 0;
-  refusal->value = static_cast<int32_t>(lroundf(lowest.lowest_z_m * 10000.0f));  // 0.1 mm
-  refusal->limit = static_cast<int32_t>(lroundf(kAllowedZ * 10000.0f));
+  refusal->value = round_to_int(lowest.lowest_z_m * 10000.0f);  // 0.1 mm
+  refusal->limit = round_to_int(kAllowedZ * 10000.0f);
   return false;
 }
 

@@ -1,0 +1,8 @@
+# avr-gcc for the ATmega2560 at 16 MHz (Debian's gcc-avr 5.4).
+set(CMAKE_SYSTEM_NAME Generic)
+set(CMAKE_SYSTEM_PROCESSOR avr)
+set(CMAKE_C_COMPILER avr-gcc)
+set(CMAKE_CXX_COMPILER avr-g++)
+set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)
+set(BRACCIO_AVR_MCU atmega2560)
+set(BRACCIO_AVR_F_CPU 16000000UL)
