@@ -69,12 +69,32 @@ class ClampedSpline {
   std::vector<double> t_, y_, m_;
 };
 
-/// A Cartesian path sample: where, and which piece of the spline (between waypoints[piece]
-/// and waypoints[piece + 1]) it lies on.
+/// A Cartesian path sample: where, which piece of the spline (between waypoints[piece] and
+/// waypoints[piece + 1]) it lies on, and the waypoint it is, if it is one (else -1).
 struct PathSample {
   Eigen::Vector3d p_m;
   int piece;
+  int waypoint = -1;
 };
+
+/// Where a sample lies, for a person ("waypoints[2] at ..." or "the path between waypoints[1]
+/// and waypoints[2], at ...") and as Error.field: the waypoint itself, or the segment.
+struct SampleWhere {
+  std::string text;
+  std::string field;
+};
+
+SampleWhere where_is(const PathSample& s, int k, int total) {
+  const std::string at = fmt_mm(s.p_m);
+  if (s.waypoint >= 0) {
+    const std::string w = "waypoints[" + std::to_string(s.waypoint) + "]";
+    return {w + " at " + at, "trajectory." + w};
+  }
+  const std::string a = std::to_string(s.piece), b = std::to_string(s.piece + 1);
+  return {"the path between waypoints[" + a + "] and waypoints[" + b + "], at " + at + " (sample " +
+              std::to_string(k) + " of " + std::to_string(total) + ")",
+          "trajectory.waypoints[" + a + ".." + b + "]"};
+}
 
 }  // namespace
 
@@ -242,7 +262,7 @@ Expected<Plan, PlanError> Planner::cartesian_trajectory(const TrajectoryRequest&
                   "trajectory.waypoints");
   }
   // Samples: every piece divided so that no step exceeds step_m (lengths from 32 chords).
-  std::vector<PathSample> samples{{points.front(), 0}};
+  std::vector<PathSample> samples{{points.front(), 0, 0}};
   const std::vector<double>& br = curve->breaks();
   for (int i = 0; i + 1 < static_cast<int>(br.size()); ++i) {
     double length = 0.0;
@@ -254,8 +274,11 @@ Expected<Plan, PlanError> Planner::cartesian_trajectory(const TrajectoryRequest&
     }
     const int n = std::max(1, static_cast<int>(std::ceil(length / step_m)));
     for (int k = 1; k <= n; ++k) {
-      samples.push_back(
-          {k == n ? points[i + 1] : (*curve)(br[i] + (br[i + 1] - br[i]) * k / n), i});
+      if (k == n) {
+        samples.push_back({points[i + 1], i, i + 1});
+      } else {
+        samples.push_back({(*curve)(br[i] + (br[i + 1] - br[i]) * k / n), i});
+      }
       if (samples.size() > options_.max_samples) {
         return refuse(PlanFailure::kInvalidArgument,
                       "trajectory: the path needs more than " +
@@ -272,12 +295,6 @@ Expected<Plan, PlanError> Planner::cartesian_trajectory(const TrajectoryRequest&
   const int total = static_cast<int>(samples.size());
   for (int k = 0; k < total; ++k) {
     const PathSample& s = samples[k];
-    const std::string where = "sample " + std::to_string(k) + " of " + std::to_string(total) +
-                              " at " + fmt_mm(s.p_m) + " (between waypoints[" +
-                              std::to_string(s.piece) + "] and waypoints[" +
-                              std::to_string(s.piece + 1) + "])";
-    const std::string field =
-        "trajectory.waypoints[" + std::to_string(s.piece + (k > 0 ? 1 : 0)) + "]";
     model::IkRequest req;
     req.p_WG = s.p_m;
     req.strategy = model::IkStrategy::kTopDown;
@@ -285,18 +302,24 @@ Expected<Plan, PlanError> Planner::cartesian_trajectory(const TrajectoryRequest&
     req.gripper = grip;
     req.current = q_prev;
     const model::IkResult r = model::solve_ik(model_, req);
-    if (!r)
+    if (!r) {
+      const SampleWhere w = where_is(s, k, total);
       return refuse(failure_for(r.error().reason),
-                    "trajectory: " + where + ": " + r.error().message, field);
+                    "trajectory: " + w.text + ": " + r.error().message, w.field);
+    }
     const ServoDegrees sv = model::joints_to_servo(model_, r->q);
     if (k > 0) {
       const double jump = max_abs_diff(sv, joint_samples.back(), model::kArmJointCount);
       if (jump > kMaxSampleJumpDeg) {
+        // The swing lies between two samples, so on the segment even when this one is a waypoint.
+        PathSample on_segment = s;
+        on_segment.waypoint = -1;
+        const SampleWhere w = where_is(on_segment, k, total);
         return refuse(PlanFailure::kUnreachable,
-                      "trajectory: " + where + ": the arm would have to swing " + fmt(jump, 0) +
+                      "trajectory: " + w.text + ": the arm would have to swing " + fmt(jump, 0) +
                           " servo degrees between two samples (the path crosses the base axis or a "
                           "change of arm configuration); move the waypoints",
-                      field);
+                      w.field);
       }
     }
     q_prev = r->q;

@@ -118,6 +118,17 @@ v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
   w.mutable_workspace()->set_floor_z_mm((model.floor_guard().table_z + model.floor_guard().margin) *
                                         1e3);
   for (const std::string& n : backend.object_names()) w.add_objects(n);
+  w.set_pacing_factor(backend.pacing());
+  for (const SceneObject& o : backend.scene_objects()) {
+    v1::SceneObject* so = w.add_scene_objects();
+    so->set_name(o.name);
+    so->set_kind(o.shape == SceneObject::Shape::kBox ? v1::OBJECT_KIND_BOX : v1::OBJECT_KIND_BALL);
+    so->set_size_x_mm(o.size_m.x() * 1e3);
+    so->set_size_y_mm(o.size_m.y() * 1e3);
+    so->set_size_z_mm(o.size_m.z() * 1e3);
+    set_pose(so->mutable_pose(), o.X_WO);
+    so->set_pick_z_mm(o.pick_z_m * 1e3);
+  }
   return w;
 }
 

@@ -56,6 +56,24 @@ std::vector<std::string> TwinBackend::object_names() const {
   return names;
 }
 
+std::vector<SceneObject> TwinBackend::scene_objects() const {
+  // A box is grasped 5 mm above its centre (as the twin's own scripted pick and place does): where
+  // the hand must tilt, the fingertips then clear the floor guard. A ball at its centre.
+  constexpr double kBoxGraspRaiseM = 0.005;
+  std::vector<SceneObject> out;
+  for (const sim::ObjectSpec& o : scene_->objects) {
+    SceneObject so;
+    so.name = o.name;
+    const bool box = o.shape == sim::ObjectSpec::Shape::kBox;
+    so.shape = box ? SceneObject::Shape::kBox : SceneObject::Shape::kSphere;
+    so.size_m = box ? o.size_m : Eigen::Vector3d::Constant(o.diameter_m);
+    so.X_WO = o.X_WO;
+    so.pick_z_m = o.X_WO.translation().z() + (box ? kBoxGraspRaiseM : 0.0);
+    out.push_back(std::move(so));
+  }
+  return out;
+}
+
 double TwinBackend::servo_frame_s() const { return scene_->physics.servo_frame_s; }
 
 BackendState TwinBackend::convert() const {

@@ -70,6 +70,16 @@ struct BackendState {
   std::string refusal;  // the last setpoint refused this frame, if any
 };
 
+/// An object the backend's world starts with (the twin's scene), as a client needs it to pick it.
+struct SceneObject {
+  enum class Shape { kSphere, kBox };
+  std::string name;
+  Shape shape = Shape::kSphere;
+  Eigen::Vector3d size_m = Eigen::Vector3d::Zero();        // full extents; a sphere: its diameter
+  Eigen::Isometry3d X_WO = Eigen::Isometry3d::Identity();  // at the start, metres, world
+  double pick_z_m = 0.0;  // the gripper centre's height for a pick of it as it rests at X_WO
+};
+
 struct BackendCapabilities {
   bool measured_joints = false;
   bool object_poses = false;
@@ -87,6 +97,11 @@ class Backend {
   virtual std::string description() const = 0;
   virtual BackendCapabilities capabilities() const = 0;
   virtual std::vector<std::string> object_names() const { return {}; }
+  /// The objects the world starts with (none on a real arm: it cannot see any).
+  virtual std::vector<SceneObject> scene_objects() const { return {}; }
+  /// Backend seconds per wall second while a job moves the arm: 1 on a real arm; on the twin
+  /// its pacing (0: as fast as the CPU allows, no fixed ratio).
+  virtual double pacing() const { return 1.0; }
   /// The servo frame period, seconds; constant for the backend's life.
   virtual double servo_frame_s() const = 0;
 

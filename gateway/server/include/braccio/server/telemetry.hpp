@@ -20,7 +20,8 @@ v1::BackendKind to_proto(BackendKind kind);
 /// The arm's part of a telemetry frame (the job, e-stop and queue fields are the server's).
 void fill_telemetry(const BackendState& state, v1::Telemetry& out);
 
-/// What a client learns on Hello: the backend and what it measures, the limits, the workspace.
+/// What a client learns on Hello: the backend, its pacing and what it measures, the limits, the
+/// workspace, the scene's objects.
 v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
                          const MotionLimits& motion, const LimitsConfig& limits);
 

@@ -35,6 +35,8 @@ class TwinBackend final : public Backend {
   std::string description() const override;
   BackendCapabilities capabilities() const override;
   std::vector<std::string> object_names() const override;
+  std::vector<SceneObject> scene_objects() const override;
+  double pacing() const override { return config_.pacing; }
   double servo_frame_s() const override;
 
   void start(StateCallback on_state) override;

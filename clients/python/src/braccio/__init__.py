@@ -1,0 +1,40 @@
+"""Python client for the Braccio Twin gateway (proto/braccio/v1/api.proto).
+
+    import braccio
+    from braccio import jobs
+
+    with braccio.Client("127.0.0.1", 7447) as arm:
+        job = arm.run(jobs.pick_place((-130, -130, 20), (-130, 130, 20), "ball"))
+
+braccio.Client is blocking, braccio.AsyncClient the same for asyncio; braccio.jobs builds job
+specs; braccio.v1.api_pb2 holds the API's messages; braccio.errors what is raised. The pytest
+plugin (braccio.pytest) gives tests a gateway on the twin: the `braccio_client` fixture.
+"""
+
+from . import jobs
+from .aio import AsyncClient
+from .client import Client
+from .errors import (
+    BraccioError,
+    ClientTimeout,
+    Disconnected,
+    GatewayError,
+    JobFailed,
+    JobRejected,
+)
+from .gateway import GatewayProcess
+from .v1 import api_pb2
+
+__all__ = [
+    "AsyncClient",
+    "BraccioError",
+    "Client",
+    "ClientTimeout",
+    "Disconnected",
+    "GatewayError",
+    "GatewayProcess",
+    "JobFailed",
+    "JobRejected",
+    "api_pb2",
+    "jobs",
+]

@@ -1,0 +1,316 @@
+"""Client: the gateway's blocking Python client, over one TCP connection.
+
+A reader thread takes every wire frame as it arrives: answers go to the call waiting for them,
+pushed job events and telemetry are kept (bounded) for wait(), job_events() and telemetry().
+Every call that fails raises a BraccioError (GatewayError for an Error answer, JobRejected,
+JobFailed, Disconnected, ClientTimeout), with the API's code, message and field. Calls may come
+from several threads.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections import OrderedDict
+from typing import Callable, Dict, Iterator, List, Optional
+
+from . import _protocol as proto
+from ._feed import Feed
+from .errors import ClientTimeout, Disconnected
+from .framing import FrameDecoder, FrameError, encode_frame
+from .jobs import is_final
+from .v1 import api_pb2
+
+JobCallback = Callable[["api_pb2.JobEvent"], None]
+
+# Jobs whose events are kept for wait(); the oldest are forgotten past this.
+_KEPT_JOBS = 1000
+
+
+class Client:
+    """Connects to the gateway at host:port and says Hello; raises Disconnected if no gateway
+    answers, GatewayError if it refuses the Hello (wrong token, protocol version)."""
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = proto.DEFAULT_PORT,
+        *,
+        name: str = "braccio-python",
+        token: str = "",
+        timeout: float = 10.0,
+        buffer: int = 10000,
+    ):
+        self.timeout = timeout  # for each request's answer, seconds
+        self._lock = threading.Condition()
+        self._write_lock = threading.Lock()
+        self._next_id = 1
+        self._answers: Dict[int, "api_pb2.ServerMessage"] = {}
+        self._jobs: "OrderedDict[int, List[api_pb2.JobEvent]]" = OrderedDict()
+        self._events: Feed = Feed(buffer)
+        self._telemetry: Feed = Feed(buffer)
+        self._unsolicited_errors: List["api_pb2.Error"] = []
+        self._goodbye: Optional["api_pb2.Error"] = None
+        self._why_closed = ""
+        self._connected = False
+        try:
+            self._sock = socket.create_connection((host, port), timeout=timeout)
+        except OSError as e:
+            raise Disconnected(
+                api_pb2.ERROR_CODE_UNSPECIFIED,
+                f"no gateway at {host}:{port}: {e.strerror or e} (start one with: "
+                "braccio-gateway --config assets/config/twin.yaml)",
+            ) from None
+        self._sock.settimeout(None)
+        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._connected = True
+        self._reader = threading.Thread(target=self._read_loop, name="braccio-reader", daemon=True)
+        self._reader.start()
+        try:
+            self.welcome: "api_pb2.Welcome" = self._call(*proto.hello(name, token))
+        except BaseException:
+            self.close()
+            raise
+
+    # --- requests ----------------------------------------------------------------------------
+
+    def request(self, message: "api_pb2.ClientMessage") -> "api_pb2.ServerMessage":
+        """Sends `message` with a fresh request id and returns the answer as it came (an Error
+        answer is returned, not raised)."""
+        with self._lock:
+            if not self._connected:
+                raise self._disconnected()
+            request_id = self._next_id
+            self._next_id += 1
+        message.request_id = request_id
+        frame = encode_frame(message)
+        with self._write_lock:
+            try:
+                self._sock.sendall(frame)
+            except OSError as e:
+                raise self._disconnected(f"the connection to the gateway is lost: {e}") from None
+        deadline = time.monotonic() + self.timeout
+        with self._lock:
+            while request_id not in self._answers:
+                if not self._connected:
+                    raise self._disconnected()
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise ClientTimeout(
+                        f"the gateway did not answer request {request_id} "
+                        f"({message.WhichOneof('body')}) within {self.timeout} s"
+                    )
+                self._lock.wait(left)
+            return self._answers.pop(request_id)
+
+    def _call(self, message, expected: str):
+        return proto.body_of(self.request(message), expected)
+
+    def submit(self, spec: "api_pb2.JobSpec") -> int:
+        """Queues a job (see braccio.jobs) and returns its id; raises JobRejected (code, message,
+        field) if the gateway refuses it."""
+        return proto.accepted_job_id(self._call(*proto.submit(spec)))
+
+    def wait(
+        self, job_id: int, timeout: float = 120.0, on_event: Optional[JobCallback] = None
+    ) -> "api_pb2.Job":
+        """Waits until the job ends and returns its final record, whatever the state.
+        `on_event` is called (on this thread) with each of its events, from the first this
+        client received. Raises ClientTimeout, or Disconnected if the connection ends first."""
+        deadline = time.monotonic() + timeout
+        seen = 0
+        asked = False
+        while True:
+            with self._lock:
+                events = self._jobs.get(job_id, [])
+                fresh = events[seen:]
+                seen = len(events)
+                connected = self._connected
+            for event in fresh:
+                if on_event:
+                    on_event(event)
+                if is_final(event.job.state):
+                    return event.job
+            if not connected:
+                raise self._disconnected(f"the connection closed before job {job_id} ended")
+            if not asked and seen == 0:
+                # No event of it yet (another client's job, or one ended long ago): ask once.
+                asked = True
+                job = self.get_job(job_id)
+                if is_final(job.state):
+                    return job
+            with self._lock:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise ClientTimeout(f"job {job_id} did not end within {timeout} s")
+                if len(self._jobs.get(job_id, [])) <= seen and self._connected:
+                    self._lock.wait(left)
+
+    def run(
+        self,
+        spec: "api_pb2.JobSpec",
+        timeout: float = 120.0,
+        on_event: Optional[JobCallback] = None,
+        check: bool = True,
+    ) -> "api_pb2.Job":
+        """submit() then wait(); with `check`, a job that does not succeed raises JobFailed
+        carrying its error and its final record."""
+        job = self.wait(self.submit(spec), timeout, on_event)
+        return proto.checked(job) if check else job
+
+    def cancel(self, job_id: int) -> "api_pb2.Job":
+        return self._call(*proto.cancel(job_id))
+
+    def get_job(self, job_id: int) -> "api_pb2.Job":
+        return self._call(*proto.get_job(job_id))
+
+    def jobs(self, include_finished: bool = True, max_jobs: int = 0) -> List["api_pb2.Job"]:
+        """Most recent first; max_jobs 0 = the gateway's default (100)."""
+        return list(self._call(*proto.list_jobs(include_finished, max_jobs)).jobs)
+
+    def estop(self, reason: str = "") -> None:
+        self._call(*proto.estop(reason))
+
+    def reset_estop(self) -> None:
+        self._call(*proto.reset_estop())
+
+    def subscribe(self, rate_hz: int) -> None:
+        """Telemetry at rate_hz (wall-clock hertz, Welcome.limits' range) and every job's events."""
+        self._call(*proto.subscribe(rate_hz))
+
+    def unsubscribe(self) -> None:
+        self._call(*proto.unsubscribe())
+
+    def ping(self, payload: bytes = b"") -> "api_pb2.Pong":
+        return self._call(*proto.ping(payload))
+
+    # --- pushed messages ---------------------------------------------------------------------
+
+    def telemetry(
+        self, rate_hz: Optional[int] = None, timeout: float = 5.0
+    ) -> Iterator["api_pb2.Telemetry"]:
+        """The telemetry frames received from now on, as they come; subscribes first at rate_hz
+        if given. Raises ClientTimeout if none comes within `timeout` (not subscribed?) and
+        Disconnected when the connection ends. A reader that falls behind by more than the
+        buffer skips the oldest (Telemetry.seq shows the gap)."""
+        with self._lock:
+            position = self._telemetry.count
+        if rate_hz is not None:
+            self.subscribe(rate_hz)
+        while True:
+            frames, position = self._next(self._telemetry, position, timeout, "telemetry frame")
+            yield from frames
+
+    def job_events(self, timeout: Optional[float] = None) -> Iterator["api_pb2.JobEvent"]:
+        """Every job event received from now on (this client's jobs, or every job while
+        subscribed); `timeout` (None: none) bounds the wait for each."""
+        with self._lock:
+            position = self._events.count
+        while True:
+            events, position = self._next(self._events, position, timeout, "job event")
+            yield from events
+
+    def _next(self, feed: Feed, position: int, timeout: Optional[float], what: str):
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._lock:
+            while feed.count <= position:
+                if not self._connected:
+                    raise self._disconnected()
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    raise ClientTimeout(
+                        f"no {what} within {timeout} s (telemetry needs subscribe(rate_hz))"
+                    )
+                self._lock.wait(left)
+            return feed.since(position)
+
+    def latest_telemetry(self) -> Optional["api_pb2.Telemetry"]:
+        with self._lock:
+            return self._telemetry.latest()
+
+    @property
+    def connected(self) -> bool:
+        with self._lock:
+            return self._connected
+
+    @property
+    def goodbye(self) -> Optional["api_pb2.Error"]:
+        """The gateway's Goodbye reason, once it has said one."""
+        with self._lock:
+            return self._goodbye
+
+    @property
+    def unsolicited_errors(self) -> List["api_pb2.Error"]:
+        """Errors with request_id 0 (a frame the gateway could not read as a ClientMessage)."""
+        with self._lock:
+            return list(self._unsolicited_errors)
+
+    # --- the connection ----------------------------------------------------------------------
+
+    def close(self) -> None:
+        with self._lock:
+            if self._connected:
+                self._why_closed = "this client closed the connection"
+        try:
+            self._sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        if self._reader is not threading.current_thread():
+            self._reader.join(timeout=5)
+        self._sock.close()
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _disconnected(self, why: str = "") -> Disconnected:
+        return proto.disconnected(
+            self._goodbye, why or self._why_closed or "the connection to the gateway closed"
+        )
+
+    def _read_loop(self) -> None:
+        decoder = FrameDecoder()
+        why = "the gateway closed the connection"
+        try:
+            while True:
+                data = self._sock.recv(1 << 16)
+                if not data:
+                    break
+                for body in decoder.feed(data):
+                    message = api_pb2.ServerMessage()
+                    message.ParseFromString(body)
+                    self._dispatch(message)
+        except FrameError as e:
+            why = str(e)
+        except OSError as e:
+            why = f"the connection to the gateway failed: {e}"
+        except Exception as e:  # a body protobuf cannot parse: the stream is not the gateway's
+            why = f"the gateway sent an unreadable message: {e}"
+        with self._lock:
+            self._connected = False
+            if not self._why_closed:
+                self._why_closed = why
+            self._lock.notify_all()
+
+    def _dispatch(self, m: "api_pb2.ServerMessage") -> None:
+        with self._lock:
+            kind = m.WhichOneof("body")
+            if m.request_id != 0:
+                self._answers[m.request_id] = m
+            elif kind == "job_event":
+                self._events.append(m.job_event)
+                job_id = m.job_event.job.job_id
+                self._jobs.setdefault(job_id, []).append(m.job_event)
+                self._jobs.move_to_end(job_id)
+                while len(self._jobs) > _KEPT_JOBS:
+                    self._jobs.popitem(last=False)
+            elif kind == "telemetry":
+                self._telemetry.append(m.telemetry)
+            elif kind == "goodbye":
+                self._goodbye = m.goodbye.reason
+            elif kind == "error":
+                self._unsolicited_errors.append(m.error)
+            self._lock.notify_all()
