@@ -1177,3 +1177,106 @@ TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobod
   ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED);
   EXPECT_EQ(worker->wait_job(r.job_id(), 30s).state(), v1::JOB_STATE_SUCCEEDED);
 }
+
+// ---------------------------------------------------------------------------------------------
+// What a client needs from api.proto alone (issue 12): Welcome's pacing factor and the scene's
+// objects, an unreachable trajectory named by its segment or its waypoint, and a half-sent frame
+// timed out after limits.frame_timeout_s.
+
+TEST_P(Gateway, WelcomeTellsThePacingFactorAndTheScenesObjectsWithTheirPickHeights) {
+  if (!is_twin(GetParam())) GTEST_SKIP() << "only the twin has a pacing and a scene";
+  for (const auto& [pacing, factor] :
+       {std::pair<std::string, double>{"max", 0.0}, {"realtime", 1.0}, {"2.5", 2.5}}) {
+    const std::string config = edited_config(GetParam(), "pacing", [&](YAML::Node& root) {
+      root["backend"]["twin"]["pacing"] = pacing;
+    });
+    gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
+    std::filesystem::remove(config);
+    auto c = connect("welcome");
+    EXPECT_DOUBLE_EQ(c->welcome().pacing_factor(), factor) << "pacing " << pacing;
+  }
+  auto c = connect("objects");
+  const v1::Welcome& w = c->welcome();
+  ASSERT_EQ(w.scene_objects_size(), 2);
+  ASSERT_EQ(w.objects_size(), 2);
+  const v1::SceneObject& ball = w.scene_objects(0);
+  const v1::SceneObject& box = w.scene_objects(1);
+  EXPECT_EQ(ball.name(), "ball");
+  EXPECT_EQ(w.objects(0), "ball");
+  EXPECT_EQ(ball.kind(), v1::OBJECT_KIND_BALL);
+  EXPECT_NEAR(ball.size_x_mm(), 40.0, 1e-9);
+  EXPECT_NEAR(ball.size_z_mm(), 40.0, 1e-9);
+  EXPECT_NEAR(ball.pose().x_mm(), -130.0, 1e-9);
+  EXPECT_NEAR(ball.pose().y_mm(), -130.0, 1e-9);
+  EXPECT_NEAR(ball.pose().z_mm(), 20.0, 1e-9);
+  EXPECT_NEAR(ball.pick_z_mm(), 20.0, 1e-9);  // its centre
+  EXPECT_EQ(box.name(), "box");
+  EXPECT_EQ(box.kind(), v1::OBJECT_KIND_BOX);
+  EXPECT_NEAR(box.size_y_mm(), 30.0, 1e-9);
+  EXPECT_NEAR(box.pose().x_mm(), 160.0, 1e-9);
+  EXPECT_NEAR(box.pose().z_mm(), 15.0, 1e-9);
+  EXPECT_NEAR(2.0 * std::atan2(box.pose().qz(), box.pose().qw()) * 180.0 / M_PI, -51.34, 1e-9);
+  EXPECT_NEAR(box.pick_z_mm(), 20.0, 1e-9);  // 5 mm above its centre
+  // The heights Welcome gives are the ones a pick and place succeeds with (the box, tilted
+  // hand and all: the lab report's second pick point).
+  auto r = c->submit(pick_place(point(box.pose().x_mm(), box.pose().y_mm(), box.pick_z_mm()),
+                                point(200, 60, box.pick_z_mm()), v1::OBJECT_KIND_BOX));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  EXPECT_EQ(c->wait_job(r.job_id(), 60s).state(), v1::JOB_STATE_SUCCEEDED);
+}
+
+TEST_P(Gateway, AnUnreachableTrajectoryNamesTheSegmentItsFaultLiesOnOrTheWaypointAtFault) {
+  auto c = connect("segments");
+  {  // waypoints[1] is 429 mm from the base's foot: the path leaves the workspace before it.
+    v1::JobSpec spec;
+    *spec.mutable_trajectory()->add_waypoints() = point(150, 0, 150);
+    *spec.mutable_trajectory()->add_waypoints() = point(380, 0, 200);
+    *spec.mutable_trajectory()->add_waypoints() = point(150, 60, 150);
+    const auto r = c->submit(spec);
+    ASSERT_EQ(r.state(), v1::JOB_STATE_REJECTED);
+    EXPECT_EQ(r.error().code(), v1::OUTSIDE_WORKSPACE) << r.error().message();
+    EXPECT_EQ(r.error().field(), "trajectory.waypoints[0..1]") << r.error().message();
+    EXPECT_NE(r.error().message().find("the path between waypoints[0] and waypoints[1], at ("),
+              std::string::npos)
+        << r.error().message();
+  }
+  {  // The first waypoint itself: in the workspace, but no pose reaches it (see the pick test).
+    v1::JobSpec spec;
+    *spec.mutable_trajectory()->add_waypoints() = point(121, 0, 10);
+    *spec.mutable_trajectory()->add_waypoints() = point(150, 60, 150);
+    const auto r = c->submit(spec);
+    ASSERT_EQ(r.state(), v1::JOB_STATE_REJECTED);
+    EXPECT_EQ(r.error().code(), v1::UNREACHABLE) << r.error().message();
+    EXPECT_EQ(r.error().field(), "trajectory.waypoints[0]") << r.error().message();
+    EXPECT_NE(r.error().message().find("waypoints[0] at (121.0, 0.0, 10.0) mm"), std::string::npos)
+        << r.error().message();
+    EXPECT_EQ(r.error().message().find("between"), std::string::npos) << r.error().message();
+  }
+}
+
+TEST_P(Gateway, AHalfSentFrameIsTimedOutAfterTheFrameTimeoutAndOnlyThatSessionEnds) {
+  const std::string config = edited_config(GetParam(), "frame-timeout", [](YAML::Node& root) {
+    root["limits"]["frame_timeout_s"] = 0.5;
+  });
+  gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
+  std::filesystem::remove(config);
+  auto bystander = connect("bystander");
+  RawConnection raw(gateway_->port());
+  raw.hello("half");
+  auto w = raw.receive();
+  ASSERT_TRUE(w && w->has_welcome());
+  EXPECT_DOUBLE_EQ(w->welcome().limits().frame_timeout_s(), 0.5);
+  const auto sent = std::chrono::steady_clock::now();
+  raw.send_bytes(std::string(1, '\x0a') + "abc");  // 10 bytes announced, 3 sent, socket left open
+  auto bye = raw.receive(3000ms);
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
+  ASSERT_TRUE(bye && bye->has_goodbye());
+  EXPECT_EQ(bye->goodbye().reason().code(), v1::MALFORMED_FRAME);
+  EXPECT_NE(bye->goodbye().reason().message().find("half-sent"), std::string::npos)
+      << bye->goodbye().reason().message();
+  EXPECT_GE(waited, 0.45);
+  EXPECT_LT(waited, 2.0);
+  EXPECT_TRUE(raw.closed_by_peer());
+  EXPECT_NO_THROW(bystander->ping("still here"));
+}
