@@ -25,7 +25,8 @@ def test_jobs_events_telemetry_and_errors_through_asyncio(braccio_gateway):
             assert job.state == api_pb2.JOB_STATE_SUCCEEDED
             assert [e.job.state for e in events][0] == api_pb2.JOB_STATE_QUEUED
             assert events[-1].job.state == api_pb2.JOB_STATE_SUCCEEDED
-            assert [e.job.phase for e in events if e.job.state == api_pb2.JOB_STATE_RUNNING] == ["open"]
+            running = [e.job.phase for e in events if e.job.state == api_pb2.JOB_STATE_RUNNING]
+            assert running == ["open"]
 
             with pytest.raises(braccio.JobRejected) as e:
                 await arm.submit(jobs.joint_move([400, 90, 90, 90, 90, 73]))

@@ -46,9 +46,9 @@ def test_a_pick_and_place_runs_through_its_phases_and_the_ball_ends_where_placed
     arm = braccio_client
     events = []
     ball = next(o for o in arm.welcome.scene_objects if o.name == "ball")
+    pick = (ball.pose.x_mm, ball.pose.y_mm, ball.pick_z_mm)
     job = arm.run(
-        jobs.pick_place((ball.pose.x_mm, ball.pose.y_mm, ball.pick_z_mm), (-130, 130, ball.pick_z_mm), "ball"),
-        on_event=events.append,
+        jobs.pick_place(pick, (-130, 130, ball.pick_z_mm), "ball"), on_event=events.append
     )
     assert job.state == api_pb2.JOB_STATE_SUCCEEDED
     assert phases_of(events, job.job_id) == list(job.phases) == [

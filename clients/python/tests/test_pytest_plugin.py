@@ -83,4 +83,5 @@ def test_a_config_with_relative_paths_is_used_from_its_own_directory(pytester, b
             assert w.pacing_factor == 0  # the fixture's pacing (max) over the config's
         """
     )
-    pytester.runpytest("--braccio-config", str(config_dir / "gateway.yaml")).assert_outcomes(passed=1)
+    result = pytester.runpytest("--braccio-config", str(config_dir / "gateway.yaml"))
+    result.assert_outcomes(passed=1)

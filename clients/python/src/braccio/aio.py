@@ -185,7 +185,9 @@ class AsyncClient:
             for frame in frames:
                 yield frame
 
-    async def job_events(self, timeout: Optional[float] = None) -> AsyncIterator["api_pb2.JobEvent"]:
+    async def job_events(
+        self, timeout: Optional[float] = None
+    ) -> AsyncIterator["api_pb2.JobEvent"]:
         position = self._events.count
         while True:
             events, position = await self._next(self._events, position, timeout, "job event")

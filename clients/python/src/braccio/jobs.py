@@ -132,7 +132,9 @@ def home(*, speed_fraction: float = 0.0, label: str = "") -> "api_pb2.JobSpec":
     return spec
 
 
-def gripper(opening_mm: float, *, speed_fraction: float = 0.0, label: str = "") -> "api_pb2.JobSpec":
+def gripper(
+    opening_mm: float, *, speed_fraction: float = 0.0, label: str = ""
+) -> "api_pb2.JobSpec":
     spec = api_pb2.JobSpec(label=label)
     spec.gripper.SetInParent()
     spec.gripper.opening_mm = opening_mm

@@ -32,7 +32,10 @@ _OPTIONS = {
     "gateway": ("BRACCIO_GATEWAY", "the braccio-gateway executable (else braccio-gateway on PATH)"),
     "config": ("BRACCIO_CONFIG", "the gateway's config (else the twin with its built-in assets)"),
     "scene": ("BRACCIO_SCENE", "the twin's scene file (else the config's)"),
-    "pacing": ("BRACCIO_PACING", "the twin's pacing while a job runs: max (default), realtime, or a factor"),
+    "pacing": (
+        "BRACCIO_PACING",
+        "the twin's pacing while a job runs: max (default), realtime, or a factor",
+    ),
 }
 _PATH_OPTIONS = ("gateway", "config", "scene")
 
