@@ -428,7 +428,43 @@ struct Solver {
         }
       }
     }
+    if (first_floor) {
+      if (std::optional<IkSolution> clear = nearest_clear_of_floor(targets, target_count)) {
+        return *clear;
+      }
+    }
     return unexpected(no_solution(targets, target_count, first_floor));
+  }
+
+  // Every candidate is under the floor guard, yet a pose inside a feasible arc may clear it:
+  // the guard's own edges are not among the candidates. So walk out from straight down both
+  // ways on a fine grid of approach angles; at the first angle with a clear pose, the one
+  // nearest the current pose. Only refusals pay for this.
+  std::optional<IkSolution> nearest_clear_of_floor(const PlanarTarget* targets,
+                                                   int target_count) const {
+    constexpr double kStep = kPi / 720;  // 0.25 degrees
+    for (int k = 1; k <= 720; ++k) {
+      std::optional<IkSolution> best;
+      double best_distance = 0.0;
+      for (const double phi : {-kPi / 2 - k * kStep, -kPi / 2 + k * kStep}) {
+        const Vec2 u{std::cos(phi), std::sin(phi)};
+        for (int t = 0; t < target_count; ++t) {
+          for (ElbowBranch branch : {ElbowBranch::kLabReport, ElbowBranch::kMirror}) {
+            const std::optional<PlanarPose> pose = solve_planar(P, targets[t].t, u, branch);
+            if (!pose) continue;
+            IkSolution solution = to_solution(targets[t], *pose);
+            if (floor_violation(solution.q)) continue;
+            const double distance = distance_to_reference(solution.q);
+            if (!best || distance < best_distance) {
+              best = solution;
+              best_distance = distance;
+            }
+          }
+        }
+      }
+      if (best) return best;
+    }
+    return std::nullopt;
   }
 
   IkResult given_approach(const PlanarTarget* targets, int target_count) const {
