@@ -22,12 +22,13 @@ braccio_add_test(model_test
     twin/model/workspace_test.cpp
     twin/model/floor_guard_test.cpp
     twin/model/inverse_kinematics_test.cpp
+    twin/model/ik_no_solution_oracle_test.cpp
   LIBS braccio::model)
 
 add_subdirectory(twin/sim)
 
 braccio_add_test(model_sweep_test
-  SOURCES twin/model/ik_workspace_sweep_test.cpp
+  SOURCES twin/model/ik_workspace_sweep_test.cpp twin/model/ik_no_solution_oracle_sweep_test.cpp
   LIBS braccio::model
   LABELS slow)
 
