@@ -35,3 +35,12 @@ braccio_warnings(braccio_firmware_logic)
 
 
 include(BraccioFirmware)
+
+# The emulator needs the ELF and libsimavr; without either there is nothing to run.
+find_package(PkgConfig)
+if(TARGET braccio_firmware_avr AND PKG_CONFIG_FOUND)
+  pkg_check_modules(BRACCIO_SIMAVR_PROBE QUIET simavr)
+  if(BRACCIO_SIMAVR_PROBE_FOUND)
+    add_subdirectory(sim)
+  endif()
+endif()

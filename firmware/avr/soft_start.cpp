@@ -10,21 +10,33 @@ namespace fw {
 namespace {
 
 // Braccio.cpp: _softwarePWM(80, 450) until LOW_LIMIT_TIMEOUT 2000 ms, _softwarePWM(75, 430)
-// until HIGH_LIMIT_TIMEOUT 6000 ms (soft_start_level 0), then HIGH. In 0.5 us ticks.
+// until HIGH_LIMIT_TIMEOUT 6000 ms (soft_start_level 0), then HIGH. Timer0 is 8-bit, so each
+// time is `repeats` CTC periods of `period` ticks (0.5 us).
+struct Segment {
+  uint8_t period;  // ticks, <= 256 (stored minus one in OCR0A)
+  uint8_t repeats;
+};
+constexpr Segment kFirstOn = {160, 1};    // 80 us
+constexpr Segment kFirstOff = {225, 4};   // 450 us
+constexpr Segment kSecondOn = {150, 1};   // 75 us
+constexpr Segment kSecondOff = {215, 4};  // 430 us
+static_assert(kFirstOn.period * kFirstOn.repeats == 80 * kTicksPerUs &&
+                  kFirstOff.period * kFirstOff.repeats == 450 * kTicksPerUs &&
+                  kSecondOn.period * kSecondOn.repeats == 75 * kTicksPerUs &&
+                  kSecondOff.period * kSecondOff.repeats == 430 * kTicksPerUs,
+              "the library's times");
 constexpr uint32_t kFirstStageEnd = 2000UL * 1000 * kTicksPerUs;
 constexpr uint32_t kSecondStageEnd = 6000UL * 1000 * kTicksPerUs;
-constexpr uint16_t kFirstHigh = 80 * kTicksPerUs, kFirstLow = 450 * kTicksPerUs;
-constexpr uint16_t kSecondHigh = 75 * kTicksPerUs, kSecondLow = 430 * kTicksPerUs;
 
 volatile bool g_ramping = false;
 uint32_t g_elapsed = 0;  // ticks since the soft start began
-uint16_t g_low_ticks = kFirstLow;
+uint8_t g_repeats_left = 0;
+bool g_first_stage = true;  // of the on/off cycle under way
 
-void schedule_after(uint16_t ticks) {
-  uint16_t next = static_cast<uint16_t>(OCR5B + ticks);
-  if (next >= kFrameTicks) next = static_cast<uint16_t>(next - kFrameTicks);
-  OCR5B = next;
-  g_elapsed += ticks;
+void start_segment(const Segment& segment) {
+  OCR0A = static_cast<uint8_t>(segment.period - 1);
+  g_repeats_left = segment.repeats;
+  g_elapsed += static_cast<uint32_t>(segment.period) * segment.repeats;
 }
 
 }  // namespace
@@ -34,11 +46,13 @@ void soft_start_begin() {
   BRACCIO_POWER_DDR |= _BV(BRACCIO_POWER_BIT);
   g_ramping = true;
   g_elapsed = 0;
-  g_low_ticks = kFirstLow;
-  OCR5B = TCNT5;
-  schedule_after(kFirstHigh);
-  TIFR5 = _BV(OCF5B);
-  TIMSK5 |= _BV(OCIE5B);
+  g_first_stage = true;
+  TCCR0A = _BV(WGM01);  // CTC, TOP = OCR0A
+  TCNT0 = 0;
+  start_segment(kFirstOn);
+  TIFR0 = _BV(OCF0A);
+  TIMSK0 = _BV(OCIE0A);
+  TCCR0B = _BV(CS01);  // prescaler 8: 0.5 us
 }
 
 bool soft_start_ramping() { return g_ramping; }
@@ -48,20 +62,21 @@ bool soft_start_ramping() { return g_ramping; }
 
 using namespace braccio::fw;
 
-ISR(TIMER5_COMPB_vect) {
+ISR(TIMER0_COMPA_vect) {
+  if (--g_repeats_left != 0) return;
   if (BRACCIO_POWER_PORT & _BV(BRACCIO_POWER_BIT)) {
     BRACCIO_POWER_PORT &= static_cast<uint8_t>(~_BV(BRACCIO_POWER_BIT));
-    schedule_after(g_low_ticks);
+    start_segment(g_first_stage ? kFirstOff : kSecondOff);
     return;
   }
   // The end of an off time: as the library, the stage is decided once per on/off cycle.
   BRACCIO_POWER_PORT |= _BV(BRACCIO_POWER_BIT);
   if (g_elapsed >= kSecondStageEnd) {
-    TIMSK5 &= static_cast<uint8_t>(~_BV(OCIE5B));  // on for good
+    TCCR0B = 0;  // on for good
+    TIMSK0 = 0;
     g_ramping = false;
     return;
   }
-  const bool first = g_elapsed < kFirstStageEnd;
-  g_low_ticks = first ? kFirstLow : kSecondLow;
-  schedule_after(first ? kFirstHigh : kSecondHigh);
+  g_first_stage = g_elapsed < kFirstStageEnd;
+  start_segment(g_first_stage ? kFirstOn : kSecondOn);
 }

@@ -21,7 +21,7 @@ volatile uint8_t g_rx_overflows = 0;
 uint8_t g_tx[256];
 volatile uint8_t g_tx_head = 0;  // written by the main loop
 volatile uint8_t g_tx_tail = 0;  // written by the UDRE ISR
-static_assert(kReceiveWindowBytes < 255, "the host's window must fit the receive ring");
+static_assert(2 * kReceiveWindowBytes < 255, "a window and its retransmission must fit the ring");
 
 }  // namespace
 

@@ -16,7 +16,11 @@ uint8_t Controller::flags() const {
 void Controller::send_block() {
   // Every block to the host carries the next seq expected from it, so each one acknowledges.
   const uint8_t length = writer_.finish(receiver_.expected_seq());
-  if (length == 0 || !sink_(sink_context_, writer_.data(), length)) ++command_errors_;
+  if (length == 0 || !sink_(sink_context_, writer_.data(), length)) {
+    ++command_errors_;
+  } else {
+    ++blocks_sent_;
+  }
 }
 
 void Controller::send(uint8_t id, const int32_t* args, uint8_t argc) {
@@ -37,12 +41,17 @@ void Controller::send_banner() { send_identity(kMsg_banner); }
 
 uint8_t Controller::receive(const uint8_t* rx, uint8_t length) {
   const LinkReceiver::Step step = receiver_.step(rx, length);
+  const uint32_t sent_before = blocks_sent_;
   if (step.action == LinkReceiver::Action::kDispatch) {
     link_seen_ = true;
     frames_since_block_ = 0;
     dispatch(rx + kBlockHeader, step.payload_len);
   }
-  if (step.action != LinkReceiver::Action::kNone) {  // ACK after the replies, or NAK
+  // A block that was answered is acknowledged by its replies; an empty block is the ACK of one
+  // that was not, or a NAK (its seq does not move), so a host can tell the two apart.
+  const bool answered = blocks_sent_ != sent_before;
+  if (step.action == LinkReceiver::Action::kNak ||
+      (step.action == LinkReceiver::Action::kDispatch && !answered)) {
     writer_.begin();
     send_block();
   }

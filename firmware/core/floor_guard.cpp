@@ -51,37 +51,35 @@ inline int32_t round_to_int(float x) {
   return static_cast<int32_t>(x < 0.0f ? x - 0.5f : x + 0.5f);
 }
 
-struct Pose {
-  float R[9];
-  float t[3];
+// Only heights matter to the floor guard, so each link carries just its frame's z row (the
+// world z axis seen in the link's axes) and its origin's z: four floats, not a whole pose,
+// which keeps the check near 2 ms on the AVR (most of it two sines and cosines a joint).
+struct Height {
+  float row[3];  // R_WL's z row
+  float z;       // the link origin's world z
 };
 
-void multiply(const float* a, const float* b, float* out) {  // out = a b, 3x3 row-major
-  for (uint8_t r = 0; r < 3; ++r) {
-    for (uint8_t c = 0; c < 3; ++c) {
-      out[r * 3 + c] = a[r * 3] * b[c] + a[r * 3 + 1] * b[3 + c] + a[r * 3 + 2] * b[6 + c];
-    }
+float dot(const float* a, const float* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+// row R, for the row vector `row` and a row-major 3x3 R.
+void row_times(const float* row, const float* R, float* out) {
+  for (uint8_t c = 0; c < 3; ++c) out[c] = row[0] * R[c] + row[1] * R[3 + c] + row[2] * R[6 + c];
+}
+
+bool is_identity(const float* R) {
+  for (uint8_t i = 0; i < 9; ++i) {
+    if (R[i] != ((i % 4 == 0) ? 1.0f : 0.0f)) return false;
   }
+  return true;
 }
 
-void rotate(const float* R, const float* v, float* out) {
-  for (uint8_t r = 0; r < 3; ++r)
-    out[r] = R[r * 3] * v[0] + R[r * 3 + 1] * v[1] + R[r * 3 + 2] * v[2];
-}
-
-// Rotation by `angle` about the unit `axis` (Rodrigues).
-void axis_angle(const float* axis, float angle, float* R) {
-  const float c = cos_f(angle), s = sin_f(angle), k = 1.0f - c;
-  const float x = axis[0], y = axis[1], z = axis[2];
-  R[0] = c + k * x * x;
-  R[1] = k * x * y - s * z;
-  R[2] = k * x * z + s * y;
-  R[3] = k * x * y + s * z;
-  R[4] = c + k * y * y;
-  R[5] = k * y * z - s * x;
-  R[6] = k * x * z - s * y;
-  R[7] = k * y * z + s * x;
-  R[8] = c + k * z * z;
+// row R(axis, angle) by Rodrigues: c row + s (row x axis) + (1 - c)(row . axis) axis.
+void rotate_row(const float* row, const float* axis, float angle, float* out) {
+  const float c = cos_f(angle), s = sin_f(angle);
+  const float along = (1.0f - c) * dot(row, axis);
+  const float cross[3] = {row[1] * axis[2] - row[2] * axis[1], row[2] * axis[0] - row[0] * axis[2],
+                          row[0] * axis[1] - row[1] * axis[0]};
+  for (uint8_t i = 0; i < 3; ++i) out[i] = c * row[i] + s * cross[i] + along * axis[i];
 }
 
 float joint_of_servo(uint8_t servo, int16_t cdeg) {
@@ -89,15 +87,10 @@ float joint_of_servo(uint8_t servo, int16_t cdeg) {
          kServoUnitPerDeg[servo];
 }
 
-float lowest_z(const FkShape& shape, const Pose& link) {
-  // Only the world z row of the shape's rotation and its centre's z matter.
-  float row[3];
-  for (uint8_t c = 0; c < 3; ++c) {
-    row[c] = link.R[6] * shape.rotation[c] + link.R[7] * shape.rotation[3 + c] +
-             link.R[8] * shape.rotation[6 + c];
-  }
-  const float centre_z = link.t[2] + link.R[6] * shape.origin[0] + link.R[7] * shape.origin[1] +
-                         link.R[8] * shape.origin[2];
+float lowest_z(const FkShape& shape, const Height& link) {
+  float row[3];  // the shape frame's z row
+  row_times(link.row, shape.rotation, row);
+  const float centre_z = link.z + dot(link.row, shape.origin);
   switch (shape.kind) {
     case 0:
       return centre_z - (abs_f(row[0]) * shape.dims[0] + abs_f(row[1]) * shape.dims[1] +
@@ -116,45 +109,41 @@ float lowest_z(const FkShape& shape, const Pose& link) {
 }  // namespace
 
 FloorClearance floor_clearance(const int16_t* cdeg) {
-  Pose poses[kLinkCount];
-  for (uint8_t i = 0; i < 9; ++i) poses[0].R[i] = (i % 4 == 0) ? 1.0f : 0.0f;
-  poses[0].t[0] = poses[0].t[1] = poses[0].t[2] = 0.0f;
+  Height links[kLinkCount];
+  links[0].row[0] = links[0].row[1] = 0.0f;  // the root is the world frame
+  links[0].row[2] = 1.0f;
+  links[0].z = 0.0f;
   for (uint8_t j = 0; j < BRACCIO_FK_JOINT_COUNT; ++j) {
     FkJoint joint;
     flash_read(&joint, &kJoints[j], sizeof joint);
-    const Pose& parent = poses[joint.parent];
-    Pose& child = poses[joint.child];
+    const Height& parent = links[joint.parent];
+    Height& child = links[joint.child];
     const float q = joint.source < 0
                         ? 0.0f
                         : joint.multiplier * joint_of_servo(static_cast<uint8_t>(joint.source),
                                                             cdeg[joint.source]) +
                               joint.offset;
-    float origin_world[3];
-    rotate(parent.R, joint.origin, origin_world);
-    float R_joint[9];
-    multiply(parent.R, joint.rotation, R_joint);
-    for (uint8_t i = 0; i < 3; ++i) child.t[i] = parent.t[i] + origin_world[i];
-    if (joint.type == 1) {
-      float motion[9];
-      axis_angle(joint.axis, q, motion);
-      multiply(R_joint, motion, child.R);
+    child.z = parent.z + dot(parent.row, joint.origin);
+    float row[3];
+    if (is_identity(joint.rotation)) {
+      for (uint8_t i = 0; i < 3; ++i) row[i] = parent.row[i];
     } else {
-      for (uint8_t i = 0; i < 9; ++i) child.R[i] = R_joint[i];
-      if (joint.type == 2) {
-        float slide[3];
-        const float along[3] = {joint.axis[0] * q, joint.axis[1] * q, joint.axis[2] * q};
-        rotate(R_joint, along, slide);
-        for (uint8_t i = 0; i < 3; ++i) child.t[i] += slide[i];
-      }
+      row_times(parent.row, joint.rotation, row);
+    }
+    if (joint.type == 1) {
+      rotate_row(row, joint.axis, q, child.row);
+    } else {
+      for (uint8_t i = 0; i < 3; ++i) child.row[i] = row[i];
+      if (joint.type == 2) child.z += q * dot(row, joint.axis);
     }
   }
   FloorClearance lowest;
   lowest.link = BRACCIO_FK_GRIPPER_CENTRE_LINK;
-  lowest.lowest_z_m = poses[BRACCIO_FK_GRIPPER_CENTRE_LINK].t[2];
+  lowest.lowest_z_m = links[BRACCIO_FK_GRIPPER_CENTRE_LINK].z;
   for (uint8_t s = 0; s < BRACCIO_FK_SHAPE_COUNT; ++s) {
     FkShape shape;
     flash_read(&shape, &kShapes[s], sizeof shape);
-    const float z = lowest_z(shape, poses[shape.link]);
+    const float z = lowest_z(shape, links[shape.link]);
     if (!(z >= lowest.lowest_z_m)) {
       lowest.lowest_z_m = z;
       lowest.link = shape.link;

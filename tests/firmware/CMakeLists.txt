@@ -6,3 +6,11 @@ braccio_add_test(firmware_logic_test
     safety_test.cpp
     controller_test.cpp
   LIBS braccio::firmware_logic braccio::model)
+
+if(TARGET braccio::mega_sim)
+  braccio_add_test(firmware_sim_test
+    SOURCES mega_sim_test.cpp
+    LIBS braccio::mega_sim braccio::firmware_logic)
+  target_compile_definitions(firmware_sim_test PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
+  add_dependencies(firmware_sim_test braccio_firmware_avr)
+endif()

@@ -62,14 +62,15 @@ class ControllerTest : public ::testing::Test {
     EXPECT_EQ(fw.receive(writer.data(), length), length);
     std::vector<Message> replies;
     EXPECT_FALSE(wire.blocks.empty());
-    for (size_t i = 0; i < wire.blocks.size(); ++i) {
-      const Decoded d = decode(wire.blocks[i]);
+    size_t empty_blocks = 0;
+    for (const auto& block : wire.blocks) {
+      const Decoded d = decode(block);
       EXPECT_EQ(d.seq, seq & kSeqMask) << "every reply acknowledges the block";
-      if (i + 1 == wire.blocks.size()) {
-        EXPECT_TRUE(d.messages.empty()) << "the ACK comes last";
-      }
+      empty_blocks += d.messages.empty();
       replies.insert(replies.end(), d.messages.begin(), d.messages.end());
     }
+    EXPECT_EQ(empty_blocks, replies.empty() ? 1u : 0u)
+        << "an empty ACK for a block with no reply, none for one that was answered";
     return replies;
   }
 
@@ -246,7 +247,7 @@ TEST_F(ControllerTest, TransmitBufferFullIsCountedNotFatal) {
   EXPECT_EQ(fw.receive(writer.data(), length), length);
   wire.full = false;
   const auto counters = send({{kMsg_get_counters}});
-  EXPECT_EQ(counters[0].args[7], 2);  // the identify reply and its ACK
+  EXPECT_EQ(counters[0].args[7], 2);  // the identify reply, then the ACK sent in its place
 }
 
 }  // namespace

@@ -78,6 +78,7 @@ class Controller {
   uint32_t watchdog_trips_ = 0;
   uint32_t rx_overflows_ = 0;
   uint32_t command_errors_ = 0;
+  uint32_t blocks_sent_ = 0;
 };
 
 }  // namespace fw

@@ -22,9 +22,10 @@ constexpr uint8_t kPayloadMax = kBlockMax - kBlockMin;
 constexpr uint8_t kSync = 0x7e;
 constexpr uint8_t kSeqDest = 0x10;  // the high nibble every seq byte carries
 constexpr uint8_t kSeqMask = 0x0f;
-// The host may have at most this many bytes unacknowledged on the wire: the firmware's
-// receive buffer holds them all even while it is busy checking a setpoint.
-constexpr uint8_t kReceiveWindowBytes = 192;
+// The host may have at most this many bytes unacknowledged on the wire. The firmware's
+// receive buffer (255 bytes) holds them twice over: a retransmission may arrive while the
+// first copies still wait behind a setpoint check (about 6 ms each on the AVR).
+constexpr uint8_t kReceiveWindowBytes = 120;
 
 /// CRC-16/MCRF4XX (init 0xFFFF, reflected polynomial 0x8408, no final xor), as Klipper and
 /// avr-libc's _crc_ccitt_update: "123456789" gives 0x6F91.

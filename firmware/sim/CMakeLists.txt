@@ -1,0 +1,11 @@
+# braccio-mega-sim: the firmware ELF in simavr, its UART0 on a pseudo-terminal.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SIMAVR REQUIRED IMPORTED_TARGET simavr)
+
+add_library(braccio_mega_sim mega_sim.cpp)
+add_library(braccio::mega_sim ALIAS braccio_mega_sim)
+add_dependencies(braccio_mega_sim braccio_fw_arm_constants)
+target_include_directories(braccio_mega_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
+  PRIVATE ${BRACCIO_FW_GENERATED_DIR})
+target_link_libraries(braccio_mega_sim PUBLIC PkgConfig::SIMAVR)
+braccio_warnings(braccio_mega_sim)
