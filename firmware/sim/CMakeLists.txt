@@ -9,3 +9,10 @@ target_include_directories(braccio_mega_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
   PRIVATE ${BRACCIO_FW_GENERATED_DIR})
 target_link_libraries(braccio_mega_sim PUBLIC PkgConfig::SIMAVR)
 braccio_warnings(braccio_mega_sim)
+
+find_package(CLI11 REQUIRED)
+add_executable(braccio-mega-sim main.cpp)
+target_link_libraries(braccio-mega-sim PRIVATE braccio::mega_sim CLI11::CLI11)
+target_compile_definitions(braccio-mega-sim PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
+add_dependencies(braccio-mega-sim braccio_firmware_avr)
+braccio_warnings(braccio-mega-sim)

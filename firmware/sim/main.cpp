@@ -1,0 +1,160 @@
+// braccio-mega-sim: the Braccio firmware's ELF in simavr, its UART0 on a pseudo-terminal, so
+// a gateway (or any serial program) talks to it as to a Mega on /dev/ttyACM0. Prints
+// "pty /dev/pts/N" first. Paced to the wall clock by default.
+//
+//   braccio-mega-sim [--elf FILE] [--pacing realtime|max|FACTOR] [--link PATH]
+//                    [--corrupt RATE] [--drop RATE] [--delay-ms MS] [--seed N]
+//                    [--record FILE.csv] [--duration SECONDS]
+
+#include <fcntl.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <string>
+#include <thread>
+
+#include "mega_sim.hpp"
+
+namespace {
+
+using braccio::mega_sim::MegaSim;
+
+volatile std::sig_atomic_t g_stop = 0;
+void on_signal(int) { g_stop = 1; }
+
+// The speed factor for `pacing`: 0 for as fast as possible.
+double parse_pacing(const std::string& pacing) {
+  if (pacing == "realtime") return 1.0;
+  if (pacing == "max") return 0.0;
+  char* end = nullptr;
+  const double factor = std::strtod(pacing.c_str(), &end);
+  if (end == pacing.c_str() || *end != 0 || !(factor >= 0.01 && factor <= 1000.0)) {
+    throw CLI::ValidationError("--pacing", "'" + pacing +
+                                               "' is not a pacing: use realtime, max, or a "
+                                               "speed factor 0.01..1000");
+  }
+  return factor;
+}
+
+// A pseudo-terminal in raw mode; the slave end is kept open here so that the master never
+// reads EOF while no client has it open.
+struct Pty {
+  int master = -1;
+  int slave = -1;
+  std::string path;
+  Pty() {
+    master = posix_openpt(O_RDWR | O_NOCTTY);
+    if (master < 0 || grantpt(master) != 0 || unlockpt(master) != 0) {
+      throw std::runtime_error("cannot create a pseudo-terminal");
+    }
+    path = ptsname(master);
+    slave = open(path.c_str(), O_RDWR | O_NOCTTY);
+    termios tio{};
+    tcgetattr(slave, &tio);
+    cfmakeraw(&tio);
+    tcsetattr(slave, TCSANOW, &tio);
+    fcntl(master, F_SETFL, fcntl(master, F_GETFL) | O_NONBLOCK);
+  }
+  ~Pty() {
+    if (slave >= 0) close(slave);
+    if (master >= 0) close(master);
+  }
+};
+
+void write_pulses(std::ofstream& csv, MegaSim& sim) {
+  const char* names[] = {"M1", "M2", "M3", "M4", "M5", "M6"};
+  for (int c = 0; c < 6; ++c) {
+    for (const auto& p : sim.servo(c).pulses) {
+      csv << braccio::mega_sim::cycles_to_s(p.rise_cycle) << ',' << names[c] << ',' << p.width_us()
+          << '\n';
+    }
+  }
+  for (const auto& p : sim.power().pulses) {
+    csv << braccio::mega_sim::cycles_to_s(p.rise_cycle) << ",power," << p.width_us() << '\n';
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"The Braccio firmware in simavr, its serial port on a pseudo-terminal"};
+  MegaSim::Options options;
+  options.elf = BRACCIO_FW_ELF;
+  std::string pacing = "realtime", link, record;
+  double corrupt = 0.0, drop = 0.0, delay_ms = 0.0, duration = 0.0;
+  app.add_option("--elf", options.elf, "the firmware ELF")->check(CLI::ExistingFile);
+  app.add_option("--pacing", pacing, "realtime, max, or a speed factor 0.01..1000");
+  app.add_option("--link", link, "also make a symlink to the pty here");
+  app.add_option("--corrupt", corrupt, "fraction of link bytes corrupted, each way")
+      ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--drop", drop, "fraction of link bytes dropped, each way")
+      ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--delay-ms", delay_ms, "delay of every link byte, each way")
+      ->check(CLI::Range(0.0, 10000.0));
+  app.add_option("--seed", options.seed, "seed of the fault injection");
+  app.add_option("--record", record, "write every pulse (time_s,pin,width_us) to this CSV");
+  app.add_option("--duration", duration, "stop after this many simulated seconds (0: never)")
+      ->check(CLI::Range(0.0, 1e9));
+  CLI11_PARSE(app, argc, argv);
+
+  try {
+    const double factor = parse_pacing(pacing);
+    options.to_firmware = options.to_host = {corrupt, drop, delay_ms / 1000.0};
+    // libsimavr prints its loading chatter on stdout; keep stdout for the pty line.
+    std::fflush(stdout);
+    const int saved_stdout = dup(STDOUT_FILENO);
+    dup2(STDERR_FILENO, STDOUT_FILENO);
+    MegaSim sim(options);
+    std::fflush(stdout);
+    dup2(saved_stdout, STDOUT_FILENO);
+    close(saved_stdout);
+    Pty pty;
+    if (!link.empty()) {
+      std::filesystem::remove(link);
+      std::filesystem::create_symlink(pty.path, link);
+    }
+    std::ofstream csv;
+    if (!record.empty()) {
+      csv.open(record);
+      if (!csv) throw std::runtime_error("cannot write " + record);
+      csv << "time_s,pin,width_us\n";
+    }
+    std::cout << "pty " << pty.path << std::endl;
+    std::signal(SIGINT, on_signal);
+    std::signal(SIGTERM, on_signal);
+
+    const auto wall_start = std::chrono::steady_clock::now();
+    constexpr std::uint64_t kSlice = braccio::mega_sim::kCpuHz / 2000;  // 0.5 ms
+    std::uint8_t buffer[512];
+    while (!g_stop && (duration <= 0.0 || sim.time_s() < duration)) {
+      const ssize_t n = read(pty.master, buffer, sizeof buffer);
+      if (n > 0) sim.send(buffer, static_cast<std::size_t>(n));
+      sim.run_until(sim.cycle() + kSlice);
+      const auto out = sim.take_received();
+      for (std::size_t done = 0; done < out.size();) {
+        const ssize_t w = write(pty.master, out.data() + done, out.size() - done);
+        if (w <= 0) break;  // nobody reads: the bytes are lost, as on a real line
+        done += static_cast<std::size_t>(w);
+      }
+      if (csv.is_open()) write_pulses(csv, sim);
+      sim.clear_pulses();  // bounded memory however long it runs
+      if (factor > 0.0) {
+        const auto due = wall_start + std::chrono::duration<double>(sim.time_s() / factor);
+        std::this_thread::sleep_until(due);
+      }
+    }
+    if (!link.empty()) std::filesystem::remove(link);
+  } catch (const std::exception& e) {
+    std::cerr << "braccio-mega-sim: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}
