@@ -14,3 +14,12 @@ if(TARGET braccio::mega_sim)
   target_compile_definitions(firmware_sim_test PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
   add_dependencies(firmware_sim_test braccio_firmware_avr)
 endif()
+
+if(TARGET braccio-mega-sim)
+  braccio_add_test(firmware_sim_process_test
+    SOURCES mega_sim_pty_test.cpp
+    LIBS braccio::firmware_link)
+  target_compile_definitions(firmware_sim_process_test PRIVATE
+    BRACCIO_MEGA_SIM="$<TARGET_FILE:braccio-mega-sim>")
+  add_dependencies(firmware_sim_process_test braccio-mega-sim)
+endif()
