@@ -17,9 +17,10 @@ add_custom_command(
   COMMENT "Generating the firmware's arm constants from braccio.urdf")
 add_custom_target(braccio_fw_arm_constants DEPENDS ${BRACCIO_FW_ARM_HEADER})
 
-# The link's framing, CRC, VLQ and command table: what the gateway's MegaBackend encodes and
-# decodes blocks with, so both ends run the same code.
-add_library(braccio_firmware_link core/link.cpp core/commands.cpp)
+# The link's framing, CRC, VLQ and command table (shared with the AVR build), and the host's
+# end of the link (HostLink: window, retransmission, health): what the gateway's MegaBackend
+# speaks the link with, so both ends run the same code.
+add_library(braccio_firmware_link core/link.cpp core/commands.cpp core/host_link.cpp)
 add_library(braccio::firmware_link ALIAS braccio_firmware_link)
 target_include_directories(braccio_firmware_link PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 braccio_warnings(braccio_firmware_link)

@@ -5,6 +5,7 @@ braccio_add_test(firmware_logic_test
     arm_constants_test.cpp
     safety_test.cpp
     controller_test.cpp
+    host_link_test.cpp
   LIBS braccio::firmware_logic braccio::model)
 
 if(TARGET braccio::mega_sim)

@@ -165,8 +165,11 @@ TEST(MegaSim, EveryPulseIsWithin1usOfItsSetpointWhileTheLinkIsBusy) {
   ASSERT_TRUE(host.wait_for(kMsg_banner, 0.1));
   const StreamResult r = stream(sim, host, 150, 20);
   const double worst = check_pulses_follow(sim, r);
-  std::printf("pulses follow 150 setpoints on 6 servos, worst error %.3f us; %d blocks sent\n",
-              worst, host.blocks_sent());
+  std::printf(
+      "pulses follow 150 setpoints on 6 servos, worst error %.3f us; %llu blocks sent, "
+      "round trip %.1f ms\n",
+      worst, static_cast<unsigned long long>(host.health().blocks_sent),
+      host.health().last_rtt_s * 1000);
   Message counters;
   host.send({{kMsg_get_counters}});
   ASSERT_TRUE(host.wait_for(kMsg_counters, 0.5, &counters));
@@ -199,7 +202,8 @@ TEST(MegaSim, WithOnePercentOfBytesCorruptedAndOneDroppedNoPulseIsWrong) {
   std::printf(
       "with 1%% corrupted and 1%% dropped each way: worst pulse error %.3f us; %d blocks, "
       "%d retransmitted; firmware saw %d bad blocks, %d out of sequence, sent %d NAKs\n",
-      worst, host.blocks_sent(), host.retransmissions(), counters.args[0], counters.args[1],
+      worst, static_cast<int>(host.health().blocks_sent),
+      static_cast<int>(host.health().retransmitted), counters.args[0], counters.args[1],
       counters.args[2]);
   std::printf("counters:");
   for (int i = 0; i < 8; ++i) std::printf(" %d", counters.args[i]);
@@ -269,7 +273,7 @@ TEST(MegaSim, WatchdogHoldsWithin500msOfSilence) {
   for (uint32_t k = 1; k <= 40; ++k) host.send({setpoint(f + 60 + k, pose)});  // queued ahead
   host.step(0.02);
   ASSERT_TRUE(host.idle());
-  const double silent_from = host.last_ack_s();
+  const double silent_from = host.health().last_ack_s;
   Message hold;
   ASSERT_TRUE(host.wait_for(kMsg_hold_event, 1.0, &hold));
   const double after = sim.time_s() - silent_from;

@@ -1,0 +1,102 @@
+#include "braccio_fw/host_link.h"
+
+#include <algorithm>
+
+namespace braccio::fw {
+
+HostLink::HostLink() : HostLink(Options{}) {}
+HostLink::HostLink(const Options& options) : options_(options) {}
+
+std::size_t HostLink::unacked_bytes() const {
+  std::size_t n = 0;
+  for (const auto& u : unacked_) n += u.bytes.size();
+  return n;
+}
+
+bool HostLink::can_send(std::size_t payload_bytes) const {
+  return unacked_.size() < options_.max_unacked &&
+         unacked_bytes() + payload_bytes + kBlockMin <= options_.window_bytes;
+}
+
+std::vector<std::uint8_t> HostLink::send(const std::vector<std::vector<std::int32_t>>& messages,
+                                         double now_s) {
+  BlockWriter writer;
+  writer.begin();
+  for (const auto& m : messages) {
+    if (m.empty()) return {};
+    encode_message(writer, static_cast<std::uint8_t>(m[0]), m.data() + 1,
+                   static_cast<std::uint8_t>(m.size() - 1));
+  }
+  const std::uint8_t length = writer.finish(next_seq_);
+  if (length == 0) return {};
+  std::vector<std::uint8_t> bytes(writer.data(), writer.data() + length);
+  unacked_.push_back({next_seq_, bytes, now_s, false});
+  next_seq_ = static_cast<std::uint8_t>((next_seq_ + 1) & kSeqMask);
+  ++health_.blocks_sent;
+  return bytes;
+}
+
+void HostLink::receive(const std::uint8_t* data, std::size_t length, double now_s,
+                       std::vector<Message>* messages) {
+  rx_.insert(rx_.end(), data, data + length);
+  for (;;) {
+    const auto n = static_cast<std::uint8_t>(std::min<std::size_t>(rx_.size(), 255));
+    const ScanResult r = scanner_.scan(rx_.data(), n);
+    if (r.kind == ScanKind::kNeedMore) return;
+    if (r.bad) ++health_.bad_blocks;
+    if (r.kind == ScanKind::kBlock) {
+      std::uint8_t pos = 0;
+      Message m;
+      while (decode_message(rx_.data() + kBlockHeader, r.payload_len, &pos, &m) ==
+             DecodeResult::kMessage) {
+        if (messages) messages->push_back(m);
+      }
+      acknowledge(r.seq, r.payload_len == 0, now_s);
+    }
+    rx_.erase(rx_.begin(), rx_.begin() + r.consumed);
+  }
+}
+
+// Every firmware block carries the next seq it expects: everything before it is acknowledged.
+// An empty block that acknowledges nothing new is a NAK.
+void HostLink::acknowledge(std::uint8_t expected, bool empty, double now_s) {
+  const auto pos = std::find_if(unacked_.begin(), unacked_.end(),
+                                [&](const Unacked& u) { return u.seq == expected; });
+  const bool advanced = pos != unacked_.begin();
+  if (advanced) {
+    const Unacked& newest = *std::prev(pos);
+    if (!newest.resent) health_.last_rtt_s = now_s - newest.sent_s;
+    unacked_.erase(unacked_.begin(), pos);
+    health_.last_ack_s = now_s;
+  }
+  if (empty && !advanced && !unacked_.empty()) {
+    ++health_.naks;
+    // NAKs of the copies a retransmission overtakes come within the hold-off: ignored.
+    if (now_s - last_retransmit_s_ > options_.nak_holdoff_s) nak_pending_ = true;
+  }
+}
+
+std::vector<std::uint8_t> HostLink::retransmit(double now_s) {
+  last_retransmit_s_ = now_s;
+  nak_pending_ = false;
+  std::vector<std::uint8_t> bytes = {kSync};  // ends whatever garbage the firmware is skipping
+  for (auto& u : unacked_) {
+    bytes.insert(bytes.end(), u.bytes.begin(), u.bytes.end());
+    u.sent_s = now_s;
+    u.resent = true;
+    ++health_.retransmitted;
+  }
+  return bytes;
+}
+
+std::vector<std::uint8_t> HostLink::poll(double now_s) {
+  if (unacked_.empty()) {
+    nak_pending_ = false;
+    return {};
+  }
+  if (nak_pending_) return retransmit(now_s);
+  if (now_s - unacked_.front().sent_s > options_.retransmit_s) return retransmit(now_s);
+  return {};
+}
+
+}  // namespace braccio::fw

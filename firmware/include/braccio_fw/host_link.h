@@ -1,0 +1,79 @@
+#pragma once
+// The host's end of the link (host only, C++20): blocks out with seq numbers, the window of
+// unacknowledged blocks, retransmission on a NAK or a timeout, acknowledgements and replies
+// in, and the link's health (round trip, retransmissions, bad blocks). It owns no I/O and no
+// clock: the caller writes what it returns and passes the time, so the same code runs against
+// a serial port, a pseudo-terminal or simavr's simulated time. firmware/PROTOCOL.md is the
+// specification.
+
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <vector>
+
+#include "braccio_fw/commands.h"
+#include "braccio_fw/link.h"
+
+namespace braccio::fw {
+
+class HostLink {
+ public:
+  struct Options {
+    std::size_t max_unacked = 12;                    // blocks; a 4-bit seq tells 16 apart
+    std::size_t window_bytes = kReceiveWindowBytes;  // unacknowledged bytes on the wire
+    // Longer than the firmware needs for a full window (about 60 ms), so that a busy
+    // firmware is not taken for a lost block.
+    double retransmit_s = 0.1;
+    // The firmware NAKs every block after a lost one: answer NAKs at most this often (a
+    // window's transmission time at 250000 baud, and a little).
+    double nak_holdoff_s = 0.012;
+  };
+  struct Health {
+    std::uint64_t blocks_sent = 0;
+    std::uint64_t retransmitted = 0;  // blocks sent again
+    std::uint64_t naks = 0;           // NAKs received
+    std::uint64_t bad_blocks = 0;     // garbage or bad CRC from the firmware
+    double last_rtt_s = 0.0;          // send to acknowledgement, of a block sent once (Karn)
+    double last_ack_s = 0.0;          // when the firmware last acknowledged anything
+  };
+
+  HostLink();
+  explicit HostLink(const Options& options);
+
+  /// Whether a block of `payload_bytes` fits the window now.
+  bool can_send(std::size_t payload_bytes) const;
+  /// Encodes messages ({id, args...} each) into one block with the next seq and records it as
+  /// unacknowledged; returns its bytes to write. Empty if the messages exceed one block.
+  std::vector<std::uint8_t> send(const std::vector<std::vector<std::int32_t>>& messages,
+                                 double now_s);
+  /// Takes bytes from the firmware; appends the messages they complete to `messages`.
+  void receive(const std::uint8_t* data, std::size_t length, double now_s,
+               std::vector<Message>* messages);
+  /// Bytes to write now: the retransmission due after a NAK or a timeout (else empty).
+  std::vector<std::uint8_t> poll(double now_s);
+
+  std::size_t unacked() const { return unacked_.size(); }
+  std::size_t unacked_bytes() const;
+  const Health& health() const { return health_; }
+
+ private:
+  struct Unacked {
+    std::uint8_t seq;
+    std::vector<std::uint8_t> bytes;
+    double sent_s;
+    bool resent;
+  };
+  void acknowledge(std::uint8_t expected, bool empty, double now_s);
+  std::vector<std::uint8_t> retransmit(double now_s);
+
+  Options options_;
+  BlockScanner scanner_;
+  std::vector<std::uint8_t> rx_;
+  std::deque<Unacked> unacked_;
+  std::uint8_t next_seq_ = 0;
+  bool nak_pending_ = false;
+  double last_retransmit_s_ = -1e9;
+  Health health_;
+};
+
+}  // namespace braccio::fw
