@@ -7,6 +7,7 @@
 #include <sim_avr.h>
 #include <sim_elf.h>
 
+#include <cstdlib>
 #include <cstring>
 
 #include "braccio_arm_constants.h"
@@ -72,6 +73,8 @@ MegaSim::MegaSim(const Options& options) : options_(options), rng_(options.seed)
   if (!avr_) throw SimError("this simavr has no atmega2560 core");
   avr_init(avr_);
   avr_load_firmware(avr_, &firmware);
+  std::free(firmware.flash);  // avr_load_firmware copied it
+  std::free(firmware.eeprom);
   avr_->sleep = no_sleep;
   for (std::uint8_t i = 0; i < 8; ++i) avr_extint_set_strict_lvl_trig(avr_, i, 0);
 
@@ -101,8 +104,9 @@ MegaSim::MegaSim(const Options& options) : options_(options), rng_(options.seed)
 }
 
 MegaSim::~MegaSim() {
+  avr_terminate(avr_);  // frees the IO modules, flash and data
+  std::free(avr_);      // the core itself: avr_make_mcu_by_name malloc'ed it
   for (Watch* w : watches_) delete w;
-  // libsimavr 1.6 has no call that frees an avr_t; the process ends soon after.
 }
 
 std::uint64_t MegaSim::cycle() const { return avr_->cycle; }
