@@ -6,6 +6,7 @@
 
 #include "board.h"
 #include "braccio_fw/pulse_width.h"
+#include "uart.h"
 
 namespace braccio {
 namespace fw {
@@ -35,7 +36,13 @@ volatile uint8_t g_frames = 0;
 uint16_t g_pb4_fall = 0;
 uint16_t g_ph6_fall = 0;
 
+// Waits with interrupts off for Timer5 to reach `tick`. Until 4 us before it the UART's
+// receiver is served meanwhile (a byte comes every 40 us and the chip buffers two); the last
+// 4 us are a bare loop, so the edge follows the tick within a loop turn.
+constexpr uint16_t kBareWaitTicks = 8;
 inline void wait_for_tick(uint16_t tick) {
+  const uint16_t serve_until = static_cast<uint16_t>(tick - kBareWaitTicks);
+  while (static_cast<int16_t>(TCNT5 - serve_until) < 0) uart_service_rx();
   while (static_cast<int16_t>(TCNT5 - tick) < 0) {
   }
 }

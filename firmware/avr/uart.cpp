@@ -23,7 +23,22 @@ volatile uint8_t g_tx_head = 0;  // written by the main loop
 volatile uint8_t g_tx_tail = 0;  // written by the UDRE ISR
 static_assert(2 * kReceiveWindowBytes < 255, "a window and its retransmission must fit the ring");
 
+void take_received_byte() {
+  const uint8_t byte = UDR0;
+  const uint8_t head = g_rx_head;
+  if (static_cast<uint8_t>(head + 1) == g_rx_tail) {
+    ++g_rx_overflows;
+    return;
+  }
+  g_rx[head] = byte;
+  g_rx_head = static_cast<uint8_t>(head + 1);
+}
+
 }  // namespace
+
+void uart_service_rx() {
+  if (UCSR0A & _BV(RXC0)) take_received_byte();
+}
 
 void uart_init() {
   UBRR0 = kUbrr;
@@ -68,16 +83,7 @@ bool uart_tx_block(void*, const uint8_t* block, uint8_t length) {
 
 using namespace braccio::fw;
 
-ISR(USART0_RX_vect) {
-  const uint8_t byte = UDR0;
-  const uint8_t head = g_rx_head;
-  if (static_cast<uint8_t>(head + 1) == g_rx_tail) {
-    ++g_rx_overflows;
-    return;
-  }
-  g_rx[head] = byte;
-  g_rx_head = static_cast<uint8_t>(head + 1);
-}
+ISR(USART0_RX_vect) { take_received_byte(); }
 
 ISR(USART0_UDRE_vect) {
   const uint8_t tail = g_tx_tail;

@@ -17,6 +17,10 @@ void uart_rx_drop(uint8_t count);
 uint8_t uart_rx_count();
 /// Bytes lost since the last call because the receive buffer was full.
 uint8_t uart_take_rx_overflows();
+/// Takes a received byte, if one is waiting, into the receive ring: for code that keeps
+/// interrupts off for longer than a byte time (40 us), so the chip's 2-byte receive buffer
+/// never overruns.
+void uart_service_rx();
 /// Queues a whole block for sending, or nothing (false) if it does not fit.
 bool uart_tx_block(void* context, const uint8_t* block, uint8_t length);
 

@@ -42,11 +42,12 @@ void Controller::send_banner() { send_identity(kMsg_banner); }
 uint8_t Controller::receive(const uint8_t* rx, uint8_t length) {
   const LinkReceiver::Step step = receiver_.step(rx, length);
   const uint32_t sent_before = blocks_sent_;
-  if (step.action == LinkReceiver::Action::kDispatch) {
+  // Any good block feeds the watchdog, a repeat too: the host is there, retransmitting.
+  if (step.well_formed) {
     link_seen_ = true;
     frames_since_block_ = 0;
-    dispatch(rx + kBlockHeader, step.payload_len);
   }
+  if (step.action == LinkReceiver::Action::kDispatch) dispatch(rx + kBlockHeader, step.payload_len);
   // A block that was answered is acknowledged by its replies; an empty block is the ACK of one
   // that was not, or a NAK (its seq does not move), so a host can tell the two apart.
   const bool answered = blocks_sent_ != sent_before;

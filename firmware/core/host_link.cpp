@@ -71,13 +71,11 @@ void HostLink::acknowledge(std::uint8_t expected, bool empty, double now_s) {
   }
   if (empty && !advanced && !unacked_.empty()) {
     ++health_.naks;
-    // NAKs of the copies a retransmission overtakes come within the hold-off: ignored.
-    if (now_s - last_retransmit_s_ > options_.nak_holdoff_s) nak_pending_ = true;
+    if (now_s > nak_deaf_until_s_) nak_pending_ = true;
   }
 }
 
 std::vector<std::uint8_t> HostLink::retransmit(double now_s) {
-  last_retransmit_s_ = now_s;
   nak_pending_ = false;
   std::vector<std::uint8_t> bytes = {kSync};  // ends whatever garbage the firmware is skipping
   for (auto& u : unacked_) {
@@ -86,6 +84,7 @@ std::vector<std::uint8_t> HostLink::retransmit(double now_s) {
     u.resent = true;
     ++health_.retransmitted;
   }
+  nak_deaf_until_s_ = now_s + static_cast<double>(bytes.size()) * options_.byte_time_s;
   return bytes;
 }
 

@@ -139,6 +139,7 @@ LinkReceiver::Step LinkReceiver::step(const uint8_t* buffer, uint8_t length) {
     return s;
   }
   if (r.kind != ScanKind::kBlock) return s;
+  s.well_formed = true;
   nak_sent_in_episode_ = false;
   if (r.seq != expected_) {  // lost block: discard until the host retransmits it
     ++out_of_sequence_;

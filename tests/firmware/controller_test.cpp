@@ -200,6 +200,21 @@ TEST_F(ControllerTest, WatchdogHoldsWithin500msOfSilenceUntilReset) {
   EXPECT_EQ(fw.flags() & kFlagWatchdog, 0);
 }
 
+TEST_F(ControllerTest, ARepeatedBlockFeedsTheWatchdog) {
+  EXPECT_TRUE(send({{kMsg_flush_queue}}).empty());
+  for (int f = 0; f < 60; ++f) {  // 1.2 s of a host resending its last block
+    frames(1);
+    BlockWriter repeat;
+    repeat.begin();
+    encode_message(repeat, kMsg_flush_queue, nullptr, 0);
+    const uint8_t length = repeat.finish(static_cast<uint8_t>(seq - 1));
+    fw.receive(repeat.data(), length);
+  }
+  EXPECT_EQ(fw.flags() & kFlagWatchdog, 0) << "a good block out of sequence is a live link";
+  frames(25);
+  EXPECT_NE(fw.flags() & kFlagWatchdog, 0);
+}
+
 TEST_F(ControllerTest, EstopHoldsAndFlagsUntilReset) {
   EXPECT_TRUE(send({setpoint(1, home_plus(0, 100)), setpoint(2, home_plus(0, 200))}).empty());
   frames(1);

@@ -87,7 +87,7 @@ TEST(HostLink, ANakResendsFromTheLostBlockAndATimeoutToo) {
 
   link.send({{kMsg_flush_queue}}, 1.0);  // lost, and nothing comes back
   EXPECT_TRUE(link.poll(1.05).empty());
-  EXPECT_FALSE(link.poll(1.11).empty()) << "the retransmission timeout";
+  EXPECT_FALSE(link.poll(1.07).empty()) << "the retransmission timeout";
 }
 
 TEST(HostLink, EverythingArrivesInOrderOverALossyLineBothWays) {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <iterator>
 #include <map>
 
@@ -69,10 +70,13 @@ std::vector<int32_t> setpoint(uint32_t frame, const std::vector<int32_t>& cdeg) 
 }
 
 uint32_t current_frame(SimHost& host) {
-  host.send({{kMsg_get_status}});
   Message status;
-  EXPECT_TRUE(host.wait_for(kMsg_status, 0.5, &status));
-  return static_cast<uint32_t>(status.args[0]);
+  for (int attempt = 0; attempt < 10; ++attempt) {  // a reply may be lost on a faulty line
+    host.send({{kMsg_get_status}});
+    if (host.wait_for(kMsg_status, 0.1, &status)) return static_cast<uint32_t>(status.args[0]);
+  }
+  ADD_FAILURE() << "no status in 10 tries";
+  return 0;
 }
 
 struct StreamResult {
@@ -87,7 +91,7 @@ StreamResult stream(MegaSim& sim, SimHost& host, int frames, int lead, bool busy
   StreamResult r;
   const uint32_t f0 = current_frame(host);
   const double t0 = sim.time_s();
-  r.first = f0 + 10;
+  r.first = f0 + static_cast<uint32_t>(lead);  // the first one as far ahead as the rest
   r.last = r.first + static_cast<uint32_t>(frames) - 1;
   for (uint32_t f = r.first; f <= r.last;) {
     const auto now = f0 + static_cast<uint32_t>((sim.time_s() - t0) / 0.02);
@@ -173,6 +177,8 @@ TEST(MegaSim, EveryPulseIsWithin1usOfItsSetpointWhileTheLinkIsBusy) {
   Message counters;
   host.send({{kMsg_get_counters}});
   ASSERT_TRUE(host.wait_for(kMsg_counters, 0.5, &counters));
+  EXPECT_EQ(counters.args[0], 0) << "bad blocks on a clean line";
+  EXPECT_EQ(counters.args[6], 0) << "receive overflows";
   EXPECT_EQ(counters.args[3], 0) << "refused setpoints";
   EXPECT_EQ(counters.args[4], 0) << "late frames";
 }
@@ -181,12 +187,21 @@ TEST(MegaSim, WithOnePercentOfBytesCorruptedAndOneDroppedNoPulseIsWrong) {
   MegaSim::Options o = options();
   o.to_firmware = {0.01, 0.01, 0.0};
   o.to_host = {0.01, 0.01, 0.0};
-  o.seed = 2026;
+  o.seed = std::getenv("BRACCIO_FAULT_SEED")
+               ? static_cast<std::uint32_t>(std::atoi(std::getenv("BRACCIO_FAULT_SEED")))
+               : 2026;
   MegaSim sim(o);
   SimHost host(sim);
   host.step(0.05);  // the banner itself may be hit: wait as a host would, then go
   const StreamResult r = stream(sim, host, 150, 25, false);
   const double worst = check_pulses_follow(sim, r);
+  std::map<int, int> refusals;  // reason -> count, of the refusals that reached the host
+  for (const Message& m : host.inbox()) {
+    if (m.id == kMsg_setpoint_refused) ++refusals[m.args[1]];
+  }
+  for (const auto& [reason, count] : refusals) {
+    std::printf("refused for reason %d: %d setpoints\n", reason, count);
+  }
   // The last word: fresh counters and status (asked again while a reply is lost).
   Message counters, status;
   for (int i = 0; i < 10 && (counters.argc != 8 || status.argc != 11); ++i) {

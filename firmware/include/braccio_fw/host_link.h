@@ -21,12 +21,13 @@ class HostLink {
   struct Options {
     std::size_t max_unacked = 12;                    // blocks; a 4-bit seq tells 16 apart
     std::size_t window_bytes = kReceiveWindowBytes;  // unacknowledged bytes on the wire
-    // Longer than the firmware needs for a full window (about 60 ms), so that a busy
-    // firmware is not taken for a lost block.
-    double retransmit_s = 0.1;
-    // The firmware NAKs every block after a lost one: answer NAKs at most this often (a
-    // window's transmission time at 250000 baud, and a little).
-    double nak_holdoff_s = 0.012;
+    // Longer than the firmware needs for a full window (5 setpoint blocks at about 6 ms
+    // each, and their bytes), so that a busy firmware is not taken for a lost block.
+    double retransmit_s = 0.06;
+    // The time one byte takes on the line (250000 baud; simavr counts 11 bits). The
+    // firmware NAKs every block after a lost one; the NAKs that come while a retransmission
+    // is still on the line are about the copies it replaces, so they are not answered.
+    double byte_time_s = 11.0 / 250000.0;
   };
   struct Health {
     std::uint64_t blocks_sent = 0;
@@ -72,7 +73,7 @@ class HostLink {
   std::deque<Unacked> unacked_;
   std::uint8_t next_seq_ = 0;
   bool nak_pending_ = false;
-  double last_retransmit_s_ = -1e9;
+  double nak_deaf_until_s_ = -1e9;  // the end of the last retransmission's time on the line
   Health health_;
 };
 

@@ -104,7 +104,8 @@ class LinkReceiver {
   struct Step {
     Action action = Action::kNone;
     uint8_t consumed = 0;
-    uint8_t payload_len = 0;  // kDispatch: payload at buffer + kBlockHeader
+    uint8_t payload_len = 0;   // kDispatch: payload at buffer + kBlockHeader
+    bool well_formed = false;  // a good block, in sequence or not (the link is alive)
   };
 
   /// Looks at the receive buffer's start; the caller drops `consumed` bytes after acting.
