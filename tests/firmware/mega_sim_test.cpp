@@ -187,6 +187,7 @@ TEST(MegaSim, WithOnePercentOfBytesCorruptedAndOneDroppedNoPulseIsWrong) {
   MegaSim::Options o = options();
   o.to_firmware = {0.01, 0.01, 0.0};
   o.to_host = {0.01, 0.01, 0.0};
+  // Another fault pattern: BRACCIO_FAULT_SEED=N (it passed on 2026, 1, 5, 6, 7, 99, 12345).
   o.seed = std::getenv("BRACCIO_FAULT_SEED")
                ? static_cast<std::uint32_t>(std::atoi(std::getenv("BRACCIO_FAULT_SEED")))
                : 2026;
