@@ -2,6 +2,7 @@
 braccio_room(jobs
   SOURCES
     src/job_engine.cpp
+    src/plan_worker.cpp
     src/job_store.cpp
     src/supervision.cpp
     src/job_spec_mapping.cpp

@@ -6,4 +6,5 @@ braccio_room(planning
     src/pick_place.cpp
     src/trajectory.cpp
     src/spline.cpp
+    src/plan_interrupt.cpp
   PUBLIC braccio::model)

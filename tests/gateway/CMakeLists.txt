@@ -7,6 +7,7 @@ braccio_add_test(gateway_test
     job_spec_mapping_test.cpp
     server_test.cpp
     job_engine_test.cpp
+    plan_worker_test.cpp
     config_test.cpp
     hub_test.cpp
   LIBS braccio::api braccio::planning braccio::backends braccio::jobs braccio::server)

@@ -260,6 +260,9 @@ TEST(Config, NonsensicalLimitsAndPacingAreRefused) {
   expect_error("limits: {max_job_duration_s: 0.5}", "limits.max_job_duration_s", {"1..3600"});
   expect_error("limits: {max_job_duration_s: 1e9}", "limits.max_job_duration_s", {"1..3600"});
   EXPECT_DOUBLE_EQ(parse("limits: {max_job_duration_s: 120}").limits.max_job_duration_s, 120.0);
+  expect_error("limits: {max_planning_s: 0.01}", "limits.max_planning_s", {"0.1..60"});
+  expect_error("limits: {max_planning_s: 600}", "limits.max_planning_s", {"0.1..60"});
+  EXPECT_DOUBLE_EQ(parse("limits: {max_planning_s: 2}").limits.max_planning_s, 2.0);
 }
 
 TEST(Config, ConnectionLimitsAreReadAndRangeChecked) {

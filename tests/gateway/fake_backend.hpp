@@ -12,7 +12,6 @@
 #include <vector>
 
 #include "braccio/backends/backend.hpp"
-#include "braccio/jobs/job_engine.hpp"
 
 namespace braccio::gateway::test_support {
 
@@ -139,20 +138,5 @@ class FakeBackend final : public Backend {
   int holds_ = 0;
   BackendState latest_;
 };
-
-/// Steps `backend` and feeds every state to `engine` until no job is running or queued and the
-/// backend's queue is empty, then `extra` frames more. Returns the frames stepped; gives up
-/// after `max_frames`.
-inline int run_until_idle(FakeBackend& backend, JobEngine& engine, int extra = 3,
-                          int max_frames = 20000) {
-  int n = 0;
-  while (n < max_frames &&
-         (backend.queued() > 0 || engine.running() != nullptr || engine.queued() > 0)) {
-    engine.on_state(backend.step());
-    ++n;
-  }
-  for (int i = 0; i < extra; ++i, ++n) engine.on_state(backend.step());
-  return n;
-}
 
 }  // namespace braccio::gateway::test_support

@@ -3,7 +3,14 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <deque>
+#include <functional>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -16,7 +23,6 @@ namespace braccio::gateway {
 namespace {
 
 using test_support::FakeBackend;
-using test_support::run_until_idle;
 
 const model::ArmModel& arm() {
   static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
@@ -87,22 +93,67 @@ struct Event {
   std::uint64_t session = 0;
 };
 
-// The engine on a fake backend, recording every event.
+// What the engine's plan worker hands back, run on the test's thread when it asks.
+class Inbox {
+ public:
+  void post(std::function<void()> f) {
+    std::lock_guard lock(mutex_);
+    items_.push_back(std::move(f));
+    arrived_.notify_one();
+  }
+  /// Runs one item, waiting up to `timeout` for it; false if none came.
+  bool run_one(std::chrono::milliseconds timeout) {
+    std::unique_lock lock(mutex_);
+    if (!arrived_.wait_for(lock, timeout, [this] { return !items_.empty(); })) return false;
+    std::function<void()> f = std::move(items_.front());
+    items_.pop_front();
+    lock.unlock();
+    f();
+    return true;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable arrived_;
+  std::deque<std::function<void()>> items_;
+};
+
+// The engine on a fake backend, recording every event; planning on the engine's real worker
+// thread, its results run here by settle().
 class Rig {
  public:
   explicit Rig(BackendCapabilities caps = kAllCaps, std::uint32_t max_queue_depth = 16,
-               std::size_t history = 100)
+               std::size_t history = 100, double max_planning_s = 5.0)
       : backend(caps, home()),
         store(history),
-        engine(planner(), backend, store, JobEngine::Options{max_queue_depth},
-               [this](const v1::Job& job, std::uint64_t session) {
-                 events.push_back({job, session});
-               }) {}
+        engine(
+            planner(), backend, store, JobEngine::Options{max_queue_depth, max_planning_s},
+            [this](const v1::Job& job, std::uint64_t session) {
+              events.push_back({job, session});
+            },
+            [this](std::function<void()> f) { inbox.post(std::move(f)); }) {}
   Rig(const Rig&) = delete;
   Rig& operator=(const Rig&) = delete;
 
+  /// Runs the plans' results until nothing is being planned (failing after 10 s).
+  void settle() {
+    while (engine.planning()) {
+      if (!inbox.run_one(std::chrono::seconds(10))) {
+        ADD_FAILURE() << "no plan came back within 10 s";
+        return;
+      }
+    }
+  }
+  /// Submits and waits for the answer.
+  v1::SubmitJobReply submit_reply(const v1::JobSpec& spec, std::uint64_t session = 7) {
+    std::optional<v1::SubmitJobReply> reply;
+    engine.submit(spec, "alice", session, [&](const v1::SubmitJobReply& r) { reply = r; });
+    settle();
+    EXPECT_TRUE(reply) << "submit was never answered";
+    return reply.value_or(v1::SubmitJobReply());
+  }
   std::uint64_t submit(const v1::JobSpec& spec, std::uint64_t session = 7) {
-    const v1::SubmitJobReply r = engine.submit(spec, "alice", session);
+    const v1::SubmitJobReply r = submit_reply(spec, session);
     EXPECT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
     return r.job_id();
   }
@@ -115,10 +166,22 @@ class Rig {
   BackendState step() {
     BackendState s = backend.step();
     engine.on_state(s);
+    settle();  // a job that ended may have started the next one's planning
     return s;
   }
   void steps(int n) {
     for (int i = 0; i < n; ++i) step();
+  }
+  /// Steps until every job has ended and the backend's queue is dry, then `extra` more frames.
+  int run_until_idle(int extra = 3, int max_frames = 20000) {
+    int n = 0;
+    while (n < max_frames && (backend.queued() > 0 || engine.running() != nullptr ||
+                              engine.queued() > 0 || engine.planning())) {
+      step();
+      ++n;
+    }
+    for (int i = 0; i < extra; ++i, ++n) step();
+    return n;
   }
   std::vector<v1::Job> events_of(std::uint64_t id) const {
     std::vector<v1::Job> out;
@@ -145,6 +208,7 @@ class Rig {
   FakeBackend backend;
   InMemoryJobStore store;
   std::vector<Event> events;
+  Inbox inbox;  // before the engine: its worker may post until the engine is gone
   JobEngine engine;
 };
 
@@ -161,7 +225,7 @@ TEST(JobEngine, AJointMoveIsQueuedRunsAndSucceeds) {
   const Plan plan = joint_move_plan(kTargetA, home());
   ASSERT_GT(plan.frames.size(), 10u);
 
-  const v1::SubmitJobReply reply = rig.engine.submit(joint_move(kTargetA), "alice", 7);
+  const v1::SubmitJobReply reply = rig.submit_reply(joint_move(kTargetA));
   ASSERT_EQ(reply.state(), v1::JOB_STATE_QUEUED) << reply.error().message();
   const std::uint64_t id = reply.job_id();
   ASSERT_GT(id, 0u);
@@ -223,7 +287,7 @@ TEST(JobEngine, AJointMoveIsQueuedRunsAndSucceeds) {
   const Plan from_a = joint_move_plan(kTargetB, kTargetA);
   EXPECT_EQ(rig.backend.pushed().size(), plan.frames.size() + from_a.frames.size());
   EXPECT_EQ(rig.backend.pushed()[plan.frames.size()].seq, plan.frames.size() + 1);
-  run_until_idle(rig.backend, rig.engine);
+  rig.run_until_idle();
   EXPECT_EQ(rig.state(next), v1::JOB_STATE_SUCCEEDED);
   expect_near(rig.backend.last_commanded(), kTargetB);
 }
@@ -241,7 +305,7 @@ TEST(JobEngine, JobsRunOneAtATimeInSubmissionOrder) {
   EXPECT_EQ(rig.engine.queued(), 2u);
   // Only the running job's motion is on the backend.
   EXPECT_EQ(rig.backend.queued(), joint_move_plan(kTargetA, home()).frames.size());
-  run_until_idle(rig.backend, rig.engine);
+  rig.run_until_idle();
   for (std::uint64_t id : {a, b, c}) EXPECT_EQ(rig.state(id), v1::JOB_STATE_SUCCEEDED) << id;
   // Each started after the one before had ended.
   std::vector<std::uint64_t> order;
@@ -264,7 +328,7 @@ TEST(JobEngine, AFullQueueRefusesTheNextJobNamingTheDepth) {
   EXPECT_EQ(rig.engine.queued(), 2u);
   const std::size_t events = rig.events.size();
 
-  const v1::SubmitJobReply full = rig.engine.submit(joint_move(kTargetB), "alice", 7);
+  const v1::SubmitJobReply full = rig.submit_reply(joint_move(kTargetB));
   EXPECT_EQ(full.state(), v1::JOB_STATE_REJECTED);
   EXPECT_EQ(full.job_id(), 0u);
   EXPECT_EQ(full.error().code(), v1::QUEUE_FULL);
@@ -274,7 +338,7 @@ TEST(JobEngine, AFullQueueRefusesTheNextJobNamingTheDepth) {
 
   // A place in the queue frees one.
   ASSERT_TRUE(rig.engine.cancel(q1, "alice"));
-  EXPECT_EQ(rig.engine.submit(joint_move(kTargetB), "alice", 7).state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(rig.submit_reply(joint_move(kTargetB)).state(), v1::JOB_STATE_QUEUED);
 }
 
 TEST(JobEngine, CancellingAQueuedJobLeavesTheRunningOneAlone) {
@@ -298,7 +362,7 @@ TEST(JobEngine, CancellingAQueuedJobLeavesTheRunningOneAlone) {
   EXPECT_EQ(rig.backend.holds(), 0);
   EXPECT_EQ(rig.backend.queued(), backend_queue);
   EXPECT_EQ(rig.state(a), v1::JOB_STATE_RUNNING);
-  run_until_idle(rig.backend, rig.engine);
+  rig.run_until_idle();
   EXPECT_EQ(rig.state(a), v1::JOB_STATE_SUCCEEDED);
   EXPECT_EQ(rig.backend.pushed().size(), joint_move_plan(kTargetA, home()).frames.size());
 }
@@ -322,7 +386,10 @@ TEST(JobEngine, CancellingTheRunningJobHoldsTheArmAndStartsTheNext) {
   EXPECT_EQ(rig.states_of(a),
             (States{v1::JOB_STATE_QUEUED, v1::JOB_STATE_RUNNING, v1::JOB_STATE_CANCELLED}));
 
-  // b starts at once, planned again from where the arm was held.
+  // b is planned again from where the arm was held (off this thread), then starts.
+  EXPECT_TRUE(rig.engine.planning());
+  EXPECT_EQ(rig.state(b), v1::JOB_STATE_QUEUED);
+  rig.settle();
   EXPECT_EQ(rig.state(b), v1::JOB_STATE_RUNNING);
   const Plan from_held = joint_move_plan(kTargetB, held);
   ASSERT_EQ(rig.backend.queued(), from_held.frames.size());
@@ -333,7 +400,7 @@ TEST(JobEngine, CancellingTheRunningJobHoldsTheArmAndStartsTheNext) {
   rig.step();
   EXPECT_GT(rig.backend.played().back().seq, a_frames);
   EXPECT_EQ(a_last_played, 10u);
-  run_until_idle(rig.backend, rig.engine);
+  rig.run_until_idle();
   EXPECT_EQ(rig.state(b), v1::JOB_STATE_SUCCEEDED);
   EXPECT_EQ(rig.state(a), v1::JOB_STATE_CANCELLED);
   expect_near(rig.backend.last_commanded(), kTargetB);
@@ -348,7 +415,7 @@ TEST(JobEngine, CancellingAnUnknownOrFinishedJobIsAnError) {
   EXPECT_NE(unknown.error().message().find("999"), std::string::npos);
 
   const std::uint64_t a = rig.submit(joint_move(kTargetA));
-  run_until_idle(rig.backend, rig.engine);
+  rig.run_until_idle();
   ASSERT_EQ(rig.state(a), v1::JOB_STATE_SUCCEEDED);
   const std::size_t events = rig.events.size();
   auto finished = rig.engine.cancel(a, "bob");
@@ -390,7 +457,7 @@ TEST(JobEngine, TheEStopEndsEveryJobAndRefusesNewOnesUntilReset) {
   // Nothing moves, and nothing is accepted.
   const std::size_t played = rig.backend.played().size();
   const std::size_t pushed = rig.backend.pushed().size();
-  const v1::SubmitJobReply refused = rig.engine.submit(joint_move(kTargetB), "alice", 7);
+  const v1::SubmitJobReply refused = rig.submit_reply(joint_move(kTargetB));
   EXPECT_EQ(refused.state(), v1::JOB_STATE_REJECTED);
   EXPECT_EQ(refused.error().code(), v1::ESTOP_ACTIVE);
   EXPECT_EQ(refused.job_id(), 0u);
@@ -402,7 +469,7 @@ TEST(JobEngine, TheEStopEndsEveryJobAndRefusesNewOnesUntilReset) {
   EXPECT_FALSE(rig.engine.estopped());
   const std::uint64_t d = rig.submit(joint_move(kTargetB));
   EXPECT_GT(d, c);
-  run_until_idle(rig.backend, rig.engine);
+  rig.run_until_idle();
   EXPECT_EQ(rig.state(d), v1::JOB_STATE_SUCCEEDED);
   expect_near(rig.backend.last_commanded(), kTargetB);
 }
@@ -449,7 +516,7 @@ TEST(JobEngine, ABackendFaultEndsTheQueueTooAndNothingStartsUntilItClears) {
   EXPECT_NE(jb.error().message().find("not started"), std::string::npos) << jb.error().message();
   EXPECT_EQ(rig.backend.pushed().size(), pushed) << "nothing was pushed to the faulted backend";
   EXPECT_EQ(rig.engine.queued(), 0u);
-  const v1::SubmitJobReply refused = rig.engine.submit(joint_move(kTargetB), "alice", 7);
+  const v1::SubmitJobReply refused = rig.submit_reply(joint_move(kTargetB));
   EXPECT_EQ(refused.state(), v1::JOB_STATE_REJECTED);
   EXPECT_EQ(refused.error().code(), v1::BACKEND_FAULT);
   EXPECT_NE(refused.error().message().find("serial link silent"), std::string::npos);
@@ -492,13 +559,152 @@ TEST(JobEngine, ShutdownEndsEveryJobAndRefusesNewOnes) {
   EXPECT_EQ(rig.backend.queued(), 0u);
   EXPECT_GE(rig.backend.holds(), 1);
 
-  const v1::SubmitJobReply refused = rig.engine.submit(joint_move(kTargetB), "alice", 7);
+  const v1::SubmitJobReply refused = rig.submit_reply(joint_move(kTargetB));
   EXPECT_EQ(refused.state(), v1::JOB_STATE_REJECTED);
   EXPECT_EQ(refused.error().code(), v1::SHUTTING_DOWN);
   EXPECT_EQ(refused.job_id(), 0u);
   // Not even a reset of the e-stop reopens it.
   rig.engine.reset_estop("bob");
-  EXPECT_EQ(rig.engine.submit(joint_move(kTargetB), "alice", 7).error().code(), v1::SHUTTING_DOWN);
+  EXPECT_EQ(rig.submit_reply(joint_move(kTargetB)).error().code(), v1::SHUTTING_DOWN);
+}
+
+// --- Planning off the engine's thread ------------------------------------------------------
+
+// The largest trajectory the default limits allow (some 100 ms of planning on this machine).
+v1::JobSpec largest_trajectory() {
+  v1::JobSpec spec;
+  v1::Trajectory* t = spec.mutable_trajectory();
+  const int n = static_cast<int>(planner().options().max_waypoints);
+  for (int i = 0; i < n; ++i) {
+    const double a = 5.0 * 2.0 * M_PI * i / n;
+    v1::PointMm* p = t->add_waypoints();
+    p->set_x_mm(200.0 + 60.0 * std::cos(a));
+    p->set_y_mm(60.0 * std::sin(a));
+    p->set_z_mm(150.0);
+  }
+  t->set_sample_step_mm(0.1);
+  t->set_speed_fraction(1.0);
+  return spec;
+}
+
+// Submits without waiting: the reply is stored when it comes.
+struct PendingReply {
+  std::optional<v1::SubmitJobReply> reply;
+  JobEngine::SubmitDone done() {
+    return [this](const v1::SubmitJobReply& r) { reply = r; };
+  }
+};
+
+TEST(JobEngine, SubmitReturnsBeforeThePlanIsMadeAndAnswersWhenItIs) {
+  Rig rig;
+  PendingReply p;
+  rig.engine.submit(largest_trajectory(), "alice", 7, p.done());
+  EXPECT_FALSE(p.reply) << "answered before its plan was made";
+  EXPECT_TRUE(rig.engine.planning());
+  EXPECT_TRUE(rig.events.empty());
+  rig.settle();
+  ASSERT_TRUE(p.reply);
+  EXPECT_EQ(p.reply->state(), v1::JOB_STATE_QUEUED) << p.reply->error().message();
+  EXPECT_EQ(rig.state(p.reply->job_id()), v1::JOB_STATE_RUNNING);
+}
+
+TEST(JobEngine, AnEStopDuringPlanningActsAtOnceAndRejectsTheSubmissionsBeingPlanned) {
+  Rig rig;
+  const std::uint64_t a = rig.submit(joint_move(kTargetA));
+  rig.steps(3);
+  PendingReply big, next;
+  rig.engine.submit(largest_trajectory(), "alice", 8, big.done());
+  rig.engine.submit(joint_move(kTargetB), "carol", 9, next.done());
+  ASSERT_TRUE(rig.engine.planning());
+  const int holds = rig.backend.holds();
+
+  rig.engine.estop("hand in the cell", "bob");  // returns without waiting for the plan
+  EXPECT_GT(rig.backend.holds(), holds);
+  EXPECT_EQ(rig.state(a), v1::JOB_STATE_FAILED);
+  EXPECT_FALSE(rig.engine.planning());
+  for (const PendingReply* p : {&big, &next}) {
+    ASSERT_TRUE(p->reply) << "a submission being planned was not answered by the e-stop";
+    EXPECT_EQ(p->reply->state(), v1::JOB_STATE_REJECTED);
+    EXPECT_EQ(p->reply->error().code(), v1::ESTOP_ACTIVE);
+    EXPECT_NE(p->reply->error().message().find("hand in the cell"), std::string::npos)
+        << p->reply->error().message();
+    EXPECT_EQ(p->reply->job_id(), 0u);
+  }
+  // The abandoned plan's result, when it comes, changes nothing.
+  rig.inbox.run_one(std::chrono::seconds(10));
+  EXPECT_EQ(rig.backend.queued(), 0u);
+  EXPECT_EQ(rig.engine.running(), nullptr);
+  EXPECT_EQ(rig.engine.queued(), 0u);
+}
+
+TEST(JobEngine, ShutdownDuringPlanningRejectsTheSubmissionBeingPlanned) {
+  Rig rig;
+  PendingReply big;
+  rig.engine.submit(largest_trajectory(), "alice", 8, big.done());
+  rig.engine.shutdown("SIGTERM");
+  ASSERT_TRUE(big.reply);
+  EXPECT_EQ(big.reply->error().code(), v1::SHUTTING_DOWN);
+  EXPECT_NE(big.reply->error().message().find("SIGTERM"), std::string::npos);
+  EXPECT_FALSE(rig.engine.planning());
+}
+
+TEST(JobEngine, CancellingAJobWhileItIsPlannedToStartNeverStartsIt) {
+  Rig rig;
+  const std::uint64_t a = rig.submit(joint_move(kTargetA));
+  const std::uint64_t b = rig.submit(largest_trajectory());
+  rig.steps(3);
+  ASSERT_TRUE(rig.engine.cancel(a, "bob"));  // b is now planned again from where a stopped
+  ASSERT_TRUE(rig.engine.planning());
+  const std::size_t pushed = rig.backend.pushed().size();
+  auto cancelled = rig.engine.cancel(b, "bob");
+  ASSERT_TRUE(cancelled) << cancelled.error().message();
+  EXPECT_EQ(cancelled->state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_FALSE(rig.engine.planning());
+  rig.inbox.run_one(std::chrono::seconds(10));  // the abandoned plan
+  EXPECT_EQ(rig.backend.pushed().size(), pushed);
+  EXPECT_EQ(rig.states_of(b), (States{v1::JOB_STATE_QUEUED, v1::JOB_STATE_CANCELLED}));
+}
+
+TEST(JobEngine, APlanPastMaxPlanningIsRejectedAsLimitExceededNamingTheKey) {
+  Rig rig(kAllCaps, 16, 100, /*max_planning_s=*/0.001);
+  const v1::SubmitJobReply r = rig.submit_reply(largest_trajectory());
+  EXPECT_EQ(r.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(r.error().code(), v1::LIMIT_EXCEEDED);
+  EXPECT_NE(r.error().message().find("limits.max_planning_s"), std::string::npos)
+      << r.error().message();
+  // A small job still fits in the time.
+  EXPECT_EQ(rig.submit_reply(joint_move(kTargetA)).state(), v1::JOB_STATE_QUEUED);
+}
+
+TEST(JobEngine, SubmissionsPlannedAtOnceKeepTheirOrderAndEachStartsWhereTheLastEnds) {
+  Rig rig;
+  PendingReply pa, pb, pc;
+  rig.engine.submit(joint_move(kTargetA), "alice", 7, pa.done());
+  rig.engine.submit(joint_move(kTargetB), "alice", 7, pb.done());
+  rig.engine.submit(joint_move(kTargetA), "alice", 7, pc.done());
+  // Each waits for the plan before it: the queue-full count includes them.
+  EXPECT_EQ(rig.engine.queued(), 0u);
+  rig.settle();
+  ASSERT_TRUE(pa.reply && pb.reply && pc.reply);
+  EXPECT_LT(pa.reply->job_id(), pb.reply->job_id());
+  EXPECT_LT(pb.reply->job_id(), pc.reply->job_id());
+  rig.run_until_idle();
+  for (const PendingReply* p : {&pa, &pb, &pc})
+    EXPECT_EQ(rig.state(p->reply->job_id()), v1::JOB_STATE_SUCCEEDED);
+  expect_near(rig.backend.last_commanded(), kTargetA);
+}
+
+TEST(JobEngine, SubmissionsBeingPlannedCountTowardsTheQueueDepth) {
+  Rig rig(kAllCaps, 2);
+  PendingReply p1, p2, p3;
+  rig.engine.submit(joint_move(kTargetA), "alice", 7, p1.done());
+  rig.engine.submit(joint_move(kTargetB), "alice", 7, p2.done());
+  rig.engine.submit(joint_move(kTargetA), "alice", 7, p3.done());
+  ASSERT_TRUE(p3.reply) << "the third should be refused at once";
+  EXPECT_EQ(p3.reply->error().code(), v1::QUEUE_FULL);
+  rig.settle();
+  EXPECT_EQ(p1.reply->state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(p2.reply->state(), v1::JOB_STATE_QUEUED);
 }
 
 // --- Pick and place supervision -------------------------------------------------------------
@@ -729,7 +935,7 @@ TEST(JobEngine, FinishedJobsBeyondTheHistoryAreForgotten) {
   Rig rig(kAllCaps, 16, /*history=*/2);
   std::vector<std::uint64_t> done;
   for (int i = 0; i < 4; ++i) done.push_back(rig.submit(joint_move(i % 2 ? kTargetB : kTargetA)));
-  run_until_idle(rig.backend, rig.engine);
+  rig.run_until_idle();
   EXPECT_FALSE(rig.engine.get(done[0]));
   EXPECT_EQ(rig.engine.get(done[0]).error().code(), v1::JOB_NOT_FOUND);
   EXPECT_FALSE(rig.engine.get(done[1]));
@@ -760,7 +966,7 @@ TEST(JobEngine, WithNoHistoryACancelStillAnswersWithTheCancelledJob) {
 
 TEST(JobEngine, AnUnreachablePickIsRejectedWithoutAnIdAndMovesNothing) {
   Rig rig;
-  const v1::SubmitJobReply r = rig.engine.submit(pick_place(1000, 0), "alice", 7);
+  const v1::SubmitJobReply r = rig.submit_reply(pick_place(1000, 0));
   EXPECT_EQ(r.state(), v1::JOB_STATE_REJECTED);
   EXPECT_EQ(r.job_id(), 0u);
   EXPECT_TRUE(r.error().code() == v1::OUTSIDE_WORKSPACE || r.error().code() == v1::UNREACHABLE)
@@ -781,7 +987,7 @@ TEST(JobEngine, AnInvalidSpecIsRejectedNamingTheField) {
   Rig rig;
   v1::JobSpec spec;
   spec.mutable_joint_move()->add_servo_deg(90.0);
-  const v1::SubmitJobReply r = rig.engine.submit(spec, "alice", 7);
+  const v1::SubmitJobReply r = rig.submit_reply(spec);
   EXPECT_EQ(r.state(), v1::JOB_STATE_REJECTED);
   EXPECT_EQ(r.error().code(), v1::INVALID_ARGUMENT);
   EXPECT_EQ(r.error().field(), "joint_move.servo_deg");

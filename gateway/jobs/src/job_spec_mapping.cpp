@@ -144,6 +144,10 @@ v1::ErrorCode to_error_code(PlanFailure failure) {
       return v1::LIMIT_EXCEEDED;
     case PlanFailure::kArmState:
       return v1::BACKEND_FAULT;
+    case PlanFailure::kTimedOut:
+      return v1::LIMIT_EXCEEDED;
+    case PlanFailure::kAbandoned:  // never reported: nobody is waiting for the plan
+      return v1::INTERNAL;
   }
   return v1::ERROR_CODE_UNSPECIFIED;
 }

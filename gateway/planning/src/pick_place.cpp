@@ -83,7 +83,8 @@ Expected<Grip, PlanError> grip_for(const model::ArmModel& model, const PickPlace
 }  // namespace
 
 Expected<Plan, PlanError> Planner::pick_place(const PickPlaceRequest& m, const ServoDegrees& start,
-                                              std::optional<double> object_yaw_rad) const {
+                                              std::optional<double> object_yaw_rad,
+                                              const PlanInterrupt& interrupt) const {
   if (auto ok = check_in_bounds(model_, m.p_pick_m, "the pick point", "pick_place.pick"); !ok)
     return unexpected(ok.error());
   if (auto ok = check_in_bounds(model_, m.p_place_m, "the place point", "pick_place.place"); !ok)
@@ -200,7 +201,7 @@ Expected<Plan, PlanError> Planner::pick_place(const PickPlaceRequest& m, const S
     }
   }
 
-  Builder b(start);
+  Builder b(start, interrupt);
   auto servo = [&](const JointPositions& q) { return model::joints_to_servo(model_, q); };
   // A straight vertical line of the gripper centre, IK every 2 mm.
   auto line = [&](const Eigen::Vector3d& from, const Eigen::Vector3d& to, double finger,
@@ -274,7 +275,8 @@ Expected<Plan, PlanError> Planner::pick_place(const PickPlaceRequest& m, const S
   check.object_hint = to_string(m.object);
   plan.grasp = check;
   plan.warnings = std::move(warnings);
-  if (auto ok = check_frames(model_, plan, "pick_place"); !ok) return unexpected(ok.error());
+  if (auto ok = check_frames(model_, plan, "pick_place", interrupt); !ok)
+    return unexpected(ok.error());
   return plan;
 }
 

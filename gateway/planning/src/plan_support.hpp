@@ -12,6 +12,7 @@
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/motion_timing.hpp"
 #include "braccio/planning/plan.hpp"
+#include "braccio/planning/plan_interrupt.hpp"
 
 namespace braccio::gateway::planning_detail {
 
@@ -74,11 +75,14 @@ inline Expected<bool, PlanError> check_in_bounds(const model::ArmModel& model,
 }
 
 // Builds a plan phase by phase, tracking the arm's command at the end of what is planned. The
-// first motion that cannot be timed is kept and returned by take(), so the phases read as a
-// plain sequence.
+// first motion that cannot be timed (or an interrupt between two) is kept and returned by
+// take(), so the phases read as a plain sequence.
 class Builder {
  public:
-  explicit Builder(const ServoDegrees& start) : now_(start) { plan_.end = start; }
+  Builder(const ServoDegrees& start, const PlanInterrupt& interrupt)
+      : now_(start), interrupt_(interrupt) {
+    plan_.end = start;
+  }
   void phase(std::string name) {
     plan_.phases.push_back({std::move(name), static_cast<int>(plan_.frames.size())});
   }
@@ -89,7 +93,14 @@ class Builder {
     }
     append(*frames);
   }
+  /// False (and the interrupt kept as the failure) if the planning must end now.
+  bool go_on() {
+    if (failure_) return false;
+    failure_ = interrupt_.check();
+    return !failure_;
+  }
   void append(const std::vector<ServoDegrees>& frames) {
+    if (!go_on()) return;
     plan_.frames.insert(plan_.frames.end(), frames.begin(), frames.end());
     if (!frames.empty()) now_ = frames.back();
   }
@@ -112,6 +123,7 @@ class Builder {
 
  private:
   ServoDegrees now_;
+  const PlanInterrupt& interrupt_;
   Plan plan_;
   std::optional<PlanError> failure_;
 };
@@ -119,8 +131,12 @@ class Builder {
 // Checks every frame against the joint ranges and the floor guard; the message names the
 // phase and the time.
 inline Expected<bool, PlanError> check_frames(const model::ArmModel& model, const Plan& plan,
-                                              const std::string& field) {
+                                              const std::string& field,
+                                              const PlanInterrupt& interrupt) {
   for (std::size_t k = 0; k < plan.frames.size(); ++k) {
+    if (k % 64 == 0) {
+      if (auto stop = interrupt.check()) return unexpected(*stop);
+    }
     const auto where = [&] {
       return "phase '" + plan.phases[plan.phase_at(static_cast<int>(k))].name +
              "' at t = " + fmt(static_cast<double>(k) * plan.servo_frame_s, 2) + " s: ";

@@ -58,30 +58,34 @@ Expected<double, PlanError> Planner::speed_fraction(double requested,
 }
 
 Expected<Plan, PlanError> Planner::plan(const MotionRequest& request, const ServoDegrees& start,
-                                        std::optional<double> object_yaw_rad) const {
+                                        std::optional<double> object_yaw_rad,
+                                        const PlanInterrupt& interrupt) const {
   struct Visit {
     const Planner& p;
     const ServoDegrees& start;
     std::optional<double> yaw;
+    const PlanInterrupt& interrupt;
     Expected<Plan, PlanError> operator()(const PickPlaceRequest& m) const {
-      return p.pick_place(m, start, yaw);
+      return p.pick_place(m, start, yaw, interrupt);
     }
     Expected<Plan, PlanError> operator()(const TrajectoryRequest& m) const {
-      return p.trajectory(m, start);
+      return p.trajectory(m, start, interrupt);
     }
     Expected<Plan, PlanError> operator()(const JointMoveRequest& m) const {
-      return p.joint_move(m, start);
+      return p.joint_move(m, start, interrupt);
     }
-    Expected<Plan, PlanError> operator()(const HomeRequest& m) const { return p.home(m, start); }
+    Expected<Plan, PlanError> operator()(const HomeRequest& m) const {
+      return p.home(m, start, interrupt);
+    }
     Expected<Plan, PlanError> operator()(const GripperRequest& m) const {
-      return p.gripper(m, start);
+      return p.gripper(m, start, interrupt);
     }
   };
-  return std::visit(Visit{*this, start, object_yaw_rad}, request);
+  return std::visit(Visit{*this, start, object_yaw_rad, interrupt}, request);
 }
 
-Expected<Plan, PlanError> Planner::joint_move(const JointMoveRequest& m,
-                                              const ServoDegrees& start) const {
+Expected<Plan, PlanError> Planner::joint_move(const JointMoveRequest& m, const ServoDegrees& start,
+                                              const PlanInterrupt& interrupt) const {
   auto f = speed_fraction(m.speed_fraction, "joint_move.speed_fraction");
   if (!f) return unexpected(f.error());
   const ServoDegrees& target = m.servo_deg;
@@ -93,31 +97,32 @@ Expected<Plan, PlanError> Planner::joint_move(const JointMoveRequest& m,
     return refuse(PlanFailure::kBelowFloor, "joint_move.servo_deg: " + v->message,
                   "joint_move.servo_deg");
   }
-  Builder b(start);
+  Builder b(start, interrupt);
   b.phase("move");
   b.append(timing_.straight_move(start, target, *f));
   auto plan = b.take(timing_);
   if (!plan) return unexpected(plan.error());
-  if (auto ok = check_frames(model_, *plan, "joint_move.servo_deg"); !ok)
+  if (auto ok = check_frames(model_, *plan, "joint_move.servo_deg", interrupt); !ok)
     return unexpected(ok.error());
   return plan;
 }
 
-Expected<Plan, PlanError> Planner::home(const HomeRequest& m, const ServoDegrees& start) const {
+Expected<Plan, PlanError> Planner::home(const HomeRequest& m, const ServoDegrees& start,
+                                        const PlanInterrupt& interrupt) const {
   auto f = speed_fraction(m.speed_fraction, "home.speed_fraction");
   if (!f) return unexpected(f.error());
   const ServoDegrees target = model::joints_to_servo(model_, model_.home());
-  Builder b(start);
+  Builder b(start, interrupt);
   b.phase("home");
   b.append(timing_.straight_move(start, target, *f));
   auto plan = b.take(timing_);
   if (!plan) return unexpected(plan.error());
-  if (auto ok = check_frames(model_, *plan, "home"); !ok) return unexpected(ok.error());
+  if (auto ok = check_frames(model_, *plan, "home", interrupt); !ok) return unexpected(ok.error());
   return plan;
 }
 
-Expected<Plan, PlanError> Planner::gripper(const GripperRequest& m,
-                                           const ServoDegrees& start) const {
+Expected<Plan, PlanError> Planner::gripper(const GripperRequest& m, const ServoDegrees& start,
+                                           const PlanInterrupt& interrupt) const {
   auto f = speed_fraction(m.speed_fraction, "gripper.speed_fraction");
   if (!f) return unexpected(f.error());
   const model::Joint& g = model_.actuated_joint(model::kGripper);
@@ -130,7 +135,7 @@ Expected<Plan, PlanError> Planner::gripper(const GripperRequest& m,
   }
   ServoDegrees target = start;
   target[model::kGripper] = g.servo->to_servo(m.opening_m / 2.0);
-  Builder b(start);
+  Builder b(start, interrupt);
   b.phase(m.opening_m > 0.0 ? "open" : "close");
   b.append(timing_.straight_move(start, target, *f));
   return b.take(timing_);

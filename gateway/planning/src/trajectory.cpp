@@ -98,8 +98,8 @@ SampleWhere where_is(const PathSample& s, int k, int total) {
 
 }  // namespace
 
-Expected<Plan, PlanError> Planner::trajectory(const TrajectoryRequest& m,
-                                              const ServoDegrees& start) const {
+Expected<Plan, PlanError> Planner::trajectory(const TrajectoryRequest& m, const ServoDegrees& start,
+                                              const PlanInterrupt& interrupt) const {
   auto f = speed_fraction(m.speed_fraction, "trajectory.speed_fraction");
   if (!f) return unexpected(f.error());
   const bool cartesian = !m.waypoints_m.empty();
@@ -118,11 +118,13 @@ Expected<Plan, PlanError> Planner::trajectory(const TrajectoryRequest& m,
                       std::to_string(options_.max_waypoints),
                   cartesian ? "trajectory.waypoints" : "trajectory.joint_waypoints");
   }
-  return joint ? joint_trajectory(m, *f, start) : cartesian_trajectory(m, *f, start);
+  return joint ? joint_trajectory(m, *f, start, interrupt)
+               : cartesian_trajectory(m, *f, start, interrupt);
 }
 
 Expected<Plan, PlanError> Planner::joint_trajectory(const TrajectoryRequest& m, double fraction,
-                                                    const ServoDegrees& start) const {
+                                                    const ServoDegrees& start,
+                                                    const PlanInterrupt& interrupt) const {
   const double frame_s = options_.servo_frame_s;
   std::vector<double> times;
   std::vector<ServoDegrees> points;
@@ -143,7 +145,7 @@ Expected<Plan, PlanError> Planner::joint_trajectory(const TrajectoryRequest& m, 
     times.push_back(jw.time_s);
     points.push_back(jw.servo_deg);
   }
-  Builder b(start);
+  Builder b(start, interrupt);
   b.phase("approach");
   b.append(timing_.straight_move(start, points.front(), fraction));
   if (points.size() >= 2) {
@@ -195,13 +197,14 @@ Expected<Plan, PlanError> Planner::joint_trajectory(const TrajectoryRequest& m, 
   }
   auto plan = b.take(timing_);
   if (!plan) return unexpected(plan.error());
-  if (auto ok = check_frames(model_, *plan, "trajectory.joint_waypoints"); !ok)
+  if (auto ok = check_frames(model_, *plan, "trajectory.joint_waypoints", interrupt); !ok)
     return unexpected(ok.error());
   return plan;
 }
 
 Expected<Plan, PlanError> Planner::cartesian_trajectory(const TrajectoryRequest& m, double fraction,
-                                                        const ServoDegrees& start) const {
+                                                        const ServoDegrees& start,
+                                                        const PlanInterrupt& interrupt) const {
   if (m.waypoints_m.size() < 2) {
     return refuse(PlanFailure::kInvalidArgument,
                   "trajectory.waypoints: give at least 2 waypoints, got 1", "trajectory.waypoints");
@@ -294,6 +297,7 @@ Expected<Plan, PlanError> Planner::cartesian_trajectory(const TrajectoryRequest&
   JointPositions q_prev = *q_start;
   const int total = static_cast<int>(samples.size());
   for (int k = 0; k < total; ++k) {
+    if (auto stop = interrupt.check()) return unexpected(*stop);
     const PathSample& s = samples[k];
     model::IkRequest req;
     req.p_WG = s.p_m;
@@ -326,14 +330,14 @@ Expected<Plan, PlanError> Planner::cartesian_trajectory(const TrajectoryRequest&
     joint_samples.push_back(sv);
     cart.push_back(s.p_m);
   }
-  Builder b(start);
+  Builder b(start, interrupt);
   b.phase("approach");
   b.append(timing_.straight_move(start, joint_samples.front(), fraction));
   b.phase("track");
   b.append(timing_.time_path(joint_samples, fraction, &cart, m.max_speed_m_s));
   auto plan = b.take(timing_);
   if (!plan) return unexpected(plan.error());
-  if (auto ok = check_frames(model_, *plan, "trajectory.waypoints"); !ok)
+  if (auto ok = check_frames(model_, *plan, "trajectory.waypoints", interrupt); !ok)
     return unexpected(ok.error());
   return plan;
 }

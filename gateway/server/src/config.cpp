@@ -23,7 +23,7 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
               {"max_queue_depth", "max_frame_bytes", "max_pending_events", "slow_client_grace_s",
                "accel_deg_s2", "default_speed_fraction", "max_trajectory_waypoints",
                "max_trajectory_samples", "job_history", "max_job_duration_s", "max_pending_bytes",
-               "max_connections", "hello_timeout_s", "frame_timeout_s"});
+               "max_connections", "hello_timeout_s", "frame_timeout_s", "max_planning_s"});
   auto u32 = [&](const char* key, std::uint32_t fallback, long long low) {
     return static_cast<std::uint32_t>(r.integer_or(l, key, p, fallback, low, kU32Max));
   };
@@ -43,6 +43,9 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   m.max_job_duration_s = r.positive_or(l, "max_job_duration_s", p, m.max_job_duration_s);
   if (m.max_job_duration_s < 1.0 || m.max_job_duration_s > 3600.0)
     r.fail(p + "max_job_duration_s", "must be 1..3600 s");
+  m.max_planning_s = r.positive_or(l, "max_planning_s", p, m.max_planning_s);
+  if (m.max_planning_s < 0.1 || m.max_planning_s > 60.0)
+    r.fail(p + "max_planning_s", "must be 0.1..60 s");
   m.max_trajectory_waypoints = u32("max_trajectory_waypoints", m.max_trajectory_waypoints, 0);
   m.max_trajectory_samples = u32("max_trajectory_samples", m.max_trajectory_samples, 0);
   m.job_history =

@@ -68,10 +68,19 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
         error(v1::SHUTTING_DOWN, "the gateway is shutting down: no new jobs");
         break;
       }
-      *out.mutable_submit_job_reply() =
-          engine_.submit(m.submit_job().spec(), peer.name(), peer.id());
-      on_jobs_changed_();
-      break;
+      // Answered once planned, perhaps after this peer's later requests (request_id pairs
+      // them); the io thread goes on meanwhile.
+      engine_.submit(m.submit_job().spec(), peer.name(), peer.id(),
+                     [this, peer_id = peer.id(), request_id = m.request_id(),
+                      alive = std::weak_ptr<bool>(alive_)](const v1::SubmitJobReply& reply) {
+                       if (!alive.lock()) return;
+                       v1::ServerMessage answer;
+                       answer.set_request_id(request_id);
+                       *answer.mutable_submit_job_reply() = reply;
+                       if (auto p = hub_.find(peer_id)) p->send(wire_frame_of(answer));
+                       on_jobs_changed_();
+                     });
+      return;
     }
     case v1::ClientMessage::kCancelJob: {
       auto r = engine_.cancel(m.cancel_job().job_id(), peer.name());

@@ -36,6 +36,11 @@ void Hub::add(std::shared_ptr<Peer> peer) {
 
 void Hub::remove(std::uint64_t peer_id) { peers_.erase(peer_id); }
 
+std::shared_ptr<Peer> Hub::find(std::uint64_t peer_id) const {
+  auto it = peers_.find(peer_id);
+  return it == peers_.end() ? nullptr : it->second.peer;
+}
+
 std::vector<std::shared_ptr<Peer>> Hub::peers() const {
   std::vector<std::shared_ptr<Peer>> out;
   out.reserve(peers_.size());

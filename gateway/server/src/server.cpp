@@ -31,15 +31,18 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
       backend_(backend),
       planner_(model, planner_options(config.limits, backend.servo_frame_s())),
       store_(config.limits.job_history),
-      engine_(planner_, backend, store_, JobEngine::Options{config.limits.max_queue_depth},
-              [this](const v1::Job& job, std::uint64_t owner) {
-                // After the request that caused it has been answered.
-                asio::post(io_, [this, job, owner, alive = std::weak_ptr<bool>(alive_)] {
-                  if (!alive.lock()) return;
-                  state_dirty_ = true;  // the telemetry's job fields changed
-                  hub_.broadcast_job(job, owner);
-                });
-              }),
+      engine_(
+          planner_, backend, store_,
+          JobEngine::Options{config.limits.max_queue_depth, config.limits.max_planning_s},
+          [this](const v1::Job& job, std::uint64_t owner) {
+            // After the request that caused it has been answered.
+            asio::post(io_, [this, job, owner, alive = std::weak_ptr<bool>(alive_)] {
+              if (!alive.lock()) return;
+              state_dirty_ = true;  // the telemetry's job fields changed
+              hub_.broadcast_job(job, owner);
+            });
+          },
+          [this](std::function<void()> f) { asio::post(io_, std::move(f)); }),
       hub_(io, [this](std::uint64_t seq) { return telemetry_frame(seq); }),
       dispatcher_(io, config_, engine_, hub_,
                   make_welcome(model, backend, planner_.limits(), config.limits),

@@ -10,25 +10,33 @@
 //
 //   submit -> QUEUED -> RUNNING (phase, progress) -> SUCCEEDED | FAILED (reason) | CANCELLED
 //
-// Jobs run one at a time in submission order; the queue (the running job not counted) holds at
-// most max_queue_depth. A job is planned when it is submitted (from where the jobs before it
-// leave the arm), so an unreachable one is REJECTED before anything moves, and planned again
-// from the arm's actual command when it starts. Its whole motion is then pushed to the
-// backend, and the backend's states (one per servo frame, given to on_state()) drive the
-// progress, the phases, the supervision and the end of the job. The engine commands the
-// backend (push, hold) and learns of it only through on_state().
+// Jobs run one at a time in submission order; the queue (the running job not counted, the
+// submissions being planned counted) holds at most max_queue_depth. A job is planned when it is
+// submitted (from where the jobs before it leave the arm), so an unreachable one is REJECTED
+// before anything moves; submit() answers once that plan is made. A queued job keeps its
+// request and where its plan ends, not its frames, and is planned again from the arm's actual
+// command when it starts (unless it starts at once from where it was planned). Its whole
+// motion is then pushed to the backend, and the backend's states (one per servo frame, given
+// to on_state()) drive the progress, the phases, the supervision and the end of the job. The
+// engine commands the backend (push, hold) and learns of it only through on_state().
+//
+// Planning runs on the engine's PlanWorker thread, never on the caller's, within
+// max_planning_s: an e-stop, a cancel or a shutdown acts at once, abandons the planning in
+// progress, and answers the submissions still being planned (REJECTED with the reason).
 //
 // Every fault goes the same road: the backend holds, the job ends FAILED (or CANCELLED) with
 // its reason, the store records it and the event is pushed. A backend fault (healthy = false)
 // also ends every queued job, and new jobs are refused while the backend reports it. The
 // e-stop holds, ends the running job and every queued one, and refuses new jobs until reset.
 //
-// Not thread-safe: it lives on the server's io thread; on_state() must be called there too.
+// Not thread-safe: it lives on the server's io thread; on_state() must be called there too, and
+// `post` must run what it is given on that thread (the plans' results come back through it).
 
 #include <cstdint>
 #include <deque>
 #include <functional>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -36,6 +44,7 @@
 #include "braccio/backends/backend.hpp"
 #include "braccio/common/expected.hpp"
 #include "braccio/jobs/job_store.hpp"
+#include "braccio/jobs/plan_worker.hpp"
 #include "braccio/jobs/supervision.hpp"
 #include "braccio/planning/planner.hpp"
 
@@ -45,17 +54,26 @@ class JobEngine {
  public:
   /// Called for every change of a job, with the session that submitted it.
   using EventCallback = std::function<void(const v1::Job& job, std::uint64_t owner_session)>;
+  /// The answer to one submit(): QUEUED with the job's id, or REJECTED with the error.
+  using SubmitDone = std::function<void(const v1::SubmitJobReply& reply)>;
+  using Post = PlanWorker::Deliver;
 
   struct Options {
     std::uint32_t max_queue_depth = 16;  // queued jobs, the running one not counted
+    double max_planning_s = 5.0;         // a plan taking longer is refused (LIMIT_EXCEEDED)
   };
 
   /// The planner, backend and store must outlive the engine.
   JobEngine(const Planner& planner, Backend& backend, JobStore& store, Options options,
-            EventCallback on_event);
+            EventCallback on_event, Post post);
+  ~JobEngine();
+  JobEngine(const JobEngine&) = delete;
+  JobEngine& operator=(const JobEngine&) = delete;
 
-  v1::SubmitJobReply submit(const v1::JobSpec& spec, const std::string& client,
-                            std::uint64_t session);
+  /// `done` is called once, on the engine's thread: at once for a request refused before
+  /// planning, else when its plan is made (or the planning abandoned by an e-stop or shutdown).
+  void submit(const v1::JobSpec& spec, const std::string& client, std::uint64_t session,
+              SubmitDone done);
   Expected<v1::Job, v1::Error> cancel(std::uint64_t job_id, const std::string& client);
   Expected<v1::Job, v1::Error> get(std::uint64_t job_id) const;
   v1::JobList list(const v1::ListJobs& request) const;
@@ -71,27 +89,52 @@ class JobEngine {
   void on_state(const BackendState& state);
 
   const v1::Job* running() const;
-  std::size_t queued() const { return queue_.size(); }
+  /// Queued jobs, the one being planned to start included.
+  std::size_t queued() const { return queue_.size() + (starting_ ? 1 : 0); }
+  /// True while a submission or a start is being planned.
+  bool planning() const { return !submissions_.empty() || starting_.has_value(); }
 
  private:
   struct Active {
     JobRecord record;
     MotionRequest request;
-    std::optional<Plan> plan;
+    std::optional<Plan> plan;  // frames only while it is about to start
+    model::ServoDegrees planned_from{};
     std::uint64_t session = 0;
     std::uint64_t first_seq = 0;
     std::uint64_t last_seq = 0;
     Supervisor::Watch watch;
   };
+  struct Submission {
+    v1::JobSpec spec;
+    MotionRequest request;
+    std::string client;
+    std::uint64_t session = 0;
+    SubmitDone done;
+    model::ServoDegrees planned_from{};  // set when its planning starts
+  };
+  struct Starting {
+    std::uint64_t job_id = 0;
+    PlanWorker::Ticket ticket = 0;
+  };
 
   void emit(const Active& a);
+  PlanWorker::Ticket plan_async(const MotionRequest& request, const model::ServoDegrees& start,
+                                void (JobEngine::*on_planned)(PlanWorker::Ticket,
+                                                              PlanWorker::Result));
+  void plan_next_submission();
+  void on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Result plan);
+  void reject_submissions(const v1::Error& error);
   void start_next();
+  void on_start_planned(PlanWorker::Ticket ticket, PlanWorker::Result plan);
+  void run(std::uint64_t id);
+  /// Ends the running job, the one starting and every queued one (e-stop, shutdown, fault).
+  void end_all(v1::ErrorCode code, const std::string& why, const std::string& not_started_prefix);
   /// Ends an active job (recorded, announced) and returns its final record.
   v1::Job finish(std::uint64_t id, v1::JobState state, v1::ErrorCode code,
                  const std::string& message);
   void fail_running(const JobFailure& failure);
   void set_plan(Active& a, Plan plan);
-  Expected<Plan, PlanError> plan_for(const Active& a, const model::ServoDegrees& start) const;
 
   const Planner& planner_;
   Backend& backend_;
@@ -99,14 +142,19 @@ class JobEngine {
   Options options_;
   EventCallback on_event_;
   Supervisor supervisor_;
-  std::map<std::uint64_t, Active> active_;  // queued and running
+  std::map<std::uint64_t, Active> active_;  // queued, starting and running
   std::deque<std::uint64_t> queue_;
+  std::optional<Starting> starting_;  // popped from the queue, planned again to start
   std::optional<std::uint64_t> running_;
+  std::deque<Submission> submissions_;  // the front one is being planned
+  std::optional<PlanWorker::Ticket> submission_ticket_;
   std::uint64_t next_seq_ = 1;
   bool estop_ = false;
   bool shutting_down_ = false;
-  bool starting_ = false;
+  bool in_start_next_ = false;
   BackendState latest_;
+  std::shared_ptr<bool> alive_ = std::make_shared<bool>(true);  // for the posted plan results
+  PlanWorker worker_;  // last: joined before everything above goes
 };
 
 }  // namespace braccio::gateway

@@ -20,6 +20,8 @@ enum class PlanFailure {
   kUnreachable,       // inside the workspace, but no pose within the joint limits
   kLimitExceeded,     // a timed path faster than the servos can follow
   kArmState,          // the arm's present command is out of range (a backend fault)
+  kTimedOut,          // planning took longer than its time limit
+  kAbandoned,         // planning stopped because nobody wants the plan any more
 };
 
 struct PlanError {

@@ -22,6 +22,7 @@
 #include "braccio/planning/motion_request.hpp"
 #include "braccio/planning/motion_timing.hpp"
 #include "braccio/planning/plan.hpp"
+#include "braccio/planning/plan_interrupt.hpp"
 
 namespace braccio::gateway {
 
@@ -52,28 +53,34 @@ class Planner {
   const Options& options() const { return options_; }
 
   /// Every plan starts at `start` (the arm's command when the job starts). `object_yaw_rad`
-  /// fills a pick/place's unset yaw (a measurement of the object), if known.
+  /// fills a pick/place's unset yaw (a measurement of the object), if known. `interrupt` ends
+  /// the planning early (kAbandoned, kTimedOut) when it says so.
   Expected<Plan, PlanError> plan(const MotionRequest& request, const model::ServoDegrees& start,
-                                 std::optional<double> object_yaw_rad = {}) const;
+                                 std::optional<double> object_yaw_rad = {},
+                                 const PlanInterrupt& interrupt = {}) const;
 
-  Expected<Plan, PlanError> joint_move(const JointMoveRequest& m,
-                                       const model::ServoDegrees& start) const;
-  Expected<Plan, PlanError> home(const HomeRequest& m, const model::ServoDegrees& start) const;
-  Expected<Plan, PlanError> gripper(const GripperRequest& m,
-                                    const model::ServoDegrees& start) const;
+  Expected<Plan, PlanError> joint_move(const JointMoveRequest& m, const model::ServoDegrees& start,
+                                       const PlanInterrupt& interrupt = {}) const;
+  Expected<Plan, PlanError> home(const HomeRequest& m, const model::ServoDegrees& start,
+                                 const PlanInterrupt& interrupt = {}) const;
+  Expected<Plan, PlanError> gripper(const GripperRequest& m, const model::ServoDegrees& start,
+                                    const PlanInterrupt& interrupt = {}) const;
   Expected<Plan, PlanError> pick_place(const PickPlaceRequest& m, const model::ServoDegrees& start,
-                                       std::optional<double> object_yaw_rad) const;
-  Expected<Plan, PlanError> trajectory(const TrajectoryRequest& m,
-                                       const model::ServoDegrees& start) const;
+                                       std::optional<double> object_yaw_rad,
+                                       const PlanInterrupt& interrupt = {}) const;
+  Expected<Plan, PlanError> trajectory(const TrajectoryRequest& m, const model::ServoDegrees& start,
+                                       const PlanInterrupt& interrupt = {}) const;
 
   /// `requested` checked against [kMinSpeedFraction, 1] (0: the configured default).
   Expected<double, PlanError> speed_fraction(double requested, const std::string& field) const;
 
  private:
   Expected<Plan, PlanError> joint_trajectory(const TrajectoryRequest& m, double fraction,
-                                             const model::ServoDegrees& start) const;
+                                             const model::ServoDegrees& start,
+                                             const PlanInterrupt& interrupt) const;
   Expected<Plan, PlanError> cartesian_trajectory(const TrajectoryRequest& m, double fraction,
-                                                 const model::ServoDegrees& start) const;
+                                                 const model::ServoDegrees& start,
+                                                 const PlanInterrupt& interrupt) const;
 
   const model::ArmModel& model_;
   Options options_;

@@ -35,6 +35,8 @@ class Hub {
   void remove(std::uint64_t peer_id);
   std::size_t peer_count() const { return peers_.size(); }
   std::vector<std::shared_ptr<Peer>> peers() const;
+  /// The peer, or null if it has gone.
+  std::shared_ptr<Peer> find(std::uint64_t peer_id) const;
 
   /// Joins the tick for `rate_hz` (creating it if needed); the same rate again changes nothing.
   void subscribe(std::uint64_t peer_id, std::uint32_t rate_hz);
