@@ -6,8 +6,9 @@
 // Client A submits a Cartesian trajectory at the limits (limits.max_trajectory_waypoints
 // waypoints on a circle, sampled finely enough to come close to limits.max_trajectory_samples);
 // client B sends EStop 10 ms after A's request is on the wire and times B's Ack. The peer: B's
-// e-stop with nothing being planned. Planning runs on the io thread today, so the first figure
-// is about the plan's time; the hardening issue's goal is 10 ms whatever is being planned.
+// e-stop with nothing being planned. Planning runs on the job engine's own thread, so the e-stop
+// need not wait for the plan (goal: p99 under 10 ms whatever is being planned); it abandons the
+// plan, and A's submission is answered REJECTED (ESTOP_ACTIVE).
 
 #include <CLI/CLI.hpp>
 #include <chrono>
@@ -67,10 +68,16 @@ int main(int argc, char** argv) {
     auto a = Client::connect("127.0.0.1", gw.port(), "estop-bench-planner");
     auto b = Client::connect("127.0.0.1", gw.port(), "estop-bench-stopper");
     const v1::JobSpec spec = largest_trajectory(a->welcome());
-    std::vector<double> idle, busy, plan;
+    std::vector<double> idle, busy, plan, whole_plan;
     std::string outcome;
     for (int r = 0; r < rounds; ++r) {
       idle.push_back(estop_ms(*b));
+      {  // the plan uninterrupted: how long an e-stop would have waited on the io thread
+        const std::uint64_t t0 = mono_ns();
+        const v1::SubmitJobReply reply = a->submit(spec);
+        whole_plan.push_back(static_cast<double>(mono_ns() - t0) * 1e-6);
+        if (reply.job_id() != 0) a->cancel(reply.job_id());
+      }
       std::uint64_t submit_ns = 0;
       std::thread submitter([&] {
         const std::uint64_t t0 = mono_ns();
@@ -88,8 +95,10 @@ int main(int argc, char** argv) {
     }
     std::printf("braccio-estop-bench: %d rounds (%s); the job: %d waypoints at 0.1 mm (%s)\n",
                 rounds, config.c_str(), spec.trajectory().waypoints_size(), outcome.c_str());
-    std::printf("  submit of the largest job  p50 %8.2f ms  p99 %8.2f ms\n", percentile(plan, 50),
-                percentile(plan, 99));
+    std::printf("  submit of the largest job  p50 %8.2f ms  p99 %8.2f ms  (planned whole)\n",
+                percentile(whole_plan, 50), percentile(whole_plan, 99));
+    std::printf("  the same, e-stopped        p50 %8.2f ms  p99 %8.2f ms  (answered REJECTED)\n",
+                percentile(plan, 50), percentile(plan, 99));
     std::printf("  e-stop, idle gateway       p50 %8.2f ms  p99 %8.2f ms\n", percentile(idle, 50),
                 percentile(idle, 99));
     std::printf("  e-stop, while planning     p50 %8.2f ms  p99 %8.2f ms  (goal: p99 < 10 ms)\n",
