@@ -4,12 +4,14 @@
 #   braccio-fanout-bench   telemetry fan-out at 50 Hz to N clients vs mosquitto
 #   braccio-cycle-bench    the lab report's worked task in sim seconds vs the lab report's 1 deg / 20 ms pacing
 #   braccio-estop-bench    e-stop latency while the largest job is planned vs on an idle gateway
+#   braccio-load-bench     200 mixed clients for a minute: checked (a CTest test, label slow) and
+#                          measured (the e-stop's round trip under the load, memory, outcomes)
 set(_bench_defs
   BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
   BRACCIO_BENCH_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin.yaml"
   BRACCIO_BENCH_MAX_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin-max.yaml")
 
-foreach(_bench rtt fanout cycle estop)
+foreach(_bench rtt fanout cycle estop load)
   add_executable(braccio-${_bench}-bench ${_bench}_bench.cpp)
   target_link_libraries(braccio-${_bench}-bench PRIVATE braccio::client braccio::api Threads::Threads CLI11::CLI11)
   target_compile_definitions(braccio-${_bench}-bench PRIVATE ${_bench_defs})
@@ -18,3 +20,8 @@ foreach(_bench rtt fanout cycle estop)
 endforeach()
 # The cycle bench plans the same jobs locally to get the joint waypoints for the lab report's pacing.
 target_link_libraries(braccio-cycle-bench PRIVATE braccio::server)
+
+if(BRACCIO_BUILD_TESTS)
+  add_test(NAME gateway_load_test COMMAND braccio-load-bench --duration 60)
+  set_tests_properties(gateway_load_test PROPERTIES LABELS "slow;load" TIMEOUT 300)
+endif()

@@ -81,6 +81,8 @@ backend:
   twin:
     scene: scenes/table.yaml
     pacing: 2.5
+  mega:
+    device: /dev/ttyUSB3
 limits:
   max_queue_depth: 3
   max_frame_bytes: 4096
@@ -100,6 +102,7 @@ limits:
   EXPECT_EQ(c.backend.kind, BackendKind::kMega);
   EXPECT_EQ(c.backend.twin.scene, std::filesystem::path("/etc/braccio/config/scenes/table.yaml"));
   EXPECT_DOUBLE_EQ(c.backend.twin.pacing, 2.5);
+  EXPECT_EQ(c.backend.mega.device, "/dev/ttyUSB3");
   EXPECT_EQ(c.limits.max_queue_depth, 3u);
   EXPECT_EQ(c.limits.max_frame_bytes, 4096u);
   EXPECT_EQ(c.limits.max_pending_events, 64u);
@@ -281,6 +284,8 @@ TEST(Config, ConnectionLimitsAreReadAndRangeChecked) {
   expect_error("limits: {hello_timeout_s: 0}", "limits.hello_timeout_s", {"positive"});
   expect_error("limits: {frame_timeout_s: 7200}", "limits.frame_timeout_s", {"3600"});
   expect_error("limits: {job_history: 1000000}", "limits.job_history", {"0..100000"});
+  expect_error("limits: {job_history_bytes: 1000}", "limits.job_history_bytes", {"1048576.."});
+  EXPECT_EQ(parse("limits: {job_history_bytes: 2097152}").limits.job_history_bytes, 2097152u);
 }
 
 TEST(Config, AHostNameIsNotAListenAddress) {
@@ -296,18 +301,15 @@ TEST(Config, LogLevelsAreOneList) {
   EXPECT_FALSE(is_log_level(""));
 }
 
-TEST(BackendFactory, TheMegaIsNotInThisBuild) {
+TEST(BackendFactory, KindMegaBuildsTheMegaBackendOnItsDevice) {
   const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
   BackendConfig config;
   config.kind = BackendKind::kMega;
-  try {
-    make_backend(config, arm);
-    ADD_FAILURE() << "no error";
-  } catch (const ConfigError& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find("mega"), std::string::npos) << m;
-    EXPECT_NE(m.find("backend.kind"), std::string::npos) << m;
-  }
+  config.mega.device = "/dev/ttyUSB3";
+  const std::unique_ptr<Backend> backend = make_backend(config, arm);  // not started: not opened
+  EXPECT_EQ(backend->kind(), BackendKind::kMega);
+  EXPECT_NE(backend->description().find("/dev/ttyUSB3"), std::string::npos);
+  EXPECT_FALSE(backend->capabilities().measured_joints);
 }
 
 }  // namespace

@@ -931,6 +931,29 @@ TEST(InMemoryJobStore, KeepsTheLastFinishedJobsAndEveryUnfinishedOne) {
   EXPECT_TRUE(store.get(2));
 }
 
+TEST(InMemoryJobStore, KeepsTheFinishedRecordsWithinTheirBytesToo) {
+  // Trajectories of 2000 waypoints: about 50 kB of spec each.
+  auto big = [](std::uint64_t id) {
+    JobRecord r = record(id, v1::JOB_STATE_SUCCEEDED);
+    for (int i = 0; i < 2000; ++i) {
+      v1::PointMm* p = r.spec.mutable_trajectory()->add_waypoints();
+      p->set_x_mm(200.125 + i);
+      p->set_y_mm(-100.375);
+      p->set_z_mm(150.5);
+    }
+    return r;
+  };
+  const std::size_t one = big(1).job.ByteSizeLong() + big(1).spec.ByteSizeLong();
+  ASSERT_GT(one, 40000u);
+  InMemoryJobStore store(1000, 3 * one);  // room for three, though the count allows 1000
+  store.put(record(100, v1::JOB_STATE_RUNNING));
+  for (std::uint64_t id = 1; id <= 5; ++id) store.put(big(id));
+  EXPECT_LE(store.finished_bytes(), 3 * one);
+  EXPECT_FALSE(store.get(1));
+  EXPECT_FALSE(store.get(2));
+  for (std::uint64_t id : {3, 4, 5, 100}) EXPECT_TRUE(store.get(id)) << id;
+}
+
 TEST(JobEngine, FinishedJobsBeyondTheHistoryAreForgotten) {
   Rig rig(kAllCaps, 16, /*history=*/2);
   std::vector<std::uint64_t> done;

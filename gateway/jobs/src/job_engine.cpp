@@ -144,6 +144,7 @@ void JobEngine::on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Res
   job.set_kind(kind_of(a.record.spec));
   job.set_state(v1::JOB_STATE_QUEUED);
   job.set_label(a.record.spec.label());
+  a.record.spec.clear_label();  // kept once, in the job
   job.set_submitted_by(sub.client);
   set_plan(a, std::move(*plan));
   // A job that waits is planned again when it starts: keep where it ends, not its frames.

@@ -12,9 +12,12 @@ void InMemoryJobStore::put(const JobRecord& record) {
   const bool was_final = it != jobs_.end() && is_final(it->second.job.state());
   jobs_.insert_or_assign(id, record);
   if (was_final || !is_final(record.job.state())) return;
-  finished_.push_back(id);
-  while (finished_.size() > history_) {
-    jobs_.erase(finished_.front());
+  const std::size_t bytes = record.job.ByteSizeLong() + record.spec.ByteSizeLong();
+  finished_.emplace_back(id, bytes);
+  finished_bytes_ += bytes;
+  while (!finished_.empty() && (finished_.size() > history_ || finished_bytes_ > history_bytes_)) {
+    jobs_.erase(finished_.front().first);
+    finished_bytes_ -= finished_.front().second;
     finished_.pop_front();
   }
 }

@@ -23,7 +23,8 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
               {"max_queue_depth", "max_frame_bytes", "max_pending_events", "slow_client_grace_s",
                "accel_deg_s2", "default_speed_fraction", "max_trajectory_waypoints",
                "max_trajectory_samples", "job_history", "max_job_duration_s", "max_pending_bytes",
-               "max_connections", "hello_timeout_s", "frame_timeout_s", "max_planning_s"});
+               "max_connections", "hello_timeout_s", "frame_timeout_s", "max_planning_s",
+               "job_history_bytes"});
   auto u32 = [&](const char* key, std::uint32_t fallback, long long low) {
     return static_cast<std::uint32_t>(r.integer_or(l, key, p, fallback, low, kU32Max));
   };
@@ -50,6 +51,9 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   m.max_trajectory_samples = u32("max_trajectory_samples", m.max_trajectory_samples, 0);
   m.job_history =
       static_cast<std::uint32_t>(r.integer_or(l, "job_history", p, m.job_history, 0, 100000));
+  m.job_history_bytes = static_cast<std::uint64_t>(
+      r.integer_or(l, "job_history_bytes", p, static_cast<long long>(m.job_history_bytes),
+                   1LL << 20, 1LL << 32));
   m.max_pending_bytes = static_cast<std::uint64_t>(r.integer_or(
       l, "max_pending_bytes", p, static_cast<long long>(m.max_pending_bytes), 65536, 1LL << 32));
   if (m.max_pending_bytes < 2ull * m.max_frame_bytes) {

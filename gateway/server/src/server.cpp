@@ -30,7 +30,7 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
       config_(config),
       backend_(backend),
       planner_(model, planner_options(config.limits, backend.servo_frame_s())),
-      store_(config.limits.job_history),
+      store_(config.limits.job_history, config.limits.job_history_bytes),
       engine_(
           planner_, backend, store_,
           JobEngine::Options{config.limits.max_queue_depth, config.limits.max_planning_s},

@@ -30,22 +30,29 @@ class JobStore {
   virtual v1::JobList list(const v1::ListJobs& request) const = 0;
 };
 
-/// Every unfinished job, and the last `history` finished ones.
+/// Every unfinished job, and the last finished ones: at most `history` of them, and at most
+/// `history_bytes` of their records (a finished trajectory's spec may be a megabyte).
 class InMemoryJobStore final : public JobStore {
  public:
-  explicit InMemoryJobStore(std::size_t history) : history_(history) {}
+  static constexpr std::size_t kDefaultHistoryBytes = 64u << 20;
+  explicit InMemoryJobStore(std::size_t history, std::size_t history_bytes = kDefaultHistoryBytes)
+      : history_(history), history_bytes_(history_bytes) {}
 
   std::uint64_t next_id() override { return next_id_++; }
   void put(const JobRecord& record) override;
   std::optional<v1::Job> get(std::uint64_t job_id) const override;
   v1::JobList list(const v1::ListJobs& request) const override;
   std::size_t size() const { return jobs_.size(); }
+  /// The bytes of the finished records kept.
+  std::size_t finished_bytes() const { return finished_bytes_; }
 
  private:
   std::size_t history_;
+  std::size_t history_bytes_;
+  std::size_t finished_bytes_ = 0;
   std::uint64_t next_id_ = 1;
   std::map<std::uint64_t, JobRecord> jobs_;
-  std::deque<std::uint64_t> finished_;  // in the order they finished
+  std::deque<std::pair<std::uint64_t, std::size_t>> finished_;  // id, bytes; in finishing order
 };
 
 }  // namespace braccio::gateway

@@ -38,6 +38,7 @@ struct LimitsConfig {
   std::uint32_t max_trajectory_waypoints = 2000;
   std::uint32_t max_trajectory_samples = 20000;
   std::uint32_t job_history = 1000;  // finished jobs kept for GetJob / ListJobs (<= 100000)
+  std::uint64_t job_history_bytes = 64 << 20;  // and their records' bytes (1 MiB..4 GiB)
 };
 
 struct Config {
