@@ -2,7 +2,9 @@
 // as well as measured. It exits 1 if a check fails, so CTest runs it (label slow) as the
 // hardening issue's load test.
 //
-//   braccio-load-bench [--duration 60] [--clients 200] [--gateway EXE] [--config FILE]
+//   braccio-load-bench [--duration 60] [--clients 200] [--no-flood] [--gateway EXE] [--config FILE]
+//
+// --no-flood makes the flooders monitors instead, to see what the flood costs the others.
 //
 // The clients, in these shares of --clients: monitors (55 %, subscribed at 1..50 Hz, recording
 // every job event), submitters (20 %, small jobs at random intervals), cancellers (10 %,
@@ -169,10 +171,13 @@ int main(int argc, char** argv) {
   app.add_option("--clients", clients, "clients in all")->check(CLI::Range(20, 2000));
   app.add_option("--gateway", gateway_exe, "braccio-gateway executable");
   app.add_option("--config", config, "gateway config");
+  bool no_flood = false;
+  app.add_flag("--no-flood", no_flood, "no flooders: monitors in their place");
   CLI11_PARSE(app, argc, argv);
   raise_nofile_limit();
 
-  const int n_monitors = clients * 55 / 100;
+  const int n_flooding = no_flood ? 0 : clients * 65 / 1000;
+  const int n_monitors = clients * 55 / 100 + (clients * 65 / 1000 - n_flooding);
   const int n_submitters = clients * 20 / 100;
   const int n_cancellers = clients * 10 / 100;
   const int n_estoppers = std::max(1, clients * 2 / 100);
