@@ -8,7 +8,8 @@
 // handed to `deliver`, which must run the given function on the owner's thread (the io
 // thread's post); the owner knows by the ticket whether it still wants it.
 //
-// Thread-safe; the destructor abandons everything and joins the thread.
+// Thread-safe. The destructor abandons the plan in progress, joins the thread and drops the
+// requests not yet started (their Done never comes).
 
 #include <condition_variable>
 #include <cstdint>
