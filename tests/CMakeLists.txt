@@ -35,3 +35,4 @@ braccio_add_test(model_sweep_test
 add_subdirectory(gateway)
 add_subdirectory(integration)
 add_subdirectory(firmware)
+add_subdirectory(fuzz)

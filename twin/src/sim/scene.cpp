@@ -71,7 +71,13 @@ Scene parse_scene(std::string_view yaml, std::string_view source_name) {
   const YAML::Node physics = r.child(root, "physics", "");
   PhysicsSettings& p = scene.physics;
   p.step_s = r.positive(physics, "step_s", "physics.");
-  p.solver_iterations = static_cast<int>(r.positive(physics, "solver_iterations", "physics."));
+  const double iterations = r.positive(physics, "solver_iterations", "physics.");
+  // Checked before the cast: past int's range the cast is undefined, and 0.5 would make 0.
+  if (iterations != std::floor(iterations) || iterations > 10000.0) {
+    r.fail("physics.solver_iterations",
+           "expected a whole number 1..10000, got " + std::to_string(iterations));
+  }
+  p.solver_iterations = static_cast<int>(iterations);
   p.solver_residual_threshold = r.number_or(physics, "solver_residual_threshold", "physics.", 0.0);
   if (p.solver_residual_threshold < 0.0) {
     r.fail("physics.solver_residual_threshold", "expected 0 or more");

@@ -35,10 +35,20 @@ class YamlReader {
     }
   }
 
+  /// node[key] (undefined if absent). `node` is the mapping at `path`, or absent: a scalar or a
+  /// list there fails naming it (yaml-cpp would throw its own BadSubscript for a scalar).
+  YAML::Node at(const YAML::Node& node, const std::string& key, const std::string& path) const {
+    if (node && !node.IsNull() && !node.IsMap()) {
+      fail(path.empty() ? "(file)" : path.substr(0, path.size() - 1),
+           "expected a mapping of keys, got '" + YAML::Dump(node) + "'");
+    }
+    return node[key];
+  }
+
   /// A mapping (or nothing): anything else fails.
   YAML::Node section(const YAML::Node& node, const std::string& key,
                      const std::string& path) const {
-    const YAML::Node value = node[key];
+    const YAML::Node value = at(node, key, path);
     if (value && !value.IsMap() && !value.IsNull()) fail(path + key, "expected a mapping of keys");
     return value;
   }
@@ -59,7 +69,7 @@ class YamlReader {
   }
 
   YAML::Node child(const YAML::Node& node, const std::string& key, const std::string& path) const {
-    const YAML::Node value = node[key];
+    const YAML::Node value = at(node, key, path);
     if (!value) fail(path + key, "missing");
     return value;
   }
@@ -78,7 +88,7 @@ class YamlReader {
 
   double number_or(const YAML::Node& node, const std::string& key, const std::string& path,
                    double fallback) const {
-    return node[key] ? number(node, key, path) : fallback;
+    return at(node, key, path) ? number(node, key, path) : fallback;
   }
 
   double positive(const YAML::Node& node, const std::string& key, const std::string& path) const {
@@ -89,18 +99,19 @@ class YamlReader {
 
   double positive_or(const YAML::Node& node, const std::string& key, const std::string& path,
                      double fallback) const {
-    return node[key] ? positive(node, key, path) : fallback;
+    return at(node, key, path) ? positive(node, key, path) : fallback;
   }
 
   /// A whole number in [low, high].
   long long integer_or(const YAML::Node& node, const std::string& key, const std::string& path,
                        long long fallback, long long low, long long high) const {
-    if (!node[key]) return fallback;
+    const YAML::Node value = at(node, key, path);
+    if (!value) return fallback;
     long long x = 0;
     try {
-      x = node[key].as<long long>();
+      x = value.as<long long>();
     } catch (const YAML::Exception&) {
-      fail(path + key, "expected a whole number, got '" + YAML::Dump(node[key]) + "'");
+      fail(path + key, "expected a whole number, got '" + YAML::Dump(value) + "'");
     }
     if (x < low || x > high) {
       fail(path + key, "expected " + std::to_string(low) + ".." + std::to_string(high) + ", got " +
@@ -117,7 +128,7 @@ class YamlReader {
 
   std::string text_or(const YAML::Node& node, const std::string& key, const std::string& path,
                       const std::string& fallback) const {
-    return node[key] ? text(node, key, path) : fallback;
+    return at(node, key, path) ? text(node, key, path) : fallback;
   }
 
   Eigen::Vector3d vector3(const YAML::Node& node, const std::string& key,
@@ -138,9 +149,10 @@ class YamlReader {
 
   bool flag_or(const YAML::Node& node, const std::string& key, const std::string& path,
                bool fallback) const {
-    if (!node[key]) return fallback;
+    const YAML::Node value = at(node, key, path);
+    if (!value) return fallback;
     try {
-      return node[key].as<bool>();
+      return value.as<bool>();
     } catch (const YAML::Exception&) {
       fail(path + key, "expected true or false");
     }

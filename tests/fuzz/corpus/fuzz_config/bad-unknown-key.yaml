@@ -1,0 +1,2 @@
+auth:
+  tokne: secret

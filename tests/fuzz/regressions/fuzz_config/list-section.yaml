@@ -1,0 +1,2 @@
+limits: [1, 2]
+physics: [1, 2]
