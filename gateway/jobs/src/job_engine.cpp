@@ -21,8 +21,7 @@ Unexpected<v1::Error> not_found(std::uint64_t job_id) {
 
 JobEngine::JobEngine(const Planner& planner, Backend& backend, JobStore& store, Options options,
                      EventCallback on_event, Post post)
-    : planner_(planner),
-      backend_(backend),
+    : backend_(backend),
       store_(store),
       options_(options),
       on_event_(std::move(on_event)),

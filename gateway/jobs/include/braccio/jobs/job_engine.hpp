@@ -136,7 +136,6 @@ class JobEngine {
   void fail_running(const JobFailure& failure);
   void set_plan(Active& a, Plan plan);
 
-  const Planner& planner_;
   Backend& backend_;
   JobStore& store_;
   Options options_;
