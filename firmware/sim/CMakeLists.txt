@@ -16,3 +16,9 @@ target_link_libraries(braccio-mega-sim PRIVATE braccio::mega_sim CLI11::CLI11)
 target_compile_definitions(braccio-mega-sim PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
 add_dependencies(braccio-mega-sim braccio_firmware_avr)
 braccio_warnings(braccio-mega-sim)
+
+# The gateway's mega backend starts this program for `emulator:` (assets/config/mega-sim.yaml):
+# building the gateway builds it, so that config runs with one command.
+if(TARGET braccio-gateway)
+  add_dependencies(braccio-gateway braccio-mega-sim)
+endif()

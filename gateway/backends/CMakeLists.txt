@@ -1,9 +1,18 @@
-# backends: the Backend contract, the factory, and one folder per backend (twin/ on braccio::sim).
+# backends: the Backend contract, the factory, and one folder per backend (twin/ on braccio::sim,
+# mega/ on the firmware's link, braccio::firmware_link).
 braccio_room(backends
   SOURCES
     src/backend.cpp
     src/backend_config.cpp
     src/backend_factory.cpp
     src/twin/twin_backend.cpp
-  PUBLIC braccio::model braccio::yaml Threads::Threads
-  PRIVATE braccio::sim spdlog::spdlog)
+    src/mega/mega_backend.cpp
+    src/mega/emulator_process.cpp
+    src/mega/firmware_identity.cpp
+    src/mega/serial_speed.cpp
+  PUBLIC braccio::model braccio::yaml braccio::firmware_link Threads::Threads
+  PRIVATE braccio::sim braccio::firmware_logic spdlog::spdlog)
+# The emulator the mega backend starts for `emulator:` (assets/config/mega-sim.yaml): the
+# build's braccio-mega-sim, where this build has one (firmware/sim needs gcc-avr and simavr).
+target_compile_definitions(braccio_backends PRIVATE
+  BRACCIO_MEGA_SIM_EXE="$<$<TARGET_EXISTS:braccio-mega-sim>:$<TARGET_FILE:braccio-mega-sim>>")

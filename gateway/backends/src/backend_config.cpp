@@ -10,7 +10,7 @@ BackendConfig parse_backend_config(const ConfigReader& r, const YAML::Node& back
   BackendConfig c;
   c.twin.scene = BRACCIO_DEFAULT_SCENE;
   if (!backend || backend.IsNull()) return c;
-  r.only_keys(backend, "backend.", {"kind", "twin"});
+  r.only_keys(backend, "backend.", {"kind", "twin", "mega"});
   const std::string kind = r.text_or(backend, "kind", "backend.", "twin");
   if (kind == "twin") {
     c.kind = BackendKind::kTwin;
@@ -22,6 +22,51 @@ BackendConfig parse_backend_config(const ConfigReader& r, const YAML::Node& back
   if (const YAML::Node twin = r.section(backend, "twin", "backend.")) {
     c.twin = parse_twin_config(r, twin, base_dir);
   }
+  const YAML::Node mega = r.section(backend, "mega", "backend.");
+  if (c.kind == BackendKind::kMega) {
+    if (!mega)
+      r.fail("backend.mega", "missing: give mega: {device: /dev/ttyACM0} (or emulator: {})");
+    c.mega = parse_mega_config(r, mega, base_dir);
+  } else if (mega) {
+    c.mega = parse_mega_config(r, mega, base_dir);  // checked even when unused: no typo waits
+  }
+  return c;
+}
+
+MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& mega,
+                                    const std::filesystem::path& base_dir) {
+  const std::string path = "backend.mega.";
+  r.only_keys(mega, path, {"device", "emulator"});
+  MegaBackendConfig c;
+  const bool device = r.at(mega, "device", path).IsDefined();
+  const bool emulator = r.at(mega, "emulator", path).IsDefined();
+  if (device == emulator) {
+    r.fail("backend.mega", device ? "give device or emulator, not both"
+                                  : "missing device: the Mega's serial port (/dev/ttyACM0), or "
+                                    "emulator: {} for the firmware in simavr");
+  }
+  if (device) {
+    c.device = r.text(mega, "device", path);
+    if (c.device.empty()) r.fail(path + "device", "expected a serial device path, got ''");
+    return c;
+  }
+  const YAML::Node e = r.section(mega, "emulator", path);
+  const std::string epath = path + "emulator.";
+  r.only_keys(e, epath, {"program", "elf"});
+  MegaEmulatorConfig emu;
+  auto resolve = [&](const std::string& key) {
+    const std::filesystem::path p(r.text(e, key, epath));
+    return p.is_absolute() ? p : (base_dir / p).lexically_normal();
+  };
+  emu.program =
+      r.at(e, "program", epath) ? resolve("program") : std::filesystem::path(BRACCIO_MEGA_SIM_EXE);
+  if (r.at(e, "elf", epath)) emu.elf = resolve("elf");
+  if (emu.program.empty()) {
+    r.fail(epath + "program",
+           "this build has no braccio-mega-sim (it needs gcc-avr and libsimavr-dev): give its "
+           "path");
+  }
+  c.emulator = emu;
   return c;
 }
 

@@ -1,5 +1,6 @@
 #include "braccio/backends/backend_factory.hpp"
 
+#include "braccio/backends/mega/mega_backend.hpp"
 #include "braccio/backends/twin/twin_backend.hpp"
 
 namespace braccio::gateway {
@@ -9,10 +10,9 @@ std::unique_ptr<Backend> make_backend(const BackendConfig& config, const model::
     case BackendKind::kTwin:
       return std::make_unique<TwinBackend>(model, config.twin);
     case BackendKind::kMega:
-      break;
+      return std::make_unique<MegaBackend>(model, config.mega);
   }
-  throw ConfigError(
-      "backend.kind mega: the Mega backend is not part of this build yet (issue 9); use twin");
+  throw ConfigError("backend.kind: not a backend this build can make");
 }
 
 }  // namespace braccio::gateway

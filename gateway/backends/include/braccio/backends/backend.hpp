@@ -2,8 +2,9 @@
 // The backends room: what executes timed joint setpoints and reports the arm. It plans nothing.
 //
 // Owns: the Backend contract (this file), the factory that builds the backend the config names
-// (backend_factory.hpp), and one folder per backend: twin/ (the Bullet twin); mega/ comes with
-// the Mega. May call: the arm model (braccio::model), the twin (braccio::sim), YAML reading.
+// (backend_factory.hpp), and one folder per backend: twin/ (the Bullet twin), mega/ (the
+// Arduino Mega over its serial link). May call: the arm model (braccio::model), the twin
+// (braccio::sim), YAML reading, the firmware's link code (braccio::firmware_link).
 // No protobuf: the server maps BackendState to telemetry.
 //
 // The contract, for every backend:
@@ -55,6 +56,18 @@ struct ObjectReport {
   ObjectGrasp grasp = ObjectGrasp::kUnknown;
 };
 
+/// A serial link's health (the Mega's); backends without a link report none.
+struct LinkHealth {
+  bool connected = false;                 // identified and streaming
+  double round_trip_s = 0.0;              // the last block's send to acknowledgement (sent once)
+  std::uint64_t blocks_sent = 0;          // on this connection
+  std::uint64_t retransmitted = 0;        // blocks sent again after a NAK or a timeout
+  std::uint64_t naks = 0;                 // NAKs from the firmware
+  std::uint64_t host_bad_blocks = 0;      // garbage or CRC errors in what the firmware sent
+  std::uint64_t firmware_bad_blocks = 0;  // the same in what the host sent (firmware counters)
+  std::uint32_t reconnects = 0;           // links lost since start
+};
+
 struct BackendState {
   double time_s = 0.0;                          // the backend's clock (sim time on the twin)
   std::int64_t servo_frame = 0;                 // servo frames since start
@@ -68,6 +81,7 @@ struct BackendState {
   bool healthy = true;
   std::string fault;    // what went wrong, for a person
   std::string refusal;  // the last setpoint refused this frame, if any
+  std::optional<LinkHealth> link;
 };
 
 /// An object the backend's world starts with (the twin's scene), as a client needs it to pick it.

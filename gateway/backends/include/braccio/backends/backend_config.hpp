@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "braccio/backends/backend.hpp"
+#include "braccio/backends/mega/mega_config.hpp"
 #include "braccio/backends/twin/twin_config.hpp"
 #include "braccio/common/yaml_reader.hpp"
 
@@ -22,11 +23,17 @@ using ConfigReader = YamlReader<ConfigError>;
 struct BackendConfig {
   BackendKind kind = BackendKind::kTwin;
   TwinBackendConfig twin;
+  MegaBackendConfig mega;
 };
 
 /// Reads `backend:` (a null node gives the defaults). Paths are relative to `base_dir`.
 BackendConfig parse_backend_config(const ConfigReader& reader, const YAML::Node& backend,
                                    const std::filesystem::path& base_dir);
+
+/// Reads `backend.mega:` (called by parse_backend_config): `device`, or `emulator` with its
+/// optional `program` and `elf`; exactly one of the two.
+MegaBackendConfig parse_mega_config(const ConfigReader& reader, const YAML::Node& mega,
+                                    const std::filesystem::path& base_dir);
 
 /// Reads `backend.twin:` (called by parse_backend_config).
 TwinBackendConfig parse_twin_config(const ConfigReader& reader, const YAML::Node& twin,

@@ -1,0 +1,44 @@
+#pragma once
+// braccio-mega-sim as a child process: started with the firmware's ELF, its pty path read from
+// the "pty /dev/pts/N" line it prints first, stopped with SIGTERM (SIGKILL if it lingers). The
+// child also gets SIGTERM if the thread that started it dies, so a killed gateway leaves no
+// emulator behind.
+
+#include <sys/types.h>
+
+#include <chrono>
+#include <stdexcept>
+#include <string>
+
+#include "braccio/backends/mega/mega_config.hpp"
+
+namespace braccio::gateway {
+
+class EmulatorError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class EmulatorProcess {
+ public:
+  /// Starts the emulator and waits up to `timeout` for its pty line; throws EmulatorError
+  /// with what it printed or why it could not start.
+  EmulatorProcess(const MegaEmulatorConfig& config, std::chrono::milliseconds timeout);
+  ~EmulatorProcess();
+  EmulatorProcess(const EmulatorProcess&) = delete;
+  EmulatorProcess& operator=(const EmulatorProcess&) = delete;
+
+  const std::string& pty() const { return pty_; }
+  pid_t pid() const { return pid_; }
+  /// Whether the child still runs (reaps it if it exited).
+  bool running();
+
+ private:
+  void stop();
+
+  pid_t pid_ = -1;
+  int stdout_fd_ = -1;
+  std::string pty_;
+};
+
+}  // namespace braccio::gateway

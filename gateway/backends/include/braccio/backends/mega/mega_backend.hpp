@@ -1,0 +1,75 @@
+#pragma once
+// MegaBackend: the Backend on the Braccio's Arduino Mega, over its serial link
+// (firmware/PROTOCOL.md), or on the same firmware in simavr (braccio-mega-sim as a child).
+//
+// Its own io thread runs a Boost.Asio serial_port (8N1, 250000 baud) and one state machine:
+// open the port; wait for the boot banner (a real Mega resets on open and its bootloader takes
+// any byte of its first second: nothing is sent before the banner, or 2 s); identify, refusing a
+// firmware whose version or command table differs from this build's; then stream setpoints to
+// the firmware's queue, stamped with its frame counter 20..25 frames (400..500 ms) ahead, as the
+// window of HostLink allows, and ask for status once a frame. Each status with a new frame is
+// one BackendState: the firmware's commanded pose, the seq of the setpoint it last played (the
+// host keeps which seq it stamped for which frame), refusals from the firmware's reports, and
+// the link's health. The arm cannot be measured: no joints, no grasp, no objects.
+//
+// Faults: no answer for 500 ms is a lost link: the state turns unhealthy with the reason (the
+// job engine fails the running job; the firmware's own watchdog holds the arm), and the backend
+// closes the port and connects again by itself (restarting the emulator, which then boots as a
+// board does on open), healthy again once identified. hold() is the firmware's flush_queue:
+// the arm holds the pose it is at, powered; nothing here makes it go limp.
+
+#include <atomic>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "braccio/backends/backend.hpp"
+#include "braccio/backends/mega/mega_config.hpp"
+
+namespace braccio::gateway {
+
+class MegaBackend final : public Backend {
+ public:
+  /// Nothing is opened until start(). The model must outlive the backend.
+  MegaBackend(const model::ArmModel& model, const MegaBackendConfig& config);
+  ~MegaBackend() override;
+
+  BackendKind kind() const override { return BackendKind::kMega; }
+  std::string description() const override;
+  BackendCapabilities capabilities() const override { return {}; }
+  double servo_frame_s() const override { return kServoFrameS; }
+
+  /// Starts the io thread and waits (up to 10 s) until the first connection is identified or
+  /// has failed; either way the thread goes on (reconnecting) and states report the outcome.
+  void start(StateCallback on_state) override;
+  void stop() override;
+  void push(const std::vector<Setpoint>& setpoints) override;
+  void hold() override;
+  std::size_t queued() const override;
+  model::ServoDegrees last_commanded() const override;
+  BackendState latest() const override;
+
+  static constexpr double kServoFrameS = 0.020;  // the firmware's frame (identify checks it)
+
+ private:
+  class Link;  // the io thread's state machine (mega_backend.cpp)
+  friend class Link;
+
+  const model::ArmModel& model_;
+  MegaBackendConfig config_;
+  StateCallback on_state_;
+
+  mutable std::mutex mutex_;
+  std::deque<Setpoint> pending_;  // pushed, not yet sent to the firmware
+  std::size_t in_firmware_ = 0;   // sent and not yet played
+  bool hold_requested_ = false;
+  model::ServoDegrees last_commanded_{};
+  BackendState latest_;
+
+  std::unique_ptr<Link> link_;
+  std::thread thread_;
+};
+
+}  // namespace braccio::gateway

@@ -1,0 +1,31 @@
+#pragma once
+// The Mega's section of the gateway's config (backend.mega), parsed by parse_mega_config:
+//
+//   backend: {kind: mega, mega: {device: /dev/ttyACM0}}            a real board
+//   backend: {kind: mega, mega: {emulator: {}}}                    the firmware in simavr
+//
+// Exactly one of `device` and `emulator`. The emulator is a child process the backend starts
+// (braccio-mega-sim with the firmware's ELF) and stops; the backend opens the pty it prints.
+// It is a config choice rather than a device path so that one command runs the gateway on the
+// emulator: a pty's path is only known once the emulator runs, and the backend can restart
+// the emulator when its link is lost, as a real Mega resets when its port is opened again.
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+namespace braccio::gateway {
+
+// Always paced to the wall clock: the link's timeouts and the firmware's watchdog are in
+// wall time, as on a board.
+struct MegaEmulatorConfig {
+  std::filesystem::path program;  // default: the build's braccio-mega-sim
+  std::filesystem::path elf;      // empty: braccio-mega-sim's own (this build's firmware)
+};
+
+struct MegaBackendConfig {
+  std::string device;                          // the serial device, when no emulator
+  std::optional<MegaEmulatorConfig> emulator;  // start braccio-mega-sim instead
+};
+
+}  // namespace braccio::gateway
