@@ -3,7 +3,8 @@
 //   braccio-gateway --config assets/config/twin.yaml [--port N] [--log-level LEVEL]
 //
 // Once it listens it prints one line to stdout, "listening on ADDRESS:PORT" (with the port the
-// OS chose for --port 0), so that a test or a script can start it and read where it is.
+// OS chose for --port 0), so that a test or a script can start it and read where it is; with
+// web.enabled a second line follows, "web listening on ADDRESS:PORT" (HTTP and /api).
 // SIGINT, SIGTERM or SIGHUP holds the arm, ends the running job with the reason, tells every client
 // and exits with status 0.
 
@@ -98,6 +99,10 @@ int main(int argc, char** argv) {
                  backend->description(), config_path, config.listen_address, server.port());
     std::printf("listening on %s:%u\n", config.listen_address.c_str(),
                 static_cast<unsigned>(server.port()));
+    if (config.web.enabled) {
+      std::printf("web listening on %s:%u\n", config.web.address.c_str(),
+                  static_cast<unsigned>(server.web_port()));
+    }
     std::fflush(stdout);
     io.run();
     backend->stop();

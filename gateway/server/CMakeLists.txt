@@ -1,11 +1,16 @@
-# server: config, acceptor and assembly, hub, peers (TCP sessions), dispatch, telemetry.
+# server: config, acceptor and assembly, hub, peers (TCP and WebSocket sessions), dispatch,
+# telemetry, the static files of web/.
 braccio_room(server
   SOURCES
     src/config.cpp
     src/hub.cpp
     src/tcp_session.cpp
+    src/web_session.cpp
     src/dispatcher.cpp
     src/telemetry.cpp
     src/server.cpp
   PUBLIC braccio::jobs braccio::api braccio::backends Boost::headers Threads::Threads
   PRIVATE spdlog::spdlog)
+# The page's files, served by default from the source tree (web.root in the config overrides).
+target_compile_definitions(braccio_server PUBLIC
+  BRACCIO_DEFAULT_WEB_ROOT="${PROJECT_SOURCE_DIR}/web")

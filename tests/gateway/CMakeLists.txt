@@ -12,3 +12,8 @@ braccio_add_test(gateway_test
     hub_test.cpp
     mega_backend_test.cpp
   LIBS braccio::api braccio::planning braccio::backends braccio::jobs braccio::server)
+
+# The web port (HTTP and the WebSocket API) against a real server on the twin.
+braccio_add_test(web_session_test
+  SOURCES web_session_test.cpp
+  LIBS braccio::backends braccio::server)

@@ -69,6 +69,33 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   if (m.frame_timeout_s > 3600.0) r.fail(p + "frame_timeout_s", "must be at most 3600 s");
 }
 
+// A host name would be resolved at every start and could bind a surprise interface.
+void check_ip_address(const ConfigReader& r, const std::string& key, const std::string& value) {
+  boost::system::error_code ec;
+  boost::asio::ip::make_address(value, ec);
+  if (ec) {
+    r.fail(key, "'" + value +
+                    "' is not an IP address: give one such as 127.0.0.1 (loopback), "
+                    "0.0.0.0 (every interface) or ::1; host names are not resolved");
+  }
+}
+
+void read_web(const ConfigReader& r, const YAML::Node& w, const std::filesystem::path& base_dir,
+              WebConfig& web) {
+  const std::string p = "web.";
+  r.only_keys(w, p, {"enabled", "address", "port", "root"});
+  web.enabled = r.flag_or(w, "enabled", p, web.enabled);
+  web.address = r.text_or(w, "address", p, web.address);
+  check_ip_address(r, p + "address", web.address);
+  web.port = static_cast<std::uint16_t>(r.integer_or(w, "port", p, web.port, 0, 65535));
+  // The root may be absent (a gateway without the page still serves the API).
+  if (w["root"]) {
+    const std::string root = r.text(w, "root", p);
+    if (root.empty()) r.fail(p + "root", "must name a directory (or be left out)");
+    web.root = resolve(base_dir, root);
+  }
+}
+
 }  // namespace
 
 Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir,
@@ -77,6 +104,7 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
   Config c;
   c.source = std::string(source_name);
   c.arm.urdf = BRACCIO_DEFAULT_URDF;
+  c.web.root = BRACCIO_DEFAULT_WEB_ROOT;
   const YAML::Node root = r.load(std::string(yaml));
   if (root && !root.IsNull() && !root.IsMap())
     r.fail("(file)", "expected a mapping at the top level");
@@ -84,17 +112,11 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
     c.backend = parse_backend_config(r, YAML::Node(), base_dir);
     return c;
   }
-  r.only_keys(root, "", {"listen", "auth", "log", "arm", "backend", "limits"});
+  r.only_keys(root, "", {"listen", "auth", "log", "arm", "backend", "limits", "web"});
   if (const YAML::Node listen = r.section(root, "listen", "")) {
     r.only_keys(listen, "listen.", {"address", "port"});
     c.listen_address = r.text_or(listen, "address", "listen.", c.listen_address);
-    boost::system::error_code ec;
-    boost::asio::ip::make_address(c.listen_address, ec);
-    if (ec) {
-      r.fail("listen.address", "'" + c.listen_address +
-                                   "' is not an IP address: give one such as 127.0.0.1 (loopback), "
-                                   "0.0.0.0 (every interface) or ::1; host names are not resolved");
-    }
+    check_ip_address(r, "listen.address", c.listen_address);
     c.port = static_cast<std::uint16_t>(r.integer_or(listen, "port", "listen.", c.port, 0, 65535));
   }
   if (const YAML::Node auth = r.section(root, "auth", "")) {
@@ -115,6 +137,7 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
   }
   c.backend = parse_backend_config(r, r.section(root, "backend", ""), base_dir);
   if (const YAML::Node l = r.section(root, "limits", "")) read_limits(r, l, c.limits);
+  if (const YAML::Node w = r.section(root, "web", "")) read_web(r, w, base_dir, c.web);
   return c;
 }
 

@@ -7,6 +7,7 @@
 #include "braccio/api/error.hpp"
 #include "braccio/server/tcp_session.hpp"
 #include "braccio/server/telemetry.hpp"
+#include "braccio/server/web_session.hpp"
 
 namespace braccio::gateway {
 
@@ -47,19 +48,24 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
       dispatcher_(io, config_, engine_, hub_,
                   make_welcome(model, backend, planner_.limits(), config.limits),
                   [this] { state_dirty_ = true; }),
-      acceptor_(io) {
-  const std::string where =
-      "listen on " + config.listen_address + " port " + std::to_string(config.port);
-  boost::system::error_code ec;
-  const asio::ip::address address = asio::ip::make_address(config.listen_address, ec);
-  if (ec) throw std::runtime_error("cannot " + where + ": not an IP address");
-  const tcp::endpoint ep(address, config.port);
-  if (acceptor_.open(ep.protocol(), ec) ||
-      acceptor_.set_option(tcp::acceptor::reuse_address(true), ec) || acceptor_.bind(ep, ec) ||
-      acceptor_.listen(asio::socket_base::max_listen_connections, ec)) {
-    throw std::runtime_error("cannot " + where +
-                             " (listen: in the config, or --port): " + ec.message());
-  }
+      acceptor_(io),
+      web_acceptor_(io) {
+  const auto bind = [](tcp::acceptor& acceptor, const std::string& address_text, std::uint16_t port,
+                       const std::string& keys) {
+    const std::string where = "listen on " + address_text + " port " + std::to_string(port);
+    boost::system::error_code ec;
+    const asio::ip::address address = asio::ip::make_address(address_text, ec);
+    if (ec) throw std::runtime_error("cannot " + where + ": not an IP address");
+    const tcp::endpoint ep(address, port);
+    if (acceptor.open(ep.protocol(), ec) ||
+        acceptor.set_option(tcp::acceptor::reuse_address(true), ec) || acceptor.bind(ep, ec) ||
+        acceptor.listen(asio::socket_base::max_listen_connections, ec)) {
+      throw std::runtime_error("cannot " + where + " (" + keys + "): " + ec.message());
+    }
+  };
+  bind(acceptor_, config.listen_address, config.port, "listen: in the config, or --port");
+  if (config.web.enabled)
+    bind(web_acceptor_, config.web.address, config.web.port, "web: in the config");
   state_ = backend_.latest();
 }
 
@@ -67,8 +73,18 @@ Server::~Server() { *alive_ = false; }
 
 std::uint16_t Server::port() const { return acceptor_.local_endpoint().port(); }
 
+std::uint16_t Server::web_port() const {
+  return web_acceptor_.is_open() ? web_acceptor_.local_endpoint().port() : 0;
+}
+
 void Server::start() {
-  asio::co_spawn(io_, accept_loop(), asio::detached);
+  asio::co_spawn(io_, accept_loop(acceptor_, [this](tcp::socket s) { serve_tcp(std::move(s)); }),
+                 asio::detached);
+  if (web_acceptor_.is_open()) {
+    asio::co_spawn(io_,
+                   accept_loop(web_acceptor_, [this](tcp::socket s) { serve_web(std::move(s)); }),
+                   asio::detached);
+  }
   std::weak_ptr<bool> alive = alive_;
   backend_.start([this, alive](const BackendState& s) {
     asio::post(io_, [this, alive, s] {
@@ -77,17 +93,24 @@ void Server::start() {
   });
 }
 
-asio::awaitable<void> Server::accept_loop() {
-  const LimitsConfig& l = config_.limits;
-  const TcpSession::Limits limits{l.max_frame_bytes,     l.max_pending_events, l.max_pending_bytes,
-                                  l.slow_client_grace_s, l.hello_timeout_s,    l.frame_timeout_s};
+namespace {
+
+TcpSession::Limits session_limits(const LimitsConfig& l) {
+  return TcpSession::Limits{l.max_frame_bytes,     l.max_pending_events, l.max_pending_bytes,
+                            l.slow_client_grace_s, l.hello_timeout_s,    l.frame_timeout_s};
+}
+
+}  // namespace
+
+asio::awaitable<void> Server::accept_loop(tcp::acceptor& acceptor,
+                                          std::function<void(tcp::socket)> serve) {
   asio::steady_timer backoff(io_);
   std::uint64_t failures = 0;
   auto last_log = std::chrono::steady_clock::time_point{};
-  while (acceptor_.is_open()) {
+  while (acceptor.is_open()) {
     boost::system::error_code ec;
     tcp::socket socket =
-        co_await acceptor_.async_accept(asio::redirect_error(asio::use_awaitable, ec));
+        co_await acceptor.async_accept(asio::redirect_error(asio::use_awaitable, ec));
     if (ec) {
       if (ec == asio::error::operation_aborted) co_return;
       // Out of descriptors (EMFILE) and the like: wait before trying again, and say so once a
@@ -102,18 +125,43 @@ asio::awaitable<void> Server::accept_loop() {
       co_await backoff.async_wait(asio::redirect_error(asio::use_awaitable, ec));
       continue;
     }
-    auto session =
-        std::make_shared<TcpSession>(std::move(socket), dispatcher_, next_session_id_++, limits);
-    spdlog::debug("session {} from {}", session->id(), session->address());
-    hub_.add(session);
-    session->start();
-    if (hub_.peer_count() > l.max_connections) {
-      spdlog::warn("session {} from {} refused: {} connections is the limit", session->id(),
-                   session->address(), l.max_connections);
-      session->goodbye(make_error(
-          v1::OVERLOADED, "the gateway serves at most " + std::to_string(l.max_connections) +
-                              " connections (limits.max_connections): try again later"));
-    }
+    serve(std::move(socket));
+  }
+}
+
+void Server::serve_tcp(tcp::socket socket) {
+  auto session = std::make_shared<TcpSession>(std::move(socket), dispatcher_, next_session_id_++,
+                                              session_limits(config_.limits));
+  spdlog::debug("session {} from {}", session->id(), session->address());
+  session->start();
+  admit(session);
+}
+
+void Server::serve_web(tcp::socket socket) {
+  HttpSession::Options options{config_.web.root, config_.arm.urdf, config_.limits.hello_timeout_s};
+  std::weak_ptr<bool> alive = alive_;
+  auto http = std::make_shared<HttpSession>(
+      std::move(socket), std::move(options),
+      [this, alive](boost::beast::tcp_stream stream, HttpRequest request) {
+        if (!alive.lock() || shutting_down_) return;  // the connection is dropped
+        auto peer = std::make_shared<WebSocketPeer>(
+            std::move(stream), dispatcher_, next_session_id_++, session_limits(config_.limits));
+        spdlog::debug("web session {} from {}", peer->id(), peer->address());
+        peer->start(std::move(request));
+        admit(peer);
+      });
+  http->start();
+}
+
+void Server::admit(const std::shared_ptr<Peer>& peer) {
+  const LimitsConfig& l = config_.limits;
+  hub_.add(peer);
+  if (hub_.peer_count() > l.max_connections) {
+    spdlog::warn("session {} from {} refused: {} connections is the limit", peer->id(),
+                 peer->address(), l.max_connections);
+    peer->goodbye(make_error(v1::OVERLOADED,
+                             "the gateway serves at most " + std::to_string(l.max_connections) +
+                                 " connections (limits.max_connections): try again later"));
   }
 }
 
@@ -154,6 +202,7 @@ void Server::shutdown(const std::string& reason) {
   spdlog::info("shutting down: {}", reason);
   boost::system::error_code ec;
   acceptor_.close(ec);
+  web_acceptor_.close(ec);
   engine_.shutdown(reason);
   // Let the job events posted by the engine go out first, then the goodbyes.
   asio::co_spawn(

@@ -8,6 +8,7 @@
 //   arm: {urdf}               the arm, shared by every backend and the planner
 //   backend: {kind, twin: {...}}   parsed by the backends (backend_config.hpp)
 //   limits: {...}             below
+//   web: {enabled, address, port, root}   HTTP and the WebSocket API (off by default)
 
 #include <cstdint>
 #include <filesystem>
@@ -41,6 +42,13 @@ struct LimitsConfig {
   std::uint64_t job_history_bytes = 64 << 20;  // and their records' bytes (1 MiB..4 GiB)
 };
 
+struct WebConfig {
+  bool enabled = false;
+  std::string address = "127.0.0.1";  // loopback: the dashboard is not on the network unasked
+  std::uint16_t port = 7448;          // 0 = any free port
+  std::filesystem::path root;         // static files; default the build's BRACCIO_DEFAULT_WEB_ROOT
+};
+
 struct Config {
   std::filesystem::path source;  // the file, for messages
   std::string listen_address = "127.0.0.1";
@@ -50,6 +58,7 @@ struct Config {
   ArmConfig arm;
   BackendConfig backend;
   LimitsConfig limits;
+  WebConfig web;
 };
 
 /// Refuses a missing, unreadable or empty file and a directory.

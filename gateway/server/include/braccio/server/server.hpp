@@ -3,7 +3,8 @@
 //
 // Owns: the config (config.hpp), the acceptor and the assembly of planner, job store, job
 // engine, hub and dispatcher (this file), the hub of peers and telemetry rates (hub.hpp), the
-// Peer seam (peer.hpp) and its TCP implementation (tcp_session.hpp), request dispatch
+// Peer seam (peer.hpp) and its TCP and WebSocket implementations (tcp_session.hpp,
+// web_session.hpp, with the web port's static files), request dispatch
 // (dispatcher.hpp), and the mapping of backend states to telemetry (telemetry.hpp). May call:
 // jobs, planning, backends (the contract), api. Boost.Asio with C++20 coroutines, one io
 // thread.
@@ -17,6 +18,7 @@
 
 #include <boost/asio.hpp>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -44,6 +46,8 @@ class Server {
 
   /// The bound port (the config's, or the one the OS chose for port 0).
   std::uint16_t port() const;
+  /// The web port (config.web; the OS's choice for port 0), or 0 when web.enabled is off.
+  std::uint16_t web_port() const;
   /// Starts accepting and the backend's thread.
   void start();
   /// Holds the arm, ends the jobs with `reason`, says goodbye to every client, and stops the
@@ -53,7 +57,14 @@ class Server {
   std::size_t session_count() const { return hub_.peer_count(); }
 
  private:
-  boost::asio::awaitable<void> accept_loop();
+  /// Accepts on `acceptor`, giving each connection to `serve`.
+  boost::asio::awaitable<void> accept_loop(boost::asio::ip::tcp::acceptor& acceptor,
+                                           std::function<void(boost::asio::ip::tcp::socket)> serve);
+  void serve_tcp(boost::asio::ip::tcp::socket socket);
+  void serve_web(boost::asio::ip::tcp::socket socket);
+  /// Makes `peer` (started) a member of the hub; past limits.max_connections it is told
+  /// OVERLOADED.
+  void admit(const std::shared_ptr<Peer>& peer);
   /// This beat's telemetry: the latest state, with `seq` and the wall clock stamped now.
   WireFrame telemetry_frame(std::uint64_t seq);
   void build_telemetry();
@@ -68,6 +79,7 @@ class Server {
   Hub hub_;
   Dispatcher dispatcher_;
   boost::asio::ip::tcp::acceptor acceptor_;
+  boost::asio::ip::tcp::acceptor web_acceptor_;  // open when web.enabled
   std::uint64_t next_session_id_ = 1;
   BackendState state_;
   bool state_dirty_ = true;

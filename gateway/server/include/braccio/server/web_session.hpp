@@ -1,0 +1,129 @@
+#pragma once
+// The gateway's web port (Boost.Beast): HTTP for the page's static files and, at /api, a
+// WebSocket carrying the TCP API's messages, one ClientMessage or ServerMessage per binary
+// WebSocket message (no length prefix inside).
+//
+// HttpSession: one accepted connection before (or without) an upgrade. It serves GET of
+// files under the web root (never outside it) and /arm.urdf (the config's arm), and hands a
+// WebSocket upgrade of /api to the server, which makes it a WebSocketPeer.
+//
+// WebSocketPeer: a Peer with the semantics of a TcpSession (tcp_session.hpp): responses and
+// job events kept in order up to max_pending_events and max_pending_bytes, telemetry
+// conflated, a Hello due within hello_timeout_s, a Goodbye as the last message, then a close
+// frame. A message over max_frame_bytes is refused by Beast itself (close code 1009), a text
+// message with a Goodbye MALFORMED_FRAME and close code 1003.
+
+// <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
+// awaitable.hpp uses std::exchange without including it.
+#include <utility>
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <chrono>
+#include <deque>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "braccio/server/peer.hpp"
+#include "braccio/server/tcp_session.hpp"
+
+namespace braccio::gateway {
+
+using HttpRequest = boost::beast::http::request<boost::beast::http::string_body>;
+
+/// Where the WebSocket API is upgraded.
+inline constexpr std::string_view kWebSocketTarget = "/api";
+
+/// The content type of a file served by its extension (.html .js .css .json .png .svg .urdf),
+/// or empty for a file of any other kind (not served).
+std::string_view web_content_type(const std::filesystem::path& file);
+
+/// What GET `target` names: a file to serve, or the status and a text saying why not.
+struct StaticLookup {
+  boost::beast::http::status status = boost::beast::http::status::ok;
+  std::filesystem::path file;     // when status is ok
+  std::string_view content_type;  // when status is ok
+  std::string error;              // otherwise, for the response's body
+};
+
+/// Resolves `target` (an absolute path, query ignored) under `root`: "/" is /index.html, a
+/// ".." segment is refused (403), a missing file or one of a type not served is 404, and so is
+/// a file whose real path (symbolic links followed) is outside the root.
+StaticLookup lookup_static_file(const std::filesystem::path& root, std::string_view target);
+
+class WebSocketPeer final : public Peer, public std::enable_shared_from_this<WebSocketPeer> {
+ public:
+  using Limits = TcpSession::Limits;
+
+  WebSocketPeer(boost::beast::tcp_stream stream, RequestHandler& handler, std::uint64_t id,
+                Limits limits);
+
+  /// Completes the upgrade `request` asked for, then starts the reader and the writer.
+  void start(HttpRequest request);
+
+  std::uint64_t id() const override { return id_; }
+  const std::string& name() const override { return name_; }
+  const std::string& address() const override { return address_; }
+  bool welcomed() const override { return welcomed_; }
+  void set_welcomed(const std::string& client_name) override;
+  bool closed() const override { return closed_; }
+  void send(WireFrame frame) override;
+  void push_telemetry(const WireFrame& frame) override;
+  void drop_telemetry() override { telemetry_.reset(); }
+  void goodbye(const v1::Error& reason) override;
+  void close() override;
+
+ private:
+  boost::asio::awaitable<void> run(HttpRequest request);
+  boost::asio::awaitable<void> reader();
+  boost::asio::awaitable<void> writer();
+  void on_message(std::string_view body);
+  void say_goodbye(const v1::Error& reason, boost::beast::websocket::close_code code);
+  void reply(const v1::ServerMessage& m) { send(wire_frame_of(m)); }
+
+  boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
+  RequestHandler& handler_;
+  std::uint64_t id_;
+  Limits limits_;
+  std::string address_;
+  std::string name_;
+  bool welcomed_ = false;
+  bool open_ = false;  // the handshake is done: messages may be written
+  bool closed_ = false;
+  bool closing_ = false;
+  boost::beast::websocket::close_code close_code_ = boost::beast::websocket::close_code::normal;
+  boost::asio::steady_timer signal_;
+  boost::asio::steady_timer grace_;
+  boost::asio::steady_timer hello_deadline_;
+  std::deque<WireFrame> queue_;
+  std::size_t queued_bytes_ = 0;  // in queue_
+  WireFrame telemetry_;
+};
+
+class HttpSession final : public std::enable_shared_from_this<HttpSession> {
+ public:
+  struct Options {
+    std::filesystem::path root;       // the static files
+    std::filesystem::path arm_urdf;   // served as /arm.urdf
+    double request_timeout_s = 10.0;  // to send a request's header and body
+  };
+  /// Takes the connection over once the client asked for the WebSocket API.
+  using Upgrade = std::function<void(boost::beast::tcp_stream stream, HttpRequest request)>;
+
+  HttpSession(boost::asio::ip::tcp::socket socket, Options options, Upgrade upgrade);
+  void start();
+
+ private:
+  boost::asio::awaitable<void> run();
+
+  boost::beast::tcp_stream stream_;
+  Options options_;
+  Upgrade upgrade_;
+};
+
+}  // namespace braccio::gateway

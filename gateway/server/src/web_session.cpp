@@ -1,0 +1,438 @@
+#include "braccio/server/web_session.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <array>
+#include <optional>
+
+#include "braccio/api/error.hpp"
+
+namespace braccio::gateway {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using asio::ip::tcp;
+
+namespace {
+
+std::chrono::steady_clock::duration seconds(double s) {
+  return std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(s));
+}
+
+// A WireFrame is a varint length, then the message: a WebSocket message carries the message
+// alone (its own framing says where it ends).
+asio::const_buffer message_of(const std::string& frame) {
+  std::size_t prefix = 0;
+  while (prefix < frame.size() && (static_cast<unsigned char>(frame[prefix]) & 0x80u) != 0)
+    ++prefix;
+  ++prefix;  // the varint's last byte
+  return asio::buffer(frame) + std::min(prefix, frame.size());
+}
+
+// Whether `inner` is `outer` or below it, both canonical.
+bool is_under(const std::filesystem::path& outer, const std::filesystem::path& inner) {
+  auto o = outer.begin();
+  auto i = inner.begin();
+  for (; o != outer.end(); ++o, ++i) {
+    if (i == inner.end() || *o != *i) return false;
+  }
+  return true;
+}
+
+StaticLookup refused(http::status status, std::string why) {
+  StaticLookup r;
+  r.status = status;
+  r.error = std::move(why);
+  return r;
+}
+
+}  // namespace
+
+std::string_view web_content_type(const std::filesystem::path& file) {
+  static constexpr std::array<std::pair<std::string_view, std::string_view>, 7> kTypes{{
+      {".html", "text/html; charset=utf-8"},
+      {".js", "text/javascript; charset=utf-8"},
+      {".css", "text/css; charset=utf-8"},
+      {".json", "application/json"},
+      {".png", "image/png"},
+      {".svg", "image/svg+xml"},
+      {".urdf", "application/xml"},
+  }};
+  const std::string ext = file.extension().string();
+  for (const auto& [e, type] : kTypes) {
+    if (ext == e) return type;
+  }
+  return {};
+}
+
+StaticLookup lookup_static_file(const std::filesystem::path& root, std::string_view target) {
+  target = target.substr(0, target.find_first_of("?#"));
+  if (target.empty() || target.front() != '/')
+    return refused(http::status::bad_request,
+                   "the request target must be an absolute path such as /index.html");
+  std::string relative(target.substr(1));
+  if (relative.empty() || relative.back() == '/') relative += "index.html";
+  // Refused by its segments, before the file system is asked anything about them.
+  std::size_t begin = 0;
+  while (begin <= relative.size()) {
+    const std::size_t end = std::min(relative.find('/', begin), relative.size());
+    const std::string_view segment = std::string_view(relative).substr(begin, end - begin);
+    if (segment == "..")
+      return refused(http::status::forbidden,
+                     "'..' is not served: every file is under the web root");
+    if (segment.find_first_of(std::string_view("\\\0", 2)) != std::string_view::npos)
+      return refused(http::status::bad_request, "a path segment holds a backslash or a NUL");
+    begin = end + 1;
+  }
+  const std::filesystem::path file = root / relative;
+  const std::string_view type = web_content_type(file);
+  if (type.empty())
+    return refused(
+        http::status::not_found,
+        std::string(target) + ": not served (only .html .js .css .json .png .svg .urdf files are)");
+  std::error_code ec;
+  const std::filesystem::path real_root = std::filesystem::canonical(root, ec);
+  if (ec)
+    return refused(http::status::not_found,
+                   "no web root: web.root (" + root.string() + ") is not a directory");
+  const std::filesystem::path real_file = std::filesystem::canonical(file, ec);
+  if (ec || !std::filesystem::is_regular_file(real_file, ec) || !is_under(real_root, real_file))
+    return refused(http::status::not_found, std::string(target) + ": no such file here");
+  StaticLookup found;
+  found.file = real_file;
+  found.content_type = type;
+  return found;
+}
+
+// --- WebSocketPeer
+
+WebSocketPeer::WebSocketPeer(beast::tcp_stream stream, RequestHandler& handler, std::uint64_t id,
+                             Limits limits)
+    : ws_(std::move(stream)),
+      handler_(handler),
+      id_(id),
+      limits_(limits),
+      signal_(ws_.get_executor()),
+      grace_(ws_.get_executor()),
+      hello_deadline_(ws_.get_executor()) {
+  signal_.expires_at(std::chrono::steady_clock::time_point::max());
+  boost::system::error_code ec;
+  tcp::socket& socket = beast::get_lowest_layer(ws_).socket();
+  const auto ep = socket.remote_endpoint(ec);
+  address_ = ec ? std::string("?") : ep.address().to_string() + ":" + std::to_string(ep.port());
+  name_ = address_;
+  socket.set_option(tcp::no_delay(true), ec);
+  // The peer's own timers bound it; the HTTP request's expiry must not end it later.
+  beast::get_lowest_layer(ws_).expires_never();
+  ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+  ws_.read_message_max(limits_.max_frame_bytes);
+  ws_.binary(true);
+}
+
+void WebSocketPeer::start(HttpRequest request) {
+  auto self = shared_from_this();
+  // The Hello is due from the connection's upgrade on, as a TCP client's from its connect.
+  hello_deadline_.expires_after(seconds(limits_.hello_timeout_s));
+  hello_deadline_.async_wait([self](boost::system::error_code ec) {
+    if (ec || self->welcomed_ || self->closed_ || self->closing_) return;
+    spdlog::info("web session {} ({}): no Hello in time, closing", self->id_, self->name_);
+    self->goodbye(make_error(v1::HELLO_REQUIRED,
+                             "no Hello within " + std::to_string(self->limits_.hello_timeout_s) +
+                                 " s of connecting (limits.hello_timeout_s): the connection is "
+                                 "closed"));
+  });
+  asio::co_spawn(
+      ws_.get_executor(),
+      [self, r = std::move(request)]() mutable { return self->run(std::move(r)); }, asio::detached);
+}
+
+void WebSocketPeer::set_welcomed(const std::string& client_name) {
+  welcomed_ = true;
+  name_ = client_name.empty() ? address_ : client_name;
+  hello_deadline_.cancel();
+}
+
+void WebSocketPeer::send(WireFrame frame) {
+  if (closed_ || closing_) return;
+  if (queue_.size() >= limits_.max_pending_events ||
+      queued_bytes_ + frame->size() > limits_.max_pending_bytes) {
+    spdlog::warn(
+        "web session {} ({}): {} messages ({} bytes) unread, disconnecting (slow consumer)", id_,
+        name_, queue_.size(), queued_bytes_);
+    queue_.clear();
+    queued_bytes_ = 0;
+    goodbye(make_error(v1::SLOW_CONSUMER,
+                       "this client fell " + std::to_string(limits_.max_pending_events) +
+                           " messages or " + std::to_string(limits_.max_pending_bytes) +
+                           " bytes behind on responses and job events and is disconnected: "
+                           "read faster, or subscribe at a lower rate"));
+    return;
+  }
+  queued_bytes_ += frame->size();
+  queue_.push_back(std::move(frame));
+  signal_.cancel_one();
+}
+
+void WebSocketPeer::push_telemetry(const WireFrame& frame) {
+  if (closed_ || closing_) return;
+  // WebSocket framing allows no partial non-blocking write: the writer always writes it.
+  telemetry_ = frame;
+  signal_.cancel_one();
+}
+
+void WebSocketPeer::goodbye(const v1::Error& reason) {
+  say_goodbye(reason, websocket::close_code::normal);
+}
+
+void WebSocketPeer::say_goodbye(const v1::Error& reason, websocket::close_code code) {
+  if (closed_ || closing_) return;
+  v1::ServerMessage m;
+  *m.mutable_goodbye()->mutable_reason() = reason;
+  queue_.push_back(wire_frame_of(m));
+  closing_ = true;
+  close_code_ = code;
+  telemetry_.reset();
+  signal_.cancel_one();
+  auto self = shared_from_this();
+  grace_.expires_after(seconds(limits_.slow_client_grace_s));
+  grace_.async_wait([self](boost::system::error_code ec) {
+    if (!ec) self->close();
+  });
+}
+
+void WebSocketPeer::close() {
+  if (closed_) return;
+  closed_ = true;
+  boost::system::error_code ec;
+  tcp::socket& socket = beast::get_lowest_layer(ws_).socket();
+  socket.shutdown(tcp::socket::shutdown_both, ec);
+  socket.close(ec);
+  signal_.cancel();
+  grace_.cancel();
+  hello_deadline_.cancel();
+  handler_.closed(*this);
+}
+
+// g++ 12 reports Asio's coroutine frame allocator (unsized new, sized delete) as mismatched
+// (GCC PR middle-end/109224), as in tcp_session.cpp.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
+
+asio::awaitable<void> WebSocketPeer::run(HttpRequest request) {
+  auto self = shared_from_this();
+  boost::system::error_code ec;
+  co_await ws_.async_accept(request, asio::redirect_error(asio::use_awaitable, ec));
+  if (ec) {
+    spdlog::debug("web session {} ({}): handshake: {}", id_, name_, ec.message());
+    close();
+    co_return;
+  }
+  open_ = true;
+  asio::co_spawn(
+      ws_.get_executor(), [self] { return self->writer(); }, asio::detached);
+  co_await reader();
+}
+
+asio::awaitable<void> WebSocketPeer::reader() {
+  auto self = shared_from_this();
+  beast::flat_buffer buffer;
+  try {
+    while (!closed_) {
+      buffer.clear();
+      co_await ws_.async_read(buffer, asio::use_awaitable);
+      // After a Goodbye nothing more is handled; the reads go on to receive the close frame.
+      if (closing_ || closed_) continue;
+      if (ws_.got_text()) {
+        spdlog::info("web session {} ({}): a text message, closing", id_, name_);
+        say_goodbye(make_error(v1::MALFORMED_FRAME,
+                               "a text WebSocket message is not served: send each "
+                               "braccio.v1.ClientMessage as one binary message; the connection "
+                               "is closed"),
+                    websocket::close_code::unknown_data);
+        continue;
+      }
+      const auto data = buffer.cdata();
+      on_message(std::string_view(static_cast<const char*>(data.data()), data.size()));
+    }
+  } catch (const boost::system::system_error& e) {
+    if (e.code() == websocket::error::message_too_big) {
+      spdlog::info("web session {} ({}): a message over {} bytes, closed (1009)", id_, name_,
+                   limits_.max_frame_bytes);
+    } else if (e.code() != asio::error::operation_aborted && e.code() != websocket::error::closed &&
+               e.code() != asio::error::eof) {
+      spdlog::debug("web session {} ({}): read: {}", id_, name_, e.code().message());
+    }
+  } catch (const std::exception& e) {
+    spdlog::error("web session {} ({}): closed: {}", id_, name_, e.what());
+  }
+  close();
+}
+
+void WebSocketPeer::on_message(std::string_view body) {
+  v1::ClientMessage m;
+  if (!m.ParseFromArray(body.data(), static_cast<int>(body.size()))) {
+    spdlog::info("web session {} ({}): malformed message of {} bytes", id_, name_, body.size());
+    v1::ServerMessage out;
+    *out.mutable_error() =
+        make_error(v1::MALFORMED_FRAME, "a message of " + std::to_string(body.size()) +
+                                            " bytes is not a braccio.v1.ClientMessage; it was "
+                                            "ignored");
+    reply(out);
+    return;
+  }
+  try {
+    handler_.handle(*this, m);
+  } catch (const std::exception& e) {
+    // A bug (or std::bad_alloc): say so, end this session alone, keep the gateway.
+    spdlog::error("web session {} ({}): request {} failed: {}", id_, name_, m.request_id(),
+                  e.what());
+    const v1::Error internal =
+        make_error(v1::INTERNAL, std::string("the gateway failed on this request (") + e.what() +
+                                     "): the session is closed; please report it");
+    v1::ServerMessage out;
+    out.set_request_id(m.request_id());
+    *out.mutable_error() = internal;
+    reply(out);
+    goodbye(internal);
+  }
+}
+
+asio::awaitable<void> WebSocketPeer::writer() {
+  auto self = shared_from_this();
+  try {
+    while (!closed_) {
+      if (queue_.empty() && !telemetry_) {
+        boost::system::error_code ec;
+        if (closing_) {
+          // The Goodbye is written: the close frame follows it, then the socket goes.
+          co_await ws_.async_close(close_code_, asio::redirect_error(asio::use_awaitable, ec));
+          close();
+          break;
+        }
+        co_await signal_.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+        continue;
+      }
+      WireFrame next;
+      if (!queue_.empty()) {
+        next = std::move(queue_.front());
+        queue_.pop_front();
+        queued_bytes_ -= next->size();
+      } else {
+        next = std::move(telemetry_);
+        telemetry_.reset();
+      }
+      co_await ws_.async_write(message_of(*next), asio::use_awaitable);
+    }
+  } catch (const boost::system::system_error& e) {
+    if (e.code() != asio::error::operation_aborted) {
+      spdlog::debug("web session {} ({}): write: {}", id_, name_, e.code().message());
+    }
+    close();
+  } catch (const std::exception& e) {
+    spdlog::error("web session {} ({}): closed: {}", id_, name_, e.what());
+    close();
+  }
+}
+
+// --- HttpSession
+
+HttpSession::HttpSession(tcp::socket socket, Options options, Upgrade upgrade)
+    : stream_(std::move(socket)), options_(std::move(options)), upgrade_(std::move(upgrade)) {}
+
+void HttpSession::start() {
+  auto self = shared_from_this();
+  asio::co_spawn(
+      stream_.get_executor(), [self] { return self->run(); }, asio::detached);
+}
+
+namespace {
+
+http::response<http::string_body> text_response(const HttpRequest& request, http::status status,
+                                                std::string text) {
+  http::response<http::string_body> res(status, request.version());
+  res.set(http::field::content_type, "text/plain; charset=utf-8");
+  res.keep_alive(request.keep_alive());
+  res.body() = std::move(text) + "\n";
+  res.prepare_payload();
+  return res;
+}
+
+}  // namespace
+
+asio::awaitable<void> HttpSession::run() {
+  auto self = shared_from_this();
+  beast::flat_buffer buffer;
+  try {
+    for (;;) {
+      stream_.expires_after(seconds(options_.request_timeout_s));
+      http::request_parser<http::string_body> parser;
+      parser.header_limit(16 << 10);
+      parser.body_limit(64 << 10);  // a GET has none; an upgrade neither
+      co_await http::async_read(stream_, buffer, parser, asio::use_awaitable);
+      HttpRequest request = parser.release();
+      const std::string_view target(request.target().data(), request.target().size());
+      const std::string_view path = target.substr(0, target.find_first_of("?#"));
+      if (websocket::is_upgrade(request) && path == kWebSocketTarget) {
+        upgrade_(std::move(stream_), std::move(request));
+        co_return;
+      }
+      std::optional<http::response<http::string_body>> text;
+      std::optional<http::response<http::file_body>> file;
+      if (request.method() != http::verb::get) {
+        text = text_response(request, http::status::method_not_allowed,
+                             "only GET is served here (and a WebSocket upgrade of /api)");
+        text->set(http::field::allow, "GET");
+      } else if (path == kWebSocketTarget) {
+        text = text_response(request, http::status::upgrade_required,
+                             "/api is the WebSocket API: open it with a WebSocket client");
+      } else {
+        const StaticLookup found =
+            path == "/arm.urdf" ? lookup_static_file(options_.arm_urdf.parent_path(),
+                                                     "/" + options_.arm_urdf.filename().string())
+                                : lookup_static_file(options_.root, target);
+        beast::error_code ec;
+        http::file_body::value_type body;
+        if (found.status == http::status::ok)
+          body.open(found.file.c_str(), beast::file_mode::scan, ec);
+        if (found.status != http::status::ok) {
+          text = text_response(request, found.status, found.error);
+        } else if (ec) {
+          text = text_response(request, http::status::not_found,
+                               std::string(path) + ": cannot be read (" + ec.message() + ")");
+        } else {
+          file.emplace(std::piecewise_construct, std::make_tuple(std::move(body)),
+                       std::make_tuple(http::status::ok, request.version()));
+          file->set(http::field::content_type,
+                    beast::string_view(found.content_type.data(), found.content_type.size()));
+          file->keep_alive(request.keep_alive());
+          file->prepare_payload();
+        }
+      }
+      const bool keep_alive = text ? text->keep_alive() : file->keep_alive();
+      if (text)
+        co_await http::async_write(stream_, *text, asio::use_awaitable);
+      else
+        co_await http::async_write(stream_, *file, asio::use_awaitable);
+      if (!keep_alive) break;
+    }
+  } catch (const boost::system::system_error& e) {
+    if (e.code() != http::error::end_of_stream && e.code() != asio::error::operation_aborted &&
+        e.code() != beast::error::timeout) {
+      spdlog::debug("http: {}", e.code().message());
+    }
+  }
+  beast::error_code ec;
+  stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+}
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+}  // namespace braccio::gateway

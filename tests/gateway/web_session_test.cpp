@@ -1,0 +1,389 @@
+// The web port against a real Server on a real twin backend: a Beast WebSocket client and an
+// HTTP client over real sockets, and the config's web section.
+#include <utility>
+
+#include "braccio/server/web_session.hpp"
+
+#include <gtest/gtest.h>
+#include <sys/socket.h>
+#include <sys/time.h>
+#include <unistd.h>
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <optional>
+#include <string>
+#include <thread>
+
+#include "braccio/backends/backend_factory.hpp"
+#include "braccio/server/config.hpp"
+#include "braccio/server/server.hpp"
+
+namespace braccio::gateway {
+namespace {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using asio::ip::tcp;
+
+const model::ArmModel& arm() {
+  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  return m;
+}
+
+const std::filesystem::path kConfigDir =
+    std::filesystem::path(BRACCIO_DEFAULT_URDF).parent_path() / "config";
+
+// A blocked read fails the test instead of hanging it.
+void bound_reads(tcp::socket& socket) {
+  timeval tv{10, 0};
+  ::setsockopt(socket.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+}
+
+// A gateway on the twin (as fast as the CPU allows) with its web port on an OS-chosen port.
+class WebGateway {
+ public:
+  explicit WebGateway(const std::string& extra_yaml = "")
+      : config_(parse_config("backend: {kind: twin, twin: {scene: ../scenes/default.yaml, "
+                             "pacing: max}}\nlisten: {port: 0}\nlog: {level: warn}\n" +
+                                 extra_yaml,
+                             kConfigDir)),
+        backend_(make_backend(config_.backend, arm())),
+        server_(io_, config_, arm(), *backend_) {
+    server_.start();
+    runner_ = std::thread([this] { io_.run(); });
+  }
+  ~WebGateway() {
+    stop();
+    backend_->stop();
+  }
+  void stop() {
+    if (!runner_.joinable()) return;
+    asio::post(io_, [this] { server_.shutdown("the test is over"); });
+    runner_.join();
+  }
+  std::uint16_t web_port() const { return server_.web_port(); }
+
+ private:
+  asio::io_context io_;
+  Config config_;
+  std::unique_ptr<Backend> backend_;
+  Server server_;
+  std::thread runner_;
+};
+
+constexpr const char* kWebOn = "web: {enabled: true, port: 0}\n";
+
+class WsClient {
+ public:
+  explicit WsClient(std::uint16_t port) : ws_(io_) {
+    ws_.next_layer().connect(tcp::endpoint(asio::ip::address_v4::loopback(), port));
+    bound_reads(ws_.next_layer());
+    ws_.handshake("127.0.0.1:" + std::to_string(port), std::string(kWebSocketTarget));
+    ws_.binary(true);
+  }
+  void send(const v1::ClientMessage& m) {
+    const std::string bytes = m.SerializeAsString();
+    ws_.write(asio::buffer(bytes));
+  }
+  void send_binary(const std::string& bytes) { ws_.write(asio::buffer(bytes)); }
+  void send_text(const std::string& text) {
+    ws_.text(true);
+    ws_.write(asio::buffer(text));
+    ws_.binary(true);
+  }
+  /// The next message, or nothing once the server has closed (close_reason() says how).
+  std::optional<v1::ServerMessage> read() {
+    beast::flat_buffer buffer;
+    beast::error_code ec;
+    ws_.read(buffer, ec);
+    if (ec == websocket::error::closed) return std::nullopt;
+    if (ec) throw beast::system_error(ec);
+    EXPECT_TRUE(ws_.got_binary());
+    v1::ServerMessage m;
+    const auto data = buffer.cdata();
+    EXPECT_TRUE(m.ParseFromArray(data.data(), static_cast<int>(data.size())))
+        << "a WebSocket message is one ServerMessage, no length prefix";
+    return m;
+  }
+  /// The next message that `want` accepts (others skipped), or fails the test.
+  template <typename Want>
+  v1::ServerMessage read_until(Want want) {
+    for (int i = 0; i < 100000; ++i) {
+      std::optional<v1::ServerMessage> m = read();
+      if (!m) {
+        ADD_FAILURE() << "closed before the message awaited";
+        return {};
+      }
+      if (want(*m)) return *m;
+    }
+    ADD_FAILURE() << "the message awaited never came";
+    return {};
+  }
+  websocket::close_reason close_reason() const { return ws_.reason(); }
+
+  v1::ServerMessage hello() {
+    v1::ClientMessage m;
+    m.set_request_id(1);
+    m.mutable_hello()->set_protocol_version(1);
+    m.mutable_hello()->set_client_name("web test");
+    send(m);
+    return read_until([](const v1::ServerMessage& r) { return r.request_id() == 1; });
+  }
+
+ private:
+  asio::io_context io_;
+  websocket::stream<tcp::socket> ws_;
+};
+
+TEST(WebSocketPeer, HelloJointMoveToSucceededAndTelemetry) {
+  WebGateway gateway(kWebOn);
+  ASSERT_NE(gateway.web_port(), 0);
+  WsClient client(gateway.web_port());
+  const v1::ServerMessage welcome = client.hello();
+  ASSERT_TRUE(welcome.has_welcome()) << welcome.DebugString();
+  EXPECT_EQ(welcome.welcome().protocol_version(), 1u);
+  EXPECT_NE(welcome.welcome().session_id(), 0u);
+
+  v1::ClientMessage submit;
+  submit.set_request_id(2);
+  v1::JointMove* move = submit.mutable_submit_job()->mutable_spec()->mutable_joint_move();
+  for (double deg : {90.0, 120.0, 60.0, 90.0, 90.0, 73.0}) move->add_servo_deg(deg);
+  client.send(submit);
+  const v1::ServerMessage reply =
+      client.read_until([](const v1::ServerMessage& m) { return m.request_id() == 2; });
+  ASSERT_TRUE(reply.has_submit_job_reply()) << reply.DebugString();
+  ASSERT_EQ(reply.submit_job_reply().state(), v1::JOB_STATE_QUEUED) << reply.DebugString();
+  const std::uint64_t job_id = reply.submit_job_reply().job_id();
+  const v1::ServerMessage done = client.read_until([&](const v1::ServerMessage& m) {
+    return m.has_job_event() && m.job_event().job().job_id() == job_id &&
+           m.job_event().job().state() != v1::JOB_STATE_QUEUED &&
+           m.job_event().job().state() != v1::JOB_STATE_RUNNING;
+  });
+  EXPECT_EQ(done.job_event().job().state(), v1::JOB_STATE_SUCCEEDED) << done.DebugString();
+
+  v1::ClientMessage subscribe;
+  subscribe.set_request_id(3);
+  subscribe.mutable_subscribe()->set_rate_hz(50);
+  client.send(subscribe);
+  const v1::ServerMessage ack =
+      client.read_until([](const v1::ServerMessage& m) { return m.request_id() == 3; });
+  EXPECT_TRUE(ack.has_ack()) << ack.DebugString();
+  const v1::ServerMessage first =
+      client.read_until([](const v1::ServerMessage& m) { return m.has_telemetry(); });
+  const v1::ServerMessage second =
+      client.read_until([](const v1::ServerMessage& m) { return m.has_telemetry(); });
+  EXPECT_GT(second.telemetry().seq(), first.telemetry().seq());
+  ASSERT_EQ(second.telemetry().commanded_servo_deg_size(), 6);
+  EXPECT_NEAR(second.telemetry().commanded_servo_deg(1), 120.0, 0.5);
+}
+
+TEST(WebSocketPeer, AMalformedMessageIsAnErrorAndTheSessionGoesOn) {
+  WebGateway gateway(kWebOn);
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  client.send_binary(std::string("\xff\xff\xff", 3));  // field 0 with a truncated varint
+  const std::optional<v1::ServerMessage> error = client.read();
+  ASSERT_TRUE(error && error->has_error());
+  EXPECT_EQ(error->request_id(), 0u);
+  EXPECT_EQ(error->error().code(), v1::MALFORMED_FRAME) << error->DebugString();
+  v1::ClientMessage ping;
+  ping.set_request_id(7);
+  ping.mutable_ping()->set_payload("still here");
+  client.send(ping);
+  const v1::ServerMessage pong =
+      client.read_until([](const v1::ServerMessage& m) { return m.request_id() == 7; });
+  EXPECT_EQ(pong.pong().payload(), "still here");
+}
+
+TEST(WebSocketPeer, ATextMessageIsRefusedWithAGoodbyeThenACloseFrame) {
+  WebGateway gateway(kWebOn);
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  client.send_text("{\"hello\": {}}");
+  const std::optional<v1::ServerMessage> goodbye = client.read();
+  ASSERT_TRUE(goodbye && goodbye->has_goodbye());
+  EXPECT_EQ(goodbye->goodbye().reason().code(), v1::MALFORMED_FRAME);
+  EXPECT_NE(goodbye->goodbye().reason().message().find("binary"), std::string::npos);
+  EXPECT_FALSE(client.read()) << "the Goodbye is the last message";
+  EXPECT_EQ(client.close_reason().code, websocket::close_code::unknown_data);
+}
+
+TEST(WebSocketPeer, NoHelloInTimeIsAGoodbye) {
+  WebGateway gateway(std::string(kWebOn) + "limits: {hello_timeout_s: 0.2}\n");
+  WsClient client(gateway.web_port());
+  const std::optional<v1::ServerMessage> goodbye = client.read();
+  ASSERT_TRUE(goodbye && goodbye->has_goodbye());
+  EXPECT_EQ(goodbye->goodbye().reason().code(), v1::HELLO_REQUIRED);
+  EXPECT_FALSE(client.read());
+  EXPECT_EQ(client.close_reason().code, websocket::close_code::normal);
+}
+
+TEST(WebSocketPeer, AMessageOverTheFrameLimitIsClosedTooBig) {
+  WebGateway gateway(std::string(kWebOn) + "limits: {max_frame_bytes: 64}\n");
+  WsClient client(gateway.web_port());
+  v1::ClientMessage ping;
+  ping.set_request_id(1);
+  ping.mutable_ping()->set_payload(std::string(100, 'x'));
+  client.send(ping);
+  EXPECT_FALSE(client.read());
+  EXPECT_EQ(client.close_reason().code, websocket::close_code::too_big);
+}
+
+TEST(WebSocketPeer, PastTheConnectionLimitAWebClientIsToldOverloaded) {
+  WebGateway gateway(std::string(kWebOn) + "limits: {max_connections: 1}\n");
+  WsClient first(gateway.web_port());
+  ASSERT_TRUE(first.hello().has_welcome());
+  WsClient second(gateway.web_port());
+  const std::optional<v1::ServerMessage> goodbye = second.read();
+  ASSERT_TRUE(goodbye && goodbye->has_goodbye());
+  EXPECT_EQ(goodbye->goodbye().reason().code(), v1::OVERLOADED);
+}
+
+TEST(WebSocketPeer, ShutdownSaysGoodbyeToWebClients) {
+  WebGateway gateway(kWebOn);
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  std::thread stopper([&] { gateway.stop(); });
+  const v1::ServerMessage goodbye =
+      client.read_until([](const v1::ServerMessage& m) { return m.has_goodbye(); });
+  EXPECT_EQ(goodbye.goodbye().reason().code(), v1::SHUTTING_DOWN);
+  EXPECT_FALSE(client.read());
+  stopper.join();
+}
+
+TEST(WebSocketPeer, WebOffByDefaultBindsNoWebPort) {
+  WebGateway gateway;
+  EXPECT_EQ(gateway.web_port(), 0);
+}
+
+// --- HTTP
+
+struct WebRoot {
+  WebRoot() {
+    const std::filesystem::path base =
+        std::filesystem::temp_directory_path() / ("braccio-web-test-" + std::to_string(::getpid()));
+    std::filesystem::remove_all(base);
+    root = base / "root";
+    std::filesystem::create_directories(root / "js");
+    std::ofstream(root / "index.html") << "<p>index</p>";
+    std::ofstream(root / "js" / "app.js") << "export {};";
+    std::ofstream(root / "notes.txt") << "not served";
+    std::ofstream(base / "secret.html") << "outside";
+    std::filesystem::create_symlink(base / "secret.html", root / "link.html");
+  }
+  ~WebRoot() { std::filesystem::remove_all(root.parent_path()); }
+  std::filesystem::path root;
+};
+
+http::response<http::string_body> get(std::uint16_t port, const std::string& target) {
+  asio::io_context io;
+  tcp::socket socket(io);
+  socket.connect(tcp::endpoint(asio::ip::address_v4::loopback(), port));
+  bound_reads(socket);
+  http::request<http::empty_body> request(http::verb::get, target, 11);
+  request.set(http::field::host, "127.0.0.1");
+  http::write(socket, request);
+  beast::flat_buffer buffer;
+  http::response<http::string_body> response;
+  http::read(socket, buffer, response);
+  return response;
+}
+
+TEST(HttpSession, ServesFilesWithTheirTypeAndRefusesTheRest) {
+  WebRoot web;
+  WebGateway gateway("web: {enabled: true, port: 0, root: '" + web.root.string() + "'}\n");
+  const std::uint16_t port = gateway.web_port();
+
+  auto index = get(port, "/");
+  EXPECT_EQ(index.result(), http::status::ok);
+  EXPECT_EQ(index[http::field::content_type], "text/html; charset=utf-8");
+  EXPECT_EQ(index.body(), "<p>index</p>");
+  auto js = get(port, "/js/app.js?v=1");
+  EXPECT_EQ(js.result(), http::status::ok);
+  EXPECT_EQ(js[http::field::content_type], "text/javascript; charset=utf-8");
+  auto urdf = get(port, "/arm.urdf");
+  EXPECT_EQ(urdf.result(), http::status::ok);
+  EXPECT_EQ(urdf[http::field::content_type], "application/xml");
+  EXPECT_NE(urdf.body().find("<robot"), std::string::npos);
+
+  auto up = get(port, "/js/../../secret.html");
+  EXPECT_EQ(up.result(), http::status::forbidden);
+  EXPECT_NE(up.body().find("'..'"), std::string::npos) << up.body();
+  auto missing = get(port, "/nothing.html");
+  EXPECT_EQ(missing.result(), http::status::not_found);
+  EXPECT_NE(missing.body().find("/nothing.html: no such file"), std::string::npos)
+      << missing.body();
+  EXPECT_EQ(missing[http::field::content_type], "text/plain; charset=utf-8");
+  EXPECT_EQ(get(port, "/notes.txt").result(), http::status::not_found);
+  EXPECT_EQ(get(port, "/link.html").result(), http::status::not_found)
+      << "a symbolic link out of the root is not followed out";
+  EXPECT_EQ(get(port, "/api").result(), http::status::upgrade_required);
+}
+
+TEST(HttpSession, AMissingRootIsA404ThatSaysSo) {
+  const StaticLookup r = lookup_static_file("/nonexistent/braccio-web", "/index.html");
+  EXPECT_EQ(r.status, http::status::not_found);
+  EXPECT_NE(r.error.find("web.root"), std::string::npos) << r.error;
+}
+
+TEST(HttpSession, ContentTypes) {
+  EXPECT_EQ(web_content_type("a.css"), "text/css; charset=utf-8");
+  EXPECT_EQ(web_content_type("a.json"), "application/json");
+  EXPECT_EQ(web_content_type("a.png"), "image/png");
+  EXPECT_EQ(web_content_type("a.svg"), "image/svg+xml");
+  EXPECT_EQ(web_content_type("a.urdf"), "application/xml");
+  EXPECT_EQ(web_content_type("a.yaml"), "");
+  EXPECT_EQ(web_content_type("html"), "");
+}
+
+// --- The config's web section
+
+void expect_config_error(const std::string& yaml, const std::string& key,
+                         const std::string& words) {
+  try {
+    parse_config(yaml, kConfigDir);
+    ADD_FAILURE() << "accepted: " << yaml;
+  } catch (const ConfigError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(key), std::string::npos) << m;
+    EXPECT_NE(m.find(words), std::string::npos) << m;
+  }
+}
+
+TEST(WebConfig, DefaultsAreOffOnLoopbackWithTheRepositorysPage) {
+  const Config c = parse_config("", kConfigDir);
+  EXPECT_FALSE(c.web.enabled);
+  EXPECT_EQ(c.web.address, "127.0.0.1");
+  EXPECT_EQ(c.web.port, 7448);
+  EXPECT_EQ(c.web.root, std::filesystem::path(BRACCIO_DEFAULT_WEB_ROOT));
+}
+
+TEST(WebConfig, KeysAreReadAndTheRootIsRelativeToTheFile) {
+  const Config c =
+      parse_config("web: {enabled: true, address: '::1', port: 0, root: ../../web}", kConfigDir);
+  EXPECT_TRUE(c.web.enabled);
+  EXPECT_EQ(c.web.address, "::1");
+  EXPECT_EQ(c.web.port, 0);
+  EXPECT_EQ(c.web.root, (kConfigDir / "../../web").lexically_normal());
+}
+
+TEST(WebConfig, ErrorsNameTheKey) {
+  expect_config_error("web: {enable: true}", "web.enable", "is not a key here");
+  expect_config_error("web: {port: 70000}", "web.port", "65535");
+  expect_config_error("web: {address: localhost}", "web.address", "not an IP address");
+  expect_config_error("web: {enabled: maybe}", "web.enabled", "");
+  expect_config_error("web: {root: ''}", "web.root", "must name a directory");
+  expect_config_error("web: 3", "web", "expected a mapping");
+}
+
+}  // namespace
+}  // namespace braccio::gateway
