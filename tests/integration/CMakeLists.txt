@@ -1,9 +1,49 @@
 # Integration: a real braccio-gateway process, over TCP only.
-braccio_add_test(gateway_integration_test
-  SOURCES gateway_integration_test.cpp
-  LIBS braccio::client braccio::api braccio::planning yaml-cpp
-  LABELS integration slow)
-target_compile_definitions(gateway_integration_test PRIVATE
-  BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
-  BRACCIO_TEST_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin-max.yaml")
-add_dependencies(gateway_integration_test braccio-gateway)
+#
+# The suite runs once per config in BRACCIO_INTEGRATION_CONFIGS (assets/config/NAME.yaml), each
+# config its own executable built from the same source with that config as BRACCIO_TEST_CONFIG
+# (the test names end with the config's name); what a backend cannot measure is skipped because
+# its Welcome says so. mega-sim is the firmware ELF in simavr, paced to the wall clock: its tests
+# run one at a time (RUN_SERIAL), so that no other load slows the emulator below real time.
+set(BRACCIO_INTEGRATION_CONFIGS twin-max)
+if(TARGET braccio-mega-sim)
+  list(APPEND BRACCIO_INTEGRATION_CONFIGS mega-sim)
+endif()
+set(BRACCIO_INTEGRATION_LIBS braccio::client braccio::api braccio::planning yaml-cpp)
+
+foreach(config ${BRACCIO_INTEGRATION_CONFIGS})
+  if(config STREQUAL "twin-max")
+    set(name gateway_integration_test)
+  else()
+    string(REPLACE "-" "_" suffix ${config})
+    set(name gateway_integration_${suffix}_test)
+  endif()
+  add_executable(${name} gateway_integration_test.cpp)
+  target_link_libraries(${name} PRIVATE ${BRACCIO_INTEGRATION_LIBS} GTest::gtest GTest::gtest_main)
+  braccio_warnings(${name})
+  target_compile_definitions(${name} PRIVATE
+    BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
+    BRACCIO_TEST_CONFIG="${BRACCIO_ASSETS_DIR}/config/${config}.yaml")
+  add_dependencies(${name} braccio-gateway)
+  if(config MATCHES "^mega")
+    # About 40 s alone (the twin's is slow for its physics): not labelled slow.
+    gtest_discover_tests(${name} PROPERTIES LABELS integration RUN_SERIAL TRUE
+                         DISCOVERY_TIMEOUT 60)
+  else()
+    gtest_discover_tests(${name} PROPERTIES LABELS "integration;slow" DISCOVERY_TIMEOUT 60)
+  endif()
+endforeach()
+
+# The Mega backend's own checks through the gateway, on the firmware in simavr.
+if(TARGET braccio-mega-sim)
+  add_executable(mega_gateway_test mega_gateway_test.cpp)
+  target_link_libraries(mega_gateway_test PRIVATE ${BRACCIO_INTEGRATION_LIBS} GTest::gtest
+                                                  GTest::gtest_main)
+  braccio_warnings(mega_gateway_test)
+  target_compile_definitions(mega_gateway_test PRIVATE
+    BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
+    BRACCIO_MEGA_SIM_CONFIG="${BRACCIO_ASSETS_DIR}/config/mega-sim.yaml")
+  add_dependencies(mega_gateway_test braccio-gateway)
+  gtest_discover_tests(mega_gateway_test PROPERTIES LABELS integration RUN_SERIAL TRUE
+                       DISCOVERY_TIMEOUT 60)
+endif()
