@@ -130,10 +130,12 @@ TEST_F(MegaGateway, AnEStopHoldsTheFirmwaresPoseUntilReset) {
   // Moving: the commanded pose has left home.
   ASSERT_TRUE(c->next_telemetry(2s));
   const auto deadline = std::chrono::steady_clock::now() + 5s;
+  std::optional<v1::Telemetry> moving;
   while (std::chrono::steady_clock::now() < deadline) {
-    auto t = c->next_telemetry(1s);
-    if (t && max_difference(*t, {90, 90, 90, 90, 90, 73}) > 5.0) break;
+    moving = c->next_telemetry(1s);
+    if (moving && max_difference(*moving, {90, 90, 90, 90, 90, 73}) > 5.0) break;
   }
+  ASSERT_TRUE(moving);
   c->estop("test");
   const v1::Job j = c->wait_job(r.job_id(), 5s);
   EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED);
@@ -146,6 +148,11 @@ TEST_F(MegaGateway, AnEStopHoldsTheFirmwaresPoseUntilReset) {
   std::array<double, 6> pose{};
   for (int i = 0; i < 6; ++i) pose[i] = held->commanded_servo_deg(i);
   EXPECT_GT(max_difference(*held, {20, 90, 90, 90, 90, 73}), 5.0) << "the move was not stopped";
+  // Held near where the e-stop found it: the firmware's queue (up to 0.5 s of the move, 15 deg
+  // here) was flushed, not played out.
+  std::array<double, 6> at_estop{};
+  for (int i = 0; i < 6; ++i) at_estop[i] = moving->commanded_servo_deg(i);
+  EXPECT_LT(max_difference(*held, at_estop), 3.0) << "the firmware played its queue out";
   for (int k = 0; k < 50; ++k) {
     auto t = c->next_telemetry(1s);
     ASSERT_TRUE(t);

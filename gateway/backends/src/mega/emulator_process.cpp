@@ -33,6 +33,9 @@ EmulatorProcess::EmulatorProcess(const MegaEmulatorConfig& config,
     throw EmulatorError(std::string("fork: ") + strerror(errno));
   }
   if (pid_ == 0) {
+    // Its own process group: a Ctrl-C at the terminal reaches the gateway, which holds the arm
+    // and then stops the emulator, not the emulator first (a lost link on every exit).
+    setpgid(0, 0);
     prctl(PR_SET_PDEATHSIG, SIGTERM);
     if (getppid() != parent) _exit(1);  // the gateway died before the prctl took effect
     dup2(out[1], STDOUT_FILENO);

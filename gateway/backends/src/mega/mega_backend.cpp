@@ -2,8 +2,10 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <boost/asio.hpp>
 #include <chrono>
+#include <climits>
 #include <cmath>
 #include <condition_variable>
 #include <cstdio>
@@ -108,6 +110,7 @@ class MegaBackend::Link {
   void request_stop() {
     asio::post(io_, [this] {
       stopping_ = true;
+      log_link_health();
       if (phase_ == Phase::kRunning && host_) {
         // Hold where the arm is before the port closes (the watchdog would too, 500 ms later).
         boost::system::error_code ec;
@@ -143,6 +146,16 @@ class MegaBackend::Link {
 
   std::string device_name() const {
     return owner_.config_.emulator ? "the emulator's pty " + device_ : device_;
+  }
+
+  void log_link_health() const {
+    const fw::HostLink::Health& h = host_ ? host_->health() : link_totals_now_;
+    spdlog::info(
+        "mega: link health: round trip {:.1f} ms, {} blocks sent, {} retransmitted, {} NAKs, {} "
+        "bad blocks from the firmware, {} seen by it, {} links lost; while streaming the "
+        "firmware held {}..{} setpoints ahead",
+        h.last_rtt_s * 1e3, h.blocks_sent, h.retransmitted, h.naks, h.bad_blocks,
+        firmware_bad_blocks_, reconnects_, depth_min_ == INT32_MAX ? 0 : depth_min_, depth_max_);
   }
 
   // ----- the state machine's clock
@@ -264,6 +277,7 @@ class MegaBackend::Link {
     fault_ = "the link to the Mega on " + device_name() + " is lost: " + why +
              "; the firmware holds the arm; reconnecting";
     spdlog::error("mega: {}", fault_);
+    log_link_health();
     close_port();
     phase_ = Phase::kClosed;
     {
@@ -452,6 +466,10 @@ class MegaBackend::Link {
     const auto frame = static_cast<std::uint32_t>(m.args[0]);
     const auto last_played = static_cast<std::uint32_t>(m.args[2]);
     const int flags = m.args[3];
+    if (m.args[1] > 0) {  // how far ahead the stream is, in setpoints queued on the firmware
+      depth_max_ = std::max(depth_max_, m.args[1]);
+      depth_min_ = std::min(depth_min_, m.args[1]);
+    }
     model::ServoDegrees pose{};
     for (int i = 0; i < model::kJointCount; ++i) pose[i] = m.args[5 + i] / 100.0;
     // The frame began within the last 20 ms; the reply took about half a round trip.
@@ -590,6 +608,8 @@ class MegaBackend::Link {
   fw::HostLink::Health link_totals_now_;
   std::uint32_t firmware_bad_blocks_ = 0;
   std::uint32_t reconnects_ = 0;
+  std::int32_t depth_min_ = INT32_MAX;  // the firmware's queue depth seen while streaming
+  std::int32_t depth_max_ = 0;
 
   std::mutex outcome_mutex_;
   std::condition_variable outcome_cv_;

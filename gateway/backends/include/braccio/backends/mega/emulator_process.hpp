@@ -1,8 +1,8 @@
 #pragma once
 // braccio-mega-sim as a child process: started with the firmware's ELF, its pty path read from
 // the "pty /dev/pts/N" line it prints first, stopped with SIGTERM (SIGKILL if it lingers). The
-// child also gets SIGTERM if the thread that started it dies, so a killed gateway leaves no
-// emulator behind.
+// child runs in its own process group (terminal signals go to the gateway, which stops it) and
+// gets SIGTERM if the thread that started it dies, so a killed gateway leaves no emulator behind.
 
 #include <sys/types.h>
 
