@@ -248,6 +248,26 @@ TEST(WebSocketPeer, PastTheConnectionLimitAWebClientIsToldOverloaded) {
   EXPECT_EQ(goodbye->goodbye().reason().code(), v1::OVERLOADED);
 }
 
+// A client that sends and never reads: its unread answers are bounded as a TCP client's are.
+TEST(WebSocketPeer, AClientThatDoesNotReadIsToldSlowConsumer) {
+  WebGateway gateway(std::string(kWebOn) +
+                     "limits: {max_frame_bytes: 65536, max_pending_bytes: 131072, "
+                     "max_pending_events: 8}\n");
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  v1::ClientMessage ping;
+  ping.mutable_ping()->set_payload(std::string(60000, 'x'));
+  // Far more than the socket buffers hold: the rest waits in the peer's queue.
+  for (std::uint64_t i = 0; i < 400; ++i) {
+    ping.set_request_id(10 + i);
+    client.send(ping);
+  }
+  const v1::ServerMessage goodbye =
+      client.read_until([](const v1::ServerMessage& m) { return m.has_goodbye(); });
+  EXPECT_EQ(goodbye.goodbye().reason().code(), v1::SLOW_CONSUMER) << goodbye.DebugString();
+  EXPECT_FALSE(client.read()) << "the Goodbye is the last message";
+}
+
 TEST(WebSocketPeer, ShutdownSaysGoodbyeToWebClients) {
   WebGateway gateway(kWebOn);
   WsClient client(gateway.web_port());
