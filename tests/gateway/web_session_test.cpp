@@ -21,6 +21,7 @@
 #include <string>
 #include <thread>
 
+#include "braccio/api/wire_frame.hpp"
 #include "braccio/backends/backend_factory.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/server.hpp"
@@ -71,6 +72,7 @@ class WebGateway {
     runner_.join();
   }
   std::uint16_t web_port() const { return server_.web_port(); }
+  std::uint16_t tcp_port() const { return server_.port(); }
 
  private:
   asio::io_context io_;
@@ -184,6 +186,44 @@ TEST(WebSocketPeer, HelloJointMoveToSucceededAndTelemetry) {
   EXPECT_GT(second.telemetry().seq(), first.telemetry().seq());
   ASSERT_EQ(second.telemetry().commanded_servo_deg_size(), 6);
   EXPECT_NEAR(second.telemetry().commanded_servo_deg(1), 120.0, 0.5);
+}
+
+// One hub for both transports: a job a TCP client submits is pushed to a subscribed web page.
+TEST(WebSocketPeer, AWebSubscriberSeesATcpClientsJob) {
+  WebGateway gateway(kWebOn);
+  WsClient page(gateway.web_port());
+  ASSERT_TRUE(page.hello().has_welcome());
+  v1::ClientMessage subscribe;
+  subscribe.set_request_id(2);
+  subscribe.mutable_subscribe()->set_rate_hz(1);
+  page.send(subscribe);
+  ASSERT_TRUE(
+      page.read_until([](const v1::ServerMessage& m) { return m.request_id() == 2; }).has_ack());
+
+  asio::io_context io;
+  tcp::socket tcp_client(io);
+  tcp_client.connect(tcp::endpoint(asio::ip::address_v4::loopback(), gateway.tcp_port()));
+  v1::ClientMessage hello;
+  hello.set_request_id(1);
+  hello.mutable_hello()->set_protocol_version(1);
+  hello.mutable_hello()->set_client_name("tcp client");
+  v1::ClientMessage submit;
+  submit.set_request_id(2);
+  v1::JointMove* move = submit.mutable_submit_job()->mutable_spec()->mutable_joint_move();
+  for (double deg : {90.0, 100.0, 80.0, 90.0, 90.0, 73.0}) move->add_servo_deg(deg);
+  asio::write(tcp_client, asio::buffer(encode_wire_frame(hello) + encode_wire_frame(submit)));
+
+  const v1::ServerMessage event =
+      page.read_until([](const v1::ServerMessage& m) { return m.has_job_event(); });
+  EXPECT_EQ(event.job_event().job().submitted_by(), "tcp client") << event.DebugString();
+}
+
+TEST(WebSocketPeer, TheConfigsTokenIsRequiredOfWebClientsToo) {
+  WebGateway gateway(std::string(kWebOn) + "auth: {token: sesame}\n");
+  WsClient client(gateway.web_port());
+  const v1::ServerMessage refused = client.hello();
+  ASSERT_TRUE(refused.has_error()) << refused.DebugString();
+  EXPECT_EQ(refused.error().code(), v1::UNAUTHENTICATED);
 }
 
 TEST(WebSocketPeer, AMalformedMessageIsAnErrorAndTheSessionGoesOn) {
