@@ -114,7 +114,7 @@ TEST(MegaConfig, UnknownKeysAreRefusedNamingTheAllowedOnes) {
       << typo;
   const std::string pacing = error_of("backend: {kind: mega, mega: {emulator: {pacing: max}}}");
   EXPECT_EQ(pacing.rfind("test.yaml: backend.mega.emulator.pacing: is not a key here: use "
-                         "program, elf",
+                         "program, elf, corrupt_rate, drop_rate",
                          0),
             0u)
       << pacing;
@@ -141,6 +141,16 @@ TEST(MegaConfig, TheEmulatorIsTheBuildsUnlessGivenRelativeToTheConfig) {
       "backend: {kind: mega, mega: {emulator: {program: ../bin/sim, elf: /opt/fw.elf}}}");
   EXPECT_EQ(given.mega.emulator->program, std::filesystem::path("/etc/braccio/bin/sim"));
   EXPECT_EQ(given.mega.emulator->elf, std::filesystem::path("/opt/fw.elf"));
+  EXPECT_DOUBLE_EQ(given.mega.emulator->corrupt_rate, 0.0);
+  const BackendConfig lossy = parse_backend(
+      "backend: {kind: mega, mega: {emulator: {program: /bin/sim, corrupt_rate: 0.01, "
+      "drop_rate: 0.02}}}");
+  EXPECT_DOUBLE_EQ(lossy.mega.emulator->corrupt_rate, 0.01);
+  EXPECT_DOUBLE_EQ(lossy.mega.emulator->drop_rate, 0.02);
+  const std::string high =
+      error_of("backend: {kind: mega, mega: {emulator: {program: /bin/sim, drop_rate: 0.5}}}");
+  EXPECT_EQ(high.rfind("test.yaml: backend.mega.emulator.drop_rate: expected a fraction", 0), 0u)
+      << high;
 }
 
 TEST(MegaBackend, AMissingDeviceIsAFaultNamingItAndNothingIsPlayed) {

@@ -42,7 +42,8 @@ if(TARGET braccio-mega-sim)
   braccio_warnings(mega_gateway_test)
   target_compile_definitions(mega_gateway_test PRIVATE
     BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
-    BRACCIO_MEGA_SIM_CONFIG="${BRACCIO_ASSETS_DIR}/config/mega-sim.yaml")
+    BRACCIO_MEGA_SIM_CONFIG="${BRACCIO_ASSETS_DIR}/config/mega-sim.yaml"
+    BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
   add_dependencies(mega_gateway_test braccio-gateway)
   gtest_discover_tests(mega_gateway_test PROPERTIES LABELS integration RUN_SERIAL TRUE
                        DISCOVERY_TIMEOUT 60)

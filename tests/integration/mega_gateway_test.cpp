@@ -9,7 +9,10 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 
+#include <unistd.h>
+
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <thread>
@@ -208,6 +211,50 @@ TEST_F(MegaGateway, TheEmulatorEndsWithTheGateway) {
   ASSERT_EQ(gateway_->stop(SIGTERM), 0);
   std::this_thread::sleep_for(200ms);
   EXPECT_NE(kill(emulators[0], 0), 0) << "the emulator outlived the gateway";
+}
+
+// 1 % of the link's bytes corrupted and 1 % dropped, each way (the emulator's faults): every
+// job either plays all its setpoints or fails naming the link or the firmware, never something
+// else, and the gateway stays up and healthy.
+TEST(MegaGatewayOnALossyLink, EveryJobSucceedsOrFailsWithALinkReason) {
+  const std::string config = (std::filesystem::temp_directory_path() /
+                              ("braccio-mega-lossy-" + std::to_string(getpid()) + ".yaml"))
+                                 .string();
+  std::ofstream(config) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
+                        << "log: {level: warn}\n"
+                        << "backend: {kind: mega, mega: {emulator: {corrupt_rate: 0.01, "
+                           "drop_rate: 0.01}}}\n";
+  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+  std::filesystem::remove(config);
+  auto c = Client::connect("127.0.0.1", gateway.port(), "lossy");
+  int succeeded = 0;
+  const std::vector<v1::JobSpec> jobs = {
+      pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL),
+      joint_move({60, 110, 70, 100, 120, 30}, 0.5), home(0.5)};
+  for (const v1::JobSpec& spec : jobs) {
+    v1::SubmitJobReply r;
+    for (int attempt = 0; attempt < 50; ++attempt) {  // after a lost link, until reconnected
+      r = c->submit(spec);
+      if (r.state() == v1::JOB_STATE_QUEUED) break;
+      ASSERT_EQ(r.error().code(), v1::BACKEND_FAULT) << r.error().message();
+      std::this_thread::sleep_for(200ms);
+    }
+    ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+    const v1::Job j = c->wait_job(r.job_id(), 60s);
+    if (j.state() == v1::JOB_STATE_SUCCEEDED) {
+      ++succeeded;
+      continue;
+    }
+    ASSERT_EQ(j.state(), v1::JOB_STATE_FAILED);
+    EXPECT_EQ(j.error().code(), v1::BACKEND_FAULT) << j.error().message();
+    const std::string& m = j.error().message();
+    EXPECT_TRUE(m.find("link") != std::string::npos || m.find("firmware") != std::string::npos)
+        << m;
+  }
+  // The firmware under simavr plays every setpoint at these rates (tests/firmware); a job lost
+  // to them here would be the backend's doing.
+  EXPECT_EQ(succeeded, 3);
+  EXPECT_EQ(gateway.stop(SIGTERM), 0);
 }
 
 }  // namespace

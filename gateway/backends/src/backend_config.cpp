@@ -52,7 +52,7 @@ MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& meg
   }
   const YAML::Node e = r.section(mega, "emulator", path);
   const std::string epath = path + "emulator.";
-  r.only_keys(e, epath, {"program", "elf"});
+  r.only_keys(e, epath, {"program", "elf", "corrupt_rate", "drop_rate"});
   MegaEmulatorConfig emu;
   auto resolve = [&](const std::string& key) {
     const std::filesystem::path p(r.text(e, key, epath));
@@ -61,6 +61,14 @@ MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& meg
   emu.program =
       r.at(e, "program", epath) ? resolve("program") : std::filesystem::path(BRACCIO_MEGA_SIM_EXE);
   if (r.at(e, "elf", epath)) emu.elf = resolve("elf");
+  for (auto [key, rate] :
+       {std::pair{"corrupt_rate", &emu.corrupt_rate}, std::pair{"drop_rate", &emu.drop_rate}}) {
+    *rate = r.number_or(e, key, epath, 0.0);
+    if (*rate < 0.0 || *rate > 0.1) {
+      r.fail(epath + key,
+             "expected a fraction of the link's bytes 0..0.1, got " + std::to_string(*rate));
+    }
+  }
   if (emu.program.empty()) {
     r.fail(epath + "program",
            "this build has no braccio-mega-sim (it needs gcc-avr and libsimavr-dev): give its "

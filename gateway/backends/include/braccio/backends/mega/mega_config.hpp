@@ -21,6 +21,10 @@ namespace braccio::gateway {
 struct MegaEmulatorConfig {
   std::filesystem::path program;  // default: the build's braccio-mega-sim
   std::filesystem::path elf;      // empty: braccio-mega-sim's own (this build's firmware)
+  // Link faults the emulator injects, each way (its --corrupt and --drop): a fraction of the
+  // bytes, 0..0.1. For tests of the link; a board's line has its own.
+  double corrupt_rate = 0.0;
+  double drop_rate = 0.0;
 };
 
 struct MegaBackendConfig {
