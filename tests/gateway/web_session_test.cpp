@@ -389,6 +389,26 @@ TEST(HttpSession, ServesFilesWithTheirTypeAndRefusesTheRest) {
   EXPECT_EQ(get(port, "/api").result(), http::status::upgrade_required);
 }
 
+// Connections that never upgrade are bounded too: past the cap a client is told 503.
+TEST(HttpSession, PastTheConnectionLimitAnHttpClientIsToldServiceUnavailable) {
+  WebGateway gateway(std::string(kWebOn) + "limits: {max_connections: 1}\n");
+  asio::io_context io;
+  tcp::socket idle(io);
+  idle.connect(tcp::endpoint(asio::ip::address_v4::loopback(), gateway.web_port()));
+  // Accepted first: the kernel queues connections in order.
+  const auto busy = get(gateway.web_port(), "/");
+  EXPECT_EQ(busy.result(), http::status::service_unavailable);
+  EXPECT_NE(busy.body().find("limits.max_connections"), std::string::npos) << busy.body();
+  idle.close();
+  // Served again once the idle session has ended (the server sees its end soon, not at once).
+  http::status again = http::status::service_unavailable;
+  for (int i = 0; i < 100 && again == http::status::service_unavailable; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    again = get(gateway.web_port(), "/").result();
+  }
+  EXPECT_EQ(again, http::status::ok);
+}
+
 TEST(HttpSession, AMissingRootIsA404ThatSaysSo) {
   const StaticLookup r = lookup_static_file("/nonexistent/braccio-web", "/index.html");
   EXPECT_EQ(r.status, http::status::not_found);

@@ -138,11 +138,29 @@ void Server::serve_tcp(tcp::socket socket) {
 }
 
 void Server::serve_web(tcp::socket socket) {
+  const std::uint32_t cap = config_.limits.max_connections;
+  if (*http_sessions_ >= cap) {
+    spdlog::warn("web connection refused: {} HTTP connections is the limit", cap);
+    const std::string text = "the gateway serves at most " + std::to_string(cap) +
+                             " HTTP connections (limits.max_connections): try again later\n";
+    const std::string response =
+        "HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\n"
+        "Connection: close\r\nContent-Length: " +
+        std::to_string(text.size()) + "\r\n\r\n" + text;
+    boost::system::error_code ec;
+    asio::write(socket, asio::buffer(response), ec);  // a few bytes into an empty socket buffer
+    socket.shutdown(tcp::socket::shutdown_both, ec);
+    return;
+  }
+  ++*http_sessions_;
+  // Held by the session's upgrade callback: released when the session ends or is upgraded.
+  std::shared_ptr<std::size_t> counted(http_sessions_.get(),
+                                       [keep = http_sessions_](std::size_t* n) { --*n; });
   HttpSession::Options options{config_.web.root, config_.arm.urdf, config_.limits.hello_timeout_s};
   std::weak_ptr<bool> alive = alive_;
   auto http = std::make_shared<HttpSession>(
       std::move(socket), std::move(options),
-      [this, alive](boost::beast::tcp_stream stream, HttpRequest request) {
+      [this, alive, counted](boost::beast::tcp_stream stream, HttpRequest request) {
         if (!alive.lock() || shutting_down_) return;  // the connection is dropped
         auto peer = std::make_shared<WebSocketPeer>(
             std::move(stream), dispatcher_, next_session_id_++, session_limits(config_.limits));

@@ -86,6 +86,8 @@ class Server {
   v1::ServerMessage telemetry_msg_;  // the latest state's telemetry, rebuilt when dirty
   bool shutting_down_ = false;
   std::shared_ptr<bool> alive_ = std::make_shared<bool>(true);
+  // Web connections not (yet) upgraded, bounded by limits.max_connections as the peers are.
+  std::shared_ptr<std::size_t> http_sessions_ = std::make_shared<std::size_t>(0);
 };
 
 }  // namespace braccio::gateway
