@@ -14,6 +14,24 @@ from braccio.v1 import api_pb2
 SLOW_MOVE = [20, 60, 120, 60, 90, 73]  # far from home: at 2 % of the rated speed it runs for long
 
 
+@pytest.fixture
+def realtime_client(request, tmp_path):
+    """A client of a gateway whose twin runs at wall-clock pacing: a slow move then lasts its
+    planned 12 s, where at full speed it may end within the few tenths of a second a test
+    relies on it running."""
+    gateway = braccio.GatewayProcess(
+        executable=request.config.getoption("braccio_gateway"),  # None: $BRACCIO_GATEWAY or PATH
+        pacing="realtime",
+        log=tmp_path / "braccio-gateway.log",
+    )
+    client = braccio.Client(gateway.host, gateway.port, name="pytest-realtime")
+    try:
+        yield client
+    finally:
+        client.close()
+        assert gateway.stop() == 0
+
+
 def phases_of(events, job_id):
     return [e.job.phase for e in events if e.job.job_id == job_id
             and e.job.state == api_pb2.JOB_STATE_RUNNING]
@@ -82,8 +100,8 @@ def test_an_unreachable_trajectory_names_the_segment_its_fault_lies_on(braccio_c
     assert "between waypoints[0] and waypoints[1]" in e.value.message
 
 
-def test_cancel_ends_a_running_job_as_cancelled_and_run_raises_job_failed(braccio_client):
-    arm = braccio_client
+def test_cancel_ends_a_running_job_as_cancelled_and_run_raises_job_failed(realtime_client):
+    arm = realtime_client
     job_id = arm.submit(jobs.joint_move(SLOW_MOVE, speed_fraction=0.02))
     assert arm.get_job(job_id).state in (api_pb2.JOB_STATE_QUEUED, api_pb2.JOB_STATE_RUNNING)
     cancelled = arm.cancel(job_id)
@@ -98,8 +116,8 @@ def test_cancel_ends_a_running_job_as_cancelled_and_run_raises_job_failed(bracci
     assert e.value.code == api_pb2.JOB_NOT_FOUND and e.value.field == "job_id"
 
 
-def test_an_estop_fails_the_running_job_refuses_new_ones_until_reset(braccio_client):
-    arm = braccio_client
+def test_an_estop_fails_the_running_job_refuses_new_ones_until_reset(realtime_client):
+    arm = realtime_client
     job_id = arm.submit(jobs.joint_move(SLOW_MOVE, speed_fraction=0.02))
     queued = arm.submit(jobs.home())
     time.sleep(0.2)
@@ -117,11 +135,11 @@ def test_an_estop_fails_the_running_job_refuses_new_ones_until_reset(braccio_cli
     assert arm.run(jobs.home()).state == api_pb2.JOB_STATE_SUCCEEDED
 
 
-def test_a_wait_that_outlasts_its_timeout_says_so(braccio_client):
-    job_id = braccio_client.submit(jobs.joint_move(SLOW_MOVE, speed_fraction=0.02))
+def test_a_wait_that_outlasts_its_timeout_says_so(realtime_client):
+    job_id = realtime_client.submit(jobs.joint_move(SLOW_MOVE, speed_fraction=0.02))
     with pytest.raises(braccio.ClientTimeout, match=f"job {job_id} did not end within 0.3 s"):
-        braccio_client.wait(job_id, timeout=0.3)
-    assert braccio_client.get_job(job_id).state == api_pb2.JOB_STATE_RUNNING
+        realtime_client.wait(job_id, timeout=0.3)
+    assert realtime_client.get_job(job_id).state == api_pb2.JOB_STATE_RUNNING
 
 
 def test_run_raises_job_failed_with_the_jobs_error(braccio_client):
