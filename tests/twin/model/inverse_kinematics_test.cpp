@@ -221,6 +221,27 @@ TEST(InverseKinematics, CommonApproachKeepsAHeldObjectsAttitudeFromPickToPlace) 
       << mirrored.error().message;
 }
 
+TEST(InverseKinematics, CommonApproachFindsAnAngleInsideTheFloorGuardsEdges) {
+  // The low target clears the floor guard only for approach angles in about [-23.8, -12.7] deg,
+  // and both ends are the guard's edges, not a joint limit's: no candidate angle lies inside,
+  // so the common solve once answered "not with one approach angle" for a pair both reachable
+  // at -20 deg (found by a random sweep of pairs against a 0.05 deg grid).
+  std::vector<IkRequest> requests(2);
+  requests[0].p_WG = mm(282, -224, 17);
+  requests[1].p_WG = mm(226, -264, 97);
+  const auto both = solve_ik_common_approach(braccio(), requests);
+  ASSERT_TRUE(both) << both.error().message;
+  const double phi = rad_to_deg((*both)[0].approach_angle);
+  EXPECT_GT(phi, -24.0);
+  EXPECT_LT(phi, -12.5);
+  for (size_t i = 0; i < 2; ++i) {
+    EXPECT_LT(fk_error_mm(requests[i].p_WG, (*both)[i].q), 1e-9);
+    EXPECT_FALSE(check_joint_limits(braccio(), (*both)[i].q));
+    EXPECT_FALSE(check_floor(braccio(), (*both)[i].q)) << "target " << i;
+  }
+  EXPECT_NEAR((*both)[0].approach_angle, (*both)[1].approach_angle, 1e-12);
+}
+
 TEST(InverseKinematics, WristRollAndGripperPassThroughAndAreChecked) {
   IkRequest request;
   request.p_WG = mm(200, -50, 30);

@@ -612,18 +612,47 @@ Expected<std::vector<IkSolution>, IkFailure> solve_ik_common_approach(
   }
   std::stable_sort(candidates.begin(), candidates.end(),
                    [](const Vec2& a, const Vec2& b) { return a.y < b.y; });
-  for (const Vec2& u : candidates) {
+  bool floor_refused = false;
+  const auto solve_all_at = [&](double phi) -> std::optional<std::vector<IkSolution>> {
     std::vector<IkSolution> solutions;
     for (const IkRequest& request : requests) {
       IkRequest at = request;
       at.strategy = IkStrategy::kGivenApproach;
-      at.approach_angle = std::atan2(u.y, u.x);
+      at.approach_angle = phi;
       at.check_workspace = false;  // checked alone above
       IkResult result = solve_ik(model, at);
-      if (!result) break;
+      if (!result) {
+        floor_refused = floor_refused || result.error().reason == IkFailureReason::kBelowFloor;
+        return std::nullopt;
+      }
       solutions.push_back(*result);
     }
-    if (solutions.size() == requests.size()) return solutions;
+    return solutions;
+  };
+  // The floor guard's edges are not among the candidates: where it refused one, an angle inside
+  // an arc may still clear it. So then walk out from straight down on the grid top_down uses,
+  // as far as the first candidate that serves all (or all the way round).
+  constexpr double kStep = kPi / 720;  // 0.25 degrees
+  const auto walk_from_down = [&](double up_to) -> std::optional<std::vector<IkSolution>> {
+    for (int k = 1; k <= 720 && k * kStep < up_to; ++k) {
+      for (const double phi : {-kPi / 2 - k * kStep, -kPi / 2 + k * kStep}) {
+        if (auto solutions = solve_all_at(phi)) return solutions;
+      }
+    }
+    return std::nullopt;
+  };
+  for (const Vec2& u : candidates) {
+    const double phi = std::atan2(u.y, u.x);
+    if (auto solutions = solve_all_at(phi)) {
+      if (floor_refused) {
+        const double from_down = std::abs(std::remainder(phi + kPi / 2, kTwoPi));
+        if (auto nearer = walk_from_down(from_down)) return *nearer;
+      }
+      return *solutions;
+    }
+  }
+  if (floor_refused) {
+    if (auto solutions = walk_from_down(kPi + kStep)) return *solutions;
   }
   std::string where;
   for (const IkRequest& request : requests) {
