@@ -29,3 +29,5 @@ limits:
   max_connections: 4096        # past it a new client is told OVERLOADED
   hello_timeout_s: 10          # a connection must send Hello within this
   frame_timeout_s: 10          # a wire frame begun must be complete within this
+web:
+  enabled: false         # tests and benchmarks need no dashboard (twin.yaml has it on)

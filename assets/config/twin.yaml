@@ -29,3 +29,8 @@ limits:
   max_connections: 4096        # past it a new client is told OVERLOADED
   hello_timeout_s: 10          # a connection must send Hello within this
   frame_timeout_s: 10          # a wire frame begun must be complete within this
+web:
+  # The dashboard (web/) and the WebSocket API at /api: open http://ADDRESS:PORT/ in a browser.
+  enabled: true
+  address: 127.0.0.1     # loopback only; 0.0.0.0 to serve the network
+  port: 0                # 0 = any free port, printed as "web listening on ADDRESS:PORT"; 7448 for a fixed one

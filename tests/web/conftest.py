@@ -1,0 +1,132 @@
+"""The dashboard's browser tests: a real braccio-gateway on the twin with its web port, and
+Debian's headless Chromium driven by chromedriver (python3-selenium).
+
+Environment (set by CTest, tests/web/CMakeLists.txt):
+  BRACCIO_GATEWAY          the braccio-gateway executable
+  BRACCIO_SCREENSHOT_DIR   where screenshots go (a CI artifact), default ./screenshots
+"""
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+
+REPO = Path(__file__).resolve().parents[2]
+ASSETS = REPO / "assets"
+WEB_ROOT = REPO / "web"
+CHROMIUM = "/usr/bin/chromium"
+CHROMEDRIVER = "/usr/bin/chromedriver"
+WINDOW = (1400, 1000)
+
+
+def screenshot_dir():
+    d = Path(os.environ.get("BRACCIO_SCREENSHOT_DIR", "screenshots"))
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def check_vendor():
+    api_json = WEB_ROOT / "vendor" / "api.json"
+    proto = REPO / "proto" / "braccio" / "v1" / "api.proto"
+    if not api_json.exists():
+        pytest.fail(f"{api_json} is missing: run scripts/web-deps (scripts/install-deps runs it)")
+    if api_json.stat().st_mtime < proto.stat().st_mtime:
+        pytest.fail(f"{api_json} is older than {proto}: run scripts/web-deps to remake it")
+
+
+def gateway_config(tmp_path, base):
+    """assets/config/<base>.yaml with its paths made absolute and the web port on, at port 0."""
+    source = ASSETS / "config" / f"{base}.yaml"
+    config = yaml.safe_load(source.read_text())
+    config["arm"]["urdf"] = str((source.parent / config["arm"]["urdf"]).resolve())
+    twin = config["backend"]["twin"]
+    twin["scene"] = str((source.parent / twin["scene"]).resolve())
+    config["web"] = {"enabled": True, "address": "127.0.0.1", "port": 0, "root": str(WEB_ROOT)}
+    config["log"] = {"level": "warn"}
+    path = tmp_path / f"{base}-web.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+class Gateway:
+    def __init__(self, config, log_path):
+        exe = os.environ.get("BRACCIO_GATEWAY")
+        if not exe or not Path(exe).is_file():
+            pytest.fail("BRACCIO_GATEWAY must name the braccio-gateway executable")
+        self.log = open(log_path, "wb")
+        self.process = subprocess.Popen(
+            [exe, "--config", str(config), "--port", "0"],
+            stdout=subprocess.PIPE,
+            stderr=self.log,
+        )
+        self.url = None
+        deadline = time.monotonic() + 20
+        lines = []
+        while self.url is None:
+            line = self.process.stdout.readline().decode()
+            if not line or time.monotonic() > deadline:
+                self.stop()
+                pytest.fail(f"braccio-gateway did not print its web address; it printed {lines}")
+            lines.append(line)
+            if line.startswith("web listening on "):
+                self.url = "http://" + line.split()[-1] + "/"
+
+    def stop(self):
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self.log.close()
+
+
+@pytest.fixture
+def start_gateway(tmp_path):
+    """start_gateway("twin-max" | "twin") -> a running gateway with .url, stopped after the test."""
+    check_vendor()
+    started = []
+
+    def start(base):
+        g = Gateway(gateway_config(tmp_path, base), tmp_path / f"gateway-{len(started)}.log")
+        started.append(g)
+        return g
+
+    yield start
+    for g in started:
+        g.stop()
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """One headless Chromium for the test (as root in CI: --no-sandbox; no display needed)."""
+    for exe in (CHROMIUM, CHROMEDRIVER):
+        if not Path(exe).is_file():
+            pytest.fail(f"{exe} is missing: scripts/install-deps installs chromium chromium-driver")
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for arg in (
+        "--headless=new",
+        "--no-sandbox",
+        # WebGL without a GPU: Chromium's software renderer, which it no longer picks by itself.
+        "--enable-unsafe-swiftshader",
+        "--use-angle=swiftshader",
+        f"--window-size={WINDOW[0]},{WINDOW[1]}",
+        "--force-device-scale-factor=1",
+        "--disable-background-timer-throttling",
+        "--disable-renderer-backgrounding",
+        "--disable-backgrounding-occluded-windows",
+    ):
+        options.add_argument(arg)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+    driver.set_script_timeout(30)
+    yield driver
+    driver.quit()

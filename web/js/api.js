@@ -1,0 +1,117 @@
+// The gateway's API over its WebSocket (/api): one braccio.v1.ClientMessage or ServerMessage
+// per binary WebSocket message, the same messages as the TCP API. The types come from
+// vendor/api.json, made by scripts/web-deps from proto/braccio/v1/api.proto (the one source);
+// protobuf.js's light build (vendor/protobuf/protobuf.min.js, a classic script) decodes them.
+
+const PROTOCOL_VERSION = 1;  // Hello.protocol_version: the version of api.proto this page speaks
+
+export async function loadApiTypes() {
+  const response = await fetch('vendor/api.json');
+  if (!response.ok)
+    throw new Error(`vendor/api.json: ${response.status} (run scripts/web-deps to make it)`);
+  const root = globalThis.protobuf.Root.fromJSON(await response.json());
+  return {
+    ClientMessage: root.lookupType('braccio.v1.ClientMessage'),
+    ServerMessage: root.lookupType('braccio.v1.ServerMessage'),
+  };
+}
+
+// Plain objects: enums by name, 64-bit integers as numbers (ids and counters stay far below
+// 2^53), every field present with its default, and `body` naming the oneof that is set.
+const TO_OBJECT = {
+  enums: String,
+  longs: Number,
+  defaults: true,
+  arrays: true,
+  oneofs: true
+};
+
+// Events: "welcome" (Welcome), "telemetry", "job_event", "goodbye" (Goodbye), "error" (a pushed
+// Error), "state" ({connected, reason}).
+export class GatewayConnection extends EventTarget {
+  constructor(types, clientName) {
+    super();
+    this.types = types;
+    this.clientName = clientName;
+    this.nextRequestId = 1;
+    this.pending = new Map();
+    this.socket = null;
+    this.welcome = null;
+  }
+
+  get connected() {
+    return this.welcome !== null && this.socket?.readyState === WebSocket.OPEN;
+  }
+
+  // Opens the WebSocket and says Hello; resolves with the Welcome.
+  connect(url, token = '') {
+    return new Promise((resolve, reject) => {
+      const socket = new WebSocket(url);
+      socket.binaryType = 'arraybuffer';
+      this.socket = socket;
+      let goodbye = null;
+      socket.onopen = () => {
+        this.request(
+                {hello: {client_name: this.clientName, token, protocol_version: PROTOCOL_VERSION}})
+            .then((reply) => {
+              if (reply.body !== 'welcome') {
+                reject(new Error(`Hello refused: ${reply.error?.message ?? reply.body}`));
+                socket.close();
+                return;
+              }
+              this.welcome = reply.welcome;
+              this.dispatchEvent(new CustomEvent('welcome', {detail: reply.welcome}));
+              this.dispatchEvent(new CustomEvent('state', {detail: {connected: true}}));
+              resolve(reply.welcome);
+            })
+            .catch(reject);
+      };
+      socket.onmessage = (event) => {
+        let message;
+        try {
+          message = this.types.ServerMessage.toObject(
+              this.types.ServerMessage.decode(new Uint8Array(event.data)),
+              TO_OBJECT,
+          );
+        } catch (e) {
+          console.error('undecodable ServerMessage', e);
+          return;
+        }
+        if (message.body === 'goodbye') goodbye = message.goodbye;
+        const waiting = message.request_id !== 0 && this.pending.get(message.request_id);
+        if (waiting) {
+          this.pending.delete(message.request_id);
+          waiting.resolve(message);
+          return;
+        }
+        this.dispatchEvent(new CustomEvent(message.body, {detail: message[message.body]}));
+      };
+      socket.onclose = (event) => {
+        const reason = goodbye ?
+            `${goodbye.reason.code}: ${goodbye.reason.message}` :
+            `connection closed (code ${event.code}${event.reason ? ', ' + event.reason : ''})`;
+        for (const waiting of this.pending.values()) waiting.reject(new Error(reason));
+        this.pending.clear();
+        const wasWelcomed = this.welcome !== null;
+        this.welcome = null;
+        this.dispatchEvent(new CustomEvent('state', {detail: {connected: false, reason}}));
+        if (!wasWelcomed) reject(new Error(reason));
+      };
+    });
+  }
+
+  // Sends one ClientMessage body ({submit_job: {...}} etc.); resolves with the ServerMessage
+  // answering it (matched by request_id, as the API says: answers may come out of order).
+  request(body) {
+    if (!this.socket || this.socket.readyState !== WebSocket.OPEN)
+      return Promise.reject(new Error('not connected to the gateway'));
+    const request_id = this.nextRequestId++;
+    const {ClientMessage} = this.types;
+    const message = ClientMessage.fromObject({request_id, ...body});
+    const bytes = ClientMessage.encode(message).finish();
+    return new Promise((resolve, reject) => {
+      this.pending.set(request_id, {resolve, reject});
+      this.socket.send(bytes);
+    });
+  }
+}
