@@ -123,9 +123,12 @@ function onTelemetry(t) {
   );
   const job = state.jobs.get(t.job_id);
   if (job && job.state === 'JOB_STATE_RUNNING') {
+    // Redrawn when what the list shows changes (a whole per cent, the phase), not every frame.
+    const shown = Math.round(100 * job.progress) !== Math.round(100 * t.job_progress) ||
+        job.phase !== t.job_phase;
     job.progress = t.job_progress;
     job.phase = t.job_phase;
-    renderJobs();
+    if (shown) renderJobs();
   }
   setText(
       'queue',

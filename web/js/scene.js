@@ -40,11 +40,20 @@ function placeByOrigin(object, origin) {
   object.rotation.set(origin.rpy[0], origin.rpy[1], origin.rpy[2], 'ZYX');
 }
 
+function softwareRendered() {
+  const gl = document.createElement('canvas').getContext('webgl2');
+  const info = gl?.getExtension('WEBGL_debug_renderer_info');
+  const renderer = info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : '';
+  gl?.getExtension('WEBGL_lose_context')?.loseContext();
+  return /swiftshader|llvmpipe|software/i.test(renderer);
+}
+
 export class ArmView {
   constructor(container, arm) {
     this.container = container;
     this.arm = arm;
-    this.renderer = new THREE.WebGLRenderer({antialias: true});
+    // Multisampling costs a software renderer (a browser without a GPU: CI's) most of a core.
+    this.renderer = new THREE.WebGLRenderer({antialias: !softwareRendered()});
     this.renderer.setPixelRatio(window.devicePixelRatio);
     container.appendChild(this.renderer.domElement);
 
