@@ -4,6 +4,7 @@ braccio_room(server
   SOURCES
     src/config.cpp
     src/hub.cpp
+    src/outbound_queue.cpp
     src/tcp_session.cpp
     src/web_session.cpp
     src/dispatcher.cpp

@@ -10,6 +10,7 @@ braccio_add_test(gateway_test
     plan_worker_test.cpp
     config_test.cpp
     hub_test.cpp
+    outbound_queue_test.cpp
     mega_backend_test.cpp
   LIBS braccio::api braccio::planning braccio::backends braccio::jobs braccio::server)
 

@@ -21,7 +21,8 @@ TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_
       limits_(limits),
       signal_(socket_.get_executor()),
       grace_(socket_.get_executor()),
-      deadline_(socket_.get_executor()) {
+      deadline_(socket_.get_executor()),
+      outbound_({limits.max_pending_events, limits.max_pending_bytes}) {
   signal_.expires_at(std::chrono::steady_clock::time_point::max());
   boost::system::error_code ec;
   const auto ep = socket_.remote_endpoint(ec);
@@ -89,27 +90,19 @@ void TcpSession::on_deadline() {
 
 void TcpSession::send(WireFrame frame) {
   if (closed_ || closing_) return;
-  if (queue_.size() >= limits_.max_pending_events ||
-      queued_bytes_ + frame->size() > limits_.max_pending_bytes) {
+  if (!outbound_.push(std::move(frame))) {
     spdlog::warn("session {} ({}): {} messages ({} bytes) unread, disconnecting (slow consumer)",
-                 id_, name_, queue_.size(), queued_bytes_);
-    queue_.clear();
-    queued_bytes_ = 0;
-    goodbye(make_error(v1::SLOW_CONSUMER,
-                       "this client fell " + std::to_string(limits_.max_pending_events) +
-                           " messages or " + std::to_string(limits_.max_pending_bytes) +
-                           " bytes behind on responses and job events and is disconnected: "
-                           "read faster, or subscribe at a lower rate"));
+                 id_, name_, outbound_.event_count(), outbound_.event_bytes());
+    outbound_.clear_events();
+    goodbye(outbound_.slow_consumer_error());
     return;
   }
-  queued_bytes_ += frame->size();
-  queue_.push_back(std::move(frame));
   signal_.cancel_one();
 }
 
 void TcpSession::push_telemetry(const WireFrame& frame) {
   if (closed_ || closing_) return;
-  if (!writing_ && queue_.empty() && !telemetry_ && !partial_) {
+  if (!writing_ && outbound_.empty() && !partial_) {
     boost::system::error_code ec;
     const std::size_t n = socket_.write_some(asio::buffer(*frame), ec);
     if (!ec && n == frame->size()) return;
@@ -125,7 +118,7 @@ void TcpSession::push_telemetry(const WireFrame& frame) {
       return;
     }
   }
-  telemetry_ = frame;
+  outbound_.set_telemetry(frame);
   signal_.cancel_one();
 }
 
@@ -133,9 +126,8 @@ void TcpSession::goodbye(const v1::Error& reason) {
   if (closed_ || closing_) return;
   v1::ServerMessage m;
   *m.mutable_goodbye()->mutable_reason() = reason;
-  queue_.push_back(wire_frame_of(m));
+  outbound_.push_last(wire_frame_of(m));
   closing_ = true;
-  telemetry_.reset();
   signal_.cancel_one();
   auto self = shared_from_this();
   grace_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
@@ -244,7 +236,7 @@ asio::awaitable<void> TcpSession::writer() {
   std::vector<asio::const_buffer> buffers;
   try {
     while (!closed_) {
-      if (queue_.empty() && !telemetry_ && !partial_) {
+      if (outbound_.empty() && !partial_) {
         if (closing_) {
           close();
           break;
@@ -263,13 +255,11 @@ asio::awaitable<void> TcpSession::writer() {
       const std::size_t first = batch.size();
       // Up to 256 frames or 256 KiB in one write: what is in flight stays bounded too.
       std::size_t batch_bytes = 0;
-      while (!queue_.empty() && batch.size() < 256 && batch_bytes < (256u << 10)) {
-        batch_bytes += queue_.front()->size();
-        queued_bytes_ -= queue_.front()->size();
-        batch.push_back(std::move(queue_.front()));
-        queue_.pop_front();
+      while (outbound_.has_events() && batch.size() < 256 && batch_bytes < (256u << 10)) {
+        batch.push_back(outbound_.pop_event());
+        batch_bytes += batch.back()->size();
       }
-      if (telemetry_) batch.push_back(std::move(telemetry_)), telemetry_.reset();
+      if (outbound_.has_telemetry()) batch.push_back(outbound_.pop_telemetry());
       for (std::size_t i = first; i < batch.size(); ++i)
         buffers.emplace_back(asio::buffer(*batch[i]));
       writing_ = true;

@@ -118,7 +118,8 @@ WebSocketPeer::WebSocketPeer(beast::tcp_stream stream, RequestHandler& handler, 
       limits_(limits),
       signal_(ws_.get_executor()),
       grace_(ws_.get_executor()),
-      hello_deadline_(ws_.get_executor()) {
+      hello_deadline_(ws_.get_executor()),
+      outbound_({limits.max_pending_events, limits.max_pending_bytes}) {
   signal_.expires_at(std::chrono::steady_clock::time_point::max());
   boost::system::error_code ec;
   tcp::socket& socket = beast::get_lowest_layer(ws_).socket();
@@ -158,29 +159,21 @@ void WebSocketPeer::set_welcomed(const std::string& client_name) {
 
 void WebSocketPeer::send(WireFrame frame) {
   if (closed_ || closing_) return;
-  if (queue_.size() >= limits_.max_pending_events ||
-      queued_bytes_ + frame->size() > limits_.max_pending_bytes) {
+  if (!outbound_.push(std::move(frame))) {
     spdlog::warn(
         "web session {} ({}): {} messages ({} bytes) unread, disconnecting (slow consumer)", id_,
-        name_, queue_.size(), queued_bytes_);
-    queue_.clear();
-    queued_bytes_ = 0;
-    goodbye(make_error(v1::SLOW_CONSUMER,
-                       "this client fell " + std::to_string(limits_.max_pending_events) +
-                           " messages or " + std::to_string(limits_.max_pending_bytes) +
-                           " bytes behind on responses and job events and is disconnected: "
-                           "read faster, or subscribe at a lower rate"));
+        name_, outbound_.event_count(), outbound_.event_bytes());
+    outbound_.clear_events();
+    goodbye(outbound_.slow_consumer_error());
     return;
   }
-  queued_bytes_ += frame->size();
-  queue_.push_back(std::move(frame));
   signal_.cancel_one();
 }
 
 void WebSocketPeer::push_telemetry(const WireFrame& frame) {
   if (closed_ || closing_) return;
   // WebSocket framing allows no partial non-blocking write: the writer always writes it.
-  telemetry_ = frame;
+  outbound_.set_telemetry(frame);
   signal_.cancel_one();
 }
 
@@ -192,10 +185,9 @@ void WebSocketPeer::say_goodbye(const v1::Error& reason, websocket::close_code c
   if (closed_ || closing_) return;
   v1::ServerMessage m;
   *m.mutable_goodbye()->mutable_reason() = reason;
-  queue_.push_back(wire_frame_of(m));
+  outbound_.push_last(wire_frame_of(m));
   closing_ = true;
   close_code_ = code;
-  telemetry_.reset();
   signal_.cancel_one();
   auto self = shared_from_this();
   grace_.expires_after(seconds(limits_.slow_client_grace_s));
@@ -307,7 +299,7 @@ asio::awaitable<void> WebSocketPeer::writer() {
   auto self = shared_from_this();
   try {
     while (!closed_) {
-      if (queue_.empty() && !telemetry_) {
+      if (outbound_.empty()) {
         boost::system::error_code ec;
         if (closing_) {
           // The Goodbye is written: the close frame follows it, then the socket goes.
@@ -318,15 +310,7 @@ asio::awaitable<void> WebSocketPeer::writer() {
         co_await signal_.async_wait(asio::redirect_error(asio::use_awaitable, ec));
         continue;
       }
-      WireFrame next;
-      if (!queue_.empty()) {
-        next = std::move(queue_.front());
-        queue_.pop_front();
-        queued_bytes_ -= next->size();
-      } else {
-        next = std::move(telemetry_);
-        telemetry_.reset();
-      }
+      const WireFrame next = outbound_.pop();
       co_await ws_.async_write(message_of(*next), asio::use_awaitable);
     }
   } catch (const boost::system::system_error& e) {

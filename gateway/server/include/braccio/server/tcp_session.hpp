@@ -1,13 +1,12 @@
 #pragma once
 // TcpSession: a Peer on one accepted TCP connection, with a reader and a writer coroutine, as
 // in the Asio chat example: one write in flight; operation_aborted means shutdown; any other
-// error closes this session only. Its outgoing messages are of two kinds:
-//   - responses and job events, kept in order up to max_pending_events and max_pending_bytes;
-//     past either the client is told SLOW_CONSUMER and disconnected (after a grace to flush
-//     the goodbye);
-//   - telemetry, conflated: one slot, the latest beat wins. When nothing else is on the way
-//     to the client (the usual case for a client that keeps up) a beat is written at once
-//     with one non-blocking send, with no wake-up of the writer.
+// error closes this session only. Its outgoing messages wait in an OutboundQueue
+// (outbound_queue.hpp: responses and events bounded by max_pending_events and
+// max_pending_bytes, past which the client is told SLOW_CONSUMER and disconnected after a
+// grace to flush the goodbye; telemetry conflated). When nothing else is on the way to the
+// client (the usual case for a client that keeps up) a beat is written at once with one
+// non-blocking send, with no wake-up of the writer.
 // A connection that sends no Hello within hello_timeout_s, or leaves a wire frame half-sent
 // for frame_timeout_s, is told why and closed.
 
@@ -17,9 +16,9 @@
 
 #include <boost/asio.hpp>
 #include <chrono>
-#include <deque>
 #include <memory>
 
+#include "braccio/server/outbound_queue.hpp"
 #include "braccio/server/peer.hpp"
 
 namespace braccio::gateway {
@@ -51,7 +50,7 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
   bool leaving() const { return closing_ || closed_; }
   void send(WireFrame frame) override;
   void push_telemetry(const WireFrame& frame) override;
-  void drop_telemetry() override { telemetry_.reset(); }
+  void drop_telemetry() override { outbound_.drop_telemetry(); }
   void goodbye(const v1::Error& reason) override;
   void close() override;
 
@@ -78,9 +77,7 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
   boost::asio::steady_timer deadline_;
   enum class Deadline { kNone, kHello, kFrame } deadline_kind_ = Deadline::kNone;
   std::chrono::steady_clock::time_point hello_by_;
-  std::deque<WireFrame> queue_;
-  std::size_t queued_bytes_ = 0;  // in queue_
-  WireFrame telemetry_;
+  OutboundQueue outbound_;
   WireFrame partial_;  // a frame the socket took in part
   std::size_t partial_offset_ = 0;
 };

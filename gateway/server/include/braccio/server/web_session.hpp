@@ -7,9 +7,9 @@
 // files under the web root (never outside it) and /arm.urdf (the config's arm), and hands a
 // WebSocket upgrade of /api to the server, which makes it a WebSocketPeer.
 //
-// WebSocketPeer: a Peer with the semantics of a TcpSession (tcp_session.hpp): responses and
-// job events kept in order up to max_pending_events and max_pending_bytes, telemetry
-// conflated, a Hello due within hello_timeout_s, a Goodbye as the last message, then a close
+// WebSocketPeer: a Peer with the semantics of a TcpSession (tcp_session.hpp): the same
+// OutboundQueue (responses and job events kept in order up to max_pending_events and
+// max_pending_bytes, telemetry conflated), a Hello due within hello_timeout_s, a Goodbye as the last message, then a close
 // frame. A message over max_frame_bytes is refused by Beast itself (close code 1009), a text
 // message with a Goodbye MALFORMED_FRAME and close code 1003.
 
@@ -29,6 +29,7 @@
 #include <string>
 #include <string_view>
 
+#include "braccio/server/outbound_queue.hpp"
 #include "braccio/server/peer.hpp"
 #include "braccio/server/tcp_session.hpp"
 
@@ -74,7 +75,7 @@ class WebSocketPeer final : public Peer, public std::enable_shared_from_this<Web
   bool closed() const override { return closed_; }
   void send(WireFrame frame) override;
   void push_telemetry(const WireFrame& frame) override;
-  void drop_telemetry() override { telemetry_.reset(); }
+  void drop_telemetry() override { outbound_.drop_telemetry(); }
   void goodbye(const v1::Error& reason) override;
   void close() override;
 
@@ -100,9 +101,7 @@ class WebSocketPeer final : public Peer, public std::enable_shared_from_this<Web
   boost::asio::steady_timer signal_;
   boost::asio::steady_timer grace_;
   boost::asio::steady_timer hello_deadline_;
-  std::deque<WireFrame> queue_;
-  std::size_t queued_bytes_ = 0;  // in queue_
-  WireFrame telemetry_;
+  OutboundQueue outbound_;
 };
 
 class HttpSession final : public std::enable_shared_from_this<HttpSession> {

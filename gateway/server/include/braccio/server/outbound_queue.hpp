@@ -1,0 +1,59 @@
+#pragma once
+// OutboundQueue: what one peer (a TCP session or a WebSocket peer) has yet to write, of two
+// kinds:
+//   - responses and job events, kept in order up to a bound in messages and in bytes; a push
+//     past either is refused; the peer then drops what is pending (clear_events()) and says
+//     goodbye with slow_consumer_error(): the client fell too far behind to be served;
+//   - telemetry, conflated: one slot, the latest beat wins, so a slow reader costs nothing.
+// A Goodbye is appended past the bound: it is always the last message. Not thread-safe: the
+// io thread's alone.
+
+#include <cstddef>
+#include <deque>
+
+#include "braccio/server/peer.hpp"
+
+namespace braccio::gateway {
+
+class OutboundQueue {
+ public:
+  struct Bounds {
+    std::size_t max_events = 1024;
+    std::size_t max_bytes = 8 << 20;
+  };
+
+  explicit OutboundQueue(Bounds bounds) : bounds_(bounds) {}
+
+  /// Appends a response or an event; false (and `frame` is not kept) past a bound.
+  [[nodiscard]] bool push(WireFrame frame);
+  void clear_events();
+  /// Appends `frame` whatever the bounds (a Goodbye) and drops the telemetry.
+  void push_last(WireFrame frame);
+  /// Replaces the telemetry beat not yet written.
+  void set_telemetry(WireFrame frame) { telemetry_ = std::move(frame); }
+  void drop_telemetry() { telemetry_.reset(); }
+
+  bool empty() const { return events_.empty() && !telemetry_; }
+  bool has_events() const { return !events_.empty(); }
+  bool has_telemetry() const { return static_cast<bool>(telemetry_); }
+  std::size_t event_count() const { return events_.size(); }
+  std::size_t event_bytes() const { return event_bytes_; }
+
+  /// The oldest event (has_events() must hold).
+  WireFrame pop_event();
+  /// The telemetry beat, leaving the slot empty (has_telemetry() must hold).
+  WireFrame pop_telemetry();
+  /// The next thing to write: the events in order, then the telemetry.
+  WireFrame pop() { return has_events() ? pop_event() : pop_telemetry(); }
+
+  /// The Goodbye's reason after a refused push, naming both bounds.
+  v1::Error slow_consumer_error() const;
+
+ private:
+  Bounds bounds_;
+  std::deque<WireFrame> events_;
+  std::size_t event_bytes_ = 0;
+  WireFrame telemetry_;
+};
+
+}  // namespace braccio::gateway
