@@ -67,6 +67,21 @@ void print_objects(const v1::Telemetry& t) {
   }
 }
 
+// The serial link's health in one line (the Mega's; the twin has no link).
+std::string link_summary(const v1::LinkHealth& l) {
+  char text[256];
+  std::snprintf(text, sizeof text,
+                "link %s, round trip %.1f ms, %u setpoints ahead, %llu of %llu blocks resent, bad "
+                "blocks %llu in / %llu out, %u refused, %u late, %u reconnects",
+                l.connected() ? "up" : "DOWN", l.round_trip_ms(), l.setpoints_ahead(),
+                static_cast<unsigned long long>(l.retransmitted()),
+                static_cast<unsigned long long>(l.blocks_sent()),
+                static_cast<unsigned long long>(l.host_bad_blocks()),
+                static_cast<unsigned long long>(l.firmware_bad_blocks()), l.refused_setpoints(),
+                l.late_setpoints(), l.reconnects());
+  return text;
+}
+
 // Follows a job until it ends, drawing its phase and progress; returns the final job.
 v1::Job follow(Client& c, std::uint64_t id) {
   c.subscribe(20);
@@ -262,6 +277,9 @@ int main(int argc, char** argv) {
         for (const auto& o : w.objects()) std::printf(" %s", o.c_str());
         std::printf("\n");
       }
+      c->subscribe(50);  // the link's health is in the telemetry, not the Welcome
+      if (auto t = c->next_telemetry(1s); t && t->health().has_link())
+        std::printf("%s\n", link_summary(t->health().link()).c_str());
       return 0;
     }
     if (*pp) {
@@ -335,6 +353,12 @@ int main(int argc, char** argv) {
             bar(t->job_progress(), 20).c_str(), 100.0 * t->job_progress(), t->gripper().x_mm(),
             t->gripper().y_mm(), t->gripper().z_mm(), t->gripper_opening_mm(),
             t->health().ok() ? "" : (" FAULT: " + t->health().fault()).c_str());
+        if (t->health().has_link()) {
+          const v1::LinkHealth& l = t->health().link();
+          std::printf("link %s rtt %4.1f ms ahead %2u resent %llu ", l.connected() ? "up" : "DOWN",
+                      l.round_trip_ms(), l.setpoints_ahead(),
+                      static_cast<unsigned long long>(l.retransmitted()));
+        }
         std::fflush(stdout);
       }
       std::printf("\n");

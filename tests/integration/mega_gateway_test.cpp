@@ -205,6 +205,68 @@ TEST_F(MegaGateway, ALostLinkFailsTheJobWithTheReasonAndTheBackendReconnects) {
   EXPECT_NE(now_running[0], emulators[0]) << "the stopped emulator is still the gateway's";
 }
 
+// The link's health reaches every subscriber (BackendHealth.link): up, with a measured round
+// trip and the stream's lead while a job runs; down, with the fault, once the firmware is silent.
+TEST_F(MegaGateway, SubscribersSeeTheLinksHealthAndItsLoss) {
+  auto c = connect("health");
+  c->subscribe(50);
+  auto first = c->next_telemetry(2s);
+  ASSERT_TRUE(first);
+  ASSERT_TRUE(first->health().has_link()) << "no link health in the Mega's telemetry";
+  auto r = c->submit(joint_move({40, 120, 60, 110, 60, 40}, 0.5));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  std::uint32_t most_ahead = 0;
+  double round_trip_ms = 0.0;
+  bool seen_running = false;
+  const auto job_deadline = std::chrono::steady_clock::now() + 10s;
+  while (std::chrono::steady_clock::now() < job_deadline) {
+    auto t = c->next_telemetry(1s);
+    if (!t) continue;
+    ASSERT_TRUE(t->health().has_link());
+    const v1::LinkHealth& l = t->health().link();
+    EXPECT_TRUE(l.connected());
+    round_trip_ms = l.round_trip_ms();
+    if (t->job_id() == r.job_id()) {
+      seen_running = true;
+      most_ahead = std::max(most_ahead, l.setpoints_ahead());
+    } else if (seen_running) {
+      break;  // the job has ended
+    }
+  }
+  EXPECT_TRUE(seen_running);
+  EXPECT_EQ(c->wait_job(r.job_id(), 10s).state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_GT(round_trip_ms, 0.0);
+  EXPECT_LT(round_trip_ms, 100.0) << "a round trip this long means retransmissions";
+  EXPECT_GT(most_ahead, 0u) << "the stream never ran ahead of the firmware";
+  EXPECT_LE(most_ahead, 32u) << "more ahead than the firmware's queue holds";
+
+  const std::vector<pid_t> emulators = children_of(gateway_->pid());
+  ASSERT_EQ(emulators.size(), 1u);
+  ASSERT_EQ(kill(emulators[0], SIGSTOP), 0);
+  std::optional<v1::Telemetry> lost;
+  const auto deadline = std::chrono::steady_clock::now() + 3s;
+  while (std::chrono::steady_clock::now() < deadline) {
+    auto t = c->next_telemetry(1s);
+    if (t && t->health().has_link() && !t->health().link().connected()) {
+      lost = t;
+      break;
+    }
+  }
+  kill(emulators[0], SIGCONT);
+  ASSERT_TRUE(lost) << "no subscriber was told the link is down";
+  EXPECT_FALSE(lost->health().ok());
+  EXPECT_NE(lost->health().fault().find("lost"), std::string::npos) << lost->health().fault();
+  EXPECT_GE(lost->health().link().reconnects(), 1u);
+  // And up again once the backend has reconnected by itself.
+  bool up_again = false;
+  const auto reconnect_deadline = std::chrono::steady_clock::now() + 15s;
+  while (!up_again && std::chrono::steady_clock::now() < reconnect_deadline) {
+    auto t = c->next_telemetry(1s);
+    up_again = t && t->health().ok() && t->health().link().connected();
+  }
+  EXPECT_TRUE(up_again) << "the link never came back";
+}
+
 TEST_F(MegaGateway, TheEmulatorEndsWithTheGateway) {
   const std::vector<pid_t> emulators = children_of(gateway_->pid());
   ASSERT_EQ(emulators.size(), 1u);

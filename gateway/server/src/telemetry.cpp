@@ -72,6 +72,20 @@ void fill_telemetry(const BackendState& s, v1::Telemetry& t) {
   }
   t.mutable_health()->set_ok(s.healthy);
   t.mutable_health()->set_fault(s.fault);
+  if (s.link) {
+    v1::LinkHealth* l = t.mutable_health()->mutable_link();
+    l->set_connected(s.link->connected);
+    l->set_round_trip_ms(s.link->round_trip_s * 1e3);
+    l->set_blocks_sent(s.link->blocks_sent);
+    l->set_retransmitted(s.link->retransmitted);
+    l->set_naks(s.link->naks);
+    l->set_host_bad_blocks(s.link->host_bad_blocks);
+    l->set_firmware_bad_blocks(s.link->firmware_bad_blocks);
+    l->set_reconnects(s.link->reconnects);
+    l->set_refused_setpoints(s.link->refused_setpoints);
+    l->set_late_setpoints(s.link->late_setpoints);
+    l->set_setpoints_ahead(s.link->setpoints_ahead);
+  }
 }
 
 v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,

@@ -369,6 +369,8 @@ class MegaBackend::Link {
         return;
       case fw::kMsg_counters:
         firmware_bad_blocks_ = static_cast<std::uint32_t>(m.args[0]);
+        firmware_refused_ = static_cast<std::uint32_t>(m.args[3]);
+        firmware_late_ = static_cast<std::uint32_t>(m.args[4]);
         return;
       case fw::kMsg_setpoint_refused: {
         const auto frame = static_cast<std::uint32_t>(m.args[0]);
@@ -466,6 +468,7 @@ class MegaBackend::Link {
     const auto frame = static_cast<std::uint32_t>(m.args[0]);
     const auto last_played = static_cast<std::uint32_t>(m.args[2]);
     const int flags = m.args[3];
+    setpoints_ahead_ = static_cast<std::uint32_t>(std::max(m.args[1], 0));
     if (m.args[1] > 0) {  // how far ahead the stream is, in setpoints queued on the firmware
       depth_max_ = std::max(depth_max_, m.args[1]);
       depth_min_ = std::min(depth_min_, m.args[1]);
@@ -556,6 +559,9 @@ class MegaBackend::Link {
     link.host_bad_blocks = link_totals_now_.bad_blocks;
     link.firmware_bad_blocks = firmware_bad_blocks_;
     link.reconnects = reconnects_;
+    link.refused_setpoints = firmware_refused_;
+    link.late_setpoints = firmware_late_;
+    link.setpoints_ahead = phase_ == Phase::kRunning ? setpoints_ahead_ : 0;
     link.connected = phase_ == Phase::kRunning;
     s.link = link;
     {
@@ -606,7 +612,10 @@ class MegaBackend::Link {
   std::int64_t frames_emitted_ = 0;
 
   fw::HostLink::Health link_totals_now_;
-  std::uint32_t firmware_bad_blocks_ = 0;
+  std::uint32_t firmware_bad_blocks_ = 0;  // the firmware's counters, since its boot
+  std::uint32_t firmware_refused_ = 0;
+  std::uint32_t firmware_late_ = 0;
+  std::uint32_t setpoints_ahead_ = 0;  // its queue depth at the last status
   std::uint32_t reconnects_ = 0;
   std::int32_t depth_min_ = INT32_MAX;  // the firmware's queue depth seen while streaming
   std::int32_t depth_max_ = 0;

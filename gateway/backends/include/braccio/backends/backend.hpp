@@ -66,6 +66,9 @@ struct LinkHealth {
   std::uint64_t host_bad_blocks = 0;      // garbage or CRC errors in what the firmware sent
   std::uint64_t firmware_bad_blocks = 0;  // the same in what the host sent (firmware counters)
   std::uint32_t reconnects = 0;           // links lost since start
+  std::uint32_t refused_setpoints = 0;    // the firmware's count since its boot
+  std::uint32_t late_setpoints = 0;       // dropped by the firmware: their frame had passed
+  std::uint32_t setpoints_ahead = 0;      // queued on the firmware, not yet played
 };
 
 struct BackendState {
