@@ -31,8 +31,8 @@ add_executable(braccio-gateway apps/gateway_main.cpp)
 target_link_libraries(braccio-gateway PRIVATE braccio::server braccio::backends CLI11::CLI11)
 braccio_warnings(braccio-gateway)
 
-add_executable(braccio apps/braccio_cli.cpp)
-target_link_libraries(braccio PRIVATE braccio::client CLI11::CLI11)
+add_executable(braccio apps/braccio_cli.cpp apps/journal_replay.cpp)
+target_link_libraries(braccio PRIVATE braccio::client braccio::journal CLI11::CLI11)
 braccio_warnings(braccio)
 
 if(BRACCIO_BUILD_BENCHMARKS)

@@ -3,6 +3,7 @@
 //   braccio [--host H] [--port P] info | pick-place --pick X,Y,Z --place X,Y,Z [--object ball|box]
 //           | trajectory FILE.csv | move M1 M2 M3 M4 M5 M6 | home | gripper MM | jobs | cancel ID
 //           | estop [REASON] | reset-estop | monitor | record FILE.csv
+//           | replay JOURNAL [--job ID]... [--since UNIX_S] [--until UNIX_S]   (journal_replay.hpp)
 //
 // Jobs are followed live (phase and a progress bar) until they end; the exit status is 0 when
 // the job succeeds, 1 when it is refused or fails, 3 when there is no gateway.
@@ -20,6 +21,7 @@
 #include <vector>
 
 #include "braccio/client/client.hpp"
+#include "journal_replay.hpp"
 
 using namespace braccio;
 using namespace std::chrono_literals;
@@ -246,10 +248,24 @@ int main(int argc, char** argv) {
   rec->add_option("--rate", rate, "telemetry rate, 1..100 Hz");
   rec->add_option("--duration", duration, "seconds to record (0 = until Ctrl-C)");
 
+  auto* rp = app.add_subcommand(
+      "replay", "run jobs recorded in a gateway's journal again on a twin gateway, and compare");
+  ReplayOptions replay;
+  rp->add_option("journal", replay.journal, "the journal file (journal.state_dir/journal.sqlite3)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  rp->add_option("--job", replay.job_ids, "a job's id (again for more)");
+  rp->add_option("--since", replay.since_unix_s, "jobs submitted from this Unix time (s)");
+  rp->add_option("--until", replay.until_unix_s, "and before this one (s)");
+  rp->add_option("--tolerance", replay.tolerance_mm,
+                 "an object ending farther than this (mm) from its record differs")
+      ->capture_default_str();
+
   CLI11_PARSE(app, argc, argv);
   std::signal(SIGINT, [](int) { g_interrupted = true; });
 
   try {
+    if (*rp) return replay_journal(replay, options);
     auto c = Client::connect(options);
     const v1::Welcome& w = c->welcome();
     if (*info) {

@@ -6,12 +6,14 @@
 #   braccio-estop-bench    e-stop latency while the largest job is planned vs on an idle gateway
 #   braccio-load-bench     200 mixed clients for a minute: checked (a CTest test, label slow) and
 #                          measured (the e-stop's round trip under the load, memory, outcomes)
+#   braccio-journal-bench  the job journal's cost per job: SubmitJob round trip and bytes on disk,
+#                          in memory vs SQLite (synchronous NORMAL and FULL)
 set(_bench_defs
   BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
   BRACCIO_BENCH_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin.yaml"
   BRACCIO_BENCH_MAX_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin-max.yaml")
 
-foreach(_bench rtt fanout cycle estop load)
+foreach(_bench rtt fanout cycle estop load journal)
   add_executable(braccio-${_bench}-bench ${_bench}_bench.cpp)
   target_link_libraries(braccio-${_bench}-bench PRIVATE braccio::client braccio::api Threads::Threads CLI11::CLI11)
   target_compile_definitions(braccio-${_bench}-bench PRIVATE ${_bench_defs})

@@ -1,4 +1,5 @@
 # The gateway's rooms, one suite per concept.
+find_package(SQLite3 REQUIRED)  # the journal's tests read its file directly too
 braccio_add_test(gateway_test
   SOURCES
     wire_frame_test.cpp
@@ -12,7 +13,9 @@ braccio_add_test(gateway_test
     hub_test.cpp
     outbound_queue_test.cpp
     mega_backend_test.cpp
-  LIBS braccio::api braccio::planning braccio::backends braccio::jobs braccio::server)
+    sqlite_job_store_test.cpp
+    journal_engine_test.cpp
+  LIBS SQLite::SQLite3 braccio::api braccio::planning braccio::backends braccio::jobs braccio::server)
 
 # The web port (HTTP and the WebSocket API) against a real server on the twin.
 braccio_add_test(web_session_test

@@ -48,3 +48,15 @@ if(TARGET braccio-mega-sim)
   gtest_discover_tests(mega_gateway_test PROPERTIES LABELS integration RUN_SERIAL TRUE
                        DISCOVERY_TIMEOUT 60)
 endif()
+
+# The job journal: kill -9 mid-job and the restart, client keys across it, braccio replay.
+add_executable(journal_test journal_test.cpp)
+target_link_libraries(journal_test PRIVATE ${BRACCIO_INTEGRATION_LIBS} GTest::gtest
+                                           GTest::gtest_main)
+braccio_warnings(journal_test)
+target_compile_definitions(journal_test PRIVATE
+  BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
+  BRACCIO_CLI_EXE="$<TARGET_FILE:braccio>"
+  BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
+add_dependencies(journal_test braccio-gateway braccio)
+gtest_discover_tests(journal_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)

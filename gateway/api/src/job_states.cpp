@@ -4,7 +4,8 @@ namespace braccio::gateway {
 
 bool is_final(v1::JobState s) {
   return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED ||
-         s == v1::JOB_STATE_CANCELLED || s == v1::JOB_STATE_REJECTED;
+         s == v1::JOB_STATE_CANCELLED || s == v1::JOB_STATE_REJECTED ||
+         s == v1::JOB_STATE_INTERRUPTED;
 }
 
 const char* to_string(v1::JobState state) {
@@ -21,6 +22,8 @@ const char* to_string(v1::JobState state) {
       return "CANCELLED";
     case v1::JOB_STATE_REJECTED:
       return "REJECTED";
+    case v1::JOB_STATE_INTERRUPTED:
+      return "INTERRUPTED";
     default:
       break;
   }

@@ -17,6 +17,46 @@ Unexpected<v1::Error> not_found(std::uint64_t job_id) {
       "job_id"));
 }
 
+// Where the backend saw each object, as the journal keeps it (the telemetry's mapping, which
+// lives in the server room).
+std::vector<v1::ObjectTelemetry> objects_of(const BackendState& s) {
+  std::vector<v1::ObjectTelemetry> out;
+  for (const ObjectReport& o : s.objects) {
+    v1::ObjectTelemetry& t = out.emplace_back();
+    t.set_name(o.name);
+    const Eigen::Vector3d p = o.X_WO.translation() * 1e3;
+    const Eigen::Quaterniond q(o.X_WO.rotation());
+    v1::PoseMm* pose = t.mutable_pose();
+    pose->set_x_mm(p.x());
+    pose->set_y_mm(p.y());
+    pose->set_z_mm(p.z());
+    pose->set_qw(q.w());
+    pose->set_qx(q.x());
+    pose->set_qy(q.y());
+    pose->set_qz(q.z());
+    const v1::GraspState grasp[] = {v1::GRASP_STATE_UNSPECIFIED, v1::GRASP_STATE_FREE,
+                                    v1::GRASP_STATE_TOUCHED,     v1::GRASP_STATE_HELD,
+                                    v1::GRASP_STATE_SLIPPING,    v1::GRASP_STATE_DROPPED};
+    t.set_grasp(grasp[static_cast<int>(o.grasp)]);
+  }
+  return out;
+}
+
+// The submission's answer, and its retries' (the same key and spec sent while it was planned).
+template <class Submission>
+void answer(Submission& sub, const v1::SubmitJobReply& reply) {
+  sub.done(reply);
+  for (auto& retry : sub.retries) {
+    v1::SubmitJobReply again = reply;
+    again.set_duplicate(reply.state() != v1::JOB_STATE_REJECTED);
+    retry(again);
+  }
+}
+
+bool same_spec(const v1::JobSpec& a, const v1::JobSpec& b) {
+  return a.SerializeAsString() == b.SerializeAsString();
+}
+
 }  // namespace
 
 JobEngine::JobEngine(const Planner& planner, Backend& backend, JobStore& store, Options options,
@@ -32,8 +72,49 @@ JobEngine::JobEngine(const Planner& planner, Backend& backend, JobStore& store, 
 JobEngine::~JobEngine() { *alive_ = false; }
 
 void JobEngine::emit(const Active& a) {
-  store_.put(a.record);
+  // Announced even when the journal failed: the clients must learn of the fault it causes.
+  store_put(a.record);
   if (on_event_) on_event_(a.record.job, a.session);
+}
+
+bool JobEngine::store_put(const JobRecord& record) {
+  try {
+    store_.put(record);
+    return true;
+  } catch (const JournalError& e) {
+    journal_failed(e.what());
+    return false;
+  }
+}
+
+void JobEngine::journal_failed(const std::string& why) {
+  backend_.hold();
+  if (journal_fault_.empty())
+    spdlog::error("{}: the arm holds, the jobs end and no job is accepted until a restart", why);
+  journal_fault_ = why;
+}
+
+v1::SubmitJobReply JobEngine::answer_retry(const JobRecord& original,
+                                           const v1::JobSpec& spec) const {
+  v1::SubmitJobReply reply;
+  const std::uint64_t id = original.job.job_id();
+  v1::JobSpec unlabelled = spec;
+  unlabelled.clear_label();
+  if (!same_spec(unlabelled, original.spec) || spec.label() != original.job.label()) {
+    reply.set_state(v1::JOB_STATE_REJECTED);
+    *reply.mutable_error() = make_error(
+        v1::INVALID_ARGUMENT,
+        "submit_job.client_key '" + original.client_key + "' was used for job " +
+            std::to_string(id) +
+            " with another spec: a retry must send the same spec; a new job needs a new key",
+        "submit_job.client_key");
+    return reply;
+  }
+  auto it = active_.find(id);
+  reply.set_job_id(id);
+  reply.set_state(it != active_.end() ? it->second.record.job.state() : original.job.state());
+  reply.set_duplicate(true);
+  return reply;
 }
 
 const v1::Job* JobEngine::running() const {
@@ -65,13 +146,56 @@ PlanWorker::Ticket JobEngine::plan_async(const MotionRequest& request,
 }
 
 void JobEngine::submit(const v1::JobSpec& spec, const std::string& client, std::uint64_t session,
-                       SubmitDone done) {
+                       SubmitDone done, const std::string& client_key) {
   auto reject = [&](const v1::Error& error) {
     v1::SubmitJobReply reply;
     reply.set_state(v1::JOB_STATE_REJECTED);
     *reply.mutable_error() = error;
     done(reply);
   };
+  if (client_key.size() > kMaxClientKeyBytes) {
+    return reject(make_error(v1::INVALID_ARGUMENT,
+                             "submit_job.client_key is " + std::to_string(client_key.size()) +
+                                 " bytes: give at most " + std::to_string(kMaxClientKeyBytes),
+                             "submit_job.client_key"));
+  }
+  // A retry is answered before anything else: its job was accepted, whatever happened since.
+  if (!client_key.empty()) {
+    for (Submission& s : submissions_) {
+      if (s.client != client || s.client_key != client_key) continue;
+      if (!same_spec(s.spec, spec)) {
+        return reject(make_error(v1::INVALID_ARGUMENT,
+                                 "submit_job.client_key '" + client_key +
+                                     "' names a job still being planned with another spec: a "
+                                     "retry must send the same spec; a new job needs a new key",
+                                 "submit_job.client_key"));
+      }
+      s.session = session;  // the retrying connection follows the job from now on
+      s.retries.push_back(std::move(done));
+      return;
+    }
+    std::optional<JobRecord> original;
+    try {
+      original = store_.find_by_client_key(client, client_key);
+    } catch (const JournalError& e) {
+      journal_failed(e.what());
+    }
+    if (original) {
+      const v1::SubmitJobReply reply = answer_retry(*original, spec);
+      if (reply.duplicate()) {
+        spdlog::info("job {}: submitted again by {} with its client key", reply.job_id(), client);
+        if (auto it = active_.find(reply.job_id()); it != active_.end())
+          it->second.session = session;
+      }
+      return done(reply);
+    }
+  }
+  if (!journal_fault_.empty()) {
+    return reject(make_error(v1::BACKEND_FAULT, "the job journal cannot be written (" +
+                                                    journal_fault_ +
+                                                    "): the arm holds and no job is accepted "
+                                                    "until the gateway is restarted"));
+  }
   if (shutting_down_) {
     return reject(make_error(v1::SHUTTING_DOWN, "the gateway is shutting down: no new jobs"));
   }
@@ -94,7 +218,8 @@ void JobEngine::submit(const v1::JobSpec& spec, const std::string& client, std::
     spdlog::info("job from {} rejected: {}", client, request.error().message());
     return reject(request.error());
   }
-  submissions_.push_back({spec, std::move(*request), client, session, std::move(done), {}});
+  submissions_.push_back(
+      {spec, std::move(*request), client, session, std::move(done), {}, client_key, {}});
   plan_next_submission();
 }
 
@@ -125,13 +250,13 @@ void JobEngine::on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Res
     *reply.mutable_error() =
         make_error(v1::BACKEND_FAULT, "the backend reported a fault while the job was planned: " +
                                           latest_.fault + "; no job starts until it is healthy");
-    sub.done(reply);
+    answer(sub, reply);
     return plan_next_submission();
   }
   if (!plan) {
     spdlog::info("job from {} rejected: {}", sub.client, plan.error().message);
     *reply.mutable_error() = to_error(plan.error());
-    sub.done(reply);
+    answer(sub, reply);
     return plan_next_submission();
   }
   const std::uint64_t id = store_.next_id();
@@ -145,9 +270,20 @@ void JobEngine::on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Res
   job.set_label(a.record.spec.label());
   a.record.spec.clear_label();  // kept once, in the job
   job.set_submitted_by(sub.client);
+  job.set_submitted_unix_s(unix_now_s());
+  a.record.client_key = std::move(sub.client_key);
+  a.record.backend = backend_.description();
   set_plan(a, std::move(*plan));
   // A job that waits is planned again when it starts: keep where it ends, not its frames.
   if (running_ || starting_ || !queue_.empty()) a.plan->frames = {};
+  // On record before it is acknowledged: a journal that cannot take it refuses the job.
+  if (!store_put(a.record)) {
+    *reply.mutable_error() = make_error(
+        v1::BACKEND_FAULT, "the job journal cannot be written (" + journal_fault_ +
+                               "): the job was not queued; none is until the gateway restarts");
+    answer(sub, reply);
+    return plan_next_submission();
+  }
   auto [it, _] = active_.emplace(id, std::move(a));
   queue_.push_back(id);
   reply.set_job_id(id);
@@ -155,8 +291,8 @@ void JobEngine::on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Res
   spdlog::info("job {} ({}) from {} queued: {:.2f} s of motion", id,
                v1::JobKind_Name(it->second.record.job.kind()), sub.client,
                it->second.record.job.planned_duration_s());
-  emit(it->second);
-  sub.done(reply);
+  if (on_event_) on_event_(it->second.record.job, it->second.session);
+  answer(sub, reply);
   start_next();
   plan_next_submission();
 }
@@ -169,7 +305,7 @@ void JobEngine::reject_submissions(const v1::Error& error) {
   v1::SubmitJobReply reply;
   reply.set_state(v1::JOB_STATE_REJECTED);
   *reply.mutable_error() = error;
-  for (Submission& sub : answered) sub.done(reply);
+  for (Submission& sub : answered) answer(sub, reply);
 }
 
 void JobEngine::start_next() {
@@ -218,6 +354,8 @@ void JobEngine::run(std::uint64_t id) {
   job.set_phase_index(0);
   job.set_progress(0.0);
   job.set_started_s(latest_.time_s);
+  const model::ServoDegrees from = backend_.last_commanded();
+  a.record.start_servo_deg.assign(from.begin(), from.end());
   spdlog::info("job {} running: {} servo frames, phases {}", id, setpoints.size(),
                a.plan->phases.size());
   emit(a);
@@ -239,6 +377,8 @@ v1::Job JobEngine::finish(std::uint64_t id, v1::JobState state, v1::ErrorCode co
   if (code != v1::ERROR_CODE_UNSPECIFIED) *job.mutable_error() = make_error(code, message);
   if (state == v1::JOB_STATE_SUCCEEDED) job.set_progress(1.0);
   job.set_finished_s(latest_.time_s);
+  job.set_finished_unix_s(unix_now_s());
+  a.record.final_objects = objects_of(latest_);
   if (was_running) running_.reset();
   if (state == v1::JOB_STATE_SUCCEEDED) {
     spdlog::info("job {} succeeded", id);
@@ -304,17 +444,69 @@ void JobEngine::end_all(v1::ErrorCode code, const std::string& why,
 
 void JobEngine::estop(const std::string& reason, const std::string& client) {
   estop_ = true;
-  backend_.hold();
+  backend_.hold();  // first: the journal's write must not delay the hold
   const std::string why = "e-stop by " + client + (reason.empty() ? std::string() : ": " + reason);
   spdlog::warn("{}", why);
+  try {
+    store_.record_estop({true, client, reason, unix_now_s()});
+  } catch (const JournalError& e) {
+    journal_failed(e.what());
+  }
   end_all(v1::ESTOPPED, why, "");
   reject_submissions(
       make_error(v1::ESTOP_ACTIVE, why + " while the job was being planned: it was not queued"));
 }
 
 void JobEngine::reset_estop(const std::string& client) {
-  if (estop_) spdlog::info("e-stop reset by {}", client);
+  if (!estop_) return;
+  spdlog::info("e-stop reset by {}", client);
+  try {
+    store_.record_estop({false, client, "", unix_now_s()});
+  } catch (const JournalError& e) {
+    journal_failed(e.what());
+  }
   estop_ = false;
+}
+
+std::size_t JobEngine::recover_after_restart() {
+  std::vector<JobRecord> left;
+  std::optional<EStopEvent> last_estop;
+  try {
+    left = store_.unfinished();
+    last_estop = store_.last_estop();
+  } catch (const JournalError& e) {
+    journal_failed(e.what());
+    return 0;
+  }
+  std::size_t ended = 0;
+  for (JobRecord& r : left) {
+    if (active_.count(r.job.job_id()) > 0) continue;  // this run's own: called late
+    ++ended;
+    v1::Job& job = r.job;
+    std::string why;
+    if (job.state() == v1::JOB_STATE_RUNNING) {
+      job.set_state(v1::JOB_STATE_INTERRUPTED);
+      why = "the gateway stopped while the job was running, in phase '" + job.phase() + "' (" +
+            std::to_string(job.phase_index() + 1) + " of " + std::to_string(job.phase_count()) +
+            "); the restarted gateway did not move the arm: look at it before submitting again";
+    } else {
+      job.set_state(v1::JOB_STATE_CANCELLED);
+      why = "the gateway stopped before the job started: it was not run";
+    }
+    *job.mutable_error() = make_error(v1::GATEWAY_RESTARTED, why);
+    job.set_finished_unix_s(unix_now_s());
+    spdlog::warn("job {} {} (found unfinished in the journal): {}", job.job_id(),
+                 to_string(job.state()), why);
+    store_put(r);
+    if (on_event_) on_event_(job, 0);
+  }
+  if (last_estop && last_estop->engaged) {
+    estop_ = true;
+    spdlog::warn(
+        "the e-stop engaged by {} before the restart{} is still engaged: ResetEStop releases it",
+        last_estop->by, last_estop->reason.empty() ? "" : " (" + last_estop->reason + ")");
+  }
+  return ended;
 }
 
 void JobEngine::shutdown(const std::string& reason) {
@@ -327,6 +519,12 @@ void JobEngine::shutdown(const std::string& reason) {
 
 void JobEngine::on_state(const BackendState& s) {
   latest_ = s;
+  if (!journal_fault_.empty() && (running_ || starting_ || !queue_.empty())) {
+    // Here, not inside the failed write: finish() writes again.
+    end_all(v1::BACKEND_FAULT, "the job journal cannot be written: " + journal_fault_,
+            "not started: ");
+    return;
+  }
   if (!s.healthy) {
     // One road: hold, end the running job and every queued one; nothing starts on a faulted arm.
     if (running_ || starting_ || !queue_.empty()) {

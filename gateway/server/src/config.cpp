@@ -96,6 +96,23 @@ void read_web(const ConfigReader& r, const YAML::Node& w, const std::filesystem:
   }
 }
 
+void read_journal(const ConfigReader& r, const YAML::Node& j, const std::filesystem::path& base_dir,
+                  JournalConfig& journal) {
+  const std::string p = "journal.";
+  r.only_keys(j, p, {"state_dir", "synchronous", "keep_jobs"});
+  const std::string dir = r.text(j, "state_dir", p);
+  if (dir.empty())
+    r.fail(p + "state_dir", "must name a directory (or leave journal: out: jobs in memory)");
+  journal.state_dir = resolve(base_dir, dir);
+  journal.synchronous = r.text_or(j, "synchronous", p, journal.synchronous);
+  if (journal.synchronous != "full" && journal.synchronous != "normal")
+    r.fail(p + "synchronous", "'" + journal.synchronous +
+                                  "' is not one: use full (survives a power cut) or normal "
+                                  "(survives a crash of the gateway)");
+  journal.keep_jobs = static_cast<std::uint64_t>(
+      r.integer_or(j, "keep_jobs", p, static_cast<long long>(journal.keep_jobs), 1, 100000000));
+}
+
 }  // namespace
 
 Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir,
@@ -112,7 +129,7 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
     c.backend = parse_backend_config(r, YAML::Node(), base_dir);
     return c;
   }
-  r.only_keys(root, "", {"listen", "auth", "log", "arm", "backend", "limits", "web"});
+  r.only_keys(root, "", {"listen", "auth", "log", "arm", "backend", "limits", "web", "journal"});
   if (const YAML::Node listen = r.section(root, "listen", "")) {
     r.only_keys(listen, "listen.", {"address", "port"});
     c.listen_address = r.text_or(listen, "address", "listen.", c.listen_address);
@@ -138,6 +155,7 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
   c.backend = parse_backend_config(r, r.section(root, "backend", ""), base_dir);
   if (const YAML::Node l = r.section(root, "limits", "")) read_limits(r, l, c.limits);
   if (const YAML::Node w = r.section(root, "web", "")) read_web(r, w, base_dir, c.web);
+  if (const YAML::Node j = r.section(root, "journal", "")) read_journal(r, j, base_dir, c.journal);
   return c;
 }
 

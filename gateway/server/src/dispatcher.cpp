@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <chrono>
+#include <cmath>
 
 #include "braccio/api/error.hpp"
 #include "braccio/api/protocol.hpp"
@@ -70,16 +71,18 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
       }
       // Answered once planned, perhaps after this peer's later requests (request_id pairs
       // them); the io thread goes on meanwhile.
-      engine_.submit(m.submit_job().spec(), peer.name(), peer.id(),
-                     [this, peer_id = peer.id(), request_id = m.request_id(),
-                      alive = std::weak_ptr<bool>(alive_)](const v1::SubmitJobReply& reply) {
-                       if (!alive.lock()) return;
-                       v1::ServerMessage answer;
-                       answer.set_request_id(request_id);
-                       *answer.mutable_submit_job_reply() = reply;
-                       if (auto p = hub_.find(peer_id)) p->send(wire_frame_of(answer));
-                       on_jobs_changed_();
-                     });
+      engine_.submit(
+          m.submit_job().spec(), peer.name(), peer.id(),
+          [this, peer_id = peer.id(), request_id = m.request_id(),
+           alive = std::weak_ptr<bool>(alive_)](const v1::SubmitJobReply& reply) {
+            if (!alive.lock()) return;
+            v1::ServerMessage answer;
+            answer.set_request_id(request_id);
+            *answer.mutable_submit_job_reply() = reply;
+            if (auto p = hub_.find(peer_id)) p->send(wire_frame_of(answer));
+            on_jobs_changed_();
+          },
+          m.submit_job().client_key());
       return;
     }
     case v1::ClientMessage::kCancelJob: {
@@ -100,9 +103,32 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
       }
       break;
     }
-    case v1::ClientMessage::kListJobs:
-      *out.mutable_job_list() = engine_.list(m.list_jobs());
+    case v1::ClientMessage::kListJobs: {
+      const v1::ListJobs& l = m.list_jobs();
+      std::string bad_state;
+      for (int i = 0; i < l.states_size() && bad_state.empty(); ++i) {
+        if (l.states(i) == v1::JOB_STATE_UNSPECIFIED || !v1::JobState_IsValid(l.states(i)))
+          bad_state = "list_jobs.states[" + std::to_string(i) + "]";
+      }
+      if (!bad_state.empty()) {
+        error(v1::INVALID_ARGUMENT,
+              bad_state +
+                  " is not a job state: give QUEUED, RUNNING, SUCCEEDED, FAILED, "
+                  "CANCELLED, REJECTED or INTERRUPTED",
+              bad_state);
+      } else if (!std::isfinite(l.since_unix_s()) || l.since_unix_s() < 0.0) {
+        error(v1::INVALID_ARGUMENT,
+              "list_jobs.since_unix_s must be Unix seconds >= 0 (0 = no bound)",
+              "list_jobs.since_unix_s");
+      } else if (!std::isfinite(l.until_unix_s()) || l.until_unix_s() < 0.0) {
+        error(v1::INVALID_ARGUMENT,
+              "list_jobs.until_unix_s must be Unix seconds >= 0 (0 = no bound)",
+              "list_jobs.until_unix_s");
+      } else {
+        *out.mutable_job_list() = engine_.list(l);
+      }
       break;
+    }
     case v1::ClientMessage::kEstop:
       engine_.estop(m.estop().reason(), peer.name());
       on_jobs_changed_();

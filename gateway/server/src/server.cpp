@@ -5,6 +5,7 @@
 #include <chrono>
 
 #include "braccio/api/error.hpp"
+#include "braccio/jobs/sqlite_job_store.hpp"
 #include "braccio/server/tcp_session.hpp"
 #include "braccio/server/telemetry.hpp"
 #include "braccio/server/web_session.hpp"
@@ -25,15 +26,42 @@ Planner::Options planner_options(const LimitsConfig& limits, double servo_frame_
   return o;
 }
 
+namespace {
+
+/// The journal under config.journal.state_dir (made if missing), or the jobs in memory.
+std::unique_ptr<JobStore> make_job_store(const Config& config) {
+  const JournalConfig& j = config.journal;
+  if (j.state_dir.empty()) {
+    spdlog::info("jobs kept in memory, lost at exit (no journal: in the config)");
+    return std::make_unique<InMemoryJobStore>(config.limits.job_history,
+                                              config.limits.job_history_bytes);
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(j.state_dir, ec);
+  if (ec) {
+    throw std::runtime_error("journal.state_dir " + j.state_dir.string() +
+                             ": cannot make the directory: " + ec.message());
+  }
+  SqliteJobStore::Options options;
+  options.synchronous = j.synchronous == "normal" ? SqliteJobStore::Synchronous::kNormal
+                                                  : SqliteJobStore::Synchronous::kFull;
+  options.keep_jobs = j.keep_jobs;
+  auto store = std::make_unique<SqliteJobStore>(j.file(), options);
+  spdlog::info("jobs kept in the {}", store->description());
+  return store;
+}
+
+}  // namespace
+
 Server::Server(asio::io_context& io, const Config& config, const model::ArmModel& model,
                Backend& backend)
     : io_(io),
       config_(config),
       backend_(backend),
       planner_(model, planner_options(config.limits, backend.servo_frame_s())),
-      store_(config.limits.job_history, config.limits.job_history_bytes),
+      store_(make_job_store(config)),
       engine_(
-          planner_, backend, store_,
+          planner_, backend, *store_,
           JobEngine::Options{config.limits.max_queue_depth, config.limits.max_planning_s},
           [this](const v1::Job& job, std::uint64_t owner) {
             // After the request that caused it has been answered.
@@ -67,6 +95,9 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
   if (config.web.enabled)
     bind(web_acceptor_, config.web.address, config.web.port, "web: in the config");
   state_ = backend_.latest();
+  // Before any client: what the journal left unfinished ends now, and the arm stays put.
+  if (const std::size_t ended = engine_.recover_after_restart(); ended > 0)
+    spdlog::warn("{} job(s) left unfinished by the last run ended (GATEWAY_RESTARTED)", ended);
 }
 
 Server::~Server() { *alive_ = false; }

@@ -5,7 +5,7 @@
 
 namespace braccio::gateway {
 
-/// True for SUCCEEDED, FAILED, CANCELLED, REJECTED: the job will not change again.
+/// True for SUCCEEDED, FAILED, CANCELLED, REJECTED, INTERRUPTED: the job will not change again.
 bool is_final(v1::JobState state);
 /// "QUEUED", "RUNNING", ... ("UNSPECIFIED" for anything else).
 const char* to_string(v1::JobState state);

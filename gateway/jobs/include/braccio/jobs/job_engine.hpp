@@ -29,6 +29,19 @@
 // also ends every queued job, and new jobs are refused while the backend reports it. The
 // e-stop holds, ends the running job and every queued one, and refuses new jobs until reset.
 //
+// The store is written before anything is told: a job's record is put before its QUEUED reply
+// and before each of its events, an e-stop and a reset are recorded before they return (so
+// before the dispatcher acknowledges them). With the journal (SqliteJobStore) that makes
+// every acknowledged fact durable; a journal that cannot be written holds the arm, ends the
+// jobs and refuses new ones (BACKEND_FAULT naming the journal), the one road of every fault.
+// After a restart, recover_after_restart() ends what the journal says was unfinished without
+// moving the arm: the running job INTERRUPTED, the queued ones CANCELLED, both with
+// GATEWAY_RESTARTED; an e-stop engaged and not reset is engaged again.
+//
+// Client keys (SubmitJob.client_key): a submission whose key its client used for a job already
+// accepted (or still being planned) answers that job (duplicate), with the same spec; with
+// another spec it is REJECTED (INVALID_ARGUMENT, submit_job.client_key).
+//
 // Not thread-safe: it lives on the server's io thread; on_state() must be called there too, and
 // `post` must run what it is given on that thread (the plans' results come back through it).
 
@@ -73,7 +86,14 @@ class JobEngine {
   /// `done` is called once, on the engine's thread: at once for a request refused before
   /// planning, else when its plan is made (or the planning abandoned by an e-stop or shutdown).
   void submit(const v1::JobSpec& spec, const std::string& client, std::uint64_t session,
-              SubmitDone done);
+              SubmitDone done, const std::string& client_key = {});
+  static constexpr std::size_t kMaxClientKeyBytes = 128;
+
+  /// Call once, before the first request: ends the jobs the store holds unfinished (a gateway
+  /// that stopped without ending them), announcing each to on_event (owner session 0), and
+  /// engages the e-stop again if the store's last e-stop event engaged it. Moves nothing.
+  /// Returns how many jobs it ended.
+  std::size_t recover_after_restart();
   Expected<v1::Job, v1::Error> cancel(std::uint64_t job_id, const std::string& client);
   Expected<v1::Job, v1::Error> get(std::uint64_t job_id) const;
   v1::JobList list(const v1::ListJobs& request) const;
@@ -112,6 +132,8 @@ class JobEngine {
     std::uint64_t session = 0;
     SubmitDone done;
     model::ServoDegrees planned_from{};  // set when its planning starts
+    std::string client_key;
+    std::vector<SubmitDone> retries;  // the same key and spec, sent again while it is planned
   };
   struct Starting {
     std::uint64_t job_id = 0;
@@ -119,6 +141,11 @@ class JobEngine {
   };
 
   void emit(const Active& a);
+  /// Writes to the store; a journal that fails is a fault (held, reported), never a throw.
+  bool store_put(const JobRecord& record);
+  void journal_failed(const std::string& why);
+  /// An answer to a SubmitJob whose client key names `original`, or a refusal if the spec differs.
+  v1::SubmitJobReply answer_retry(const JobRecord& original, const v1::JobSpec& spec) const;
   PlanWorker::Ticket plan_async(const MotionRequest& request, const model::ServoDegrees& start,
                                 void (JobEngine::*on_planned)(PlanWorker::Ticket,
                                                               PlanWorker::Result));
@@ -151,6 +178,7 @@ class JobEngine {
   bool estop_ = false;
   bool shutting_down_ = false;
   bool in_start_next_ = false;
+  std::string journal_fault_;  // why the store could not be written (empty: it can)
   BackendState latest_;
   std::shared_ptr<bool> alive_ = std::make_shared<bool>(true);  // for the posted plan results
   PlanWorker worker_;  // last: joined before everything above goes

@@ -9,6 +9,7 @@
 //   backend: {kind, twin: {...}}   parsed by the backends (backend_config.hpp)
 //   limits: {...}             below
 //   web: {enabled, address, port, root}   HTTP and the WebSocket API (off by default)
+//   journal: {state_dir, synchronous, keep_jobs}   the job journal (absent: jobs in memory)
 
 #include <cstdint>
 #include <filesystem>
@@ -49,6 +50,17 @@ struct WebConfig {
   std::filesystem::path root;         // static files; default the build's BRACCIO_DEFAULT_WEB_ROOT
 };
 
+struct JournalConfig {
+  std::filesystem::path state_dir;  // empty: no journal, the jobs in memory (lost at exit)
+  // "full": each commit fsynced, survives a power cut; "normal": survives a crash (kill -9)
+  // but may lose the last commits with the power.
+  std::string synchronous = "full";
+  std::uint64_t keep_jobs = 100000;  // finished jobs kept in the journal (1..100000000)
+
+  /// The journal's file under state_dir.
+  std::filesystem::path file() const { return state_dir / "journal.sqlite3"; }
+};
+
 struct Config {
   std::filesystem::path source;  // the file, for messages
   std::string listen_address = "127.0.0.1";
@@ -59,6 +71,7 @@ struct Config {
   BackendConfig backend;
   LimitsConfig limits;
   WebConfig web;
+  JournalConfig journal;
 };
 
 /// Refuses a missing, unreadable or empty file and a directory.

@@ -74,7 +74,7 @@ class Server {
   Config config_;
   Backend& backend_;
   Planner planner_;
-  InMemoryJobStore store_;
+  std::unique_ptr<JobStore> store_;  // the journal (config.journal), or in memory
   JobEngine engine_;
   Hub hub_;
   Dispatcher dispatcher_;

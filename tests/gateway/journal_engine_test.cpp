@@ -1,0 +1,288 @@
+// The job engine on the SQLite journal (a real file) and a fake backend: every change on
+// record before it is announced or answered, what a restarted engine does with the jobs the
+// journal left unfinished, and client keys (no duplicate on a retry, across a restart too).
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "braccio/jobs/job_engine.hpp"
+#include "braccio/jobs/sqlite_job_store.hpp"
+#include "braccio/model/servo_calibration.hpp"
+#include "braccio/planning/planner.hpp"
+#include "fake_backend.hpp"
+#include "temp_dir.hpp"
+
+namespace braccio::gateway {
+namespace {
+
+using test_support::FakeBackend;
+using test_support::TempDir;
+
+const model::ArmModel& arm() {
+  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  return m;
+}
+
+const Planner& planner() {
+  static const Planner p(arm(), Planner::Options{.servo_frame_s = FakeBackend::kServoFrameS});
+  return p;
+}
+
+model::ServoDegrees home() { return model::joints_to_servo(arm(), arm().home()); }
+
+v1::JobSpec joint_move(double base_deg) {
+  v1::JobSpec spec;
+  for (double d : {base_deg, 80.0, 110.0, 100.0, 90.0, 40.0})
+    spec.mutable_joint_move()->add_servo_deg(d);
+  spec.mutable_joint_move()->set_speed_fraction(0.3);
+  spec.set_label("move to " + std::to_string(base_deg));
+  return spec;
+}
+
+// The engine's plan results, run on the test's thread.
+class Inbox {
+ public:
+  void post(std::function<void()> f) {
+    std::lock_guard lock(mutex_);
+    items_.push_back(std::move(f));
+    arrived_.notify_one();
+  }
+  bool run_one() {
+    std::unique_lock lock(mutex_);
+    if (!arrived_.wait_for(lock, std::chrono::seconds(10), [this] { return !items_.empty(); }))
+      return false;
+    std::function<void()> f = std::move(items_.front());
+    items_.pop_front();
+    lock.unlock();
+    f();
+    return true;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable arrived_;
+  std::deque<std::function<void()>> items_;
+};
+
+struct Event {
+  v1::Job job;
+  std::uint64_t session = 0;
+  std::optional<v1::Job> on_record;  // what the journal held when the event was announced
+};
+
+// One gateway's life on a journal file: the store, a fake backend, the engine.
+class Life {
+ public:
+  explicit Life(const std::filesystem::path& file)
+      : store(file, {}),
+        backend(BackendCapabilities{}, home()),
+        engine(
+            planner(), backend, store, JobEngine::Options{},
+            [this](const v1::Job& job, std::uint64_t session) {
+              events.push_back({job, session, store.get(job.job_id())});
+            },
+            [this](std::function<void()> f) { inbox.post(std::move(f)); }) {}
+
+  void settle() {
+    while (engine.planning()) {
+      if (!inbox.run_one()) {
+        ADD_FAILURE() << "no plan came back within 10 s";
+        return;
+      }
+    }
+  }
+  v1::SubmitJobReply submit(const v1::JobSpec& spec, const std::string& key = {},
+                            const std::string& client = "alice", std::uint64_t session = 7) {
+    std::optional<v1::SubmitJobReply> reply;
+    engine.submit(
+        spec, client, session,
+        [&](const v1::SubmitJobReply& r) {
+          reply = r;
+          if (r.job_id() != 0) answered_on_record = store.get(r.job_id());
+        },
+        key);
+    settle();
+    EXPECT_TRUE(reply) << "submit was never answered";
+    return reply.value_or(v1::SubmitJobReply());
+  }
+  void step() {
+    engine.on_state(backend.step());
+    settle();
+  }
+  void run_until_idle() {
+    for (int n = 0; n < 20000 && (backend.queued() > 0 || engine.running() || engine.queued() > 0);
+         ++n)
+      step();
+  }
+
+  SqliteJobStore store;
+  FakeBackend backend;
+  std::vector<Event> events;
+  std::optional<v1::Job> answered_on_record;
+  Inbox inbox;  // before the engine: its worker may post until the engine is gone
+  JobEngine engine;
+};
+
+TEST(JournalEngine, EveryChangeIsOnRecordBeforeItIsAnnouncedOrAnswered) {
+  TempDir dir;
+  Life life(dir / "journal.sqlite3");
+  const v1::SubmitJobReply r = life.submit(joint_move(60.0));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  ASSERT_TRUE(life.answered_on_record) << "QUEUED answered before the journal held the job";
+  life.run_until_idle();
+  life.engine.estop("test", "alice");
+  ASSERT_GE(life.events.size(), 3u);  // queued, running, succeeded
+  for (const Event& e : life.events) {
+    ASSERT_TRUE(e.on_record) << "job " << e.job.job_id() << " announced before it was recorded";
+    EXPECT_EQ(e.on_record->state(), e.job.state());
+    EXPECT_EQ(e.on_record->phase(), e.job.phase());
+  }
+  EXPECT_EQ(life.events.back().job.state(), v1::JOB_STATE_SUCCEEDED);
+  // On record too: the spec, the backend, where it started, when (wall clock).
+  const std::optional<JobRecord> rec = life.store.record(r.job_id());
+  ASSERT_TRUE(rec);
+  EXPECT_TRUE(rec->spec.has_joint_move());
+  EXPECT_EQ(rec->job.label(), "move to 60.000000");
+  EXPECT_EQ(rec->backend, "fake");
+  ASSERT_EQ(rec->start_servo_deg.size(), 6u);
+  for (std::size_t i = 0; i < 6; ++i) EXPECT_DOUBLE_EQ(rec->start_servo_deg[i], home()[i]);
+  EXPECT_GT(rec->job.submitted_unix_s(), 1.7e9);
+  EXPECT_GE(rec->job.finished_unix_s(), rec->job.submitted_unix_s());
+  const std::optional<EStopEvent> e = life.store.last_estop();
+  ASSERT_TRUE(e) << "the e-stop returned before it was recorded";
+  EXPECT_TRUE(e->engaged);
+  EXPECT_EQ(e->by, "alice");
+  life.engine.reset_estop("bob");
+  EXPECT_FALSE(life.store.last_estop()->engaged);
+}
+
+TEST(JournalEngine, ARestartEndsTheRunningJobInterruptedAndTheQueuedOnesWithoutMoving) {
+  TempDir dir;
+  const auto file = dir / "journal.sqlite3";
+  std::uint64_t running = 0, queued = 0;
+  {
+    Life before(file);
+    running = before.submit(joint_move(60.0)).job_id();
+    queued = before.submit(joint_move(120.0)).job_id();
+    before.step();
+    before.step();
+    ASSERT_EQ(before.store.get(running)->state(), v1::JOB_STATE_RUNNING);
+    ASSERT_EQ(before.store.get(queued)->state(), v1::JOB_STATE_QUEUED);
+    // Gone without ending anything, as after kill -9: the records stay as they were.
+  }
+  Life after(file);
+  EXPECT_EQ(after.engine.recover_after_restart(), 2u);
+  const v1::Job i = *after.store.get(running);
+  EXPECT_EQ(i.state(), v1::JOB_STATE_INTERRUPTED);
+  EXPECT_EQ(i.error().code(), v1::GATEWAY_RESTARTED);
+  EXPECT_NE(i.error().message().find("did not move the arm"), std::string::npos)
+      << i.error().message();
+  EXPECT_NE(i.error().message().find("'move'"), std::string::npos) << i.error().message();
+  const v1::Job c = *after.store.get(queued);
+  EXPECT_EQ(c.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(c.error().code(), v1::GATEWAY_RESTARTED);
+  // Announced (to subscribers: owner 0), and nothing pushed to the arm.
+  ASSERT_EQ(after.events.size(), 2u);
+  EXPECT_EQ(after.events[0].job.state(), v1::JOB_STATE_INTERRUPTED);
+  EXPECT_EQ(after.events[0].session, 0u);
+  EXPECT_TRUE(after.backend.pushed().empty());
+  for (int n = 0; n < 50; ++n) after.step();
+  EXPECT_TRUE(after.backend.pushed().empty());
+  EXPECT_EQ(after.engine.running(), nullptr);
+  EXPECT_FALSE(after.engine.estopped());
+  // Ids go on from the largest.
+  const v1::SubmitJobReply next = after.submit(joint_move(90.0));
+  EXPECT_EQ(next.job_id(), queued + 1);
+  // A second recovery finds nothing left.
+  EXPECT_EQ(after.engine.recover_after_restart(), 0u);
+}
+
+TEST(JournalEngine, AnEStopEngagedAtTheCrashIsEngagedAfterTheRestart) {
+  TempDir dir;
+  const auto file = dir / "journal.sqlite3";
+  {
+    Life before(file);
+    before.engine.estop("hand in the cell", "alice");
+  }
+  Life after(file);
+  after.engine.recover_after_restart();
+  EXPECT_TRUE(after.engine.estopped());
+  EXPECT_EQ(after.submit(joint_move(60.0)).error().code(), v1::ESTOP_ACTIVE);
+}
+
+TEST(JournalEngine, ARetryWithTheSameClientKeyAnswersTheOriginalJob) {
+  TempDir dir;
+  const auto file = dir / "journal.sqlite3";
+  std::uint64_t original = 0;
+  {
+    Life life(file);
+    const v1::SubmitJobReply first = life.submit(joint_move(60.0), "k-1");
+    ASSERT_EQ(first.state(), v1::JOB_STATE_QUEUED);
+    EXPECT_FALSE(first.duplicate());
+    original = first.job_id();
+    const v1::SubmitJobReply again = life.submit(joint_move(60.0), "k-1", "alice", 9);
+    EXPECT_EQ(again.job_id(), original);
+    EXPECT_TRUE(again.duplicate());
+    EXPECT_EQ(again.state(), v1::JOB_STATE_RUNNING) << "the original's state now";
+    // The retrying session follows the job from now on.
+    life.run_until_idle();
+    EXPECT_EQ(life.events.back().session, 9u);
+
+    const v1::SubmitJobReply other = life.submit(joint_move(61.0), "k-1");
+    EXPECT_EQ(other.state(), v1::JOB_STATE_REJECTED);
+    EXPECT_EQ(other.error().code(), v1::INVALID_ARGUMENT);
+    EXPECT_EQ(other.error().field(), "submit_job.client_key");
+    EXPECT_NE(other.error().message().find("job " + std::to_string(original)), std::string::npos)
+        << other.error().message();
+
+    // The key is the client's: another client's same key is another job.
+    const v1::SubmitJobReply bobs = life.submit(joint_move(60.0), "k-1", "bob");
+    EXPECT_EQ(bobs.state(), v1::JOB_STATE_QUEUED);
+    EXPECT_NE(bobs.job_id(), original);
+    EXPECT_FALSE(bobs.duplicate());
+
+    const v1::SubmitJobReply long_key = life.submit(joint_move(60.0), std::string(129, 'x'));
+    EXPECT_EQ(long_key.state(), v1::JOB_STATE_REJECTED);
+    EXPECT_NE(long_key.error().message().find("at most 128"), std::string::npos);
+    life.run_until_idle();
+  }
+  // A restart keeps the key: the retry after it still answers the original.
+  Life after(file);
+  after.engine.recover_after_restart();
+  const v1::SubmitJobReply retry = after.submit(joint_move(60.0), "k-1");
+  EXPECT_EQ(retry.job_id(), original);
+  EXPECT_TRUE(retry.duplicate());
+  EXPECT_EQ(retry.state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_TRUE(after.backend.pushed().empty()) << "the retry moved the arm again";
+  v1::ListJobs all;
+  all.set_include_finished(true);
+  EXPECT_EQ(after.store.list(all).jobs_size(), 2) << "alice's job and bob's, no third";
+}
+
+TEST(JournalEngine, ARetryWhileTheFirstIsStillPlannedGetsTheSameJob) {
+  TempDir dir;
+  Life life(dir / "journal.sqlite3");
+  std::vector<v1::SubmitJobReply> replies;
+  const auto keep = [&](const v1::SubmitJobReply& r) { replies.push_back(r); };
+  life.engine.submit(joint_move(60.0), "alice", 7, keep, "same");
+  life.engine.submit(joint_move(60.0), "alice", 8, keep, "same");  // before the plan is back
+  life.settle();
+  ASSERT_EQ(replies.size(), 2u);
+  EXPECT_EQ(replies[0].state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(replies[1].job_id(), replies[0].job_id());
+  EXPECT_FALSE(replies[0].duplicate());
+  EXPECT_TRUE(replies[1].duplicate());
+  EXPECT_EQ(life.store.size(), 1u);
+}
+
+}  // namespace
+}  // namespace braccio::gateway

@@ -1,0 +1,224 @@
+// The job journal through real gateway processes: a kill -9 mid-job and the restart that
+// finds it, a client key that survives the restart, and `braccio replay` of recorded jobs on a
+// fresh twin gateway.
+//
+// Each test writes its own config into a temp dir: the twin with `journal: {state_dir: state}`
+// (relative to the config, so the journal is TMP/state/journal.sqlite3).
+
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <thread>
+
+#include "braccio/client/client.hpp"
+#include "gateway_process.hpp"
+#include "test_support.hpp"
+
+namespace braccio::testing {
+namespace {
+
+using namespace std::chrono_literals;
+
+class TempDir {
+ public:
+  TempDir() {
+    std::string pattern = (std::filesystem::temp_directory_path() / "braccio-journal-XXXXXX");
+    if (!mkdtemp(pattern.data())) throw std::runtime_error("mkdtemp failed");
+    path_ = pattern;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+/// A twin config in `dir` with the journal under dir/state; `pacing` realtime keeps a job
+/// running long enough to be killed in the middle.
+std::string write_config(const std::filesystem::path& dir, const std::string& pacing,
+                         bool journal = true) {
+  const std::string assets = BRACCIO_ASSETS_DIR;
+  const auto file = dir / (pacing + (journal ? "-journal" : "") + ".yaml");
+  std::ofstream out(file);
+  out << "log: {level: info}\n"
+      << "arm: {urdf: " << assets << "/braccio.urdf}\n"
+      << "backend:\n  kind: twin\n  twin: {scene: " << assets
+      << "/scenes/default.yaml, pacing: " << pacing << "}\n";
+  if (journal) out << "journal: {state_dir: state}\n";
+  return file.string();
+}
+
+std::unique_ptr<Client> connect(std::uint16_t port, const std::string& name = "journal-test") {
+  Client::Options o;
+  o.port = port;
+  o.client_name = name;
+  return Client::connect(o);
+}
+
+v1::SubmitJobReply submit_with_key(Client& c, const v1::JobSpec& spec, const std::string& key) {
+  v1::ClientMessage m;
+  *m.mutable_submit_job()->mutable_spec() = spec;
+  m.mutable_submit_job()->set_client_key(key);
+  const v1::ServerMessage answer = c.request(m);
+  EXPECT_TRUE(answer.has_submit_job_reply()) << answer.DebugString();
+  return answer.submit_job_reply();
+}
+
+v1::JobSpec ball_to(double x, double y, double from_x = -130, double from_y = -130) {
+  v1::JobSpec s = pick_place(point(from_x, from_y, 20), point(x, y, 20), v1::OBJECT_KIND_BALL);
+  s.set_label("ball to " + std::to_string(static_cast<int>(x)) + "," +
+              std::to_string(static_cast<int>(y)));
+  return s;
+}
+
+TEST(Journal, AKillDashNineMidJobLeavesItInterruptedAfterTheRestartAndTheArmStill) {
+  TempDir dir;
+  const std::string config = write_config(dir.path(), "realtime");
+  std::uint64_t running_id = 0, queued_id = 0;
+  const v1::JobSpec spec = ball_to(-130, 130);
+  {
+    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+    auto c = connect(gateway.port());
+    const v1::SubmitJobReply first = submit_with_key(*c, spec, "kill-test-first");
+    ASSERT_EQ(first.state(), v1::JOB_STATE_QUEUED) << first.error().message();
+    v1::JobSpec home;
+    home.mutable_home();
+    const v1::SubmitJobReply second = c->submit(home);
+    ASSERT_EQ(second.state(), v1::JOB_STATE_QUEUED) << second.error().message();
+    running_id = first.job_id();
+    queued_id = second.job_id();
+    // Into its second phase (the arm is moving, the job half done), then kill -9.
+    const auto deadline = std::chrono::steady_clock::now() + 30s;
+    v1::Job j;
+    while (std::chrono::steady_clock::now() < deadline) {
+      j = c->get_job(running_id);
+      if (j.state() == v1::JOB_STATE_RUNNING && j.phase_index() >= 1) break;
+      std::this_thread::sleep_for(20ms);
+    }
+    ASSERT_EQ(j.state(), v1::JOB_STATE_RUNNING);
+    ASSERT_GE(j.phase_index(), 1u);
+    EXPECT_NE(gateway.stop(SIGKILL), 0) << "a killed gateway does not exit normally";
+  }
+  ASSERT_TRUE(std::filesystem::exists(dir.path() / "state" / "journal.sqlite3"));
+
+  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+  auto c = connect(gateway.port());
+  c->subscribe(50);
+  const v1::Job interrupted = c->get_job(running_id);
+  EXPECT_EQ(interrupted.state(), v1::JOB_STATE_INTERRUPTED);
+  EXPECT_EQ(interrupted.error().code(), v1::GATEWAY_RESTARTED);
+  EXPECT_NE(interrupted.error().message().find("did not move the arm"), std::string::npos)
+      << interrupted.error().message();
+  EXPECT_EQ(interrupted.label(), spec.label());
+  const v1::Job cancelled = c->get_job(queued_id);
+  EXPECT_EQ(cancelled.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(cancelled.error().code(), v1::GATEWAY_RESTARTED);
+
+  v1::ClientMessage list;
+  list.mutable_list_jobs()->add_states(v1::JOB_STATE_INTERRUPTED);
+  const v1::JobList only = c->request(list).job_list();
+  ASSERT_EQ(only.jobs_size(), 1);
+  EXPECT_EQ(only.jobs(0).job_id(), running_id);
+  EXPECT_EQ(c->list_jobs(false).jobs_size(), 0) << "nothing is left queued or running";
+
+  // The arm stays where the restart found it: no job, the same command for a second.
+  const std::optional<v1::Telemetry> t0 = c->next_telemetry(2s);
+  ASSERT_TRUE(t0);
+  std::this_thread::sleep_for(1s);
+  c->clear_telemetry();
+  const std::optional<v1::Telemetry> t1 = c->next_telemetry(2s);
+  ASSERT_TRUE(t1);
+  EXPECT_EQ(t1->job_id(), 0u);
+  EXPECT_EQ(t1->queued_jobs(), 0u);
+  ASSERT_EQ(t1->commanded_servo_deg_size(), 6);
+  for (int i = 0; i < 6; ++i)
+    EXPECT_DOUBLE_EQ(t1->commanded_servo_deg(i), t0->commanded_servo_deg(i)) << "M" << i + 1;
+
+  // The retry of the first job (a client that reconnects) gets it back, not a second run.
+  const v1::SubmitJobReply retry = submit_with_key(*c, spec, "kill-test-first");
+  EXPECT_TRUE(retry.duplicate());
+  EXPECT_EQ(retry.job_id(), running_id);
+  EXPECT_EQ(retry.state(), v1::JOB_STATE_INTERRUPTED);
+  v1::JobSpec other = spec;
+  other.mutable_pick_place()->mutable_place()->set_x_mm(-120);
+  const v1::SubmitJobReply reused = submit_with_key(*c, other, "kill-test-first");
+  EXPECT_EQ(reused.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(reused.error().field(), "submit_job.client_key");
+  // A new job's id goes on from the journal's.
+  v1::JobSpec home;
+  home.mutable_home();
+  const v1::SubmitJobReply next = c->submit(home);
+  ASSERT_EQ(next.state(), v1::JOB_STATE_QUEUED) << next.error().message();
+  EXPECT_EQ(next.job_id(), queued_id + 1);
+}
+
+/// `braccio replay` with these arguments; its output and exit status.
+std::pair<int, std::string> replay(std::uint16_t port, const std::string& args) {
+  const std::string command = std::string(BRACCIO_CLI_EXE) + " --port " + std::to_string(port) +
+                              " replay " + args + " 2>&1";
+  FILE* p = popen(command.c_str(), "r");
+  if (!p) return {-1, "popen failed"};
+  std::string out;
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+  const int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+TEST(Journal, ReplayOfRecordedJobsOnAFreshTwinComparesTheirOutcomes) {
+  TempDir dir;
+  const std::string journal = (dir.path() / "state" / "journal.sqlite3").string();
+  std::uint64_t there = 0, back = 0;
+  {
+    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, write_config(dir.path(), "max"));
+    auto c = connect(gateway.port());
+    // The ball over, then back from there: the second depends on the first.
+    const v1::SubmitJobReply a = c->submit(ball_to(-130, 130));
+    const v1::SubmitJobReply b = c->submit(ball_to(-130, -130, -130, 130));
+    ASSERT_EQ(a.state(), v1::JOB_STATE_QUEUED) << a.error().message();
+    ASSERT_EQ(b.state(), v1::JOB_STATE_QUEUED) << b.error().message();
+    there = a.job_id();
+    back = b.job_id();
+    ASSERT_EQ(c->wait_job(there, 120s).state(), v1::JOB_STATE_SUCCEEDED);
+    ASSERT_EQ(c->wait_job(back, 120s).state(), v1::JOB_STATE_SUCCEEDED);
+    EXPECT_EQ(gateway.stop(SIGTERM), 0);
+  }
+  const std::string plain = write_config(dir.path(), "max", false);
+  {
+    // Both, in order, on a fresh twin: as recorded.
+    GatewayProcess twin(BRACCIO_GATEWAY_EXE, plain);
+    const auto [status, out] = replay(twin.port(), journal + " --since 1");
+    EXPECT_EQ(status, 0) << out;
+    EXPECT_NE(out.find("2 job(s) replayed: 2 as recorded, 0 differ"), std::string::npos) << out;
+    EXPECT_NE(out.find("ball   recorded at"), std::string::npos) << out;
+  }
+  {
+    // The second alone: the ball is not where it expects it, and replay says so.
+    GatewayProcess twin(BRACCIO_GATEWAY_EXE, plain);
+    const auto [status, out] = replay(twin.port(), journal + " --job " + std::to_string(back));
+    EXPECT_EQ(status, 2) << out;
+    EXPECT_NE(out.find("differs: state SUCCEEDED -> FAILED; error ERROR_CODE_UNSPECIFIED -> "
+                       "GRASP_FAILED"),
+              std::string::npos)
+        << out;
+  }
+  {
+    GatewayProcess twin(BRACCIO_GATEWAY_EXE, plain);
+    const auto [status, out] = replay(twin.port(), journal + " --job 999");
+    EXPECT_EQ(status, 1) << out;
+    EXPECT_NE(out.find("job 999 is not in " + journal), std::string::npos) << out;
+  }
+}
+
+}  // namespace
+}  // namespace braccio::testing
