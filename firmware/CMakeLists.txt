@@ -36,6 +36,11 @@ braccio_warnings(braccio_firmware_logic)
 
 
 include(BraccioFirmware)
+if(TARGET braccio_firmware_avr)
+  # Test only (firmware/avr/CMakeLists.txt): M1 at most 120 degrees, for a firmware refusal.
+  set(BRACCIO_FW_TEST_M1_120_ELF ${CMAKE_CURRENT_BINARY_DIR}/avr/braccio-firmware-test-m1-120.elf
+      PARENT_SCOPE)
+endif()
 
 # The emulator needs the ELF and libsimavr; without either there is nothing to run.
 find_package(PkgConfig)

@@ -14,7 +14,7 @@ arm:
 backend:
   kind: mega
   mega:
-    emulator: {}           # program: PATH (default: this build's braccio-mega-sim), elf: PATH
+    emulator: {}           # program: PATH (default: this build's braccio-mega-sim), elf: PATH, record: FILE.csv (every pulse)
 limits:
   max_queue_depth: 16          # queued jobs, the running one not counted
   max_frame_bytes: 1048576     # a request's wire frame

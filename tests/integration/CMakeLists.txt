@@ -37,14 +37,18 @@ endforeach()
 # The Mega backend's own checks through the gateway, on the firmware in simavr.
 if(TARGET braccio-mega-sim)
   add_executable(mega_gateway_test mega_gateway_test.cpp)
-  target_link_libraries(mega_gateway_test PRIVATE ${BRACCIO_INTEGRATION_LIBS} GTest::gtest
-                                                  GTest::gtest_main)
+  # The gateway's config loader, planner and job mapping, to plan what the pulses must show.
+  target_link_libraries(mega_gateway_test PRIVATE ${BRACCIO_INTEGRATION_LIBS} braccio::server
+                                                  braccio::jobs braccio::firmware_link
+                                                  GTest::gtest GTest::gtest_main)
   braccio_warnings(mega_gateway_test)
   target_compile_definitions(mega_gateway_test PRIVATE
     BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
+    BRACCIO_MEGA_SIM_EXE="$<TARGET_FILE:braccio-mega-sim>"
+    BRACCIO_FW_TEST_M1_120_ELF="${BRACCIO_FW_TEST_M1_120_ELF}"
     BRACCIO_MEGA_SIM_CONFIG="${BRACCIO_ASSETS_DIR}/config/mega-sim.yaml"
     BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
-  add_dependencies(mega_gateway_test braccio-gateway)
+  add_dependencies(mega_gateway_test braccio-gateway braccio-mega-sim braccio_firmware_avr)
   gtest_discover_tests(mega_gateway_test PROPERTIES LABELS integration RUN_SERIAL TRUE
                        DISCOVERY_TIMEOUT 60)
 endif()

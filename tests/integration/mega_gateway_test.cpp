@@ -14,10 +14,17 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <thread>
 
 #include "braccio/client/client.hpp"
+#include "braccio/jobs/job_spec_mapping.hpp"
+#include "braccio/model/servo_calibration.hpp"
+#include "braccio/planning/planner.hpp"
+#include "braccio/server/config.hpp"
+#include "braccio/server/server.hpp"
+#include "braccio_fw/pulse_width.h"
 #include "gateway_process.hpp"
 #include "test_support.hpp"
 
@@ -317,6 +324,244 @@ TEST(MegaGatewayOnALossyLink, EveryJobSucceedsOrFailsWithALinkReason) {
   // to them here would be the backend's doing.
   EXPECT_EQ(succeeded, 3);
   EXPECT_EQ(gateway.stop(SIGTERM), 0);
+}
+
+std::array<double, 6> commanded(const v1::Telemetry& t) {
+  std::array<double, 6> out{};
+  for (int i = 0; i < 6 && i < t.commanded_servo_deg_size(); ++i) out[i] = t.commanded_servo_deg(i);
+  return out;
+}
+
+// A firmware refusal end to end. The planner never makes a setpoint this build's firmware
+// refuses, so the emulator runs a test-only image whose M1 stops at 120 degrees (firmware/avr:
+// braccio-firmware-test-m1-120.elf; it identifies as this build's firmware). A move the gateway
+// accepts (M1 to 150, within the URDF's 180) fails BACKEND_FAULT naming the refused setpoint,
+// its channel, value and limit; the arm holds where it was last played; the link's health
+// counts the refusal, and the next job, within both limits, runs from the pose held.
+TEST(MegaGatewayOnANarrowerFirmware, ARefusedSetpointFailsTheJobAndTheArmHolds) {
+  const std::string config = (std::filesystem::temp_directory_path() /
+                              ("braccio-mega-narrow-" + std::to_string(getpid()) + ".yaml"))
+                                 .string();
+  std::ofstream(config) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
+                        << "log: {level: warn}\n"
+                        << "backend: {kind: mega, mega: {emulator: {elf: "
+                        << BRACCIO_FW_TEST_M1_120_ELF << "}}}\n";
+  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+  std::filesystem::remove(config);
+  auto c = Client::connect("127.0.0.1", gateway.port(), "narrow");
+  c->subscribe(50);
+  auto t = c->next_telemetry(2s);
+  ASSERT_TRUE(t);
+  ASSERT_TRUE(t->health().ok()) << "the test firmware was not accepted: " << t->health().fault();
+
+  // Slow (30 deg/s): M1 passes 120 deg a second in, after the firmware has begun to play it.
+  auto r = c->submit(joint_move({150, 90, 90, 90, 90, 73}, 0.1));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED)
+      << "the gateway's own limits refused it: " << r.error().message();
+  const v1::Job j = c->wait_job(r.job_id(), 30s);
+  ASSERT_EQ(j.state(), v1::JOB_STATE_FAILED);
+  EXPECT_EQ(j.error().code(), v1::BACKEND_FAULT) << j.error().message();
+  const std::string& m = j.error().message();
+  EXPECT_NE(m.find("the firmware refused setpoint"), std::string::npos) << m;
+  EXPECT_NE(m.find("M1 12"), std::string::npos) << "the channel and value: " << m;
+  EXPECT_NE(m.find("beyond its limit 120.00 deg"), std::string::npos) << "the limit: " << m;
+
+  // Held: the firmware's pose no longer changes, short of the limit.
+  std::this_thread::sleep_for(300ms);
+  c->next_telemetry(0ms);
+  auto held = c->next_telemetry(2s);
+  ASSERT_TRUE(held);
+  const std::array<double, 6> pose = commanded(*held);
+  EXPECT_LE(pose[0], 120.0);
+  EXPECT_GT(pose[0], 95.0) << "the move had not begun";
+  bool refusal_counted = false;
+  for (int k = 0; k < 75; ++k) {  // 1.5 s: the firmware's counters come once a second
+    auto next = c->next_telemetry(1s);
+    ASSERT_TRUE(next);
+    ASSERT_LT(max_difference(*next, pose), 1e-9) << "the arm moved after the refusal";
+    EXPECT_TRUE(next->health().ok()) << "a refusal is not a link fault: " << next->health().fault();
+    refusal_counted = refusal_counted || next->health().link().refused_setpoints() > 0;
+  }
+  EXPECT_TRUE(refusal_counted) << "the link's health does not count the refusal";
+
+  auto again = c->submit(joint_move({100, 100, 80, 90, 90, 73}, 1.0));
+  ASSERT_EQ(again.state(), v1::JOB_STATE_QUEUED) << again.error().message();
+  const v1::Job ok = c->wait_job(again.job_id(), 30s);
+  EXPECT_EQ(ok.state(), v1::JOB_STATE_SUCCEEDED) << ok.error().message();
+  EXPECT_EQ(gateway.stop(SIGTERM), 0);
+}
+
+namespace pulses {
+
+using braccio::fw::kPulseMaxUs;
+using braccio::fw::kPulseMinUs;
+
+// The Servo library's mapping the firmware makes pulses with (pulse_width.h), unquantised.
+double width_us(double servo_deg) {
+  return kPulseMinUs + servo_deg * (kPulseMaxUs - kPulseMinUs) / 180.0;
+}
+
+using Frame = std::array<double, 6>;  // M1..M6 pulse widths, us
+
+// The pulses braccio-mega-sim --record wrote (time_s,pin,width_us), one Frame per 20 ms servo
+// frame in order. The six pulses of a frame rise within a fraction of a millisecond of each
+// other, so each is put in the frame nearest its rise counted from M1's first. A frame inside
+// the recording without exactly one pulse per servo fails the test.
+std::vector<Frame> recorded_frames(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  EXPECT_TRUE(std::getline(in, line)) << "no recording at " << path;
+  EXPECT_EQ(line, "time_s,pin,width_us");
+  std::array<std::vector<std::pair<double, double>>, 6> by_channel;
+  while (std::getline(in, line)) {
+    std::stringstream row(line);
+    std::string time, pin, width;
+    std::getline(row, time, ',');
+    std::getline(row, pin, ',');
+    std::getline(row, width, ',');
+    if (pin.size() != 2 || pin[0] != 'M' || pin[1] < '1' || pin[1] > '6') continue;  // pin 12
+    by_channel[static_cast<std::size_t>(pin[1] - '1')].emplace_back(std::stod(time),
+                                                                    std::stod(width));
+  }
+  if (by_channel[0].empty()) {
+    ADD_FAILURE() << "no M1 pulses recorded in " << path;
+    return {};
+  }
+  const double t0 = by_channel[0].front().first;
+  std::map<long, Frame> frames;
+  std::map<long, int> pulses_in;
+  for (std::size_t c = 0; c < 6; ++c) {
+    for (const auto& [t, w] : by_channel[c]) {
+      const long k = std::lround((t - t0) / 0.020);
+      frames[k][c] = w;
+      pulses_in[k] |= 1 << c;
+      EXPECT_LT(std::abs(t - t0 - 0.020 * static_cast<double>(k)), 0.002)
+          << "M" << c + 1 << " pulse at " << t << " s is not on the 20 ms frame";
+    }
+  }
+  std::vector<Frame> out;
+  const long first = frames.begin()->first, last = frames.rbegin()->first;
+  for (long k = first; k <= last; ++k) {
+    const bool whole = pulses_in.count(k) && pulses_in[k] == 0x3f;
+    if (!whole && k != first && k != last) {  // the recording may cut its first and last frame
+      ADD_FAILURE() << "frame " << k << " lacks a pulse (servo mask " << pulses_in[k] << ")";
+    }
+    if (whole) out.push_back(frames[k]);
+  }
+  return out;
+}
+
+// The largest difference, in us, of a recorded frame from a setpoint (servo degrees).
+double error_us(const Frame& recorded, const model::ServoDegrees& setpoint) {
+  double worst = 0.0;
+  for (std::size_t c = 0; c < 6; ++c)
+    worst = std::max(worst, std::abs(recorded[c] - width_us(setpoint[c])));
+  return worst;
+}
+
+struct Placement {
+  std::size_t offset = 0;       // recorded frame of the plan's first setpoint
+  double worst_us = 1e9;        // over every setpoint of the plan
+  std::size_t worst_frame = 0;  // the plan's frame where it was worst
+};
+
+// Where the plan sits in the recording, from `from` on: the offset at which its setpoints, one
+// per recorded frame, fit best (a plan's motion pins it to one frame: its frames differ by up
+// to 60 us at full speed).
+Placement place(const std::vector<Frame>& recorded, std::size_t from,
+                const std::vector<model::ServoDegrees>& plan) {
+  Placement best;
+  for (std::size_t o = from; o + plan.size() <= recorded.size(); ++o) {
+    Placement p{o, 0.0, 0};
+    for (std::size_t k = 0; k < plan.size() && p.worst_us < best.worst_us; ++k) {
+      const double e = error_us(recorded[o + k], plan[k]);
+      if (e > p.worst_us) p = {o, e, k};
+    }
+    if (p.worst_us < best.worst_us) best = p;
+  }
+  return best;
+}
+
+}  // namespace pulses
+
+// The test the issue asks for: through the gateway (TCP API -> planner -> MegaBackend -> the
+// firmware in simavr), the pulses the emulator records are the job's planned setpoints, frame
+// by frame: every setpoint of each plan on consecutive 20 ms frames within 1 us of the Servo
+// library's width for it (0.05 degree is one 0.5 us tick), none missing, none extra, in order,
+// and the pose held before, between and after the jobs. The plans are made here by the same
+// planner from the same config and start pose (deterministic), as the gateway made them.
+TEST(MegaGatewayPulses, TheRecordedPulsesAreThePlannedSetpointsFrameByFrame) {
+  const std::string stem =
+      (std::filesystem::temp_directory_path() / ("braccio-mega-pulses-" + std::to_string(getpid())))
+          .string();
+  const std::string config_path = stem + ".yaml", record = stem + ".csv";
+  std::ofstream(config_path) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
+                             << "log: {level: warn}\n"
+                             << "backend: {kind: mega, mega: {emulator: {record: " << record
+                             << "}}}\n";
+  const gateway::Config config = gateway::load_config(config_path);
+  const model::ArmModel arm = model::ArmModel::load(config.arm.urdf);
+
+  auto gateway_process = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config_path);
+  std::filesystem::remove(config_path);
+  auto c = Client::connect("127.0.0.1", gateway_process->port(), "pulses");
+  const gateway::Planner planner(
+      arm, gateway::planner_options(config.limits, c->welcome().limits().servo_frame_s()));
+
+  const std::vector<v1::JobSpec> jobs = {
+      joint_move({60, 110, 70, 100, 120, 30}, 1.0),
+      pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL)};
+  std::vector<std::vector<model::ServoDegrees>> plans;
+  model::ServoDegrees start = model::joints_to_servo(arm, arm.home());  // the firmware boots there
+  const model::ServoDegrees boot_pose = start;
+  for (const v1::JobSpec& spec : jobs) {
+    auto request = gateway::to_motion_request(spec);
+    ASSERT_TRUE(request) << request.error().message();
+    auto plan = planner.plan(*request, start);
+    ASSERT_TRUE(plan) << plan.error().message;
+    auto r = c->submit(spec);
+    ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+    const v1::Job j = c->wait_job(r.job_id(), 60s);
+    ASSERT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << j.error().message();
+    ASSERT_NEAR(j.planned_duration_s(), plan->duration_s(), 1e-9)
+        << "the gateway planned another motion than this test";
+    plans.push_back(plan->frames);
+    start = plan->frames.back();
+  }
+  std::this_thread::sleep_for(300ms);            // some frames of the last pose held
+  ASSERT_EQ(gateway_process->stop(SIGTERM), 0);  // the emulator ends with it: its CSV is whole
+
+  const std::vector<pulses::Frame> recorded = pulses::recorded_frames(record);
+  std::filesystem::remove(record);
+  ASSERT_GT(recorded.size(), 100u);
+  std::size_t cursor = 0, compared = 0;
+  double worst_us = 0.0;
+  model::ServoDegrees held = boot_pose;
+  for (std::size_t j = 0; j < plans.size(); ++j) {
+    const pulses::Placement p = pulses::place(recorded, cursor, plans[j]);
+    ASSERT_LE(p.worst_us, 1.0) << "job " << j << ": no placement of its " << plans[j].size()
+                               << " setpoints fits the recorded pulses; at best frame "
+                               << p.worst_frame << " is " << p.worst_us << " us off (a setpoint "
+                               << "missing, repeated or out of order)";
+    // Before it, from the end of the last job: only the pose held, nothing else played.
+    for (std::size_t k = cursor; k < p.offset; ++k) {
+      ASSERT_LE(pulses::error_us(recorded[k], held), 1.0)
+          << "recorded frame " << k << " before job " << j << " is not the pose held";
+    }
+    worst_us = std::max(worst_us, p.worst_us);
+    compared += plans[j].size();
+    cursor = p.offset + plans[j].size();
+    held = plans[j].back();
+  }
+  ASSERT_LT(cursor, recorded.size()) << "the recording ends inside the last job";
+  for (std::size_t k = cursor; k < recorded.size(); ++k) {
+    ASSERT_LE(pulses::error_us(recorded[k], held), 1.0)
+        << "recorded frame " << k << " after the last job: something extra was played";
+  }
+  std::printf(
+      "%zu planned setpoints matched %zu recorded frames one to one, worst %.3f us "
+      "(%.3f servo deg)\n",
+      compared, recorded.size(), worst_us, worst_us * 180.0 / (fw::kPulseMaxUs - fw::kPulseMinUs));
 }
 
 }  // namespace

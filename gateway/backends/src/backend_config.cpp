@@ -52,7 +52,7 @@ MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& meg
   }
   const YAML::Node e = r.section(mega, "emulator", path);
   const std::string epath = path + "emulator.";
-  r.only_keys(e, epath, {"program", "elf", "corrupt_rate", "drop_rate"});
+  r.only_keys(e, epath, {"program", "elf", "record", "corrupt_rate", "drop_rate"});
   MegaEmulatorConfig emu;
   auto resolve = [&](const std::string& key) {
     const std::filesystem::path p(r.text(e, key, epath));
@@ -61,6 +61,7 @@ MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& meg
   emu.program =
       r.at(e, "program", epath) ? resolve("program") : std::filesystem::path(BRACCIO_MEGA_SIM_EXE);
   if (r.at(e, "elf", epath)) emu.elf = resolve("elf");
+  if (r.at(e, "record", epath)) emu.record = resolve("record");
   for (auto [key, rate] :
        {std::pair{"corrupt_rate", &emu.corrupt_rate}, std::pair{"drop_rate", &emu.drop_rate}}) {
     *rate = r.number_or(e, key, epath, 0.0);

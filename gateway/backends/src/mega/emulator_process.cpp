@@ -26,6 +26,7 @@ EmulatorProcess::EmulatorProcess(const MegaEmulatorConfig& config,
   if (config.corrupt_rate > 0.0)
     args.insert(args.end(), {"--corrupt", std::to_string(config.corrupt_rate)});
   if (config.drop_rate > 0.0) args.insert(args.end(), {"--drop", std::to_string(config.drop_rate)});
+  if (!config.record.empty()) args.insert(args.end(), {"--record", config.record.string()});
   int out[2];
   if (pipe2(out, O_CLOEXEC) != 0) throw EmulatorError(std::string("pipe: ") + strerror(errno));
   const pid_t parent = getpid();

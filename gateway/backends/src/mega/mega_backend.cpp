@@ -376,8 +376,10 @@ class MegaBackend::Link {
         const auto frame = static_cast<std::uint32_t>(m.args[0]);
         auto it = stamped_.find(frame);
         if (it == stamped_.end()) return;  // one dropped by a hold meanwhile
-        refusal_ = refusal_text(m, it->second.seq);
-        spdlog::warn("mega: {}", refusal_);
+        // The first refused since the last state is the one the job fails on.
+        const std::string refusal = refusal_text(m, it->second.seq);
+        if (refusal_.empty()) refusal_ = refusal;
+        spdlog::warn("mega: {}", refusal);
         stamped_.erase(it);
         return;
       }

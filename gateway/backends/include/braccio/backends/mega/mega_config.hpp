@@ -25,6 +25,9 @@ struct MegaEmulatorConfig {
   // bytes, 0..0.1. For tests of the link; a board's line has its own.
   double corrupt_rate = 0.0;
   double drop_rate = 0.0;
+  // Every pulse the firmware makes on the six servo pins and pin 12, as the emulator's
+  // --record CSV (time_s,pin,width_us); rewritten each time the emulator starts. Empty: none.
+  std::filesystem::path record;
 };
 
 struct MegaBackendConfig {
