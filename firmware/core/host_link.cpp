@@ -5,7 +5,8 @@
 namespace braccio::fw {
 
 HostLink::HostLink() : HostLink(Options{}) {}
-HostLink::HostLink(const Options& options) : options_(options) {}
+HostLink::HostLink(const Options& options)
+    : options_(options), synchronised_(!options.learn_sequence) {}
 
 std::size_t HostLink::unacked_bytes() const {
   std::size_t n = 0;
@@ -51,7 +52,11 @@ void HostLink::receive(const std::uint8_t* data, std::size_t length, double now_
              DecodeResult::kMessage) {
         if (messages) messages->push_back(m);
       }
-      acknowledge(r.seq, r.payload_len == 0, now_s);
+      if (synchronised_) {
+        acknowledge(r.seq, r.payload_len == 0, now_s);
+      } else {
+        learn(r.seq, r.payload_len == 0, now_s);
+      }
     }
     rx_.erase(rx_.begin(), rx_.begin() + r.consumed);
   }
@@ -73,6 +78,44 @@ void HostLink::acknowledge(std::uint8_t expected, bool empty, double now_s) {
     ++health_.naks;
     if (now_s > nak_deaf_until_s_) nak_pending_ = true;
   }
+}
+
+// Not yet synchronised: a reply that acknowledges one of ours confirms the numbering (only
+// blocks with replies are sent meanwhile, so an empty block acknowledges nothing); any other
+// block says what the firmware expects: a stale reply of an earlier host, or the NAK of a block
+// numbered for a fresh board.
+void HostLink::learn(std::uint8_t expected, bool empty, double now_s) {
+  const bool acknowledges_ours =
+      !empty && std::any_of(unacked_.begin(), unacked_.end(),
+                            [&](const Unacked& u) { return ((u.seq + 1) & kSeqMask) == expected; });
+  if (acknowledges_ours) {
+    synchronised_ = true;
+    acknowledge(expected, empty, now_s);
+    return;
+  }
+  const std::uint8_t in_step = unacked_.empty() ? next_seq_ : unacked_.front().seq;
+  if (expected != in_step) {
+    resync(expected);
+    ++health_.resyncs;
+  } else if (empty && !unacked_.empty()) {
+    nak_pending_ = true;  // numbered right, but lost on the way: send it again
+  }
+}
+
+void HostLink::resync(std::uint8_t expected_seq) {
+  std::uint8_t seq = static_cast<std::uint8_t>(expected_seq & kSeqMask);
+  for (Unacked& u : unacked_) {
+    u.seq = seq;
+    u.bytes[1] = static_cast<std::uint8_t>(kSeqDest | seq);
+    const auto body = static_cast<std::uint8_t>(u.bytes.size() - kBlockTrailer);
+    const std::uint16_t crc = crc16(u.bytes.data(), body);
+    u.bytes[body] = static_cast<std::uint8_t>(crc >> 8);
+    u.bytes[body + 1] = static_cast<std::uint8_t>(crc & 0xff);
+    seq = static_cast<std::uint8_t>((seq + 1) & kSeqMask);
+  }
+  next_seq_ = seq;
+  nak_pending_ = !unacked_.empty();
+  nak_deaf_until_s_ = -1e9;
 }
 
 std::vector<std::uint8_t> HostLink::retransmit(double now_s) {

@@ -128,5 +128,83 @@ TEST(HostLink, EverythingArrivesInOrderOverALossyLineBothWays) {
   EXPECT_GT(messages.size(), 150u);
 }
 
+// A firmware an earlier host left mid-sequence (not reset: it expects seq 7 here). A host that
+// assumed a fresh board would take the NAK of its identify (seq 0) for an acknowledgement and
+// never hear the reply; one that learns the sequence renumbers its identify from the NAK,
+// resends it, and is answered; its blocks from then on are taken in order.
+HostLink::Options learning() {
+  HostLink::Options o;
+  o.learn_sequence = true;
+  return o;
+}
+
+void leave_mid_sequence(Controller& fw, std::vector<uint8_t>& rx, Line& line, int blocks) {
+  HostLink earlier;
+  for (int i = 0; i < blocks; ++i) feed(fw, rx, earlier.send({{kMsg_flush_queue}}, 0.0));
+  line.bytes.clear();  // what it answered went to the earlier host
+}
+
+TEST(HostLink, LearnsTheSequenceOfAFirmwareLeftMidSequence) {
+  Line line;
+  Controller fw(to_line, &line);
+  std::vector<uint8_t> rx;
+  leave_mid_sequence(fw, rx, line, 7);
+  HostLink link(learning());
+  EXPECT_FALSE(link.synchronised());
+  feed(fw, rx, link.send({{kMsg_identify}}, 1.0));
+  std::vector<Message> messages;
+  link.receive(line.bytes.data(), line.bytes.size(), 1.001, &messages);
+  line.bytes.clear();
+  EXPECT_TRUE(messages.empty());
+  EXPECT_EQ(link.health().resyncs, 1u);
+  EXPECT_EQ(link.unacked(), 1u) << "the identify is still to be delivered";
+  const auto resend = link.poll(1.002);  // at once, renumbered from the NAK's seq
+  ASSERT_FALSE(resend.empty());
+  feed(fw, rx, resend);
+  link.receive(line.bytes.data(), line.bytes.size(), 1.003, &messages);
+  line.bytes.clear();
+  ASSERT_EQ(messages.size(), 1u);
+  EXPECT_EQ(messages[0].id, kMsg_identify_reply);
+  EXPECT_TRUE(link.synchronised());
+  EXPECT_EQ(link.unacked(), 0u);
+  EXPECT_EQ(link.next_seq(), 8u);
+  // From now on in step: a status asked is answered, nothing resent.
+  feed(fw, rx, link.send({{kMsg_get_status}}, 1.01));
+  messages.clear();
+  link.receive(line.bytes.data(), line.bytes.size(), 1.011, &messages);
+  ASSERT_EQ(messages.size(), 1u);
+  EXPECT_EQ(messages[0].id, kMsg_status);
+  EXPECT_EQ(link.unacked(), 0u);
+  EXPECT_EQ(link.health().resyncs, 1u);
+}
+
+TEST(HostLink, LearnsFromAStaleReplyBeforeItSendsAndFromTheBannerOfAFreshBoard) {
+  // Bytes an earlier host left unread carry the seq the firmware expected: nothing is resent.
+  Line line;
+  Controller fw(to_line, &line);
+  std::vector<uint8_t> rx;
+  HostLink earlier;
+  for (int i = 0; i < 5; ++i) feed(fw, rx, earlier.send({{kMsg_get_status}}, 0.0));
+  HostLink link(learning());
+  std::vector<Message> messages;
+  link.receive(line.bytes.data(), line.bytes.size(), 1.0, &messages);
+  line.bytes.clear();
+  EXPECT_EQ(link.next_seq(), 5u);
+  EXPECT_FALSE(link.synchronised()) << "none of its own blocks acknowledged yet";
+  feed(fw, rx, link.send({{kMsg_identify}}, 1.0));
+  messages.clear();
+  link.receive(line.bytes.data(), line.bytes.size(), 1.001, &messages);
+  ASSERT_EQ(messages.size(), 1u);
+  EXPECT_EQ(messages[0].id, kMsg_identify_reply);
+  EXPECT_TRUE(link.synchronised());
+
+  Line boot_line;
+  Controller booted(to_line, &boot_line);
+  booted.send_banner();
+  HostLink after_boot(learning());
+  after_boot.receive(boot_line.bytes.data(), boot_line.bytes.size(), 0.0, &messages);
+  EXPECT_EQ(after_boot.next_seq(), 0u) << "a fresh board expects seq 0";
+}
+
 }  // namespace
 }  // namespace braccio::fw

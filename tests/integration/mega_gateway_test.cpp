@@ -326,10 +326,87 @@ TEST(MegaGatewayOnALossyLink, EveryJobSucceedsOrFailsWithALinkReason) {
   EXPECT_EQ(gateway.stop(SIGTERM), 0);
 }
 
+// braccio-mega-sim started here, not by a gateway: its firmware runs on (is never reset)
+// between the gateways that open its pty, as a board without reset-on-open does.
+class StandaloneEmulator {
+ public:
+  StandaloneEmulator() {
+    int out[2];
+    if (pipe(out) != 0) throw std::runtime_error("pipe failed");
+    pid_ = fork();
+    if (pid_ == 0) {
+      dup2(out[1], STDOUT_FILENO);
+      close(out[0]);
+      close(out[1]);
+      execl(BRACCIO_MEGA_SIM_EXE, BRACCIO_MEGA_SIM_EXE, "--pacing", "realtime",
+            static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    close(out[1]);
+    std::string line;
+    for (char ch = 0; line.empty() || line.back() != '\n';) {
+      pollfd p{out[0], POLLIN, 0};
+      if (::poll(&p, 1, 10000) <= 0 || ::read(out[0], &ch, 1) != 1) break;
+      line.push_back(ch);
+    }
+    close(out[0]);
+    if (line.rfind("pty ", 0) == 0) pty_ = line.substr(4, line.size() - 5);
+  }
+  ~StandaloneEmulator() {
+    kill(pid_, SIGTERM);
+    waitpid(pid_, nullptr, 0);
+  }
+  const std::string& pty() const { return pty_; }
+
+ private:
+  pid_t pid_ = -1;
+  std::string pty_;
+};
+
 std::array<double, 6> commanded(const v1::Telemetry& t) {
   std::array<double, 6> out{};
   for (int i = 0; i < 6 && i < t.commanded_servo_deg_size(); ++i) out[i] = t.commanded_servo_deg(i);
   return out;
+}
+
+// A gateway opens a pty whose firmware an earlier gateway left mid-sequence (not reset: no
+// banner, and it expects whatever seq came after the last block it took): HostLink learns the
+// seq from the firmware's answer to identify and the job succeeds. Two such restarts, so that
+// a firmware that happens to expect seq 0 (1 in 16) cannot pass it alone.
+TEST(MegaGatewayOnABoardWithoutReset, ASecondGatewayPicksUpTheFirmwaresSequence) {
+  StandaloneEmulator emulator;
+  ASSERT_FALSE(emulator.pty().empty()) << "braccio-mega-sim printed no pty line";
+  const std::string config = (std::filesystem::temp_directory_path() /
+                              ("braccio-mega-device-" + std::to_string(getpid()) + ".yaml"))
+                                 .string();
+  std::ofstream(config) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
+                        << "log: {level: warn}\n"
+                        << "backend: {kind: mega, mega: {device: " << emulator.pty() << "}}\n";
+  const std::vector<std::array<double, 6>> targets = {
+      {60, 110, 70, 100, 120, 30}, {120, 80, 100, 80, 60, 60}, {90, 100, 80, 90, 90, 73}};
+  std::array<double, 6> left_at{90, 90, 90, 90, 90, 73};  // the firmware's boot pose
+  for (std::size_t g = 0; g < targets.size(); ++g) {
+    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+    auto c = Client::connect("127.0.0.1", gateway.port(), "gateway " + std::to_string(g));
+    c->subscribe(50);
+    auto t = c->next_telemetry(2s);
+    ASSERT_TRUE(t);
+    EXPECT_TRUE(t->health().ok()) << "gateway " << g << ": " << t->health().fault();
+    EXPECT_LT(max_difference(*t, left_at), 0.011)
+        << "gateway " << g << " found the firmware elsewhere: was it reset?";
+    auto r = c->submit(joint_move(targets[g], 1.0));
+    ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << "gateway " << g << ": " << r.error().message();
+    const v1::Job j = c->wait_job(r.job_id(), 30s);
+    ASSERT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << "gateway " << g << ": " << j.error().message();
+    c->next_telemetry(0ms);
+    for (int k = 0; k < 3; ++k) t = c->next_telemetry(2s);
+    ASSERT_TRUE(t);
+    EXPECT_LT(max_difference(*t, targets[g]), 0.011);
+    left_at = commanded(*t);
+    c.reset();
+    ASSERT_EQ(gateway.stop(SIGTERM), 0);
+  }
+  std::filesystem::remove(config);
 }
 
 // A firmware refusal end to end. The planner never makes a setpoint this build's firmware

@@ -28,12 +28,20 @@ class HostLink {
     // firmware NAKs every block after a lost one; the NAKs that come while a retransmission
     // is still on the line are about the copies it replaces, so they are not answered.
     double byte_time_s = 11.0 / 250000.0;
+    // False: the firmware has just booted and expects seq 0 (a Mega resets when its port is
+    // opened). True: it may be anywhere in its sequence (a board without reset-on-open, a
+    // second host on the same line), so the link learns it: until a block of its own is
+    // acknowledged, every block from the firmware that acknowledges none of them tells the
+    // seq the firmware expects, and resync() follows it. Send only blocks that get a reply
+    // (identify, get_status) until synchronised(): an empty block is then always a NAK.
+    bool learn_sequence = false;
   };
   struct Health {
     std::uint64_t blocks_sent = 0;
     std::uint64_t retransmitted = 0;  // blocks sent again
     std::uint64_t naks = 0;           // NAKs received
     std::uint64_t bad_blocks = 0;     // garbage or bad CRC from the firmware
+    std::uint64_t resyncs = 0;        // times the seq was taken from the firmware (learning)
     double last_rtt_s = 0.0;          // send to acknowledgement, of a block sent once (Karn)
     double last_ack_s = 0.0;          // when the firmware last acknowledged anything
   };
@@ -52,6 +60,14 @@ class HostLink {
                std::vector<Message>* messages);
   /// Bytes to write now: the retransmission due after a NAK or a timeout (else empty).
   std::vector<std::uint8_t> poll(double now_s);
+  /// The firmware expects `expected_seq` next: the unacknowledged blocks are renumbered from
+  /// it (their seq and CRC rewritten; the firmware discarded them) and sent again on the
+  /// next poll(), and new blocks follow them.
+  void resync(std::uint8_t expected_seq);
+  /// Whether the firmware has acknowledged a block of this link (always, unless learning).
+  bool synchronised() const { return synchronised_; }
+  /// The seq the next new block gets.
+  std::uint8_t next_seq() const { return next_seq_; }
 
   std::size_t unacked() const { return unacked_.size(); }
   std::size_t unacked_bytes() const;
@@ -65,6 +81,7 @@ class HostLink {
     bool resent;
   };
   void acknowledge(std::uint8_t expected, bool empty, double now_s);
+  void learn(std::uint8_t expected, bool empty, double now_s);
   std::vector<std::uint8_t> retransmit(double now_s);
 
   Options options_;
@@ -73,6 +90,7 @@ class HostLink {
   std::deque<Unacked> unacked_;
   std::uint8_t next_seq_ = 0;
   bool nak_pending_ = false;
+  bool synchronised_ = true;
   double nak_deaf_until_s_ = -1e9;  // the end of the last retransmission's time on the line
   Health health_;
 };

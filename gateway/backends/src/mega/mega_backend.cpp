@@ -10,6 +10,8 @@
 #include <condition_variable>
 #include <cstdio>
 
+#include <termios.h>
+
 #include "braccio/backends/mega/emulator_process.hpp"
 #include "braccio/backends/mega/firmware_identity.hpp"
 #include "braccio/model/forward_kinematics.hpp"
@@ -31,7 +33,8 @@ constexpr double kRetryS = 1.0;          // between attempts to open the device
 constexpr double kRefusedRetryS = 5.0;   // a mismatched firmware may be reflashed
 constexpr double kStatusEveryS = 0.020;  // once a servo frame
 constexpr double kCountersEveryS = 1.0;
-constexpr int kStartLeadFrames = 20;           // a run's first setpoint, 400 ms ahead
+constexpr int kMinStartLeadFrames = 4;         // a run's first setpoint at least 80 ms ahead
+constexpr int kMaxStartLeadFrames = 20;        // and at most 400 ms, however bad the line
 constexpr int kMinLeadFrames = 3;              // closer than this: restart at the start lead
 constexpr int kMaxLeadFrames = 25;             // within the firmware's queue (32)
 constexpr std::size_t kSetpointsPerBlock = 2;  // 2 x at most 24 bytes fit a 59-byte payload
@@ -176,6 +179,7 @@ class MegaBackend::Link {
         }
         break;
       case Phase::kIdentifying:
+        write(host_->poll(now));  // identify again after a NAK (also the one of a resync)
         if (now - identify_sent_at_ > kIdentifyTimeoutS) {
           lose(now, "no answer to identify within 1 s (is the Braccio firmware flashed?)");
         }
@@ -235,7 +239,13 @@ class MegaBackend::Link {
       return;
     }
     spdlog::info("mega: {} open at {} baud 8N1; waiting for the banner", device_name(), kBaud);
-    host_ = std::make_unique<fw::HostLink>();
+    // A board that did not reset on open (or one an earlier gateway left) is mid-sequence: the
+    // link learns the seq it expects from its first answer instead of assuming seq 0.
+    fw::HostLink::Options link_options;
+    link_options.learn_sequence = true;
+    host_ = std::make_unique<fw::HostLink>(link_options);
+    // What the firmware sent before this open was for an earlier host.
+    tcflush(port_.native_handle(), TCIFLUSH);
     phase_ = Phase::kWaitBanner;
     opened_at_ = last_rx_at_ = now;
     fault_ = "connecting to " + device_name() + ": waiting for the firmware";
@@ -265,6 +275,10 @@ class MegaBackend::Link {
       return;
     }
     spdlog::info("mega: firmware {} on {}", to_string(firmware), device_name());
+    if (host_->health().resyncs > 0) {
+      spdlog::info("mega: the firmware was not reset on open: it expected seq {}, now followed",
+                   (host_->next_seq() + fw::kSeqMask) & fw::kSeqMask);
+    }
     identity_ = firmware;
     phase_ = Phase::kRunning;
     fault_.clear();
@@ -438,7 +452,7 @@ class MegaBackend::Link {
         std::lock_guard lock(owner_.mutex_);
         while (!owner_.pending_.empty() && stamps.size() < kSetpointsPerBlock) {
           if (!stamping_ || static_cast<double>(next_stamp_) < frame + kMinLeadFrames) {
-            next_stamp_ = static_cast<std::uint32_t>(std::floor(frame)) + kStartLeadFrames;
+            next_stamp_ = static_cast<std::uint32_t>(std::floor(frame)) + start_lead_frames();
             stamping_ = true;
           }
           const std::uint32_t stamp = next_stamp_ + static_cast<std::uint32_t>(stamps.size());
@@ -464,6 +478,21 @@ class MegaBackend::Link {
       for (auto& [stamp, sp] : stamps) stamped_.emplace(stamp, sp);
       write(host_->send(block, now));
     }
+  }
+
+  // How far ahead a run's first setpoint is stamped: it must reach the firmware before its
+  // frame begins (a late one is refused), so its block's round trip, the frame clock's
+  // uncertainty (a status is up to a frame old, and the frame under way is taken) and the
+  // retransmissions the line has needed so far: one round of NAK or timeout on a clean line, three
+  // where blocks have had to be resent. Every lead frame is wall time added to each job's start;
+  // the frames after the first are streamed on ahead, up to kMaxLeadFrames.
+  int start_lead_frames() const {
+    const fw::HostLink::Health& h = host_->health();
+    const bool lossy = h.retransmitted * 20 > h.blocks_sent;  // more than 5 % resent
+    const double lead_s = 2.0 * h.last_rtt_s + 2.0 * MegaBackend::kServoFrameS +
+                          (lossy ? 3.0 : 1.0) * fw::HostLink::Options{}.retransmit_s;
+    const int frames = static_cast<int>(std::ceil(lead_s / MegaBackend::kServoFrameS));
+    return std::clamp(frames, kMinStartLeadFrames, kMaxStartLeadFrames);
   }
 
   void on_status(const fw::Message& m, double now) {
@@ -513,13 +542,19 @@ class MegaBackend::Link {
       owner_.in_firmware_ = stamped_.size();
     }
     if ((flags & (fw::kFlagEstop | fw::kFlagWatchdog)) != 0) {
-      // Not a hold this backend asked for: report it, then let the firmware take setpoints again
-      // (from the pose it holds) once the job engine has ended the job.
-      firmware_hold_ = std::string("the firmware held the arm: ") +
-                       ((flags & fw::kFlagWatchdog) ? "its link watchdog tripped (no block for "
-                                                      "500 ms)"
-                                                    : "its e-stop is set");
-      spdlog::warn("mega: {}; resetting the hold", firmware_hold_);
+      if (first && (flags & fw::kFlagEstop) == 0) {
+        // A board that did not reset on open: its watchdog held the arm when the host before
+        // went away. Nothing of this connection was lost: take the hold back, no fault.
+        spdlog::info("mega: the firmware's watchdog has held the arm since the last host left");
+      } else {
+        // Not a hold this backend asked for: report it, then let the firmware take setpoints
+        // again (from the pose it holds) once the job engine has ended the job.
+        firmware_hold_ = std::string("the firmware held the arm: ") +
+                         ((flags & fw::kFlagWatchdog) ? "its link watchdog tripped (no block for "
+                                                        "500 ms)"
+                                                      : "its e-stop is set");
+        spdlog::warn("mega: {}; resetting the hold", firmware_hold_);
+      }
       stamped_.clear();
       stamping_ = false;
       write(host_->send({{fw::kMsg_reset_hold}}, now));

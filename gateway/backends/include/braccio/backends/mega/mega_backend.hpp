@@ -6,8 +6,10 @@
 // open the port; wait for the boot banner (a real Mega resets on open and its bootloader takes
 // any byte of its first second: nothing is sent before the banner, or 2 s); identify, refusing a
 // firmware whose version or command table differs from this build's; then stream setpoints to
-// the firmware's queue, stamped with its frame counter 20..25 frames (400..500 ms) ahead, as the
-// window of HostLink allows, and ask for status once a frame. Each status with a new frame is
+// the firmware's queue, stamped with its frame counter: a run's first setpoint 4..20 frames
+// ahead, as the measured round trip and retransmissions ask (6, 120 ms, on a clean line), the
+// rest streamed on up to 25 frames (500 ms) ahead as the window of HostLink allows; and ask
+// for status once a frame. Each status with a new frame is
 // one BackendState: the firmware's commanded pose, the seq of the setpoint it last played (the
 // host keeps which seq it stamped for which frame), refusals from the firmware's reports, and
 // the link's health. The arm cannot be measured: no joints, no grasp, no objects.
