@@ -10,9 +10,18 @@ target_include_directories(braccio_mega_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
 target_link_libraries(braccio_mega_sim PUBLIC PkgConfig::SIMAVR)
 braccio_warnings(braccio_mega_sim)
 
+# The twin behind the emulator (--scene): the firmware's pulses drive braccio::sim in lock-step
+# with the AVR's clock; what it measures goes to the gateway on the side channel.
+add_library(braccio_mega_sim_physics physics_coupling.cpp harness_channel_server.cpp)
+add_library(braccio::mega_sim_physics ALIAS braccio_mega_sim_physics)
+target_link_libraries(braccio_mega_sim_physics PUBLIC braccio::mega_sim braccio::sim
+  braccio::harness_channel PRIVATE braccio::firmware_link)
+braccio_warnings(braccio_mega_sim_physics)
+
 find_package(CLI11 REQUIRED)
 add_executable(braccio-mega-sim main.cpp)
-target_link_libraries(braccio-mega-sim PRIVATE braccio::mega_sim CLI11::CLI11)
+target_link_libraries(braccio-mega-sim PRIVATE braccio::mega_sim braccio::mega_sim_physics
+  CLI11::CLI11)
 target_compile_definitions(braccio-mega-sim PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
 add_dependencies(braccio-mega-sim braccio_firmware_avr)
 braccio_warnings(braccio-mega-sim)
@@ -21,4 +30,16 @@ braccio_warnings(braccio-mega-sim)
 # building the gateway builds it, so that config runs with one command.
 if(TARGET braccio-gateway)
   add_dependencies(braccio-gateway braccio-mega-sim)
+endif()
+
+# The fidelity bench: the lab report's task on the twin and with the firmware in the loop.
+if(BRACCIO_BUILD_BENCHMARKS)
+  add_executable(braccio-fidelity-bench fidelity_bench.cpp)
+  target_link_libraries(braccio-fidelity-bench PRIVATE braccio::mega_sim_physics braccio::planning
+    braccio::firmware_link CLI11::CLI11)
+  # SimHost: the host's end of the link on simulated time, shared with the firmware's tests.
+  target_include_directories(braccio-fidelity-bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/firmware)
+  target_compile_definitions(braccio-fidelity-bench PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
+  add_dependencies(braccio-fidelity-bench braccio_firmware_avr)
+  braccio_warnings(braccio-fidelity-bench)
 endif()

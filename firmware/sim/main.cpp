@@ -2,9 +2,17 @@
 // a gateway (or any serial program) talks to it as to a Mega on /dev/ttyACM0. Prints
 // "pty /dev/pts/N" first. Paced to the wall clock by default.
 //
+// With --scene, the twin's physics runs behind the firmware (physics_coupling.hpp): the pins'
+// pulses drive it in lock-step with the AVR's clock, and what it measures goes out on a side
+// channel (HARNESS_CHANNEL.md) whose socket's path is printed as "channel PATH" after the pty
+// line. --fast-boot runs the firmware's boot as fast as it goes until the servos are powered
+// for good (the soft start, 6 s of AVR time), before the pty line: a gateway then finds an arm
+// that has powered up, as if the board had been on for a while (a real board resets on open).
+//
 //   braccio-mega-sim [--elf FILE] [--pacing realtime|max|FACTOR] [--link PATH]
 //                    [--corrupt RATE] [--drop RATE] [--delay-ms MS] [--seed N]
 //                    [--record FILE.csv] [--duration SECONDS]
+//                    [--scene FILE.yaml [--urdf FILE] [--channel PATH] [--fast-boot]]
 
 #include <fcntl.h>
 #include <termios.h>
@@ -18,10 +26,16 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 
+#include "braccio/model/arm_model.hpp"
+#include "braccio/sim/scene.hpp"
+#include "harness_channel_server.hpp"
 #include "mega_sim.hpp"
+#include "physics_coupling.hpp"
 
 namespace {
 
@@ -103,7 +117,20 @@ int main(int argc, char** argv) {
   app.add_option("--record", record, "write every pulse (time_s,pin,width_us) to this CSV");
   app.add_option("--duration", duration, "stop after this many simulated seconds (0: never)")
       ->check(CLI::Range(0.0, 1e9));
+  std::string scene_path, urdf_path = BRACCIO_DEFAULT_URDF, channel_path;
+  bool fast_boot = false;
+  app.add_option("--scene", scene_path, "run the twin's physics behind the firmware, in this scene")
+      ->check(CLI::ExistingFile);
+  app.add_option("--urdf", urdf_path, "the arm, with --scene")->check(CLI::ExistingFile);
+  app.add_option("--channel", channel_path,
+                 "the side channel's socket, with --scene (default: one in the temp directory)");
+  app.add_flag("--fast-boot", fast_boot,
+               "with --scene: run the boot as fast as possible until the servos are powered");
   CLI11_PARSE(app, argc, argv);
+  if (scene_path.empty() && (!channel_path.empty() || fast_boot)) {
+    std::cerr << "braccio-mega-sim: --channel and --fast-boot need --scene (the twin's physics)\n";
+    return 2;
+  }
 
   try {
     const double factor = parse_pacing(pacing);
@@ -121,6 +148,33 @@ int main(int argc, char** argv) {
       std::filesystem::remove(link);
       std::filesystem::create_symlink(pty.path, link);
     }
+    // The physics behind the firmware, and its side channel.
+    std::optional<braccio::model::ArmModel> arm;
+    std::optional<braccio::sim::Scene> scene;
+    std::unique_ptr<braccio::mega_sim::PhysicsCoupling> physics;
+    std::unique_ptr<braccio::mega_sim::HarnessChannelServer> channel;
+    if (!scene_path.empty()) {
+      arm = braccio::model::ArmModel::load(urdf_path);
+      scene = braccio::sim::load_scene(scene_path);
+      physics = std::make_unique<braccio::mega_sim::PhysicsCoupling>(sim, *arm, *scene);
+      if (channel_path.empty()) {
+        channel_path = (std::filesystem::temp_directory_path() /
+                        ("braccio-mega-sim-" + std::to_string(getpid()) + ".sock"))
+                           .string();
+      }
+      channel = std::make_unique<braccio::mega_sim::HarnessChannelServer>(channel_path);
+      physics->on_frame([&](const braccio::gateway::HarnessRecord& r) { channel->publish(r); });
+    }
+    if (fast_boot) {
+      // Until pin 12 has been high for a whole frame (the soft start ends at 6 s), at most 10 s;
+      // the firmware's banner waits in the pty for the gateway.
+      while (!g_stop && sim.time_s() < 10.0 && physics->last_record().servo_power < 1.0) {
+        sim.run_until(sim.cycle() + braccio::mega_sim::kCpuHz / 1000);
+        const auto out = sim.take_received();
+        if (!out.empty() && write(pty.master, out.data(), out.size()) < 0) break;
+        sim.clear_pulses();
+      }
+    }
     std::ofstream csv;
     if (!record.empty()) {
       csv.open(record);
@@ -128,10 +182,12 @@ int main(int argc, char** argv) {
       csv << "time_s,pin,width_us\n";
     }
     std::cout << "pty " << pty.path << std::endl;
+    if (channel) std::cout << "channel " << channel->path().string() << std::endl;
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
 
     const auto wall_start = std::chrono::steady_clock::now();
+    const double sim_start_s = sim.time_s();  // after a fast boot: paced from here
     constexpr std::uint64_t kSlice = braccio::mega_sim::kCpuHz / 2000;  // 0.5 ms
     std::uint8_t buffer[512];
     while (!g_stop && (duration <= 0.0 || sim.time_s() < duration)) {
@@ -147,11 +203,17 @@ int main(int argc, char** argv) {
       if (csv.is_open()) write_pulses(csv, sim);
       sim.clear_pulses();  // bounded memory however long it runs
       if (factor > 0.0) {
-        const auto due = wall_start + std::chrono::duration<double>(sim.time_s() / factor);
+        const auto due =
+            wall_start + std::chrono::duration<double>((sim.time_s() - sim_start_s) / factor);
         std::this_thread::sleep_until(due);
       }
     }
     if (!link.empty()) std::filesystem::remove(link);
+    if (physics) {
+      std::cerr << "braccio-mega-sim: " << physics->frames() << " twin frames, "
+                << physics->refused_commands() << " pulsed poses refused, " << channel->sent()
+                << " records sent, " << channel->dropped() << " dropped\n";
+    }
   } catch (const std::exception& e) {
     std::cerr << "braccio-mega-sim: " << e.what() << "\n";
     return 1;

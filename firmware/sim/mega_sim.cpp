@@ -56,8 +56,12 @@ void PinTrace::set(std::uint64_t cycle, bool level) {
   if (record_edges) edges.emplace_back(cycle, level);
   if (level) {
     rise_cycle = cycle;
-  } else if (rise_cycle != 0) {
-    pulses.push_back({rise_cycle, cycle - rise_cycle});
+  } else {
+    high_cycles += cycle - rise_cycle;
+    if (rise_cycle != 0) {
+      pulses.push_back({rise_cycle, cycle - rise_cycle});
+      last_pulse = pulses.back();
+    }
   }
 }
 
@@ -190,8 +194,20 @@ void MegaSim::feed_input() {
   }
 }
 
+void MegaSim::set_periodic_hook(std::uint64_t first_cycle, std::uint64_t period_cycles,
+                                std::function<void()> hook) {
+  if (hook && period_cycles == 0) throw SimError("a periodic hook needs a period");
+  hook_ = std::move(hook);
+  hook_next_ = first_cycle;
+  hook_period_ = period_cycles;
+}
+
 void MegaSim::run_until(std::uint64_t target) {
   while (avr_->cycle < target) {
+    if (hook_ && avr_->cycle >= hook_next_) {
+      hook_next_ += hook_period_;
+      hook_();
+    }
     feed_input();
     const int state = avr_run(avr_);
     if (state == cpu_Done || state == cpu_Crashed) {

@@ -15,6 +15,8 @@
 #include <cstdint>
 #include <deque>
 #include <filesystem>
+#include <functional>
+#include <optional>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -56,7 +58,14 @@ struct PinTrace {
   bool record_edges = false;
   bool high = false;
   std::uint64_t rise_cycle = 0;
+  // Kept however often `pulses` is cleared: what a servo (or the physics) last received.
+  std::optional<Pulse> last_pulse;
+  std::uint64_t high_cycles = 0;  // total time high, up to the last falling edge
   void set(std::uint64_t cycle, bool level);
+  /// Total time high up to `cycle` (>= the last edge).
+  std::uint64_t high_cycles_until(std::uint64_t cycle) const {
+    return high_cycles + (high ? cycle - rise_cycle : 0);
+  }
 };
 
 class MegaSim {
@@ -81,6 +90,12 @@ class MegaSim {
   }
   std::uint64_t cycle() const;
   double time_s() const { return cycles_to_s(cycle()); }
+
+  /// Calls `hook` every `period_cycles` of simulated time from `first_cycle` on, between two
+  /// instructions, from inside run_until (an empty hook removes it). The physics behind the
+  /// emulator steps from here, so whoever runs the AVR runs the twin in lock-step with it.
+  void set_periodic_hook(std::uint64_t first_cycle, std::uint64_t period_cycles,
+                         std::function<void()> hook);
 
   /// Queues bytes for UART0's receiver (through the to_firmware faults).
   void send(const std::uint8_t* bytes, std::size_t length);
@@ -118,6 +133,9 @@ class MegaSim {
   PinTrace power_;
   struct Watch;
   std::vector<Watch*> watches_;
+  std::function<void()> hook_;
+  std::uint64_t hook_next_ = 0;
+  std::uint64_t hook_period_ = 0;
 };
 
 }  // namespace braccio::mega_sim

@@ -24,3 +24,12 @@ if(TARGET braccio-mega-sim)
     BRACCIO_MEGA_SIM="$<TARGET_FILE:braccio-mega-sim>")
   add_dependencies(firmware_sim_process_test braccio-mega-sim)
 endif()
+
+if(TARGET braccio::mega_sim_physics)
+  # The twin behind the emulator: a few seconds of AVR time with physics per test, 5 s in all.
+  braccio_add_test(firmware_sim_physics_test
+    SOURCES mega_sim_physics_test.cpp
+    LIBS braccio::mega_sim_physics braccio::firmware_logic)
+  target_compile_definitions(firmware_sim_physics_test PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
+  add_dependencies(firmware_sim_physics_test braccio_firmware_avr)
+endif()

@@ -15,7 +15,8 @@ ServoActuator::ServoActuator(btMultiBody& body, int link, const model::Joint& jo
       tau_(physics.servo_time_constant_s),
       max_speed_(joint.velocity),
       max_accel_(max_acceleration),
-      step_s_(physics.step_s) {
+      step_s_(physics.step_s),
+      max_impulse_(joint.effort * physics.step_s) {
   if (!(joint.effort > 0.0) || !(joint.velocity > 0.0) || !(max_accel_ > 0.0)) {
     throw SimError("joint '" + joint.name +
                    "' needs a positive effort and velocity in its limit and a positive servo "
@@ -26,7 +27,17 @@ ServoActuator::ServoActuator(btMultiBody& body, int link, const model::Joint& jo
   target_ = body.getJointPos(link);
 }
 
+void ServoActuator::set_power(double fraction) {
+  power_ = std::clamp(fraction, 0.0, 1.0);
+  motor_.setMaxAppliedImpulse(max_impulse_ * power_);
+}
+
 void ServoActuator::update() {
+  if (power_ == 0.0) {
+    // Limp: the motor pushes nothing; once powered again it spins up from the joint's speed.
+    demand_ = body_.getJointVel(link_);
+    return;
+  }
   const double error = target_ - body_.getJointPos(link_);
   const double magnitude = std::abs(error);
   const double speed =

@@ -30,6 +30,8 @@ class ServoActuator {
   double target() const { return target_; }
   /// Before each physics step: sets the motor's speed demand from the joint's position now.
   void update();
+  /// The share of the servo's supply (0: unpowered, limp; 1: full): its torque scales with it.
+  void set_power(double fraction);
   btMultiBodyJointMotor& motor() { return motor_; }
 
  private:
@@ -40,6 +42,8 @@ class ServoActuator {
   double max_speed_;  // rad/s or m/s
   double max_accel_;  // rad/s^2 or m/s^2
   double step_s_;
+  double max_impulse_;  // at full power, per step
+  double power_ = 1.0;
   double target_ = 0.0;
   double demand_ = 0.0;  // the speed asked for at the last step
 };

@@ -116,6 +116,7 @@ struct TwinWorld::Impl {
   TwinState state;
   std::int64_t step_count = 0;
   bool faulted = false;
+  double servo_power = 1.0;
 
   Pacing pacing = Pacing::kAsFastAsPossible;
   double pace_speed = 1.0;
@@ -597,6 +598,16 @@ Expected<double, CommandRefusal> TwinWorld::apply_object_impulse(
   return unexpected(
       CommandRefusal{R::kUnknownObject, "no object named '" + std::string(object) + "'"});
 }
+
+void TwinWorld::set_servo_power(double fraction) {
+  const double clamped = std::isfinite(fraction) ? std::clamp(fraction, 0.0, 1.0) : 0.0;
+  impl_->servo_power = clamped;
+  for (const auto& servo : impl_->servos) {
+    if (servo) servo->set_power(clamped);
+  }
+}
+
+double TwinWorld::servo_power() const { return impl_->servo_power; }
 
 const model::ArmModel& TwinWorld::model() const { return impl_->model; }
 const Scene& TwinWorld::scene() const { return impl_->scene; }

@@ -80,6 +80,12 @@ class TwinWorld {
 
   void set_pacing(Pacing pacing, double speed = 1.0);
 
+  /// The servos' supply from the next step on, as a share of full power (0..1, clamped): each
+  /// servo's torque scales with it, so 0 leaves the arm limp under gravity (the shield's pin 12
+  /// low) and a soft start's duty cycle gives a weak arm. The commands are kept meanwhile.
+  void set_servo_power(double fraction);
+  double servo_power() const;
+
   /// A disturbance for tests and demos: an impulse (N s) on an object's centre, applied at the
   /// next step. Refuses an unknown object or a non-finite impulse.
   Expected<double, CommandRefusal> apply_object_impulse(std::string_view object,

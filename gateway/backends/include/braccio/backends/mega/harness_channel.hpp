@@ -1,0 +1,111 @@
+#pragma once
+// The emulator's side channel: what the twin behind braccio-mega-sim measures, one record per
+// servo frame, from the harness to the gateway over a Unix-domain SOCK_SEQPACKET socket (one
+// record per packet). Never over the serial link: a real board shares that line and has no twin.
+//
+// The record is a fixed little-endian layout (firmware/sim/HARNESS_CHANNEL.md), written by the
+// harness (encode_harness_record) and read here (decode_harness_record); both ends build from
+// this file, so they cannot drift apart.
+//
+// HarnessChannel is the gateway's reader: it connects to the socket the harness listens on,
+// keeps the latest record (its own thread reads them), and fills the measured parts of a
+// BackendState from it. Only the MegaBackend uses it, when its emulator runs with a scene.
+
+#include <Eigen/Geometry>
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "braccio/backends/backend.hpp"
+#include "braccio/model/arm_model.hpp"
+
+namespace braccio::gateway {
+
+class HarnessChannelError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct HarnessObject {
+  std::string name;                                        // the scene's, at most 63 bytes
+  Eigen::Isometry3d X_WO = Eigen::Isometry3d::Identity();  // metres, world
+  ObjectGrasp grasp = ObjectGrasp::kUnknown;
+};
+
+/// One servo frame of the twin behind the emulator.
+struct HarnessRecord {
+  static constexpr std::uint32_t kMagic = 0x31434842;  // "BHC1"
+  static constexpr std::uint16_t kVersion = 1;
+  static constexpr std::size_t kMaxObjects = 16;
+  static constexpr std::size_t kMaxFaultBytes = 240;
+
+  std::uint64_t avr_cycle = 0;  // the AVR's clock at the end of the frame (16 MHz)
+  std::uint32_t frame = 0;      // the twin's servo frames since it started
+  /// The share of the frame the servos were powered (pin 12 high): 1 powered, 0 limp.
+  double servo_power = 0.0;
+  bool pulsed = false;               // every servo pin has pulsed (else: no command yet)
+  model::ServoDegrees pulsed_deg{};  // what the pins' pulse widths meant, M1..M6
+  model::JointPositions measured = model::JointPositions::Zero();  // rad (m for the finger)
+  double gripper_opening_m = 0.0;
+  Eigen::Isometry3d X_WG = Eigen::Isometry3d::Identity();  // gripper centre
+  bool twin_ok = true;
+  std::string twin_fault;  // the twin's health fault, cut to kMaxFaultBytes
+  std::vector<HarnessObject> objects;
+};
+
+/// The record's bytes (one packet). Names and the fault are cut to their maxima; throws
+/// HarnessChannelError for more than kMaxObjects objects.
+std::vector<std::uint8_t> encode_harness_record(const HarnessRecord& record);
+/// The record in `bytes`, or why they are not one ("record of 12 bytes: expected at least 280").
+std::optional<HarnessRecord> decode_harness_record(const std::uint8_t* bytes, std::size_t length,
+                                                   std::string* why = nullptr);
+
+class HarnessChannel {
+ public:
+  /// Connects to the harness's socket; throws HarnessChannelError naming the path and why.
+  explicit HarnessChannel(const std::filesystem::path& socket_path);
+  ~HarnessChannel();
+  HarnessChannel(const HarnessChannel&) = delete;
+  HarnessChannel& operator=(const HarnessChannel&) = delete;
+
+  /// The latest record, and how long ago (wall clock) it arrived; empty before the first.
+  struct Latest {
+    HarnessRecord record;
+    std::chrono::steady_clock::duration age{};
+  };
+  std::optional<Latest> latest() const;
+  std::uint64_t records_received() const { return received_; }
+  std::uint64_t records_malformed() const { return malformed_; }
+
+  /// A record older than this means the harness has stopped reporting.
+  static constexpr std::chrono::milliseconds kStaleAfter{500};
+
+  /// Fills `state` from the latest record: measured joints (servo degrees, through the model's
+  /// calibration), the gripper's pose and opening, the objects and their grasp. A missing or
+  /// stale record, a twin fault or servos without full power make the state unhealthy (unless it
+  /// is already, with its own fault) saying which.
+  void fill(const model::ArmModel& model, BackendState& state) const;
+
+ private:
+  void read_loop();
+
+  int fd_ = -1;
+  std::filesystem::path path_;
+  mutable std::mutex mutex_;
+  std::optional<HarnessRecord> latest_;
+  std::chrono::steady_clock::time_point latest_at_{};
+  std::atomic<std::uint64_t> received_{0};
+  std::atomic<std::uint64_t> malformed_{0};
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+}  // namespace braccio::gateway

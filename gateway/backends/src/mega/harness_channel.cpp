@@ -1,0 +1,282 @@
+#include "braccio/backends/mega/harness_channel.hpp"
+
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <bit>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "braccio/model/servo_calibration.hpp"
+
+namespace braccio::gateway {
+namespace {
+
+static_assert(std::endian::native == std::endian::little,
+              "the record is little-endian and copied as such");
+static_assert(sizeof(double) == 8);
+
+constexpr std::size_t kMaxNameBytes = 63;
+// magic, version, object count, cycle, frame, flags, power, pulsed[6], measured[6], opening,
+// X_WG (7), fault length.
+constexpr std::size_t kFixedBytes = 4 + 2 + 2 + 8 + 4 + 1 + 8 + 6 * 8 + 6 * 8 + 8 + 7 * 8 + 2;
+constexpr std::size_t kObjectFixedBytes = 1 + 7 * 8 + 1;  // name length, pose, grasp
+constexpr std::uint8_t kFlagPulsed = 1;
+constexpr std::uint8_t kFlagTwinOk = 2;
+
+class Writer {
+ public:
+  template <typename T>
+  void put(T value) {
+    const auto* p = reinterpret_cast<const std::uint8_t*>(&value);
+    bytes.insert(bytes.end(), p, p + sizeof value);
+  }
+  void put_pose(const Eigen::Isometry3d& X) {
+    const Eigen::Quaterniond q(X.rotation());
+    for (double v : {X.translation().x(), X.translation().y(), X.translation().z(), q.w(), q.x(),
+                     q.y(), q.z()})
+      put(v);
+  }
+  std::vector<std::uint8_t> bytes;
+};
+
+class Reader {
+ public:
+  Reader(const std::uint8_t* bytes, std::size_t length) : p_(bytes), left_(length) {}
+  template <typename T>
+  bool get(T& value) {
+    if (left_ < sizeof value) return false;
+    std::memcpy(&value, p_, sizeof value);
+    p_ += sizeof value;
+    left_ -= sizeof value;
+    return true;
+  }
+  bool get_text(std::size_t n, std::string& out) {
+    if (left_ < n) return false;
+    out.assign(reinterpret_cast<const char*>(p_), n);
+    p_ += n;
+    left_ -= n;
+    return true;
+  }
+  bool get_pose(Eigen::Isometry3d& X) {
+    double v[7];
+    for (double& d : v) {
+      if (!get(d) || !std::isfinite(d)) return false;
+    }
+    Eigen::Quaterniond q(v[3], v[4], v[5], v[6]);
+    if (std::abs(q.norm() - 1.0) > 1e-6) return false;
+    X = Eigen::Isometry3d::Identity();
+    X.linear() = q.toRotationMatrix();
+    X.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
+    return true;
+  }
+  std::size_t left() const { return left_; }
+
+ private:
+  const std::uint8_t* p_;
+  std::size_t left_;
+};
+
+bool fail(std::string* why, const std::string& text) {
+  if (why) *why = text;
+  return false;
+}
+
+}  // namespace
+
+std::vector<std::uint8_t> encode_harness_record(const HarnessRecord& r) {
+  if (r.objects.size() > HarnessRecord::kMaxObjects) {
+    throw HarnessChannelError("a harness record holds at most " +
+                              std::to_string(HarnessRecord::kMaxObjects) + " objects, not " +
+                              std::to_string(r.objects.size()));
+  }
+  Writer w;
+  w.put(HarnessRecord::kMagic);
+  w.put(HarnessRecord::kVersion);
+  w.put(static_cast<std::uint16_t>(r.objects.size()));
+  w.put(r.avr_cycle);
+  w.put(r.frame);
+  w.put(static_cast<std::uint8_t>((r.pulsed ? kFlagPulsed : 0) | (r.twin_ok ? kFlagTwinOk : 0)));
+  w.put(r.servo_power);
+  for (double d : r.pulsed_deg) w.put(d);
+  for (int i = 0; i < model::kJointCount; ++i) w.put(r.measured[i]);
+  w.put(r.gripper_opening_m);
+  w.put_pose(r.X_WG);
+  const std::string fault = r.twin_fault.substr(0, HarnessRecord::kMaxFaultBytes);
+  w.put(static_cast<std::uint16_t>(fault.size()));
+  w.bytes.insert(w.bytes.end(), fault.begin(), fault.end());
+  for (const HarnessObject& o : r.objects) {
+    const std::string name = o.name.substr(0, kMaxNameBytes);
+    w.put(static_cast<std::uint8_t>(name.size()));
+    w.bytes.insert(w.bytes.end(), name.begin(), name.end());
+    w.put_pose(o.X_WO);
+    w.put(static_cast<std::uint8_t>(o.grasp));
+  }
+  return std::move(w.bytes);
+}
+
+std::optional<HarnessRecord> decode_harness_record(const std::uint8_t* bytes, std::size_t length,
+                                                   std::string* why) {
+  if (length < kFixedBytes) {
+    fail(why, "record of " + std::to_string(length) + " bytes: expected at least " +
+                  std::to_string(kFixedBytes));
+    return std::nullopt;
+  }
+  Reader in(bytes, length);
+  HarnessRecord r;
+  std::uint32_t magic = 0;
+  std::uint16_t version = 0, count = 0, fault_bytes = 0;
+  std::uint8_t flags = 0;
+  in.get(magic);
+  in.get(version);
+  in.get(count);
+  if (magic != HarnessRecord::kMagic || version != HarnessRecord::kVersion) {
+    char text[120];
+    std::snprintf(text, sizeof text,
+                  "magic 0x%08x version %u: expected 0x%08x version %u (braccio-mega-sim of "
+                  "another build?)",
+                  magic, version, HarnessRecord::kMagic, HarnessRecord::kVersion);
+    fail(why, text);
+    return std::nullopt;
+  }
+  if (count > HarnessRecord::kMaxObjects) {
+    fail(why,
+         std::to_string(count) + " objects: at most " + std::to_string(HarnessRecord::kMaxObjects));
+    return std::nullopt;
+  }
+  in.get(r.avr_cycle);
+  in.get(r.frame);
+  in.get(flags);
+  in.get(r.servo_power);
+  for (double& d : r.pulsed_deg) in.get(d);
+  for (int i = 0; i < model::kJointCount; ++i) in.get(r.measured[i]);
+  in.get(r.gripper_opening_m);
+  const bool numbers_ok = std::isfinite(r.servo_power) && r.servo_power >= 0.0 &&
+                          r.servo_power <= 1.0 && r.measured.allFinite() &&
+                          std::isfinite(r.gripper_opening_m);
+  if (!numbers_ok || !in.get_pose(r.X_WG)) {
+    fail(why, "a number is not finite or out of its range (power 0..1, a unit quaternion)");
+    return std::nullopt;
+  }
+  r.pulsed = (flags & kFlagPulsed) != 0;
+  r.twin_ok = (flags & kFlagTwinOk) != 0;
+  in.get(fault_bytes);
+  if (fault_bytes > HarnessRecord::kMaxFaultBytes || !in.get_text(fault_bytes, r.twin_fault)) {
+    fail(why, "the fault text's length " + std::to_string(fault_bytes) + " is past the record");
+    return std::nullopt;
+  }
+  for (std::uint16_t i = 0; i < count; ++i) {
+    HarnessObject o;
+    std::uint8_t name_bytes = 0, grasp = 0;
+    if (!in.get(name_bytes) || name_bytes > kMaxNameBytes || !in.get_text(name_bytes, o.name) ||
+        !in.get_pose(o.X_WO) || !in.get(grasp) ||
+        grasp > static_cast<std::uint8_t>(ObjectGrasp::kDropped)) {
+      fail(why, "object " + std::to_string(i) + " of " + std::to_string(count) +
+                    " is cut short or malformed");
+      return std::nullopt;
+    }
+    o.grasp = static_cast<ObjectGrasp>(grasp);
+    r.objects.push_back(std::move(o));
+  }
+  if (in.left() != 0) {
+    fail(why, std::to_string(in.left()) + " bytes past the record's end");
+    return std::nullopt;
+  }
+  return r;
+}
+
+HarnessChannel::HarnessChannel(const std::filesystem::path& socket_path) : path_(socket_path) {
+  sockaddr_un address{};
+  address.sun_family = AF_UNIX;
+  const std::string path = socket_path.string();
+  if (path.size() >= sizeof address.sun_path) {
+    throw HarnessChannelError("the harness channel's path " + path + " is longer than " +
+                              std::to_string(sizeof address.sun_path - 1) + " bytes");
+  }
+  std::memcpy(address.sun_path, path.c_str(), path.size() + 1);
+  fd_ = ::socket(AF_UNIX, SOCK_SEQPACKET | SOCK_CLOEXEC, 0);
+  if (fd_ < 0) throw HarnessChannelError(std::string("socket: ") + std::strerror(errno));
+  if (::connect(fd_, reinterpret_cast<const sockaddr*>(&address), sizeof address) != 0) {
+    const std::string reason = std::strerror(errno);
+    ::close(fd_);
+    throw HarnessChannelError("cannot connect to the emulator's side channel " + path + ": " +
+                              reason);
+  }
+  thread_ = std::thread([this] { read_loop(); });
+}
+
+HarnessChannel::~HarnessChannel() {
+  stop_ = true;
+  ::shutdown(fd_, SHUT_RDWR);  // wakes the reader's poll
+  if (thread_.joinable()) thread_.join();
+  ::close(fd_);
+}
+
+void HarnessChannel::read_loop() {
+  std::vector<std::uint8_t> buffer(8192);
+  while (!stop_) {
+    pollfd p{fd_, POLLIN, 0};
+    const int ready = ::poll(&p, 1, 100);
+    if (ready < 0 && errno == EINTR) continue;
+    if (ready <= 0) continue;
+    const ssize_t n = ::recv(fd_, buffer.data(), buffer.size(), MSG_DONTWAIT | MSG_TRUNC);
+    if (n < 0 && (errno == EAGAIN || errno == EINTR)) continue;
+    if (n <= 0) return;  // the harness closed it: records go stale, fill() says so
+    std::string why;
+    auto record = static_cast<std::size_t>(n) <= buffer.size()
+                      ? decode_harness_record(buffer.data(), static_cast<std::size_t>(n), &why)
+                      : std::nullopt;
+    if (!record) {
+      ++malformed_;
+      continue;
+    }
+    ++received_;
+    std::lock_guard lock(mutex_);
+    latest_ = std::move(*record);
+    latest_at_ = std::chrono::steady_clock::now();
+  }
+}
+
+std::optional<HarnessChannel::Latest> HarnessChannel::latest() const {
+  std::lock_guard lock(mutex_);
+  if (!latest_) return std::nullopt;
+  return Latest{*latest_, std::chrono::steady_clock::now() - latest_at_};
+}
+
+void HarnessChannel::fill(const model::ArmModel& model, BackendState& state) const {
+  const auto latest = this->latest();
+  auto unhealthy = [&](const std::string& why) {
+    if (!state.healthy) return;
+    state.healthy = false;
+    state.fault = why;
+  };
+  if (!latest) {
+    unhealthy("the emulator's twin has reported nothing yet on " + path_.string());
+    return;
+  }
+  const HarnessRecord& r = latest->record;
+  state.measured = model::joints_to_servo(model, r.measured);
+  state.gripper_opening_m = r.gripper_opening_m;
+  state.X_WG = r.X_WG;
+  state.objects.clear();
+  for (const HarnessObject& o : r.objects) state.objects.push_back({o.name, o.X_WO, o.grasp});
+  const auto age_ms = std::chrono::duration_cast<std::chrono::milliseconds>(latest->age).count();
+  if (latest->age > kStaleAfter) {
+    unhealthy("the emulator's twin has reported nothing for " + std::to_string(age_ms) + " ms");
+  } else if (!r.twin_ok) {
+    unhealthy("the emulator's twin has faulted: " + r.twin_fault);
+  } else if (r.servo_power < 0.999) {
+    char text[160];
+    std::snprintf(text, sizeof text,
+                  "the servos were powered for %.0f %% of the last frame (pin 12 low: the arm is "
+                  "limp or weak)",
+                  100.0 * r.servo_power);
+    unhealthy(text);
+  }
+}
+
+}  // namespace braccio::gateway
