@@ -17,6 +17,13 @@
 // SUBSCRIBE at QoS 0, PUBLISH at QoS 0) rather than libmosquitto: libmosquitto wants a
 // struct and a loop per connection, while this lets both servers' subscribers run in the very
 // same epoll loop with the same parser, so that the difference measured is the servers'.
+//
+// In the gateway's run, --ws-pages WebSocket clients of its web port's /api (default 200, as
+// many dashboards, Beast on one io thread on the clients' CPU) subscribe at --ws-rate (20 Hz,
+// the dashboard's rate) while the N TCP clients are measured; their row ("gw-ws") counts the
+// same way, over a window that starts --seconds' warm-up after they are all subscribed and
+// lasts one second longer than the TCP one, so that it covers it. They need a config with the
+// web port on (twin.yaml, the default, has it at port 0); --ws-pages 0 leaves them out.
 
 #include <sys/epoll.h>
 
@@ -28,7 +35,16 @@
 #include <memory>
 #include <sstream>
 
+#include <utility>  // before Asio: 1.74's awaitable.hpp uses std::exchange without it
+
 #include <CLI/CLI.hpp>
+#include <boost/asio/co_spawn.hpp>
+#include <boost/asio/detached.hpp>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/use_awaitable.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/websocket.hpp>
 
 #include "bench_support.hpp"
 #include "braccio/api.hpp"
@@ -294,6 +310,169 @@ void print_row(const char* who, const Result& r) {
   std::fflush(stdout);
 }
 
+// --- WebSocket pages ------------------------------------------------------------------------
+
+/// GatewayChild, and the second line too, "web listening on ADDRESS:PORT" (with `web`).
+class GatewayWithWeb {
+ public:
+  GatewayWithWeb(const std::string& exe, const std::string& config, int cpu, bool web)
+      : child_({exe, "--config", config, "--port", "0", "--log-level", "warn"}, cpu) {
+    port_ =
+        port_of(child_.read_line(), "listening on ", "braccio-gateway (" + exe + ") did not start");
+    if (!web) return;
+    // A config without the web port prints no second line: do not wait for it for ever.
+    std::atomic<bool> read{false};
+    std::thread watchdog([&] {
+      for (int i = 0; i < 1000 && !read; ++i)
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      if (!read) kill(child_.pid(), SIGTERM);
+    });
+    const std::string line = child_.read_line();
+    read = true;
+    watchdog.join();
+    web_port_ = port_of(line, "web listening on ",
+                        "no web port: the config (" + config +
+                            ") needs web.enabled: true (twin.yaml has it), or give --ws-pages 0");
+  }
+  std::uint16_t port() const { return port_; }
+  std::uint16_t web_port() const { return web_port_; }
+  pid_t pid() const { return child_.pid(); }
+  void stop() { child_.stop(); }
+
+ private:
+  static std::uint16_t port_of(const std::string& line, const std::string& prefix,
+                               const std::string& why) {
+    const auto colon = line.rfind(':');
+    if (line.rfind(prefix, 0) != 0 || colon == std::string::npos)
+      throw std::runtime_error(why + ": '" + line + "'");
+    return static_cast<std::uint16_t>(std::stoi(line.substr(colon + 1)));
+  }
+  ChildProcess child_;
+  std::uint16_t port_ = 0;
+  std::uint16_t web_port_ = 0;
+};
+
+/// `pages` WebSocket clients of /api, each with Hello and Subscribe(rate_hz) as the dashboard
+/// sends them, on their own io thread. The constructor returns once all are subscribed; the
+/// window starts warmup_s later; result() stops them and counts as run_clients does.
+class WsPages {
+ public:
+  WsPages(std::uint16_t port, std::size_t pages, unsigned rate_hz, double warmup_s, double window_s,
+          int cpu)
+      : pages_(pages), rate_hz_(rate_hz), window_s_(window_s), conns_(pages) {
+    v1::ClientMessage hello;
+    hello.set_request_id(1);
+    hello.mutable_hello()->set_client_name("fanout-ws");
+    hello.mutable_hello()->set_protocol_version(1);
+    v1::ClientMessage subscribe;
+    subscribe.set_request_id(2);
+    subscribe.mutable_subscribe()->set_rate_hz(rate_hz);
+    hello_ = hello.SerializeAsString();
+    subscribe_ = subscribe.SerializeAsString();
+    lat_ms_.reserve(
+        static_cast<std::size_t>(static_cast<double>(pages) * rate_hz * (window_s + 2)));
+    for (std::size_t i = 0; i < pages; ++i) {
+      boost::asio::co_spawn(ioc_, page(i, port), [this](std::exception_ptr e) {
+        if (e) ++failed_;
+        if (++finished_ == pages_) ioc_.stop();
+      });
+    }
+    thread_ = std::thread([this, cpu] {
+      pin_to_cpu(cpu);
+      ioc_.run();
+    });
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    while (subscribed_ + failed_ < pages_ && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    const std::uint64_t t0 = unix_ns() + static_cast<std::uint64_t>(warmup_s * 1e9);
+    t1_ = t0 + static_cast<std::uint64_t>((window_s_ + 1.0) * 1e9);
+    t0_ = t0;
+  }
+  ~WsPages() {
+    ioc_.stop();
+    if (thread_.joinable()) thread_.join();
+  }
+
+  Result result() {
+    while (unix_ns() < t1_) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    // Each page ends at its first frame past the window; one that gets none is stopped here.
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+    while (finished_ < pages_ && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    ioc_.stop();
+    thread_.join();
+    Result r;
+    r.n = pages_;
+    const auto per_page = static_cast<std::uint64_t>((window_s_ + 1.0) * rate_hz_);
+    r.expected = per_page * pages_;
+    for (const Conn& c : conns_) {
+      if (c.received > 0) ++r.connected;
+      r.frames += c.received;
+      r.missed += c.gaps;
+      r.dups += c.dups;
+      r.worst_client_missed = std::max(r.worst_client_missed, c.gaps);
+      if (c.received + 2 < per_page) ++r.short_clients;
+    }
+    std::vector<double> lat(lat_ms_.begin(), lat_ms_.end());
+    r.p50_ms = percentile(lat, 50);
+    r.p99_ms = percentile(lat, 99);
+    r.p999_ms = percentile(lat, 99.9);
+    r.max_ms = lat.empty() ? 0.0 : lat.back();
+    if (failed_ > 0)
+      std::printf("  gw-ws: %zu pages failed to connect or were closed\n", failed_.load());
+    return r;
+  }
+
+ private:
+  boost::asio::awaitable<void> page(std::size_t i, std::uint16_t port) {
+    namespace asio = boost::asio;
+    namespace beast = boost::beast;
+    beast::websocket::stream<beast::tcp_stream> ws(co_await asio::this_coro::executor);
+    co_await beast::get_lowest_layer(ws).async_connect(
+        asio::ip::tcp::endpoint(asio::ip::address_v4::loopback(), port), asio::use_awaitable);
+    beast::get_lowest_layer(ws).socket().set_option(asio::ip::tcp::no_delay(true));
+    co_await ws.async_handshake("127.0.0.1", "/api", asio::use_awaitable);
+    ws.binary(true);
+    co_await ws.async_write(asio::buffer(hello_), asio::use_awaitable);
+    co_await ws.async_write(asio::buffer(subscribe_), asio::use_awaitable);
+    ++subscribed_;
+    Conn& c = conns_[i];
+    beast::flat_buffer buffer;
+    while (true) {
+      co_await ws.async_read(buffer, asio::use_awaitable);
+      const std::uint64_t now = unix_ns();
+      const auto* p = static_cast<const unsigned char*>(buffer.cdata().data());
+      const TelemetryStamp s = telemetry_stamp(p, p + buffer.size());
+      buffer.consume(buffer.size());
+      if (!s.ok) continue;
+      if (now >= t1_) break;
+      if (now >= t0_) {
+        ++c.received;
+        if (c.last_seq != 0) {
+          if (s.seq > c.last_seq + 1) c.gaps += s.seq - c.last_seq - 1;
+          if (s.seq <= c.last_seq) ++c.dups;
+        }
+        lat_ms_.push_back(static_cast<float>(static_cast<double>(now - s.sent_unix_ns) * 1e-6));
+      }
+      c.last_seq = s.seq;
+    }
+  }
+
+  std::size_t pages_;
+  unsigned rate_hz_;
+  double window_s_;
+  std::string hello_, subscribe_;
+  std::vector<Conn> conns_;  // only the counters: the io thread owns the sockets
+  std::vector<float> lat_ms_;
+  boost::asio::io_context ioc_{1};
+  std::thread thread_;
+  std::atomic<std::uint64_t> t0_{~std::uint64_t{0}};
+  std::atomic<std::uint64_t> t1_{~std::uint64_t{0}};
+  std::atomic<std::size_t> subscribed_{0};
+  std::atomic<std::size_t> failed_{0};
+  std::atomic<std::size_t> finished_{0};
+};
+
 /// Keeps the twin busy: JointMoves of the base back and forth, queued until the queue is full.
 void top_up_jobs(Client& c) {
   const v1::Limits& l = c.welcome().limits();
@@ -334,6 +513,12 @@ int main(int argc, char** argv) {
   app.add_option("--gateway", gateway_exe, "braccio-gateway executable");
   app.add_option("--config", config, "gateway config");
   app.add_option("--mosquitto", mosquitto_exe, "mosquitto executable");
+  std::size_t ws_pages = 200;
+  unsigned ws_rate_hz = 20;
+  app.add_option("--ws-pages", ws_pages,
+                 "WebSocket pages beside the gateway's TCP clients (0: none)");
+  app.add_option("--ws-rate", ws_rate_hz, "the pages' telemetry rate, Hz")
+      ->check(CLI::Range(1, 100));
   CLI11_PARSE(app, argc, argv);
   mqtt = !no_mqtt;
 
@@ -352,7 +537,10 @@ int main(int argc, char** argv) {
         idle ? "idle" : "running JointMoves (realtime pacing)");
     std::printf("gateway: %s --config %s\n", gateway_exe.c_str(), config.c_str());
 
-    GatewayChild gw(gateway_exe, config, server_cpu);
+    GatewayWithWeb gw(gateway_exe, config, server_cpu, ws_pages > 0);
+    if (ws_pages > 0)
+      std::printf("web port %u: %zu WebSocket pages at %u Hz beside the TCP clients (gw-ws)\n",
+                  gw.web_port(), ws_pages, ws_rate_hz);
     auto control = Client::connect("127.0.0.1", gw.port(), "fanout-bench-control");
     control->subscribe(kRateHz);
     auto sample_t = control->next_telemetry(std::chrono::seconds(5));
@@ -391,8 +579,16 @@ int main(int argc, char** argv) {
     std::map<std::size_t, std::pair<Result, Result>> results;
     for (std::size_t n : ns) {
       if (!idle) top_up_jobs(*control);
+      std::unique_ptr<WsPages> pages;
+      if (ws_pages > 0)
+        pages = std::make_unique<WsPages>(gw.web_port(), ws_pages, ws_rate_hz, warmup_s, window_s,
+                                          client_cpu);
       Result g = run_clients(Protocol::kGateway, gw.port(), n, warmup_s, window_s);
       print_row("gateway", g);
+      if (pages) {
+        print_row("gw-ws", pages->result());
+        pages.reset();
+      }
       std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // let it close the sessions
       Result m;
       if (mqtt) {
