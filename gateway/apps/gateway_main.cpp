@@ -1,6 +1,7 @@
 // braccio-gateway: the gateway server.
 //
 //   braccio-gateway --config assets/config/twin.yaml [--port N] [--log-level LEVEL]
+//   braccio-gateway --hash-token < token-file   # prints the token's sha256 for auth.tokens
 //
 // Once it listens it prints one line to stdout, "listening on ADDRESS:PORT" (with the port the
 // OS chose for --port 0), so that a test or a script can start it and read where it is; with
@@ -17,12 +18,15 @@
 #include <csignal>
 #include <cstdio>
 #include <exception>
+#include <iostream>
 #include <memory>
+#include <string>
 #include <utility>  // before Asio: 1.74's awaitable.hpp uses std::exchange without it
 
 #include "braccio/api/protocol.hpp"
 #include "braccio/backends/backend_factory.hpp"
 #include "braccio/model/arm_model.hpp"
+#include "braccio/server/auth.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/server.hpp"
 
@@ -53,12 +57,29 @@ int main(int argc, char** argv) {
   std::string config_path;
   int port = -1;
   std::string log_level;
-  app.add_option("--config", config_path, "the gateway's YAML config (assets/config/twin.yaml)")
-      ->required();
+  bool hash_token = false;
+  app.add_option("--config", config_path, "the gateway's YAML config (assets/config/twin.yaml)");
+  // From stdin, never the command line: a command line is visible to every user in ps.
+  app.add_flag("--hash-token", hash_token,
+               "read a token from stdin (its first line) and print its sha256 for auth.tokens");
   app.add_option("--port", port, "listen on this port instead of the config's (0 = any free port)")
       ->check(CLI::Range(0, 65535));
   app.add_option("--log-level", log_level, "override the config's log.level");
   CLI11_PARSE(app, argc, argv);
+  if (hash_token) {
+    std::string token;
+    std::getline(std::cin, token);
+    if (token.empty()) {
+      std::fprintf(stderr, "--hash-token: no token on stdin (give it as its first line)\n");
+      return 1;
+    }
+    std::printf("%s\n", gateway::hex_of(gateway::sha256_of(token)).c_str());
+    return 0;
+  }
+  if (config_path.empty()) {
+    std::fprintf(stderr, "--config is required (assets/config/twin.yaml, for example)\n");
+    return 1;
+  }
 
   spdlog::set_default_logger(spdlog::stderr_color_mt("gateway"));
   try {
@@ -74,6 +95,12 @@ int main(int argc, char** argv) {
     }
     spdlog::set_level(spdlog::level::from_str(config.log_level));
     raise_open_file_limit();
+    if (!config.token.empty())
+      spdlog::warn(
+          "{}: auth.token is deprecated (a token in plain text): it is one admin token "
+          "named 'admin'; write auth.tokens: [{{name: admin, role: admin, sha256: ...}}] "
+          "(braccio-gateway --hash-token prints the hash)",
+          config_path);
 
     const model::ArmModel arm = model::ArmModel::load(config.arm.urdf);
     std::unique_ptr<gateway::Backend> backend;

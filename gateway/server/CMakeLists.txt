@@ -1,7 +1,9 @@
 # server: config, acceptor and assembly, hub, peers (TCP and WebSocket sessions), dispatch,
 # telemetry, the static files of web/.
+find_package(OpenSSL REQUIRED)  # SHA-256 of the tokens, TLS
 braccio_room(server
   SOURCES
+    src/auth.cpp
     src/config.cpp
     src/hub.cpp
     src/outbound_queue.cpp
@@ -11,7 +13,7 @@ braccio_room(server
     src/telemetry.cpp
     src/server.cpp
   PUBLIC braccio::jobs braccio::api braccio::backends Boost::headers Threads::Threads
-  PRIVATE spdlog::spdlog)
+  PRIVATE spdlog::spdlog OpenSSL::Crypto)
 # The page's files, served by default from the source tree (web.root in the config overrides).
 target_compile_definitions(braccio_server PUBLIC
   BRACCIO_DEFAULT_WEB_ROOT="${PROJECT_SOURCE_DIR}/web")

@@ -21,3 +21,8 @@ braccio_add_test(gateway_test
 braccio_add_test(web_session_test
   SOURCES web_session_test.cpp
   LIBS braccio::backends braccio::server)
+
+# Roles, tokens and the brake on guessing, against a real Server on real sockets.
+braccio_add_test(auth_test
+  SOURCES auth_test.cpp
+  LIBS braccio::backends braccio::server)

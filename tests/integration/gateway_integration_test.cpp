@@ -575,24 +575,17 @@ TEST_P(Gateway, AHelloWithoutTheConfiguredTokenIsRefusedAsUnauthenticated) {
       EXPECT_EQ(e.error().field(), "hello.token");
     }
   }
-  {  // A refused Hello leaves the session unwelcomed: nothing else is served on it.
+  {  // A refused Hello is answered, then the connection is closed: no second guess on it.
     RawConnection raw(gateway_->port());
     raw.hello("raw", 1, "wrong");
     auto refused = raw.receive();
     ASSERT_TRUE(refused && refused->has_error());
     EXPECT_EQ(refused->error().code(), v1::UNAUTHENTICATED);
     EXPECT_EQ(refused->request_id(), 1u);
-    v1::ClientMessage ping;
-    ping.set_request_id(2);
-    ping.mutable_ping();
-    raw.send(ping);
-    auto later = raw.receive();
-    ASSERT_TRUE(later && later->has_error());
-    EXPECT_EQ(later->error().code(), v1::HELLO_REQUIRED);
-    raw.hello("raw", 1, "s3cret");
-    auto welcome = raw.receive();
-    ASSERT_TRUE(welcome);
-    EXPECT_TRUE(welcome->has_welcome()) << welcome->DebugString();
+    auto goodbye = raw.receive();
+    ASSERT_TRUE(goodbye && goodbye->has_goodbye());
+    EXPECT_EQ(goodbye->goodbye().reason().code(), v1::UNAUTHENTICATED);
+    EXPECT_TRUE(raw.closed_by_peer()) << "the Goodbye is the last message";
   }
   o.token = "s3cret";
   auto c = Client::connect(o);

@@ -1,5 +1,6 @@
 #include "braccio/server/config.hpp"
 
+#include <algorithm>
 #include <boost/asio/ip/address.hpp>
 #include <fstream>
 #include <limits>
@@ -69,6 +70,63 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   if (m.frame_timeout_s > 3600.0) r.fail(p + "frame_timeout_s", "must be at most 3600 s");
 }
 
+void read_auth(const ConfigReader& r, const YAML::Node& auth, Config& c) {
+  const std::string p = "auth.";
+  r.only_keys(auth, p, {"tokens", "token"});
+  c.token = r.text_or(auth, "token", p, "");
+  const YAML::Node list = r.at(auth, "tokens", p);
+  if (list && !list.IsNull() && !list.IsSequence())
+    r.fail(p + "tokens", "expected a list of {name, role, sha256}");
+  if (!c.token.empty() && list && list.size() > 0)
+    r.fail(p + "token",
+           "give auth.tokens or the deprecated auth.token, not both: auth.token is one admin "
+           "token; write it as {name: admin, role: admin, sha256: ...} in auth.tokens");
+  for (std::size_t i = 0; list && i < list.size(); ++i) {
+    const std::string at = p + "tokens[" + std::to_string(i) + "].";
+    const YAML::Node t = list[i];
+    if (!t.IsMap()) r.fail(at.substr(0, at.size() - 1), "expected a mapping {name, role, sha256}");
+    r.only_keys(t, at, {"name", "role", "sha256"});
+    AccessToken token;
+    token.name = r.text(t, "name", at);
+    if (token.name.empty() || token.name.size() > 64 ||
+        !std::all_of(token.name.begin(), token.name.end(),
+                     [](char ch) { return ch > ' ' && ch < 127; }))
+      r.fail(at + "name", "'" + token.name +
+                              "' is not a name: give 1..64 printable ASCII characters, no spaces");
+    const std::string role = r.text(t, "role", at);
+    const std::optional<Role> parsed = parse_role(role);
+    if (!parsed) r.fail(at + "role", "'" + role + "' is not a role: use observer, operator, admin");
+    token.role = *parsed;
+    const std::string hex = r.text(t, "sha256", at);
+    const std::optional<TokenDigest> digest = digest_from_hex(hex);
+    if (!digest)
+      r.fail(at + "sha256",
+             "expected the token's SHA-256 as 64 hex digits (braccio-gateway --hash-token "
+             "prints it), not the token itself");
+    token.sha256 = *digest;
+    for (const AccessToken& other : c.tokens) {
+      if (other.name == token.name)
+        r.fail(at + "name", "'" + token.name + "' names two tokens: each needs its own name");
+      if (other.sha256 == token.sha256)
+        r.fail(at + "sha256", "the same hash as the token '" + other.name +
+                                  "': two names for one token would make the identity ambiguous");
+    }
+    c.tokens.push_back(std::move(token));
+  }
+  if (!c.token.empty()) c.tokens.push_back(AccessToken{"admin", Role::kAdmin, sha256_of(c.token)});
+}
+
+void read_tls(const ConfigReader& r, const YAML::Node& tls, const std::filesystem::path& base_dir,
+              TlsConfig& out) {
+  const std::string p = "listen.tls.";
+  r.only_keys(tls, p, {"cert", "key"});
+  for (const char* key : {"cert", "key"}) {
+    const std::string file = r.text(tls, key, p);
+    if (file.empty()) r.fail(p + key, "must name a PEM file");
+    (std::string_view(key) == "cert" ? out.cert : out.key) = resolve(base_dir, file);
+  }
+}
+
 // A host name would be resolved at every start and could bind a surprise interface.
 void check_ip_address(const ConfigReader& r, const std::string& key, const std::string& value) {
   boost::system::error_code ec;
@@ -131,15 +189,14 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
   }
   r.only_keys(root, "", {"listen", "auth", "log", "arm", "backend", "limits", "web", "journal"});
   if (const YAML::Node listen = r.section(root, "listen", "")) {
-    r.only_keys(listen, "listen.", {"address", "port"});
+    r.only_keys(listen, "listen.", {"address", "port", "tls"});
     c.listen_address = r.text_or(listen, "address", "listen.", c.listen_address);
     check_ip_address(r, "listen.address", c.listen_address);
     c.port = static_cast<std::uint16_t>(r.integer_or(listen, "port", "listen.", c.port, 0, 65535));
+    if (const YAML::Node tls = r.section(listen, "tls", "listen."))
+      read_tls(r, tls, base_dir, c.tls);
   }
-  if (const YAML::Node auth = r.section(root, "auth", "")) {
-    r.only_keys(auth, "auth.", {"token"});
-    c.token = r.text_or(auth, "token", "auth.", "");
-  }
+  if (const YAML::Node auth = r.section(root, "auth", "")) read_auth(r, auth, c);
   if (const YAML::Node log = r.section(root, "log", "")) {
     r.only_keys(log, "log.", {"level"});
     c.log_level = r.text_or(log, "level", "log.", c.log_level);

@@ -10,6 +10,50 @@
 #include "braccio/server/telemetry.hpp"
 
 namespace braccio::gateway {
+namespace {
+
+// What each request needs; Hello and a message with no body need nothing.
+std::optional<Role> role_needed(v1::ClientMessage::BodyCase body) {
+  switch (body) {
+    case v1::ClientMessage::kSubmitJob:
+    case v1::ClientMessage::kCancelJob:  // its own jobs; anyone's needs admin (below)
+    case v1::ClientMessage::kEstop:
+      return Role::kOperator;
+    case v1::ClientMessage::kResetEstop:
+      return Role::kAdmin;
+    case v1::ClientMessage::kGetJob:
+    case v1::ClientMessage::kListJobs:
+    case v1::ClientMessage::kSubscribe:
+    case v1::ClientMessage::kUnsubscribe:
+    case v1::ClientMessage::kPing:
+      return Role::kObserver;
+    case v1::ClientMessage::kHello:
+    case v1::ClientMessage::BODY_NOT_SET:
+      break;
+  }
+  return std::nullopt;
+}
+
+const char* request_name(v1::ClientMessage::BodyCase body) {
+  switch (body) {
+    case v1::ClientMessage::kSubmitJob:
+      return "submit_job";
+    case v1::ClientMessage::kCancelJob:
+      return "cancel_job";
+    case v1::ClientMessage::kEstop:
+      return "estop";
+    case v1::ClientMessage::kResetEstop:
+      return "reset_estop";
+    default:
+      return "this request";
+  }
+}
+
+// A peer may pile up requests behind a held Hello; past this many it is not worth keeping.
+constexpr std::size_t kMaxHeldMessages = 64;
+
+}  // namespace
+
 Dispatcher::Dispatcher(boost::asio::io_context& io, const Config& config, JobEngine& engine,
                        Hub& hub, v1::Welcome welcome, std::function<void()> on_jobs_changed)
     : io_(io),
@@ -23,12 +67,116 @@ void Dispatcher::closed(Peer& peer) {
   // Posted: a peer closes from inside the hub's loops.
   boost::asio::post(io_, [this, id = peer.id(), alive = std::weak_ptr<bool>(alive_)] {
     if (!alive.lock()) return;
+    sessions_.erase(id);
+    held_.erase(id);
     hub_.remove(id);
     spdlog::debug("session {} closed; {} open", id, hub_.peer_count());
   });
 }
 
+const std::string& Dispatcher::identity_of(const Peer& peer) const {
+  const auto it = sessions_.find(peer.id());
+  return it == sessions_.end() ? peer.name() : it->second.identity;
+}
+
+bool Dispatcher::hold_if_throttled(Peer& peer, const v1::ClientMessage& m) {
+  if (auto held = held_.find(peer.id()); held != held_.end()) {
+    if (held->second.messages.size() < kMaxHeldMessages) held->second.messages.push_back(m);
+    return true;
+  }
+  if (m.body_case() != v1::ClientMessage::kHello || config_.tokens.empty() ||
+      releasing_ == peer.id())
+    return false;
+  const auto now = HelloThrottle::Clock::now();
+  const auto turn = throttle_.admit_at(host_of(peer.address()), now);
+  if (turn <= now) return false;
+  // Checked later, on a timer: the io thread goes on serving everyone else meanwhile.
+  HeldHello& held = held_[peer.id()];
+  held.messages.push_back(m);
+  held.timer = std::make_unique<boost::asio::steady_timer>(io_, turn);
+  held.timer->async_wait(
+      [this, id = peer.id(), alive = std::weak_ptr<bool>(alive_)](boost::system::error_code ec) {
+        if (!ec && alive.lock()) release_held(id);
+      });
+  spdlog::info("session {} ({}): Hello held {} ms (wrong tokens from this address)", peer.id(),
+               peer.address(),
+               std::chrono::duration_cast<std::chrono::milliseconds>(turn - now).count());
+  return true;
+}
+
+void Dispatcher::release_held(std::uint64_t peer_id) {
+  auto it = held_.find(peer_id);
+  if (it == held_.end()) return;
+  std::deque<v1::ClientMessage> messages = std::move(it->second.messages);
+  held_.erase(it);
+  const std::shared_ptr<Peer> peer = hub_.find(peer_id);
+  releasing_ = peer_id;
+  for (const v1::ClientMessage& m : messages) {
+    if (!peer || peer->closed()) break;
+    handle(*peer, m);
+  }
+  releasing_ = 0;
+}
+
+void Dispatcher::hello(Peer& peer, const v1::Hello& h, v1::ServerMessage& out) {
+  Session session{Role::kAdmin, h.client_name().empty() ? peer.address() : h.client_name()};
+  if (!config_.tokens.empty()) {
+    const std::string host = host_of(peer.address());
+    const AccessToken* token = find_token(config_.tokens, h.token());
+    if (!token) {
+      throttle_.failed(host, HelloThrottle::Clock::now());
+      spdlog::warn("session {} ({}): a Hello with a wrong token, closing", peer.id(),
+                   peer.address());
+      const v1::Error refused = make_error(
+          v1::UNAUTHENTICATED,
+          std::string(h.token().empty() ? "hello.token is empty" : "hello.token is not one") +
+              " of this gateway's tokens (auth.tokens): the connection is closed, and Hellos "
+              "from this address are answered more slowly after each wrong token",
+          "hello.token");
+      *out.mutable_error() = refused;
+      peer.send(wire_frame_of(out));
+      peer.goodbye(refused);
+      out.Clear();
+      return;
+    }
+    throttle_.succeeded(host);
+    session = Session{token->role, token->name};
+  }
+  peer.set_welcomed(h.client_name());
+  *out.mutable_welcome() = welcome_;
+  out.mutable_welcome()->set_session_id(peer.id());
+  out.mutable_welcome()->set_role(to_wire(session.role));
+  out.mutable_welcome()->set_identity(session.identity);
+  spdlog::info("session {}: hello from {} ({}) as {}, {}", peer.id(), h.client_name(),
+               peer.address(), session.identity, role_name(session.role));
+  sessions_[peer.id()] = std::move(session);
+}
+
+bool Dispatcher::permitted(const Peer& peer, const v1::ClientMessage& m, v1::ServerMessage& out) {
+  const std::optional<Role> needed = role_needed(m.body_case());
+  const auto it = sessions_.find(peer.id());
+  if (!needed || it == sessions_.end()) return true;
+  const Session& s = it->second;
+  std::string why;
+  if (s.role < *needed) {
+    why = std::string(request_name(m.body_case())) + " needs the " +
+          std::string(role_name(*needed)) + " role";
+  } else if (m.body_case() == v1::ClientMessage::kCancelJob && s.role < Role::kAdmin) {
+    // An operator cancels its own jobs only; an unknown id is the engine's to answer.
+    auto job = engine_.get(m.cancel_job().job_id());
+    if (job && job->submitted_by() != s.identity)
+      why = "job " + std::to_string(job->job_id()) + " was submitted by '" + job->submitted_by() +
+            "': cancelling another's job needs the admin role";
+  }
+  if (why.empty()) return true;
+  *out.mutable_error() =
+      make_error(v1::PERMISSION_DENIED,
+                 why + "; this session is '" + s.identity + "', " + std::string(role_name(s.role)));
+  return false;
+}
+
 void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
+  if (hold_if_throttled(peer, m)) return;
   v1::ServerMessage out;
   out.set_request_id(m.request_id());
   auto error = [&](v1::ErrorCode code, std::string message, std::string field = {}) {
@@ -40,6 +188,7 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
     error(v1::HELLO_REQUIRED, "send Hello (with protocol_version 1) before any other request");
     return send();
   }
+  if (!permitted(peer, m, out)) return send();
   switch (m.body_case()) {
     case v1::ClientMessage::kHello: {
       const v1::Hello& h = m.hello();
@@ -53,14 +202,9 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
               "hello.client_name is " + std::to_string(h.client_name().size()) +
                   " bytes: give at most " + std::to_string(kMaxClientNameBytes),
               "hello.client_name");
-      } else if (!config_.token.empty() && h.token() != config_.token) {
-        error(v1::UNAUTHENTICATED, "hello.token does not match the gateway's auth.token",
-              "hello.token");
       } else {
-        peer.set_welcomed(h.client_name());
-        *out.mutable_welcome() = welcome_;
-        out.mutable_welcome()->set_session_id(peer.id());
-        spdlog::info("session {}: hello from {} ({})", peer.id(), peer.name(), peer.address());
+        hello(peer, h, out);
+        if (out.body_case() == v1::ServerMessage::BODY_NOT_SET) return;  // refused and closed
       }
       break;
     }
@@ -72,7 +216,7 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
       // Answered once planned, perhaps after this peer's later requests (request_id pairs
       // them); the io thread goes on meanwhile.
       engine_.submit(
-          m.submit_job().spec(), peer.name(), peer.id(),
+          m.submit_job().spec(), identity_of(peer), peer.id(),
           [this, peer_id = peer.id(), request_id = m.request_id(),
            alive = std::weak_ptr<bool>(alive_)](const v1::SubmitJobReply& reply) {
             if (!alive.lock()) return;
@@ -86,7 +230,7 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
       return;
     }
     case v1::ClientMessage::kCancelJob: {
-      auto r = engine_.cancel(m.cancel_job().job_id(), peer.name());
+      auto r = engine_.cancel(m.cancel_job().job_id(), identity_of(peer));
       if (r) {
         *out.mutable_job() = *r;
       } else {
@@ -130,12 +274,12 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
       break;
     }
     case v1::ClientMessage::kEstop:
-      engine_.estop(m.estop().reason(), peer.name());
+      engine_.estop(m.estop().reason(), identity_of(peer));
       on_jobs_changed_();
       out.mutable_ack();
       break;
     case v1::ClientMessage::kResetEstop:
-      engine_.reset_estop(peer.name());
+      engine_.reset_estop(identity_of(peer));
       on_jobs_changed_();
       out.mutable_ack();
       break;

@@ -91,6 +91,19 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
       throw std::runtime_error("cannot " + where + " (" + keys + "): " + ec.message());
     }
   };
+  // An open gateway (no tokens) lets anyone who reaches it move the arm: the loopback only.
+  const auto refuse_open = [&](const std::string& address_text, const std::string& key) {
+    boost::system::error_code ec;
+    const asio::ip::address address = asio::ip::make_address(address_text, ec);
+    if (config.tokens.empty() && !ec && !address.is_loopback())
+      throw std::runtime_error(
+          key + " is " + address_text +
+          ", not a loopback address, and auth.tokens is empty: anyone who can reach it could "
+          "move the arm. Give auth.tokens ({name, role, sha256}; braccio-gateway --hash-token "
+          "prints a token's sha256) or listen on 127.0.0.1");
+  };
+  refuse_open(config.listen_address, "listen.address");
+  if (config.web.enabled) refuse_open(config.web.address, "web.address");
   bind(acceptor_, config.listen_address, config.port, "listen: in the config, or --port");
   if (config.web.enabled)
     bind(web_acceptor_, config.web.address, config.web.port, "web: in the config");

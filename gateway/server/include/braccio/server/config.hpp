@@ -4,7 +4,8 @@
 // relative to the file's directory. Loading throws ConfigError naming the file, the key and
 // what is allowed; keys not given take the defaults below.
 //
-//   listen: {address, port}   auth: {token}   log: {level}
+//   listen: {address, port, tls: {cert, key}}   auth: {tokens: [{name, role, sha256}]}
+//   log: {level}
 //   arm: {urdf}               the arm, shared by every backend and the planner
 //   backend: {kind, twin: {...}}   parsed by the backends (backend_config.hpp)
 //   limits: {...}             below
@@ -17,6 +18,7 @@
 #include <string_view>
 
 #include "braccio/backends/backend_config.hpp"
+#include "braccio/server/auth.hpp"
 
 namespace braccio::gateway {
 
@@ -61,11 +63,21 @@ struct JournalConfig {
   std::filesystem::path file() const { return state_dir / "journal.sqlite3"; }
 };
 
+// TLS on the API's TCP port (the web port stays plain: put a TLS proxy before it if needed).
+struct TlsConfig {
+  std::filesystem::path cert;  // PEM: the server's certificate, then any intermediates
+  std::filesystem::path key;   // PEM: its private key
+  bool enabled() const { return !cert.empty(); }
+};
+
 struct Config {
   std::filesystem::path source;  // the file, for messages
   std::string listen_address = "127.0.0.1";
   std::uint16_t port = 7447;
-  std::string token;               // empty: no token required
+  TlsConfig tls;      // listen.tls; off unless given
+  std::string token;  // auth.token, deprecated: one admin token named "admin"
+  // auth.tokens, and auth.token's as the last; none: the gateway is open (loopback only).
+  std::vector<AccessToken> tokens;
   std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
   ArmConfig arm;
   BackendConfig backend;

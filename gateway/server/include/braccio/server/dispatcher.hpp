@@ -1,6 +1,10 @@
 #pragma once
 // Dispatcher: every request of every peer, answered. Hello first (protocol version, token),
-// then jobs to the job engine, subscriptions to the hub, pings at once. One response per
+// then jobs to the job engine, subscriptions to the hub, pings at once. It keeps each
+// session's identity and role (auth.hpp): a request the role may not make is answered
+// PERMISSION_DENIED; a wrong token an Error UNAUTHENTICATED and a Goodbye, and a Hello from an
+// address that sent wrong tokens is held on a timer (HelloThrottle) before it is checked, with
+// the requests behind it. One response per
 // request, naming its request_id; an Error answer says what was wrong and what is allowed.
 
 // <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
@@ -8,9 +12,13 @@
 #include <utility>
 
 #include <boost/asio.hpp>
+#include <deque>
 #include <functional>
+#include <memory>
+#include <unordered_map>
 
 #include "braccio/jobs/job_engine.hpp"
+#include "braccio/server/auth.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/hub.hpp"
 #include "braccio/server/peer.hpp"
@@ -31,6 +39,23 @@ class Dispatcher final : public RequestHandler {
   void set_shutting_down() { shutting_down_ = true; }
 
  private:
+  struct Session {
+    Role role = Role::kObserver;
+    std::string identity;  // the token's name (a tokenless gateway: the Hello's client name)
+  };
+  struct HeldHello {
+    std::unique_ptr<boost::asio::steady_timer> timer;
+    std::deque<v1::ClientMessage> messages;  // the Hello, then what the peer sent after it
+  };
+  /// Whether `m` waits behind a held Hello of `peer` (or is a Hello that must wait itself).
+  bool hold_if_throttled(Peer& peer, const v1::ClientMessage& m);
+  void release_held(std::uint64_t peer_id);
+  /// Answers a Hello; the token decides the session's identity and role.
+  void hello(Peer& peer, const v1::Hello& h, v1::ServerMessage& out);
+  /// Fills `out` with PERMISSION_DENIED and returns false if the session may not make `m`.
+  bool permitted(const Peer& peer, const v1::ClientMessage& m, v1::ServerMessage& out);
+  const std::string& identity_of(const Peer& peer) const;
+
   boost::asio::io_context& io_;
   const Config& config_;
   JobEngine& engine_;
@@ -38,6 +63,10 @@ class Dispatcher final : public RequestHandler {
   v1::Welcome welcome_;
   std::function<void()> on_jobs_changed_;
   bool shutting_down_ = false;
+  std::unordered_map<std::uint64_t, Session> sessions_;  // welcomed peers
+  HelloThrottle throttle_;
+  std::unordered_map<std::uint64_t, HeldHello> held_;
+  std::uint64_t releasing_ = 0;  // the peer whose held Hello is being answered
   std::shared_ptr<bool> alive_ = std::make_shared<bool>(true);  // for handlers posted by closed()
 };
 
