@@ -148,10 +148,11 @@ FINAL_STATES = frozenset(
         api_pb2.JOB_STATE_FAILED,
         api_pb2.JOB_STATE_CANCELLED,
         api_pb2.JOB_STATE_REJECTED,
+        api_pb2.JOB_STATE_INTERRUPTED,
     }
 )
 
 
 def is_final(state: int) -> bool:
-    """True for SUCCEEDED, FAILED, CANCELLED, REJECTED: the job will not change again."""
+    """True for SUCCEEDED, FAILED, CANCELLED, REJECTED, INTERRUPTED: final, it won't change."""
     return state in FINAL_STATES
