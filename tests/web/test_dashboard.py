@@ -267,8 +267,10 @@ def test_a_second_page_sees_the_first_pages_job_live(start_gateway, browser):
         "the second page to show the job running",
     )
     row = job_row(browser, job)
-    assert row["state"] == "JOB_STATE_RUNNING" and seen_running["phase"] in row["text"], row
+    # The job list in sight for the screenshot (the other checks read the page's state).
+    browser.execute_script("document.querySelector('.jobs-card').scrollIntoView();")
     screenshot(browser, "second-page-running")
+    assert row["state"] == "JOB_STATE_RUNNING" and seen_running["phase"] in row["text"], row
     assert wait_job_state(browser, job, ["JOB_STATE_SUCCEEDED", "JOB_STATE_FAILED"], 40) == "JOB_STATE_SUCCEEDED"
     row = job_row(browser, job)
     assert "web dashboard" in row["text"] and "web: ball to" in row["text"], row
