@@ -483,12 +483,14 @@ class MegaBackend::Link {
   // How far ahead a run's first setpoint is stamped: it must reach the firmware before its
   // frame begins (a late one is refused), so its block's round trip, the frame clock's
   // uncertainty (a status is up to a frame old, and the frame under way is taken) and the
-  // retransmissions the line has needed so far: one round of NAK or timeout on a clean line, three
-  // where blocks have had to be resent. Every lead frame is wall time added to each job's start;
+  // retransmissions the line needs: one round of NAK or timeout on a clean line, three on one
+  // that loses blocks. Every lead frame is wall time added to each job's start;
   // the frames after the first are streamed on ahead, up to kMaxLeadFrames.
   int start_lead_frames() const {
     const fw::HostLink::Health& h = host_->health();
-    const bool lossy = h.retransmitted * 20 > h.blocks_sent;  // more than 5 % resent
+    // A line that loses blocks shows NAKs and bad blocks; resends after a timeout alone come
+    // from a busy firmware (a setpoint's checks take ~6 ms), whose blocks did arrive.
+    const bool lossy = (h.naks + h.bad_blocks) * 20 > h.blocks_sent;  // over 5 % of the blocks
     const double lead_s = 2.0 * h.last_rtt_s + 2.0 * MegaBackend::kServoFrameS +
                           (lossy ? 3.0 : 1.0) * fw::HostLink::Options{}.retransmit_s;
     const int frames = static_cast<int>(std::ceil(lead_s / MegaBackend::kServoFrameS));
