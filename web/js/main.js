@@ -40,7 +40,7 @@ function notice(text, bad = false) {
 }
 
 function short(name) {
-  return name.replace(/^[A-Z_]*?(STATE|KIND)_/, '').toLowerCase().replace(/_/g, ' ');
+  return name.replace(/^[A-Z_]*?(STATE|KIND|ROLE)_/, '').toLowerCase().replace(/_/g, ' ');
 }
 
 function describeError(error) {
@@ -53,7 +53,7 @@ function describeError(error) {
 async function connectLoop() {
   const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api`;
   try {
-    await connection.connect(url);
+    await connection.connect(url, tokenFromUrl());
     await connection.request({subscribe: {rate_hz: TELEMETRY_RATE_HZ}});
     const list = await connection.request({
       list_jobs: {include_finished: true, max_jobs: JOBS_SHOWN},
@@ -81,6 +81,8 @@ function onWelcome(welcome) {
   state.welcome = welcome;
   const caps = welcome.capabilities;
   setText('backend', `${short(welcome.backend)} · ${welcome.backend_description}`);
+  if (welcome.role && welcome.role !== 'ROLE_UNSPECIFIED')
+    setText('role', `${short(welcome.role)} (${welcome.identity})`);
   const measured = [
     ['joints', caps.measured_joints],
     ['object poses', caps.object_poses],
@@ -216,7 +218,12 @@ function renderJobs() {
         if (job.state === 'JOB_STATE_QUEUED' || job.state === 'JOB_STATE_RUNNING') {
           const cancel = document.createElement('button');
           cancel.textContent = 'Cancel';
-          cancel.disabled = !connection.connected;
+          // An operator cancels its own jobs, an admin anyone's.
+          const own = job.submitted_by === state.welcome?.identity;
+          const reason = !connection.connected ? 'not connected to the gateway' :
+              own                              ? roleBlocker('ROLE_OPERATOR', 'cancelling a job') :
+                    roleBlocker('ROLE_ADMIN', 'cancelling another client\'s job');
+          enable(cancel, reason);
           cancel.onclick = () =>
               connection.request({cancel_job: {job_id: job.job_id}})
                   .then((r) => r.body === 'error' && notice(describeError(r.error), true))
@@ -249,8 +256,31 @@ async function submit(spec, resultId) {
 
 // --- what a client may do now, and why not
 
+// The gateway's token (auth.tokens), given as /#token=... : a fragment is never sent to the
+// server in a request, so it stays out of its logs.
+function tokenFromUrl() {
+  return new URLSearchParams(location.hash.slice(1)).get('token') ?? '';
+}
+
+const ROLE_RANK = {
+  ROLE_OBSERVER: 1,
+  ROLE_OPERATOR: 2,
+  ROLE_ADMIN: 3
+};
+
+// Why this session's role (Welcome.role) may not do what needs `needed`, or '' if it may. A
+// gateway older than roles says ROLE_UNSPECIFIED: it refuses nothing by role.
+function roleBlocker(needed, what) {
+  const role = state.welcome?.role ?? 'ROLE_UNSPECIFIED';
+  if (!(role in ROLE_RANK) || ROLE_RANK[role] >= ROLE_RANK[needed]) return '';
+  return `${what} needs the ${short(needed)} role; this session is ${short(role)} ` +
+      '(open the page as /#token=TOKEN with a token of that role)';
+}
+
 function jobBlockers() {
   if (!connection.connected) return 'not connected to the gateway';
+  const role = roleBlocker('ROLE_OPERATOR', 'submitting a job');
+  if (role) return role;
   const t = state.telemetry;
   if (t?.estop)
     return 'the e-stop is engaged: reset it first (new jobs are refused with ESTOP_ACTIVE)';
@@ -285,9 +315,11 @@ function updateControls() {
   enable(
       $('reset-estop'),
       !connection.connected ? 'not connected to the gateway' :
-          estop             ? '' :
-                              'the e-stop is not engaged',
+          !estop            ? 'the e-stop is not engaged' :
+                              roleBlocker('ROLE_ADMIN', 'resetting the e-stop'),
   );
+  // An observer cannot engage the e-stop: greyed with the reason rather than refused on click.
+  enable($('estop'), roleBlocker('ROLE_OPERATOR', 'the e-stop'));
 }
 
 // --- pick and place by clicking the table
