@@ -13,7 +13,8 @@ braccio_room(server
     src/telemetry.cpp
     src/server.cpp
   PUBLIC braccio::jobs braccio::api braccio::backends Boost::headers Threads::Threads
-  PRIVATE spdlog::spdlog OpenSSL::Crypto)
+         OpenSSL::SSL OpenSSL::Crypto
+  PRIVATE spdlog::spdlog)
 # The page's files, served by default from the source tree (web.root in the config overrides).
 target_compile_definitions(braccio_server PUBLIC
   BRACCIO_DEFAULT_WEB_ROOT="${PROJECT_SOURCE_DIR}/web")

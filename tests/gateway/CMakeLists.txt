@@ -26,3 +26,8 @@ braccio_add_test(web_session_test
 braccio_add_test(auth_test
   SOURCES auth_test.cpp
   LIBS braccio::backends braccio::server)
+
+# TLS on the TCP port (listen.tls), with certificates made by the openssl command line.
+braccio_add_test(tls_test
+  SOURCES tls_test.cpp
+  LIBS braccio::backends braccio::server)

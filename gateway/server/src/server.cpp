@@ -103,6 +103,23 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
           "prints a token's sha256) or listen on 127.0.0.1");
   };
   refuse_open(config.listen_address, "listen.address");
+  if (config.tls.enabled()) {
+    namespace ssl = asio::ssl;
+    tls_ = std::make_unique<ssl::context>(ssl::context::tls_server);
+    tls_->set_options(ssl::context::default_workarounds | ssl::context::no_sslv2 |
+                      ssl::context::no_sslv3 | ssl::context::no_tlsv1 | ssl::context::no_tlsv1_1);
+    boost::system::error_code ec;
+    if (tls_->use_certificate_chain_file(config.tls.cert.string(), ec))
+      throw std::runtime_error("listen.tls.cert (" + config.tls.cert.string() +
+                               "): cannot load a PEM certificate: " + ec.message());
+    if (tls_->use_private_key_file(config.tls.key.string(), ssl::context::pem, ec))
+      throw std::runtime_error("listen.tls.key (" + config.tls.key.string() +
+                               "): cannot load a PEM private key: " + ec.message());
+    if (SSL_CTX_check_private_key(tls_->native_handle()) != 1)
+      throw std::runtime_error("listen.tls.key (" + config.tls.key.string() +
+                               ") is not the key of listen.tls.cert (" + config.tls.cert.string() +
+                               ")");
+  }
   if (config.web.enabled) refuse_open(config.web.address, "web.address");
   bind(acceptor_, config.listen_address, config.port, "listen: in the config, or --port");
   if (config.web.enabled)
@@ -175,7 +192,7 @@ asio::awaitable<void> Server::accept_loop(tcp::acceptor& acceptor,
 
 void Server::serve_tcp(tcp::socket socket) {
   auto session = std::make_shared<TcpSession>(std::move(socket), dispatcher_, next_session_id_++,
-                                              session_limits(config_.limits));
+                                              session_limits(config_.limits), tls_.get());
   spdlog::debug("session {} from {}", session->id(), session->address());
   session->start();
   admit(session);

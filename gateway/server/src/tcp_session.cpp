@@ -14,7 +14,8 @@ namespace braccio::gateway {
 namespace asio = boost::asio;
 using asio::ip::tcp;
 
-TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_t id, Limits limits)
+TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_t id, Limits limits,
+                       asio::ssl::context* tls)
     : socket_(std::move(socket)),
       handler_(handler),
       id_(id),
@@ -32,6 +33,7 @@ TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_
   // Synchronous writes (telemetry from the rate tick) must never block the io thread; the
   // asynchronous reads and writes are not affected by this.
   socket_.non_blocking(true, ec);
+  if (tls) tls_ = std::make_unique<asio::ssl::stream<tcp::socket&>>(socket_, *tls);
 }
 
 void TcpSession::start() {
@@ -42,8 +44,11 @@ void TcpSession::start() {
   auto self = shared_from_this();
   asio::co_spawn(
       socket_.get_executor(), [self] { return self->reader(); }, asio::detached);
-  asio::co_spawn(
-      socket_.get_executor(), [self] { return self->writer(); }, asio::detached);
+  // Over TLS the writer starts once the handshake is done (in the reader).
+  if (!tls_) {
+    asio::co_spawn(
+        socket_.get_executor(), [self] { return self->writer(); }, asio::detached);
+  }
 }
 
 void TcpSession::set_welcomed(const std::string& client_name) {
@@ -102,7 +107,7 @@ void TcpSession::send(WireFrame frame) {
 
 void TcpSession::push_telemetry(const WireFrame& frame) {
   if (closed_ || closing_) return;
-  if (!writing_ && outbound_.empty() && !partial_) {
+  if (!tls_ && !writing_ && outbound_.empty() && !partial_) {
     boost::system::error_code ec;
     const std::size_t n = socket_.write_some(asio::buffer(*frame), ec);
     if (!ec && n == frame->size()) return;
@@ -156,14 +161,51 @@ void TcpSession::close() {
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 #endif
+asio::awaitable<bool> TcpSession::handshake() {
+  // A TLS connection opens with a handshake record (content type 22); anything else is a
+  // client speaking plain wire frames, told so in plain text rather than left to time out.
+  std::array<unsigned char, 1> first{};
+  boost::system::error_code ec;
+  co_await socket_.async_receive(asio::buffer(first), tcp::socket::message_peek,
+                                 asio::redirect_error(asio::use_awaitable, ec));
+  if (!ec && first[0] != 22) {
+    spdlog::info("session {} ({}): not TLS, closing", id_, name_);
+    v1::ServerMessage m;
+    *m.mutable_goodbye()->mutable_reason() =
+        make_error(v1::MALFORMED_FRAME,
+                   "this port speaks TLS (listen.tls): connect with TLS (braccio --tls, "
+                   "Client::Options::tls, BRACCIO_CA_FILE); the connection is closed");
+    const WireFrame frame = wire_frame_of(m);
+    co_await asio::async_write(socket_, asio::buffer(*frame),
+                               asio::redirect_error(asio::use_awaitable, ec));
+    close();
+    co_return false;
+  }
+  if (!ec) {
+    co_await tls_->async_handshake(asio::ssl::stream_base::server,
+                                   asio::redirect_error(asio::use_awaitable, ec));
+  }
+  if (ec) {
+    if (!closed_) spdlog::info("session {} ({}): TLS handshake: {}", id_, name_, ec.message());
+    close();
+    co_return false;
+  }
+  auto self = shared_from_this();
+  asio::co_spawn(
+      socket_.get_executor(), [self] { return self->writer(); }, asio::detached);
+  co_return true;
+}
+
 asio::awaitable<void> TcpSession::reader() {
   auto self = shared_from_this();
   std::array<char, 16384> buffer;
   WireFrameDecoder decoder(limits_.max_frame_bytes);
+  if (tls_ && !co_await handshake()) co_return;
   try {
     while (!closed_) {
       const std::size_t n =
-          co_await socket_.async_read_some(asio::buffer(buffer), asio::use_awaitable);
+          tls_ ? co_await tls_->async_read_some(asio::buffer(buffer), asio::use_awaitable)
+               : co_await socket_.async_read_some(asio::buffer(buffer), asio::use_awaitable);
       std::string_view data(buffer.data(), n);
       while (!data.empty() && !closed_ && !closing_) {
         const WireFrameDecoder::Status st = decoder.next(data);
@@ -263,7 +305,10 @@ asio::awaitable<void> TcpSession::writer() {
       for (std::size_t i = first; i < batch.size(); ++i)
         buffers.emplace_back(asio::buffer(*batch[i]));
       writing_ = true;
-      co_await asio::async_write(socket_, buffers, asio::use_awaitable);
+      if (tls_)
+        co_await asio::async_write(*tls_, buffers, asio::use_awaitable);
+      else
+        co_await asio::async_write(socket_, buffers, asio::use_awaitable);
       writing_ = false;
     }
   } catch (const boost::system::system_error& e) {

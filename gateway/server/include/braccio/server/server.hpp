@@ -17,6 +17,7 @@
 #include <utility>
 
 #include <boost/asio.hpp>
+#include <boost/asio/ssl.hpp>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -78,6 +79,7 @@ class Server {
   JobEngine engine_;
   Hub hub_;
   Dispatcher dispatcher_;
+  std::unique_ptr<boost::asio::ssl::context> tls_;  // listen.tls, for the TCP port
   boost::asio::ip::tcp::acceptor acceptor_;
   boost::asio::ip::tcp::acceptor web_acceptor_;  // open when web.enabled
   std::uint64_t next_session_id_ = 1;

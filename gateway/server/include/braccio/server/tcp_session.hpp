@@ -9,12 +9,17 @@
 // non-blocking send, with no wake-up of the writer.
 // A connection that sends no Hello within hello_timeout_s, or leaves a wire frame half-sent
 // for frame_timeout_s, is told why and closed.
+//
+// With a TLS context (listen.tls) the session first completes a TLS handshake, within the
+// Hello's deadline, and every byte goes through it. A client that opens with anything but a
+// TLS handshake record is told so in a plain-text Goodbye and closed.
 
 // <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
 // awaitable.hpp uses std::exchange without including it.
 #include <utility>
 
 #include <boost/asio.hpp>
+#include <boost/asio/ssl.hpp>
 #include <chrono>
 #include <memory>
 
@@ -34,8 +39,9 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
     double frame_timeout_s = 10.0;  // a frame begun and not finished by then: closed
   };
 
+  /// `tls` null: plain TCP. Otherwise it must outlive the session.
   TcpSession(boost::asio::ip::tcp::socket socket, RequestHandler& handler, std::uint64_t id,
-             Limits limits);
+             Limits limits, boost::asio::ssl::context* tls = nullptr);
 
   /// Starts the reader and the writer.
   void start();
@@ -56,6 +62,8 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
 
  private:
   boost::asio::awaitable<void> reader();
+  /// The TLS handshake; false (the session closed) if it failed or was no TLS at all.
+  boost::asio::awaitable<bool> handshake();
   boost::asio::awaitable<void> writer();
   /// (Re)arms the one deadline that applies now: the Hello's, or the half-read frame's.
   void update_deadline(bool mid_frame);
@@ -63,6 +71,7 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
   void reply(const v1::ServerMessage& m) { send(wire_frame_of(m)); }
 
   boost::asio::ip::tcp::socket socket_;
+  std::unique_ptr<boost::asio::ssl::stream<boost::asio::ip::tcp::socket&>> tls_;
   RequestHandler& handler_;
   std::uint64_t id_;
   Limits limits_;

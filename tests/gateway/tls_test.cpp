@@ -1,0 +1,223 @@
+// TLS on the gateway's TCP port (listen.tls), with certificates the test makes with the openssl
+// command line: a verified connection is served, a client trusting another CA refuses the
+// server, and a plain client is told what the port speaks without disturbing the server.
+#include <utility>
+
+#include <gtest/gtest.h>
+#include <sys/socket.h>
+#include <sys/time.h>
+
+#include <array>
+#include <boost/asio.hpp>
+#include <boost/asio/ssl.hpp>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <thread>
+
+#include "braccio/api/wire_frame.hpp"
+#include "braccio/server/config.hpp"
+#include "braccio/server/server.hpp"
+#include "fake_backend.hpp"
+#include "read_until_closed.hpp"
+
+namespace braccio::gateway {
+namespace {
+
+namespace asio = boost::asio;
+namespace ssl = asio::ssl;
+using asio::ip::tcp;
+
+const model::ArmModel& arm() {
+  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  return m;
+}
+
+// A CA, a server certificate it signs for localhost and 127.0.0.1, and a second, unrelated CA.
+class Certificates {
+ public:
+  Certificates() {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("braccio-tls-" + std::to_string(::getpid()) + "-" +
+            std::to_string(reinterpret_cast<std::uintptr_t>(this)));
+    std::filesystem::create_directories(dir_);
+    const std::string d = dir_.string();
+    const std::string ec = " -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes ";
+    const std::string script =
+        "cd '" + d + "' && " + "openssl req -x509" + ec +
+        "-keyout ca.key -out ca.pem -days 2 -subj /CN=braccio-test-ca && " + "openssl req -x509" +
+        ec + "-keyout other.key -out other.pem -days 2 -subj /CN=another-ca && " + "openssl req" +
+        ec + "-keyout server.key -out server.csr -subj /CN=localhost && " +
+        "printf 'subjectAltName=DNS:localhost,IP:127.0.0.1\\n' > san.ext && " +
+        "openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial "
+        "-out server.pem -days 2 -extfile san.ext";
+    ok_ = std::system(("(" + script + ") > '" + d + "/openssl.log' 2>&1").c_str()) == 0;
+  }
+  ~Certificates() {
+    std::error_code ec;
+    std::filesystem::remove_all(dir_, ec);
+  }
+  bool ok() const { return ok_; }
+  std::filesystem::path file(const char* name) const { return dir_ / name; }
+
+ private:
+  std::filesystem::path dir_;
+  bool ok_ = false;
+};
+
+class TlsGateway {
+ public:
+  explicit TlsGateway(const Config& config) : server_(io_, config, arm(), backend_) {
+    server_.start();
+    runner_ = std::thread([this] { io_.run(); });
+  }
+  ~TlsGateway() {
+    asio::post(io_, [this] { server_.shutdown("test over"); });
+    runner_.join();
+  }
+  std::uint16_t port() const { return server_.port(); }
+  std::size_t sessions() const { return server_.session_count(); }
+
+ private:
+  asio::io_context io_;
+  test_support::FakeBackend backend_;
+  Server server_;
+  std::thread runner_;
+};
+
+Config tls_config(const Certificates& c) {
+  Config config;
+  config.port = 0;
+  config.tls.cert = c.file("server.pem");
+  config.tls.key = c.file("server.key");
+  return config;
+}
+
+v1::ClientMessage hello() {
+  v1::ClientMessage m;
+  m.set_request_id(1);
+  m.mutable_hello()->set_protocol_version(1);
+  m.mutable_hello()->set_client_name("tls test");
+  return m;
+}
+
+// The next message read over `stream`, or nothing once it ends.
+template <typename Stream>
+std::optional<v1::ServerMessage> read_message(Stream& stream) {
+  WireFrameDecoder decoder(64 << 20);
+  std::array<char, 8192> buffer{};
+  for (;;) {
+    boost::system::error_code ec;
+    const std::size_t n = stream.read_some(asio::buffer(buffer), ec);
+    if (ec) return std::nullopt;
+    std::string_view data(buffer.data(), n);
+    if (decoder.next(data) == WireFrameDecoder::Status::kFrame) {
+      v1::ServerMessage m;
+      m.ParseFromString(decoder.body());
+      return m;
+    }
+  }
+}
+
+struct TlsClient {
+  TlsClient(std::uint16_t port, const std::filesystem::path& ca, const std::string& host_name)
+      : context(ssl::context::tls_client), stream(io, context) {
+    context.load_verify_file(ca.string());
+    stream.set_verify_mode(ssl::verify_peer);
+    stream.set_verify_callback(ssl::host_name_verification(host_name));
+    stream.next_layer().connect(tcp::endpoint(asio::ip::address_v4::loopback(), port));
+    timeval tv{5, 0};
+    setsockopt(stream.next_layer().native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  }
+  asio::io_context io;
+  ssl::context context;
+  ssl::stream<tcp::socket> stream;
+};
+
+TEST(Tls, AClientThatVerifiesTheServersCertificateIsServed) {
+  Certificates certs;
+  ASSERT_TRUE(certs.ok()) << "openssl could not make the test's certificates";
+  TlsGateway g(tls_config(certs));
+  TlsClient c(g.port(), certs.file("ca.pem"), "localhost");
+  boost::system::error_code ec;
+  c.stream.handshake(ssl::stream_base::client, ec);
+  ASSERT_FALSE(ec) << ec.message();
+  asio::write(c.stream, asio::buffer(encode_wire_frame(hello())));
+  const std::optional<v1::ServerMessage> welcome = read_message(c.stream);
+  ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "none");
+}
+
+TEST(Tls, AClientTrustingAnotherCaOrNameRefusesTheServer) {
+  Certificates certs;
+  ASSERT_TRUE(certs.ok());
+  TlsGateway g(tls_config(certs));
+  {
+    TlsClient c(g.port(), certs.file("other.pem"), "localhost");
+    boost::system::error_code ec;
+    c.stream.handshake(ssl::stream_base::client, ec);
+    ASSERT_TRUE(ec) << "a certificate from an untrusted CA was accepted";
+    const long verify = SSL_get_verify_result(c.stream.native_handle());
+    EXPECT_NE(verify, X509_V_OK);
+    EXPECT_NE(std::string(X509_verify_cert_error_string(verify)).find("issuer"), std::string::npos)
+        << X509_verify_cert_error_string(verify);
+  }
+  {
+    TlsClient c(g.port(), certs.file("ca.pem"), "arm.example.org");
+    boost::system::error_code ec;
+    c.stream.handshake(ssl::stream_base::client, ec);
+    EXPECT_TRUE(ec) << "a certificate for another host name was accepted";
+  }
+  // The server goes on serving a good client.
+  TlsClient good(g.port(), certs.file("ca.pem"), "127.0.0.1");
+  boost::system::error_code ec;
+  good.stream.handshake(ssl::stream_base::client, ec);
+  ASSERT_FALSE(ec) << ec.message();
+}
+
+TEST(Tls, APlainClientIsToldThePortSpeaksTlsAndTheServerGoesOn) {
+  Certificates certs;
+  ASSERT_TRUE(certs.ok());
+  TlsGateway g(tls_config(certs));
+  asio::io_context io;
+  tcp::socket plain(io);
+  plain.connect(tcp::endpoint(asio::ip::address_v4::loopback(), g.port()));
+  asio::write(plain, asio::buffer(encode_wire_frame(hello())));
+  const std::vector<v1::ServerMessage> got = test_support::read_until_closed(plain);
+  ASSERT_EQ(got.size(), 1u);
+  ASSERT_TRUE(got[0].has_goodbye());
+  EXPECT_NE(got[0].goodbye().reason().message().find("speaks TLS"), std::string::npos)
+      << got[0].DebugString();
+  TlsClient good(g.port(), certs.file("ca.pem"), "localhost");
+  boost::system::error_code ec;
+  good.stream.handshake(ssl::stream_base::client, ec);
+  ASSERT_FALSE(ec) << ec.message();
+  asio::write(good.stream, asio::buffer(encode_wire_frame(hello())));
+  const std::optional<v1::ServerMessage> welcome = read_message(good.stream);
+  EXPECT_TRUE(welcome && welcome->has_welcome());
+}
+
+TEST(Tls, ACertificateOrKeyThatCannotBeLoadedIsRefusedNamingTheKey) {
+  Certificates certs;
+  ASSERT_TRUE(certs.ok());
+  asio::io_context io;
+  test_support::FakeBackend backend;
+  Config missing = tls_config(certs);
+  missing.tls.cert = certs.file("nowhere.pem");
+  try {
+    Server s(io, missing, arm(), backend);
+    ADD_FAILURE() << "a missing certificate was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("listen.tls.cert"), std::string::npos) << e.what();
+  }
+  Config mismatched = tls_config(certs);
+  mismatched.tls.key = certs.file("other.key");
+  try {
+    Server s(io, mismatched, arm(), backend);
+    ADD_FAILURE() << "a key of another certificate was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("listen.tls.key"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace braccio::gateway
