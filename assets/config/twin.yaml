@@ -4,7 +4,9 @@ listen:
   address: 127.0.0.1     # loopback only; 0.0.0.0 to serve the network
   port: 7447             # 0 = any free port (braccio-gateway prints the one it bound)
 auth:
-  token: ""              # empty: Hello needs no token
+  # tokens: [{name: alice, role: operator, sha256: HEX}]  (observer, operator, admin; HEX from
+  #   braccio-gateway --hash-token, the token on stdin). None: open, loopback only.
+  token: ""              # deprecated: one admin token named admin; empty: Hello needs no token
 log:
   level: info            # trace, debug, info, warn, error, critical, off
 arm:

@@ -173,8 +173,8 @@ asio::awaitable<bool> TcpSession::handshake() {
     v1::ServerMessage m;
     *m.mutable_goodbye()->mutable_reason() =
         make_error(v1::MALFORMED_FRAME,
-                   "this port speaks TLS (listen.tls): connect with TLS (braccio --tls, "
-                   "Client::Options::tls, BRACCIO_CA_FILE); the connection is closed");
+                   "this port speaks TLS (listen.tls): connect with a TLS client that verifies "
+                   "the gateway's certificate; the connection is closed");
     const WireFrame frame = wire_frame_of(m);
     co_await asio::async_write(socket_, asio::buffer(*frame),
                                asio::redirect_error(asio::use_awaitable, ec));
