@@ -8,6 +8,8 @@
 set(BRACCIO_INTEGRATION_CONFIGS twin-max)
 if(TARGET braccio-mega-sim)
   list(APPEND BRACCIO_INTEGRATION_CONFIGS mega-sim)
+  # The firmware in the loop: the same emulator with the twin's physics behind it.
+  list(APPEND BRACCIO_INTEGRATION_CONFIGS mega-physics)
 endif()
 set(BRACCIO_INTEGRATION_LIBS braccio::client braccio::api braccio::planning yaml-cpp)
 
@@ -25,7 +27,11 @@ foreach(config ${BRACCIO_INTEGRATION_CONFIGS})
     BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
     BRACCIO_TEST_CONFIG="${BRACCIO_ASSETS_DIR}/config/${config}.yaml")
   add_dependencies(${name} braccio-gateway)
-  if(config MATCHES "^mega")
+  if(config STREQUAL "mega-physics")
+    # The firmware in the loop: about 105 s alone, each test a gateway, an emulator and a twin.
+    gtest_discover_tests(${name} PROPERTIES LABELS "integration;slow" RUN_SERIAL TRUE
+                         DISCOVERY_TIMEOUT 60)
+  elseif(config MATCHES "^mega")
     # About 40 s alone (the twin's is slow for its physics): not labelled slow.
     gtest_discover_tests(${name} PROPERTIES LABELS integration RUN_SERIAL TRUE
                          DISCOVERY_TIMEOUT 60)

@@ -52,7 +52,7 @@ MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& meg
   }
   const YAML::Node e = r.section(mega, "emulator", path);
   const std::string epath = path + "emulator.";
-  r.only_keys(e, epath, {"program", "elf", "record", "corrupt_rate", "drop_rate"});
+  r.only_keys(e, epath, {"program", "elf", "record", "corrupt_rate", "drop_rate", "scene"});
   MegaEmulatorConfig emu;
   auto resolve = [&](const std::string& key) {
     const std::filesystem::path p(r.text(e, key, epath));
@@ -62,6 +62,16 @@ MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& meg
       r.at(e, "program", epath) ? resolve("program") : std::filesystem::path(BRACCIO_MEGA_SIM_EXE);
   if (r.at(e, "elf", epath)) emu.elf = resolve("elf");
   if (r.at(e, "record", epath)) emu.record = resolve("record");
+  if (r.at(e, "scene", epath)) {
+    // `default`: the repository's default scene, as `program` defaults to the build's emulator.
+    emu.scene = r.text(e, "scene", epath) == "default"
+                    ? std::filesystem::path(BRACCIO_DEFAULT_SCENE)
+                    : resolve("scene");
+    if (!std::filesystem::is_regular_file(emu.scene)) {
+      r.fail(epath + "scene",
+             "expected a scene file (assets/scenes/*.yaml), " + emu.scene.string() + " is none");
+    }
+  }
   for (auto [key, rate] :
        {std::pair{"corrupt_rate", &emu.corrupt_rate}, std::pair{"drop_rate", &emu.drop_rate}}) {
     *rate = r.number_or(e, key, epath, 0.0);

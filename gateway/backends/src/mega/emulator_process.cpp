@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
 #include <cstring>
 #include <thread>
@@ -27,6 +28,15 @@ EmulatorProcess::EmulatorProcess(const MegaEmulatorConfig& config,
     args.insert(args.end(), {"--corrupt", std::to_string(config.corrupt_rate)});
   if (config.drop_rate > 0.0) args.insert(args.end(), {"--drop", std::to_string(config.drop_rate)});
   if (!config.record.empty()) args.insert(args.end(), {"--record", config.record.string()});
+  if (!config.scene.empty()) {
+    // The harness listens on the channel before it prints its pty line. Its boot runs fast up to
+    // full servo power, so the gateway never streams into the 6 s soft start.
+    static std::atomic<int> started{0};
+    channel_ = "/tmp/braccio-harness-" + std::to_string(getpid()) + "-" +
+               std::to_string(++started) + ".sock";
+    args.insert(args.end(),
+                {"--scene", config.scene.string(), "--channel", channel_, "--fast-boot"});
+  }
   int out[2];
   if (pipe2(out, O_CLOEXEC) != 0) throw EmulatorError(std::string("pipe: ") + strerror(errno));
   const pid_t parent = getpid();

@@ -27,6 +27,8 @@ constexpr std::size_t kFixedBytes = 4 + 2 + 2 + 8 + 4 + 1 + 8 + 6 * 8 + 6 * 8 + 
 constexpr std::size_t kObjectFixedBytes = 1 + 7 * 8 + 1;  // name length, pose, grasp
 constexpr std::uint8_t kFlagPulsed = 1;
 constexpr std::uint8_t kFlagTwinOk = 2;
+// A pulse is timed to 0.5 us (0.05 degree) and the firmware rounds to 0.01 degree.
+constexpr double kPulseResolutionDeg = 0.06;
 
 class Writer {
  public:
@@ -206,6 +208,7 @@ HarnessChannel::HarnessChannel(const std::filesystem::path& socket_path) : path_
     throw HarnessChannelError("cannot connect to the emulator's side channel " + path + ": " +
                               reason);
   }
+  opened_at_ = std::chrono::steady_clock::now();
   thread_ = std::thread([this] { read_loop(); });
 }
 
@@ -247,7 +250,8 @@ std::optional<HarnessChannel::Latest> HarnessChannel::latest() const {
   return Latest{*latest_, std::chrono::steady_clock::now() - latest_at_};
 }
 
-void HarnessChannel::fill(const model::ArmModel& model, BackendState& state) const {
+void HarnessChannel::fill(const model::ArmModel& model, BackendState& state,
+                          const std::deque<Setpoint>& recently_played) const {
   const auto latest = this->latest();
   auto unhealthy = [&](const std::string& why) {
     if (!state.healthy) return;
@@ -255,10 +259,24 @@ void HarnessChannel::fill(const model::ArmModel& model, BackendState& state) con
     state.fault = why;
   };
   if (!latest) {
-    unhealthy("the emulator's twin has reported nothing yet on " + path_.string());
+    // Its first frame comes within 20 ms of the connection; only a silence past that is a fault.
+    if (std::chrono::steady_clock::now() - opened_at_ > kStaleAfter)
+      unhealthy("the emulator's twin has reported nothing on " + path_.string());
     return;
   }
   const HarnessRecord& r = latest->record;
+  if (r.pulsed) {
+    for (auto it = recently_played.rbegin(); it != recently_played.rend(); ++it) {
+      bool same = true;
+      for (int i = 0; i < model::kJointCount; ++i)
+        same = same && std::abs(it->servo_deg[i] - r.pulsed_deg[i]) < kPulseResolutionDeg;
+      if (same) {
+        state.executed_seq = it->seq;
+        state.commanded = it->servo_deg;
+        break;
+      }
+    }
+  }
   state.measured = model::joints_to_servo(model, r.measured);
   state.gripper_opening_m = r.gripper_opening_m;
   state.X_WG = r.X_WG;

@@ -14,8 +14,11 @@
 
 #include "braccio/backends/mega/emulator_process.hpp"
 #include "braccio/backends/mega/firmware_identity.hpp"
+#include "braccio/backends/mega/harness_channel.hpp"
+#include "braccio/backends/twin/twin_backend.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
+#include "braccio/sim/scene.hpp"
 #include "braccio_fw/host_link.h"
 #include "serial_speed.hpp"
 
@@ -215,6 +218,10 @@ class MegaBackend::Link {
         emulator_ =
             std::make_unique<EmulatorProcess>(*owner_.config_.emulator, kEmulatorStartTimeout);
         device_ = emulator_->pty();
+        // With a scene, the twin behind the firmware reports on the emulator's side channel.
+        harness_.reset();
+        if (!emulator_->channel().empty())
+          harness_ = std::make_unique<HarnessChannel>(emulator_->channel());
       } else {
         device_ = owner_.config_.device;
       }
@@ -520,6 +527,10 @@ class MegaBackend::Link {
       const auto& [stamp, sp] = *stamped_.begin();
       if (stamp <= last_played) {
         played = sp;
+        if (harness_) {
+          recently_played_.push_back(sp);
+          if (recently_played_.size() > 16) recently_played_.pop_front();
+        }
       } else {
         refusal_ = "the firmware dropped setpoint " + std::to_string(sp.seq) + " (frame " +
                    std::to_string(stamp) + "): it was still queued when its frame passed";
@@ -603,6 +614,7 @@ class MegaBackend::Link {
     link.setpoints_ahead = phase_ == Phase::kRunning ? setpoints_ahead_ : 0;
     link.connected = phase_ == Phase::kRunning;
     s.link = link;
+    if (harness_ && phase_ == Phase::kRunning) harness_->fill(owner_.model_, s, recently_played_);
     {
       std::lock_guard lock(owner_.mutex_);
       s.queued = owner_.pending_.size() + owner_.in_firmware_;
@@ -617,6 +629,7 @@ class MegaBackend::Link {
   asio::steady_timer tick_;
   const std::chrono::steady_clock::time_point epoch_;
   std::unique_ptr<EmulatorProcess> emulator_;
+  std::unique_ptr<HarnessChannel> harness_;  // the emulator's twin, when it has a scene
   std::unique_ptr<fw::HostLink> host_;
   std::array<std::uint8_t, 256> rx_{};
   std::deque<std::vector<std::uint8_t>> write_queue_;
@@ -647,6 +660,7 @@ class MegaBackend::Link {
   std::uint32_t next_stamp_ = 0;
   std::map<std::uint32_t, Setpoint> stamped_;
   std::uint64_t executed_seq_ = 0;
+  std::deque<Setpoint> recently_played_;  // with a harness: to pair its frames with setpoints
   std::string refusal_;
   std::int64_t frames_emitted_ = 0;
 
@@ -671,14 +685,34 @@ MegaBackend::MegaBackend(const model::ArmModel& model, const MegaBackendConfig& 
   latest_.commanded = last_commanded_;
   latest_.healthy = false;
   latest_.fault = "not connected yet";
+  if (has_twin()) scene_objects_ = scene_objects_of(sim::load_scene(config_.emulator->scene));
 }
 
 MegaBackend::~MegaBackend() { stop(); }
 
+bool MegaBackend::has_twin() const { return config_.emulator && !config_.emulator->scene.empty(); }
+
+BackendCapabilities MegaBackend::capabilities() const {
+  // Only the emulator's twin measures: a board's servos report nothing.
+  const bool twin = has_twin();
+  return {.measured_joints = twin, .object_poses = twin, .grasp_state = twin, .gripper_pose = twin};
+}
+
+std::vector<SceneObject> MegaBackend::scene_objects() const { return scene_objects_; }
+
+std::vector<std::string> MegaBackend::object_names() const {
+  std::vector<std::string> names;
+  for (const SceneObject& o : scene_objects_) names.push_back(o.name);
+  return names;
+}
+
 std::string MegaBackend::description() const {
   if (config_.emulator) {
     return "mega: the firmware in simavr (" + config_.emulator->program.filename().string() +
-           "), 250000 baud";
+           "), 250000 baud" +
+           (has_twin() ? ", the twin's physics behind it (scene " +
+                             config_.emulator->scene.filename().string() + ")"
+                       : std::string());
   }
   return "mega: " + config_.device + ", 250000 baud";
 }

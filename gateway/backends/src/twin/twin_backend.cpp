@@ -56,12 +56,12 @@ std::vector<std::string> TwinBackend::object_names() const {
   return names;
 }
 
-std::vector<SceneObject> TwinBackend::scene_objects() const {
+std::vector<SceneObject> scene_objects_of(const sim::Scene& scene) {
   // A box is grasped 5 mm above its centre (as the twin's own scripted pick and place does): where
   // the hand must tilt, the fingertips then clear the floor guard. A ball at its centre.
   constexpr double kBoxGraspRaiseM = 0.005;
   std::vector<SceneObject> out;
-  for (const sim::ObjectSpec& o : scene_->objects) {
+  for (const sim::ObjectSpec& o : scene.objects) {
     SceneObject so;
     so.name = o.name;
     const bool box = o.shape == sim::ObjectSpec::Shape::kBox;
@@ -73,6 +73,8 @@ std::vector<SceneObject> TwinBackend::scene_objects() const {
   }
   return out;
 }
+
+std::vector<SceneObject> TwinBackend::scene_objects() const { return scene_objects_of(*scene_); }
 
 double TwinBackend::servo_frame_s() const { return scene_->physics.servo_frame_s; }
 

@@ -29,6 +29,8 @@ class EmulatorProcess {
   EmulatorProcess& operator=(const EmulatorProcess&) = delete;
 
   const std::string& pty() const { return pty_; }
+  /// The side channel's socket (harness_channel.hpp) when it runs with a scene; else empty.
+  const std::string& channel() const { return channel_; }
   pid_t pid() const { return pid_; }
   /// Whether the child still runs (reaps it if it exited).
   bool running();
@@ -39,6 +41,7 @@ class EmulatorProcess {
   pid_t pid_ = -1;
   int stdout_fd_ = -1;
   std::string pty_;
+  std::string channel_;
 };
 
 }  // namespace braccio::gateway

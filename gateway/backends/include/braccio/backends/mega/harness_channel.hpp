@@ -16,6 +16,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <deque>
 #include <filesystem>
 #include <mutex>
 #include <optional>
@@ -92,13 +93,21 @@ class HarnessChannel {
   /// calibration), the gripper's pose and opening, the objects and their grasp. A missing or
   /// stale record, a twin fault or servos without full power make the state unhealthy (unless it
   /// is already, with its own fault) saying which.
-  void fill(const model::ArmModel& model, BackendState& state) const;
+  ///
+  /// The twin's latest frame is usually the one before the firmware's present frame (it is
+  /// reported once the AVR has run through it), so the state is paired with the setpoint that
+  /// frame played: the newest of `recently_played` whose pose the pulses meant (to 0.06 degree,
+  /// their resolution) gives executed_seq and commanded. So the measured joints always belong to
+  /// the setpoint reported, as on the twin backend, one frame later in wall time.
+  void fill(const model::ArmModel& model, BackendState& state,
+            const std::deque<Setpoint>& recently_played = {}) const;
 
  private:
   void read_loop();
 
   int fd_ = -1;
   std::filesystem::path path_;
+  std::chrono::steady_clock::time_point opened_at_{};
   mutable std::mutex mutex_;
   std::optional<HarnessRecord> latest_;
   std::chrono::steady_clock::time_point latest_at_{};

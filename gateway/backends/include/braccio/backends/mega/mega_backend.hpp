@@ -40,7 +40,10 @@ class MegaBackend final : public Backend {
 
   BackendKind kind() const override { return BackendKind::kMega; }
   std::string description() const override;
-  BackendCapabilities capabilities() const override { return {}; }
+  /// Nothing on a board; with the emulator's twin (emulator.scene) everything the twin measures.
+  BackendCapabilities capabilities() const override;
+  std::vector<std::string> object_names() const override;
+  std::vector<SceneObject> scene_objects() const override;
   double servo_frame_s() const override { return kServoFrameS; }
 
   /// Starts the io thread and waits (up to 10 s) until the first connection is identified or
@@ -59,8 +62,11 @@ class MegaBackend final : public Backend {
   class Link;  // the io thread's state machine (mega_backend.cpp)
   friend class Link;
 
+  bool has_twin() const;
+
   const model::ArmModel& model_;
   MegaBackendConfig config_;
+  std::vector<SceneObject> scene_objects_;  // the emulator's scene, if it has one
   StateCallback on_state_;
 
   mutable std::mutex mutex_;

@@ -3,6 +3,7 @@
 //
 //   backend: {kind: mega, mega: {device: /dev/ttyACM0}}            a real board
 //   backend: {kind: mega, mega: {emulator: {}}}                    the firmware in simavr
+//   backend: {kind: mega, mega: {emulator: {scene: default}}}      ... with the twin behind it
 //
 // Exactly one of `device` and `emulator`. The emulator is a child process the backend starts
 // (braccio-mega-sim with the firmware's ELF) and stops; the backend opens the pty it prints.
@@ -28,6 +29,11 @@ struct MegaEmulatorConfig {
   // Every pulse the firmware makes on the six servo pins and pin 12, as the emulator's
   // --record CSV (time_s,pin,width_us); rewritten each time the emulator starts. Empty: none.
   std::filesystem::path record;
+  // The twin's physics behind the firmware (braccio-mega-sim --scene): the pins' pulses drive
+  // it, and its joints, objects and grasp reach the backend on the emulator's side channel.
+  // Empty: no physics, the backend measures nothing (as on a board). In the config a path
+  // (relative to the config file) or `default` (the repository's assets/scenes/default.yaml).
+  std::filesystem::path scene;
 };
 
 struct MegaBackendConfig {

@@ -24,6 +24,10 @@ struct Scene;
 
 namespace braccio::gateway {
 
+/// The objects a scene starts with, as a client needs them to pick them (a box grasped 5 mm
+/// above its centre, a ball at its centre): the twin's, and the Mega emulator's twin's.
+std::vector<SceneObject> scene_objects_of(const sim::Scene& scene);
+
 class TwinBackend final : public Backend {
  public:
   /// Builds the twin (throws sim::SceneError / sim::SimError if it cannot). The model must

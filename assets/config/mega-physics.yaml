@@ -1,0 +1,37 @@
+# The firmware in the loop: the Braccio firmware in simavr with the twin's physics behind it. The
+# gateway starts the build's braccio-mega-sim with the scene; the pulses the firmware makes on
+# the six servo pins drive the Bullet twin in lock-step with the AVR's clock (pin 12 is the
+# servos' power), and the twin's joints, objects and grasp state come back on the emulator's side
+# channel, never over the serial link. So the Mega backend measures what the twin backend does,
+# and the whole integration suite runs against the firmware that would be flashed. Paced to the
+# wall clock, as every Mega (the link's timeouts and the firmware's watchdog are in wall time).
+# Otherwise as mega-sim.yaml.
+listen:
+  address: 127.0.0.1     # loopback only; 0.0.0.0 to serve the network
+  port: 7447             # 0 = any free port (braccio-gateway prints the one it bound)
+auth:
+  token: ""              # empty: Hello needs no token
+log:
+  level: warn
+arm:
+  urdf: ../braccio.urdf  # the arm, for every backend and the planner
+backend:
+  kind: mega
+  mega:
+    emulator:
+      scene: default   # the twin's table, ball and box: assets/scenes/default.yaml, or a path
+limits:
+  max_queue_depth: 16          # queued jobs, the running one not counted
+  max_frame_bytes: 1048576     # a request's wire frame
+  max_pending_events: 1024     # per client; past it the client is disconnected (SLOW_CONSUMER)
+  slow_client_grace_s: 1.0
+  accel_deg_s2: 0              # planner's acceleration, servo deg/s^2; 0 = the servos' own (URDF)
+  default_speed_fraction: 0.6  # of the servos' rated speed, when a job gives 0 (0.01..1)
+  max_trajectory_waypoints: 2000
+  max_trajectory_samples: 20000
+  max_job_duration_s: 600      # no job's motion is planned longer (1..3600)
+  max_planning_s: 5            # no job takes longer to plan (0.1..60); past it LIMIT_EXCEEDED
+  max_pending_bytes: 8388608   # per client, unread responses and events in bytes (>= 2 x max_frame_bytes)
+  max_connections: 4096        # past it a new client is told OVERLOADED
+  hello_timeout_s: 10          # a connection must send Hello within this
+  frame_timeout_s: 10          # a wire frame begun must be complete within this
