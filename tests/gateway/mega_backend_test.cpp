@@ -114,7 +114,7 @@ TEST(MegaConfig, UnknownKeysAreRefusedNamingTheAllowedOnes) {
       << typo;
   const std::string pacing = error_of("backend: {kind: mega, mega: {emulator: {pacing: max}}}");
   EXPECT_EQ(pacing.rfind("test.yaml: backend.mega.emulator.pacing: is not a key here: use "
-                         "program, elf, corrupt_rate, drop_rate",
+                         "program, elf, record, corrupt_rate, drop_rate, scene",
                          0),
             0u)
       << pacing;

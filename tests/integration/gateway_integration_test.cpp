@@ -989,10 +989,20 @@ TEST_P(Gateway, OnTheRealtimeConfigAJobTakesItsPlannedDurationInWallTime) {
 // --------------------------------------------
 
 TEST_P(Gateway, APickOfABallTheGripperCannotHoldFailsSayingWhereItWasLost) {
-  if (!is_twin(GetParam())) GTEST_SKIP() << "the slippery ball is a twin scene";
+  if (!connect("grasps?")->welcome().capabilities().grasp_state())
+    GTEST_SKIP() << "the backend sees no grasps (Welcome.capabilities.grasp_state)";
+  // The scene is the twin's: of the twin backend, or the one behind the Mega's emulator.
+  const YAML::Node given = YAML::LoadFile(GetParam());
+  const bool behind_emulator = !is_twin(GetParam());
+  if (behind_emulator && !given["backend"]["mega"]["emulator"]["scene"])
+    GTEST_SKIP() << "the config has no scene to replace";
   const std::string scene = (assets_dir() / "scenes/test-slippery.yaml").string();
-  const std::string config = edited_config(
-      GetParam(), "slippery", [&](YAML::Node& root) { root["backend"]["twin"]["scene"] = scene; });
+  const std::string config = edited_config(GetParam(), "slippery", [&](YAML::Node& root) {
+    if (behind_emulator)
+      root["backend"]["mega"]["emulator"]["scene"] = scene;
+    else
+      root["backend"]["twin"]["scene"] = scene;
+  });
   gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
   std::filesystem::remove(config);
   auto c = connect("slippery");

@@ -722,7 +722,9 @@ void MegaBackend::start(StateCallback on_state) {
   on_state_ = std::move(on_state);
   link_ = std::make_unique<Link>(*this);
   thread_ = std::thread([this] { link_->run(); });
-  link_->wait_first_outcome(std::chrono::milliseconds(10000));
+  // Longer than the emulator may take to print its pty, then the banner wait and identify: a
+  // gateway that listened before would refuse the first jobs as "connecting" (seen under load).
+  link_->wait_first_outcome(kEmulatorStartTimeout + std::chrono::seconds(10));
 }
 
 void MegaBackend::stop() {
