@@ -242,6 +242,7 @@ class MegaBackend::Link {
       fault_ = what + "; trying again every 1 s";
       phase_ = Phase::kClosed;
       retry_at_ = now + kRetryS;
+      emit(now, owner_.last_commanded());  // latest() says why once start() returns
       report_first_outcome();
       return;
     }
