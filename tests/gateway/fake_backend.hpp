@@ -61,7 +61,7 @@ class FakeBackend final : public Backend {
     }
   }
   /// From the next step on: healthy = false with `fault`, and the arm holds (nothing plays).
-  void inject_fault(std::string fault) { fault_ = std::move(fault); }
+  void report_fault(std::string fault) { fault_ = std::move(fault); }
   void clear_fault() { fault_.reset(); }
   /// The next step refuses the setpoint it was due to play (named in `refusal`).
   void refuse_next(std::string refusal) { refusal_ = std::move(refusal); }

@@ -478,7 +478,7 @@ TEST(JobEngine, ABackendFaultFailsTheRunningJobWithTheFault) {
   Rig rig;
   const std::uint64_t a = rig.submit(joint_move(kTargetA));
   rig.steps(5);
-  rig.backend.inject_fault("physics diverged at t = 0.1 s");
+  rig.backend.report_fault("physics diverged at t = 0.1 s");
   rig.step();
   const v1::Job j = rig.job(a);
   EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED);
@@ -507,7 +507,7 @@ TEST(JobEngine, ABackendFaultEndsTheQueueTooAndNothingStartsUntilItClears) {
   const std::uint64_t b = rig.submit(joint_move(kTargetB));
   rig.steps(3);
   const std::size_t pushed = rig.backend.pushed().size();
-  rig.backend.inject_fault("serial link silent for 200 ms");
+  rig.backend.report_fault("serial link silent for 200 ms");
   rig.step();
   EXPECT_EQ(rig.state(a), v1::JOB_STATE_FAILED);
   const v1::Job jb = rig.job(b);

@@ -30,4 +30,20 @@ const char* to_string(ObjectGrasp grasp) {
   return "unknown";
 }
 
+const char* to_string(FaultInjection::Kind kind) {
+  switch (kind) {
+    case FaultInjection::Kind::kLinkSilence:
+      return "link silence";
+    case FaultInjection::Kind::kLinkNoise:
+      return "link noise";
+    case FaultInjection::Kind::kServoStall:
+      return "servo stall";
+    case FaultInjection::Kind::kObjectSlip:
+      return "object slip";
+    case FaultInjection::Kind::kClear:
+      return "clear";
+  }
+  return "?";
+}
+
 }  // namespace braccio::gateway

@@ -20,6 +20,7 @@ std::optional<Role> role_needed(v1::ClientMessage::BodyCase body) {
     case v1::ClientMessage::kEstop:
       return Role::kOperator;
     case v1::ClientMessage::kResetEstop:
+    case v1::ClientMessage::kInjectFault:
       return Role::kAdmin;
     case v1::ClientMessage::kGetJob:
     case v1::ClientMessage::kListJobs:
@@ -44,6 +45,8 @@ const char* request_name(v1::ClientMessage::BodyCase body) {
       return "estop";
     case v1::ClientMessage::kResetEstop:
       return "reset_estop";
+    case v1::ClientMessage::kInjectFault:
+      return "inject_fault";
     default:
       return "this request";
   }
@@ -229,6 +232,10 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
           m.submit_job().client_key());
       return;
     }
+    case v1::ClientMessage::kInjectFault:
+      // The faults on demand are issue 10's part 6, being built: refused until then.
+      error(v1::FAULT_INJECTION_DISABLED, "this gateway makes no faults on demand");
+      break;
     case v1::ClientMessage::kCancelJob: {
       auto r = engine_.cancel(m.cancel_job().job_id(), identity_of(peer));
       if (r) {

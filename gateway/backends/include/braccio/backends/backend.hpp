@@ -54,6 +54,7 @@ struct ObjectReport {
   std::string name;
   Eigen::Isometry3d X_WO = Eigen::Isometry3d::Identity();  // metres, world
   ObjectGrasp grasp = ObjectGrasp::kUnknown;
+  bool predicted = false;  // from a shadow twin that follows the setpoints, not measured
 };
 
 /// A serial link's health (the Mega's); backends without a link report none.
@@ -97,11 +98,37 @@ struct SceneObject {
   double pick_z_m = 0.0;  // the gripper centre's height for a pick of it as it rests at X_WO
 };
 
+/// A fault put in place on demand (InjectFault), for testing clients; each backend makes the
+/// ones it can (injectable_faults()).
+struct FaultInjection {
+  enum class Kind { kLinkSilence, kLinkNoise, kServoStall, kObjectSlip, kClear };
+  Kind kind = Kind::kClear;
+  double duration_s = 0.0;    // link silence; link noise (0: until cleared)
+  double corrupt_rate = 0.0;  // link noise, fraction of bytes each way
+  double drop_rate = 0.0;     // link noise
+  int servo_index = 0;        // servo stall: 0..5 for M1..M6
+  std::string object;         // object slip: a scene object's name
+  double friction = 0.0;      // object slip: its new friction coefficient
+};
+const char* to_string(FaultInjection::Kind kind);  // "link silence", ...
+
 struct BackendCapabilities {
   bool measured_joints = false;
   bool object_poses = false;
   bool grasp_state = false;
   bool gripper_pose = false;
+  // Predicted by a shadow twin (ObjectReport::predicted), never also measured.
+  bool predicted_object_poses = false;
+  bool predicted_grasp_state = false;
+  bool preflight = false;  // dry_run() runs jobs on a twin copy of the cell
+};
+
+/// A job's dry run (preflight) on a twin copy of the cell, at full speed.
+struct DryRunRequest {
+  model::ServoDegrees start{};       // the arm's commanded pose when the job would start
+  std::vector<Setpoint> setpoints;   // the job's whole motion, one per servo frame
+  std::vector<SceneObject> objects;  // put in the copy for this run, besides the cell's own
+  int settle_frames = 25;            // frames stepped after the last setpoint
 };
 
 class Backend {
@@ -137,6 +164,24 @@ class Backend {
   virtual model::ServoDegrees last_commanded() const = 0;
   /// The state of the last servo frame (before start(): the initial state).
   virtual BackendState latest() const = 0;
+
+  /// Preflight (capabilities().preflight): runs `request` on a fresh twin copy of the cell and
+  /// returns its states, one per servo frame (each setpoint played, then the settling frames),
+  /// as the live backend would report them; nothing where the backend has no preflight. Any
+  /// thread, concurrently with the live arm; moves nothing.
+  virtual std::optional<std::vector<BackendState>> dry_run(const DryRunRequest& request) const {
+    (void)request;
+    return std::nullopt;
+  }
+
+  /// The faults inject_fault() can make here (none: InjectFault is refused).
+  virtual std::vector<FaultInjection::Kind> injectable_faults() const { return {}; }
+  /// Puts `fault` in place (kClear undoes every one); the reason for a person if it cannot, or
+  /// nothing once it is in place. Any thread.
+  virtual std::optional<std::string> inject_fault(const FaultInjection& fault) {
+    (void)fault;
+    return std::string("this backend makes no faults on demand");
+  }
 };
 
 }  // namespace braccio::gateway
