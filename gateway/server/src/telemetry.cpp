@@ -69,6 +69,7 @@ void fill_telemetry(const BackendState& s, v1::Telemetry& t) {
     ot->set_name(o.name);
     set_pose(ot->mutable_pose(), o.X_WO);
     ot->set_grasp(to_proto(o.grasp));
+    ot->set_predicted(o.predicted);
   }
   t.mutable_health()->set_ok(s.healthy);
   t.mutable_health()->set_fault(s.fault);
@@ -100,6 +101,9 @@ v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
   w.mutable_capabilities()->set_object_poses(caps.object_poses);
   w.mutable_capabilities()->set_grasp_state(caps.grasp_state);
   w.mutable_capabilities()->set_gripper_pose(caps.gripper_pose);
+  w.mutable_capabilities()->set_predicted_object_poses(caps.predicted_object_poses);
+  w.mutable_capabilities()->set_predicted_grasp_state(caps.predicted_grasp_state);
+  w.mutable_capabilities()->set_preflight(caps.preflight);
   v1::Limits* l = w.mutable_limits();
   const model::ServoDegrees home = model::joints_to_servo(model, model.home());
   for (int i = 0; i < model::kJointCount; ++i) {
