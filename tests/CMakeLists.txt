@@ -37,3 +37,10 @@ add_subdirectory(integration)
 add_subdirectory(firmware)
 add_subdirectory(fuzz)
 add_subdirectory(web)
+
+# The fidelity bench (issue 10): the lab report's task on the twin and with the firmware in the
+# loop; its figures are deterministic, so CTest holds it to its goals (1 deg, 2 mm).
+if(TARGET braccio-fidelity-bench)
+  add_test(NAME fidelity_bench COMMAND braccio-fidelity-bench --check)
+  set_tests_properties(fidelity_bench PROPERTIES LABELS "bench;firmware" TIMEOUT 120)
+endif()

@@ -9,9 +9,11 @@
 // Prints per joint the largest difference between the two measured joint traces, frame by frame
 // (each frame paired by the setpoint it played), the largest difference between what the pulses
 // meant and the setpoint, where each object ended in both and how far apart, and the emulator's
-// speed with physics. Exit 1 if either run fails to place both objects.
+// speed with physics. Exit 1 if either run fails to place both objects; with --check, exit 2 if
+// the fidelity misses its goals (1 deg on M1..M5, 2 mm between the objects' ends), which is how
+// CTest runs it (test fidelity_bench): the figures are deterministic, not timings.
 //
-//   braccio-fidelity-bench [--scene FILE] [--urdf FILE]
+//   braccio-fidelity-bench [--scene FILE] [--urdf FILE] [--check]
 
 #include <CLI/CLI.hpp>
 #include <chrono>
@@ -33,6 +35,8 @@ using namespace braccio;
 using gateway::HarnessRecord;
 
 constexpr double kSettleS = 1.0;  // after the last setpoint, for the objects to come to rest
+constexpr double kGoalDeg = 1.0;  // the goals: joint traces within 1 deg ...
+constexpr double kGoalMm = 2.0;   // ... and the objects' ends within 2 mm
 
 struct Trace {
   std::vector<model::ServoDegrees> measured;  // per setpoint played
@@ -175,6 +179,8 @@ int main(int argc, char** argv) {
   std::string scene_path = BRACCIO_DEFAULT_SCENE, urdf_path = BRACCIO_DEFAULT_URDF;
   app.add_option("--scene", scene_path, "the scene")->check(CLI::ExistingFile);
   app.add_option("--urdf", urdf_path, "the arm")->check(CLI::ExistingFile);
+  bool check_goals = false;
+  app.add_flag("--check", check_goals, "exit 2 when the fidelity misses its goals (1 deg, 2 mm)");
   CLI11_PARSE(app, argc, argv);
   try {
     const model::ArmModel arm = model::ArmModel::load(urdf_path);
@@ -226,11 +232,16 @@ int main(int argc, char** argv) {
         }
       }
     }
-    std::printf("\nfidelity: %.3f deg (M1..M5; goal 1), %.2f mm (goal 2)\n", worst, worst_mm);
+    std::printf("\nfidelity: %.3f deg (M1..M5; goal %.0f), %.2f mm (goal %.0f)\n", worst, kGoalDeg,
+                worst_mm, kGoalMm);
     std::printf("emulator with physics: %.2f AVR s per wall s\n", speed);
     if (!placed) {
       std::printf("FAILED: an object did not end within 5 mm of its place point\n");
       return 1;
+    }
+    if (check_goals && (worst > kGoalDeg || worst_mm > kGoalMm)) {
+      std::printf("FAILED: the goals are %.0f deg and %.0f mm\n", kGoalDeg, kGoalMm);
+      return 2;
     }
   } catch (const std::exception& e) {
     std::cerr << "braccio-fidelity-bench: " << e.what() << "\n";
