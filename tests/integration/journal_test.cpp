@@ -16,6 +16,7 @@
 #include <fstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "braccio/client/client.hpp"
 #include "gateway_process.hpp"
@@ -160,6 +161,106 @@ TEST(Journal, AKillDashNineMidJobLeavesItInterruptedAfterTheRestartAndTheArmStil
   const v1::SubmitJobReply next = c->submit(home);
   ASSERT_EQ(next.state(), v1::JOB_STATE_QUEUED) << next.error().message();
   EXPECT_EQ(next.job_id(), queued_id + 1);
+}
+
+/// Polls GetJob until the job has ended (10 s at most).
+v1::Job wait_finished(Client& c, std::uint64_t id) {
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  v1::Job j = c.get_job(id);
+  while (std::chrono::steady_clock::now() < deadline &&
+         (j.state() == v1::JOB_STATE_QUEUED || j.state() == v1::JOB_STATE_RUNNING)) {
+    std::this_thread::sleep_for(10ms);
+    j = c.get_job(id);
+  }
+  return j;
+}
+
+v1::JobList list_page(Client& c, std::uint32_t max_jobs, std::uint64_t before, double since = 0,
+                      std::vector<v1::JobState> states = {}) {
+  v1::ClientMessage m;
+  v1::ListJobs* l = m.mutable_list_jobs();
+  l->set_include_finished(true);
+  l->set_max_jobs(max_jobs);
+  l->set_before_job_id(before);
+  l->set_since_unix_s(since);
+  for (v1::JobState s : states) l->add_states(s);
+  const v1::ServerMessage answer = c.request(m);
+  EXPECT_TRUE(answer.has_job_list()) << answer.DebugString();
+  return answer.job_list();
+}
+
+TEST(Journal, ListJobsPagesTheHistoryAfterARestartByStateAndTime) {
+  TempDir dir;
+  const std::string config = write_config(dir.path(), "max");
+  std::vector<std::uint64_t> ids;
+  double between_s = 0;  // a wall-clock time after the third job's submission, before the fourth's
+  std::uint64_t cancelled_id = 0;
+  {
+    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+    auto c = connect(gateway.port());
+    for (int k = 0; k < 6; ++k) {
+      const v1::SubmitJobReply r = c->submit(gripper(k % 2 == 0 ? 20.0 : 40.0));
+      ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+      ids.push_back(r.job_id());
+      EXPECT_EQ(wait_finished(*c, r.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+      if (k == 2) {
+        std::this_thread::sleep_for(50ms);
+        between_s =
+            std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch())
+                .count();
+        std::this_thread::sleep_for(50ms);
+      }
+    }
+    // A seventh, cancelled by its client: another state to filter on.
+    const v1::SubmitJobReply slow = c->submit(joint_move({40, 60, 150, 150, 90, 60}, 0.05));
+    ASSERT_EQ(slow.state(), v1::JOB_STATE_QUEUED) << slow.error().message();
+    cancelled_id = slow.job_id();
+    v1::ClientMessage cancel;
+    cancel.mutable_cancel_job()->set_job_id(cancelled_id);
+    EXPECT_TRUE(c->request(cancel).has_job());
+    EXPECT_EQ(wait_finished(*c, cancelled_id).state(), v1::JOB_STATE_CANCELLED);
+    ids.push_back(cancelled_id);
+  }
+
+  // Another gateway process on the same journal: the history is read from the file.
+  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+  auto c = connect(gateway.port());
+  std::vector<std::uint64_t> seen;
+  std::uint64_t before = 0;
+  for (int page = 0; page < 10; ++page) {
+    const v1::JobList l = list_page(*c, 3, before);
+    ASSERT_LE(l.jobs_size(), 3) << "a page longer than max_jobs";
+    for (const v1::Job& j : l.jobs()) seen.push_back(j.job_id());
+    if (l.next_before_job_id() == 0) break;
+    EXPECT_EQ(l.next_before_job_id(), l.jobs(l.jobs_size() - 1).job_id());
+    before = l.next_before_job_id();
+  }
+  const std::vector<std::uint64_t> newest_first(ids.rbegin(), ids.rend());
+  EXPECT_EQ(seen, newest_first) << "every job once, newest first, across pages of 3";
+
+  const v1::JobList succeeded = list_page(*c, 100, 0, 0, {v1::JOB_STATE_SUCCEEDED});
+  ASSERT_EQ(succeeded.jobs_size(), 6);
+  for (const v1::Job& j : succeeded.jobs()) EXPECT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::JobList cancelled = list_page(*c, 100, 0, 0, {v1::JOB_STATE_CANCELLED});
+  ASSERT_EQ(cancelled.jobs_size(), 1);
+  EXPECT_EQ(cancelled.jobs(0).job_id(), cancelled_id);
+  EXPECT_EQ(cancelled.jobs(0).error().code(), v1::CANCELLED_BY_CLIENT);
+
+  const v1::JobList recent = list_page(*c, 100, 0, between_s);
+  ASSERT_EQ(recent.jobs_size(), 4) << "jobs 4..7 were submitted after the time given";
+  EXPECT_EQ(recent.jobs(recent.jobs_size() - 1).job_id(), ids[3]);
+  // Paging and the time filter together: the last page says it is the last.
+  const v1::JobList tail = list_page(*c, 2, ids[4], between_s);
+  ASSERT_EQ(tail.jobs_size(), 1);
+  EXPECT_EQ(tail.jobs(0).job_id(), ids[3]);
+  EXPECT_EQ(tail.next_before_job_id(), 0u);
+
+  v1::ClientMessage bad;
+  bad.mutable_list_jobs()->add_states(static_cast<v1::JobState>(42));
+  const v1::ServerMessage refused = c->request(bad);
+  ASSERT_TRUE(refused.has_error()) << refused.DebugString();
+  EXPECT_EQ(refused.error().code(), v1::INVALID_ARGUMENT);
+  EXPECT_EQ(refused.error().field(), "list_jobs.states[0]");
 }
 
 /// `braccio replay` with these arguments; its output and exit status.
