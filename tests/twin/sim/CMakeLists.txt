@@ -22,3 +22,9 @@ braccio_add_test(braccio_sim_drop_tests
   SOURCES drop_test.cpp
   LIBS braccio::sim
   LABELS slow)
+
+# Faults on demand: a stalled servo, an object whose friction is lowered until it slips.
+braccio_add_test(braccio_sim_fault_tests
+  SOURCES fault_test.cpp
+  LIBS braccio::sim
+  LABELS slow)

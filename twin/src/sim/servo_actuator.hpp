@@ -28,6 +28,13 @@ class ServoActuator {
   /// The position to go to (rad or m), already checked against the limits.
   void set_target(double position) { target_ = position; }
   double target() const { return target_; }
+  /// A stall: the target becomes where the joint is now and the speed asked for drops to zero
+  /// at once (no braking ramp), as a blocked gear train stops the motor.
+  void stop_here() {
+    target_ = body_.getJointPos(link_);
+    demand_ = 0.0;
+    motor_.setVelocityTarget(0.0, 1.0);
+  }
   /// Before each physics step: sets the motor's speed demand from the joint's position now.
   void update();
   /// The share of the servo's supply (0: unpowered, limp; 1: full): its torque scales with it.

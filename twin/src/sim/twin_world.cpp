@@ -33,6 +33,8 @@ const char* to_string(CommandRefusal::Reason reason) {
       return "faulted";
     case CommandRefusal::Reason::kUnknownObject:
       return "unknown_object";
+    case CommandRefusal::Reason::kOutOfRange:
+      return "out_of_range";
   }
   return "unknown";
 }
@@ -117,6 +119,9 @@ struct TwinWorld::Impl {
   std::int64_t step_count = 0;
   bool faulted = false;
   double servo_power = 1.0;
+  // Per model joint: stalled by stall_servo() (its servo's target frozen), until clear_faults().
+  std::vector<bool> stalled_joint;
+  std::array<bool, model::kJointCount> stalled_servo{};
 
   Pacing pacing = Pacing::kAsFastAsPossible;
   double pace_speed = 1.0;
@@ -129,6 +134,7 @@ struct TwinWorld::Impl {
   void step();
   void carry_anchored_contacts();
   std::optional<std::string> health_problem() const;
+  void set_friction(std::size_t object, double friction);
   void read_state();
   std::vector<Eigen::Isometry3d> link_poses() const;
 };
@@ -269,6 +275,7 @@ TwinWorld::Impl::Impl(const model::ArmModel& m, const Scene& s,
   X_HG = gj.X_PJ;
   gripper_parent_link = gj.parent_link;
 
+  stalled_joint.assign(joints.size(), false);
   state.commanded = initial;
   state.objects.resize(objects.size());
   for (std::size_t i = 0; i < objects.size(); ++i) state.objects[i].name = scene.objects[i].name;
@@ -293,7 +300,7 @@ std::optional<CommandRefusal> TwinWorld::Impl::check(const model::JointPositions
 void TwinWorld::Impl::latch(const model::JointPositions& q) {
   const std::vector<double> positions = model::all_joint_positions(model, q);
   for (std::size_t j = 0; j < servos.size(); ++j) {
-    if (servos[j]) servos[j]->set_target(positions[j]);
+    if (servos[j] && !stalled_joint[j]) servos[j]->set_target(positions[j]);
   }
   state.commanded = q;
 }
@@ -597,6 +604,76 @@ Expected<double, CommandRefusal> TwinWorld::apply_object_impulse(
   }
   return unexpected(
       CommandRefusal{R::kUnknownObject, "no object named '" + std::string(object) + "'"});
+}
+
+void TwinWorld::Impl::set_friction(std::size_t object, double friction) {
+  btRigidBody& body = *objects[object].body;
+  body.setFriction(friction);
+  // The points in place keep the friction combined when they were made: recombine them as
+  // btManifoldResult::calculateCombinedFriction does (the product, within +-10).
+  const int n = dispatcher->getNumManifolds();
+  for (int k = 0; k < n; ++k) {
+    btPersistentManifold* m = dispatcher->getManifoldByIndexInternal(k);
+    if (m->getBody0() != &body && m->getBody1() != &body) continue;
+    const btScalar combined = std::clamp(
+        m->getBody0()->getFriction() * m->getBody1()->getFriction(), btScalar(-10), btScalar(10));
+    for (int c = 0; c < m->getNumContacts(); ++c)
+      m->getContactPoint(c).m_combinedFriction = combined;
+  }
+}
+
+Expected<double, CommandRefusal> TwinWorld::stall_servo(int index) {
+  using R = CommandRefusal::Reason;
+  Impl& s = *impl_;
+  if (index < 0 || index >= model::kJointCount) {
+    return unexpected(CommandRefusal{R::kOutOfRange, "servo index " + std::to_string(index) +
+                                                         " is not one: give 0..5 (M1..M6)"});
+  }
+  if (s.faulted)
+    return unexpected(CommandRefusal{R::kFaulted, "the twin has faulted: " + s.state.health.fault});
+  const auto& joints = s.model.joints();
+  for (std::size_t j = 0; j < joints.size(); ++j) {
+    const model::Joint& joint = joints[j];
+    const bool drives = joint.actuated_index == index;
+    const bool mirrors = joint.mimic_of >= 0 &&
+                         joints[static_cast<std::size_t>(joint.mimic_of)].actuated_index == index;
+    if (!s.servos[j] || !(drives || mirrors)) continue;
+    s.stalled_joint[j] = true;
+    s.servos[j]->stop_here();
+  }
+  s.stalled_servo[static_cast<std::size_t>(index)] = true;
+  return s.state.sim_time_s;
+}
+
+Expected<double, CommandRefusal> TwinWorld::set_object_friction(std::string_view object,
+                                                                double friction) {
+  using R = CommandRefusal::Reason;
+  Impl& s = *impl_;
+  if (!std::isfinite(friction) || friction < 0.0 || friction > 1.0) {
+    return unexpected(CommandRefusal{R::kOutOfRange,
+                                     "friction " + std::to_string(friction) + " is outside 0..1"});
+  }
+  for (std::size_t i = 0; i < s.objects.size(); ++i) {
+    if (s.scene.objects[i].name == object) {
+      s.set_friction(i, friction);
+      return s.state.sim_time_s;
+    }
+  }
+  return unexpected(
+      CommandRefusal{R::kUnknownObject, "no object named '" + std::string(object) + "'"});
+}
+
+void TwinWorld::clear_faults() {
+  Impl& s = *impl_;
+  std::fill(s.stalled_joint.begin(), s.stalled_joint.end(), false);
+  s.stalled_servo.fill(false);
+  s.latch(s.state.commanded);  // each servo follows its present command again
+  for (std::size_t i = 0; i < s.objects.size(); ++i) s.set_friction(i, s.scene.objects[i].friction);
+}
+
+bool TwinWorld::servo_stalled(int index) const {
+  return index >= 0 && index < model::kJointCount &&
+         impl_->stalled_servo[static_cast<std::size_t>(index)];
 }
 
 void TwinWorld::set_servo_power(double fraction) {

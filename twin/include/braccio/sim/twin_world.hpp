@@ -39,7 +39,7 @@
 namespace braccio::sim {
 
 struct CommandRefusal {
-  enum class Reason { kNonFinite, kJointLimit, kBelowFloor, kFaulted, kUnknownObject };
+  enum class Reason { kNonFinite, kJointLimit, kBelowFloor, kFaulted, kUnknownObject, kOutOfRange };
   Reason reason = Reason::kNonFinite;
   std::string message;
 };
@@ -90,6 +90,26 @@ class TwinWorld {
   /// next step. Refuses an unknown object or a non-finite impulse.
   Expected<double, CommandRefusal> apply_object_impulse(std::string_view object,
                                                         const Eigen::Vector3d& impulse_Ns);
+
+  /// Faults on demand (InjectFault, for testing clients), in place from the next step on and
+  /// until clear_faults():
+  /// - stall_servo(i): servo i (0..5, M1..M6; the gripper's with its mirror finger) stops where
+  ///   its joint is now and stays there, whatever it is commanded. Commands still latch
+  ///   (state().commanded follows them), so the measured joint lags the commanded one as a
+  ///   stalled or blocked servo's would. Refuses an index outside 0..5.
+  /// - set_object_friction(name, mu): the object's friction coefficient (0..1) for the contacts
+  ///   it makes from now on and for those it has now. Bullet combines the two bodies' frictions
+  ///   (their product, btManifoldResult::calculateCombinedFriction) when a contact point is
+  ///   made, and an anchored point keeps its own: so the points in place are updated too, and a
+  ///   held object slips at once where the pads' squeeze no longer holds its weight. Refuses an
+  ///   unknown object or a coefficient outside 0..1.
+  /// clear_faults() frees every stalled servo (each follows its present command again) and
+  /// gives every object its scene's friction back.
+  Expected<double, CommandRefusal> stall_servo(int index);
+  Expected<double, CommandRefusal> set_object_friction(std::string_view object, double friction);
+  void clear_faults();
+  /// Whether servo i (0..5) is stalled.
+  bool servo_stalled(int index) const;
 
   const model::ArmModel& model() const;
   const Scene& scene() const;
