@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <stdexcept>
+#include <vector>
 
 #include "braccio/backends/mega/harness_channel.hpp"
 
@@ -36,6 +37,29 @@ class HarnessChannelServer {
   int client_fd_ = -1;
   std::uint64_t sent_ = 0;
   std::uint64_t dropped_ = 0;
+};
+
+/// The harness's control socket (--control PATH; HARNESS_CHANNEL.md): the gateway's control
+/// records (HarnessControl), one per packet, from any number of short connections. Never blocks:
+/// take() returns what has arrived since the last call.
+class HarnessControlServer {
+ public:
+  /// Listens at `path` (an existing socket there is replaced); throws std::runtime_error naming
+  /// the path and why it cannot.
+  explicit HarnessControlServer(const std::filesystem::path& path);
+  ~HarnessControlServer();  // closes and removes the socket
+  HarnessControlServer(const HarnessControlServer&) = delete;
+  HarnessControlServer& operator=(const HarnessControlServer&) = delete;
+
+  /// The records received since the last call, in order; a malformed one is printed on stderr
+  /// with why, and skipped.
+  std::vector<gateway::HarnessControl> take();
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+  int listen_fd_ = -1;
+  std::vector<int> clients_;
 };
 
 }  // namespace braccio::mega_sim

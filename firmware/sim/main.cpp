@@ -9,10 +9,16 @@
 // for good (the soft start, 6 s of AVR time), before the pty line: a gateway then finds an arm
 // that has powered up, as if the board had been on for a while (a real board resets on open).
 //
+// --control PATH opens the control socket (HARNESS_CHANNEL.md), with or without a scene: the
+// gateway's faults on demand at run time, link silence (nothing crosses the link either way for
+// a while) and link noise (corrupt and drop rates as --corrupt and --drop give them at start,
+// for a while or until cleared). Never over the serial link.
+//
 //   braccio-mega-sim [--elf FILE] [--pacing realtime|max|FACTOR] [--link PATH]
 //                    [--corrupt RATE] [--drop RATE] [--delay-ms MS] [--seed N]
 //                    [--record FILE.csv] [--duration SECONDS]
 //                    [--scene FILE.yaml [--urdf FILE] [--channel PATH] [--fast-boot]]
+//                    [--control PATH]
 
 #include <fcntl.h>
 #include <termios.h>
@@ -26,6 +32,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -126,6 +133,9 @@ int main(int argc, char** argv) {
                  "the side channel's socket, with --scene (default: one in the temp directory)");
   app.add_flag("--fast-boot", fast_boot,
                "with --scene: run the boot as fast as possible until the servos are powered");
+  std::string control_path;
+  app.add_option("--control", control_path,
+                 "listen for the gateway's control records (faults on demand) on this socket");
   CLI11_PARSE(app, argc, argv);
   if (scene_path.empty() && (!channel_path.empty() || fast_boot)) {
     std::cerr << "braccio-mega-sim: --channel and --fast-boot need --scene (the twin's physics)\n";
@@ -181,6 +191,9 @@ int main(int argc, char** argv) {
       if (!csv) throw std::runtime_error("cannot write " + record);
       csv << "time_s,pin,width_us\n";
     }
+    std::unique_ptr<braccio::mega_sim::HarnessControlServer> control;
+    if (!control_path.empty())
+      control = std::make_unique<braccio::mega_sim::HarnessControlServer>(control_path);
     std::cout << "pty " << pty.path << std::endl;
     if (channel) std::cout << "channel " << channel->path().string() << std::endl;
     std::signal(SIGINT, on_signal);
@@ -190,11 +203,47 @@ int main(int argc, char** argv) {
     const double sim_start_s = sim.time_s();  // after a fast boot: paced from here
     constexpr std::uint64_t kSlice = braccio::mega_sim::kCpuHz / 2000;  // 0.5 ms
     std::uint8_t buffer[512];
+    // Faults on demand, in simulated seconds: a silent link until silent_until; noise until
+    // noisy_until (infinity: until cleared), then the link as it was started.
+    const braccio::mega_sim::LinkFaults started_to_firmware = options.to_firmware;
+    const braccio::mega_sim::LinkFaults started_to_host = options.to_host;
+    double silent_until = 0.0, noisy_until = 0.0;
+    bool noisy = false;
     while (!g_stop && (duration <= 0.0 || sim.time_s() < duration)) {
+      if (control) {
+        for (const braccio::gateway::HarnessControl& c : control->take()) {
+          using Kind = braccio::gateway::HarnessControl::Kind;
+          if (c.kind == Kind::kLinkSilence) {
+            silent_until = sim.time_s() + c.duration_s;
+            std::cerr << "braccio-mega-sim: link silent for " << c.duration_s << " s\n";
+          } else if (c.kind == Kind::kLinkNoise) {
+            braccio::mega_sim::LinkFaults to_firmware = started_to_firmware,
+                                          to_host = started_to_host;
+            to_firmware.corrupt_rate = to_host.corrupt_rate = c.corrupt_rate;
+            to_firmware.drop_rate = to_host.drop_rate = c.drop_rate;
+            sim.set_link_faults(to_firmware, to_host);
+            noisy = true;
+            noisy_until = c.duration_s > 0.0 ? sim.time_s() + c.duration_s
+                                             : std::numeric_limits<double>::infinity();
+            std::cerr << "braccio-mega-sim: link noise, corrupt " << c.corrupt_rate << " drop "
+                      << c.drop_rate << " each way\n";
+          } else {
+            silent_until = 0.0;
+            noisy_until = 0.0;
+            std::cerr << "braccio-mega-sim: faults cleared\n";
+          }
+        }
+      }
+      if (noisy && sim.time_s() >= noisy_until) {
+        sim.set_link_faults(started_to_firmware, started_to_host);
+        noisy = false;
+      }
+      const bool silent = sim.time_s() < silent_until;
       const ssize_t n = read(pty.master, buffer, sizeof buffer);
-      if (n > 0) sim.send(buffer, static_cast<std::size_t>(n));
+      if (n > 0 && !silent) sim.send(buffer, static_cast<std::size_t>(n));
       sim.run_until(sim.cycle() + kSlice);
-      const auto out = sim.take_received();
+      auto out = sim.take_received();
+      if (silent) out.clear();  // lost on the line, as the host's bytes were
       for (std::size_t done = 0; done < out.size();) {
         const ssize_t w = write(pty.master, out.data() + done, out.size() - done);
         if (w <= 0) break;  // nobody reads: the bytes are lost, as on a real line

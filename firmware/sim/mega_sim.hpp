@@ -97,6 +97,13 @@ class MegaSim {
   void set_periodic_hook(std::uint64_t first_cycle, std::uint64_t period_cycles,
                          std::function<void()> hook);
 
+  /// The link's faults from now on (at start: the options'), for bytes not yet sent or received.
+  void set_link_faults(const LinkFaults& to_firmware, const LinkFaults& to_host) {
+    options_.to_firmware = to_firmware;
+    options_.to_host = to_host;
+  }
+  const Options& options() const { return options_; }
+
   /// Queues bytes for UART0's receiver (through the to_firmware faults).
   void send(const std::uint8_t* bytes, std::size_t length);
   void send(const std::vector<std::uint8_t>& bytes) { send(bytes.data(), bytes.size()); }

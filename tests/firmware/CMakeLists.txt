@@ -33,3 +33,12 @@ if(TARGET braccio::mega_sim_physics)
   target_compile_definitions(firmware_sim_physics_test PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
   add_dependencies(firmware_sim_physics_test braccio_firmware_avr)
 endif()
+
+if(TARGET braccio::mega_sim_physics)
+  # The emulator's control records (faults on demand): codec, socket, run-time link faults.
+  braccio_add_test(firmware_harness_control_test
+    SOURCES harness_control_test.cpp
+    LIBS braccio::mega_sim_physics braccio::firmware_logic)
+  target_compile_definitions(firmware_harness_control_test PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
+  add_dependencies(firmware_harness_control_test braccio_firmware_avr)
+endif()

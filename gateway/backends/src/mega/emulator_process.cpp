@@ -28,12 +28,16 @@ EmulatorProcess::EmulatorProcess(const MegaEmulatorConfig& config,
     args.insert(args.end(), {"--corrupt", std::to_string(config.corrupt_rate)});
   if (config.drop_rate > 0.0) args.insert(args.end(), {"--drop", std::to_string(config.drop_rate)});
   if (!config.record.empty()) args.insert(args.end(), {"--record", config.record.string()});
+  // The harness listens on its sockets before it prints its pty line.
+  static std::atomic<int> started{0};
+  const std::string stem =
+      "/tmp/braccio-harness-" + std::to_string(getpid()) + "-" + std::to_string(++started);
+  control_ = stem + "-control.sock";
+  args.insert(args.end(), {"--control", control_});
   if (!config.scene.empty()) {
-    // The harness listens on the channel before it prints its pty line. Its boot runs fast up to
-    // full servo power, so the gateway never streams into the 6 s soft start.
-    static std::atomic<int> started{0};
-    channel_ = "/tmp/braccio-harness-" + std::to_string(getpid()) + "-" +
-               std::to_string(++started) + ".sock";
+    // Its boot runs fast up to full servo power, so the gateway never streams into the 6 s soft
+    // start.
+    channel_ = stem + ".sock";
     args.insert(args.end(),
                 {"--scene", config.scene.string(), "--channel", channel_, "--fast-boot"});
   }

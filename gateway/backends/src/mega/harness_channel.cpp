@@ -191,6 +191,100 @@ std::optional<HarnessRecord> decode_harness_record(const std::uint8_t* bytes, st
   return r;
 }
 
+namespace {
+// magic, version, kind, duration, corrupt rate, drop rate.
+constexpr std::size_t kControlBytes = 4 + 2 + 1 + 3 * 8;
+}  // namespace
+
+std::vector<std::uint8_t> encode_harness_control(const HarnessControl& c) {
+  Writer w;
+  w.put(HarnessControl::kMagic);
+  w.put(HarnessControl::kVersion);
+  w.put(static_cast<std::uint8_t>(c.kind));
+  w.put(c.duration_s);
+  w.put(c.corrupt_rate);
+  w.put(c.drop_rate);
+  return std::move(w.bytes);
+}
+
+std::optional<HarnessControl> decode_harness_control(const std::uint8_t* bytes, std::size_t length,
+                                                     std::string* why) {
+  if (length != kControlBytes) {
+    fail(why, "control record of " + std::to_string(length) + " bytes: expected " +
+                  std::to_string(kControlBytes));
+    return std::nullopt;
+  }
+  Reader r(bytes, length);
+  std::uint32_t magic = 0;
+  std::uint16_t version = 0;
+  std::uint8_t kind = 0;
+  HarnessControl c;
+  r.get(magic);
+  r.get(version);
+  r.get(kind);
+  r.get(c.duration_s);
+  r.get(c.corrupt_rate);
+  r.get(c.drop_rate);
+  char buf[160];
+  if (magic != HarnessControl::kMagic) {
+    std::snprintf(buf, sizeof buf, "control magic 0x%08x: expected 0x%08x (\"BHK1\")", magic,
+                  HarnessControl::kMagic);
+    fail(why, buf);
+    return std::nullopt;
+  }
+  if (version != HarnessControl::kVersion) {
+    fail(why, "control version " + std::to_string(version) + ": this build reads " +
+                  std::to_string(HarnessControl::kVersion));
+    return std::nullopt;
+  }
+  if (kind < 1 || kind > 3) {
+    fail(why,
+         "control kind " + std::to_string(kind) + ": expected 1 (silence), 2 (noise), 3 (clear)");
+    return std::nullopt;
+  }
+  c.kind = static_cast<HarnessControl::Kind>(kind);
+  const bool silence = c.kind == HarnessControl::Kind::kLinkSilence;
+  if (!std::isfinite(c.duration_s) || c.duration_s < 0.0 ||
+      c.duration_s > HarnessControl::kMaxDurationS || (silence && c.duration_s == 0.0)) {
+    std::snprintf(buf, sizeof buf, "control duration %g s: expected %s..60 s", c.duration_s,
+                  silence ? "above 0" : "0");
+    fail(why, buf);
+    return std::nullopt;
+  }
+  for (double rate : {c.corrupt_rate, c.drop_rate}) {
+    if (!std::isfinite(rate) || rate < 0.0 || rate > HarnessControl::kMaxRate) {
+      std::snprintf(buf, sizeof buf, "control rate %g: expected 0..0.5", rate);
+      fail(why, buf);
+      return std::nullopt;
+    }
+  }
+  return c;
+}
+
+std::optional<std::string> send_harness_control(const std::filesystem::path& socket_path,
+                                                const HarnessControl& control) {
+  sockaddr_un address{};
+  address.sun_family = AF_UNIX;
+  const std::string path = socket_path.string();
+  if (path.empty()) return std::string("the emulator has no control socket");
+  if (path.size() >= sizeof address.sun_path)
+    return "the emulator's control socket path " + path + " is too long";
+  std::memcpy(address.sun_path, path.c_str(), path.size() + 1);
+  const int fd = ::socket(AF_UNIX, SOCK_SEQPACKET | SOCK_CLOEXEC, 0);
+  if (fd < 0) return std::string("socket: ") + std::strerror(errno);
+  std::optional<std::string> why;
+  const std::vector<std::uint8_t> bytes = encode_harness_control(control);
+  if (::connect(fd, reinterpret_cast<const sockaddr*>(&address), sizeof address) != 0) {
+    why = "cannot reach the emulator's control socket " + path + ": " + std::strerror(errno) +
+          " (is it restarting after a lost link?)";
+  } else if (::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL) !=
+             static_cast<ssize_t>(bytes.size())) {
+    why = "the emulator's control socket " + path + " took no record: " + std::strerror(errno);
+  }
+  ::close(fd);
+  return why;
+}
+
 HarnessChannel::HarnessChannel(const std::filesystem::path& socket_path) : path_(socket_path) {
   sockaddr_un address{};
   address.sun_family = AF_UNIX;

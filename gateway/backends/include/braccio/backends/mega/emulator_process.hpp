@@ -3,6 +3,8 @@
 // the "pty /dev/pts/N" line it prints first, stopped with SIGTERM (SIGKILL if it lingers). The
 // child runs in its own process group (terminal signals go to the gateway, which stops it) and
 // gets SIGTERM if the thread that started it dies, so a killed gateway leaves no emulator behind.
+// It always listens on a control socket (control(), HarnessControl in harness_channel.hpp) for
+// the faults on demand.
 
 #include <sys/types.h>
 
@@ -31,6 +33,8 @@ class EmulatorProcess {
   const std::string& pty() const { return pty_; }
   /// The side channel's socket (harness_channel.hpp) when it runs with a scene; else empty.
   const std::string& channel() const { return channel_; }
+  /// Its control socket (send_harness_control), for the faults on demand.
+  const std::string& control() const { return control_; }
   pid_t pid() const { return pid_; }
   /// Whether the child still runs (reaps it if it exited).
   bool running();
@@ -42,6 +46,7 @@ class EmulatorProcess {
   int stdout_fd_ = -1;
   std::string pty_;
   std::string channel_;
+  std::string control_;
 };
 
 }  // namespace braccio::gateway

@@ -7,6 +7,9 @@
 // harness (encode_harness_record) and read here (decode_harness_record); both ends build from
 // this file, so they cannot drift apart.
 //
+// The other way, host -> harness: control records (HarnessControl, faults on demand) on the
+// emulator's control socket (--control PATH), which the harness opens with or without a scene.
+//
 // HarnessChannel is the gateway's reader: it connects to the socket the harness listens on,
 // keeps the latest record (its own thread reads them), and fills the measured parts of a
 // BackendState from it. Only the MegaBackend uses it, when its emulator runs with a scene.
@@ -68,6 +71,34 @@ std::vector<std::uint8_t> encode_harness_record(const HarnessRecord& record);
 /// The record in `bytes`, or why they are not one ("record of 12 bytes: expected at least 280").
 std::optional<HarnessRecord> decode_harness_record(const std::uint8_t* bytes, std::size_t length,
                                                    std::string* why = nullptr);
+
+/// A fault the gateway asks the emulator for (InjectFault), one per packet on its control
+/// socket: link silence (nothing crosses the serial link for duration_s), link noise (the
+/// corrupt and drop rates of --corrupt and --drop on every byte each way, for duration_s or
+/// until cleared), or clear (the link as it was started).
+struct HarnessControl {
+  static constexpr std::uint32_t kMagic = 0x314B4842;  // "BHK1"
+  static constexpr std::uint16_t kVersion = 1;
+  static constexpr double kMaxDurationS = 60.0;
+  static constexpr double kMaxRate = 0.5;
+  enum class Kind : std::uint8_t { kLinkSilence = 1, kLinkNoise = 2, kClear = 3 };
+  Kind kind = Kind::kClear;
+  double duration_s = 0.0;    // silence: (0, 60]; noise: [0, 60], 0 = until cleared
+  double corrupt_rate = 0.0;  // noise: 0..0.5 of the bytes each way
+  double drop_rate = 0.0;     // noise: 0..0.5
+};
+
+/// The control record's bytes (one packet; HARNESS_CHANNEL.md).
+std::vector<std::uint8_t> encode_harness_control(const HarnessControl& control);
+/// The control record in `bytes`, or why they are not one (length, magic, version, kind, a
+/// duration or rate out of its range).
+std::optional<HarnessControl> decode_harness_control(const std::uint8_t* bytes, std::size_t length,
+                                                     std::string* why = nullptr);
+/// Sends `control` to the harness listening at `socket_path`; the reason for a person if it
+/// cannot (no harness there, the socket refused it), nothing once it is sent. Blocks at most
+/// briefly (a local connect and one packet).
+std::optional<std::string> send_harness_control(const std::filesystem::path& socket_path,
+                                                const HarnessControl& control);
 
 class HarnessChannel {
  public:
