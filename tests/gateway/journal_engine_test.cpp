@@ -3,7 +3,9 @@
 // journal left unfinished, and client keys (no duplicate on a retry, across a restart too).
 
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <deque>
@@ -282,6 +284,76 @@ TEST(JournalEngine, ARetryWhileTheFirstIsStillPlannedGetsTheSameJob) {
   EXPECT_FALSE(replies[0].duplicate());
   EXPECT_TRUE(replies[1].duplicate());
   EXPECT_EQ(life.store.size(), 1u);
+}
+
+// Another process holding the journal's write lock (a backup tool, a second gateway started on
+// the same state directory by mistake): the journal cannot be written, a real SQLITE_BUSY after
+// the store's busy timeout, not a fake store.
+class WriteLock {
+ public:
+  explicit WriteLock(const std::filesystem::path& file) {
+    if (sqlite3_open(file.c_str(), &db_) != SQLITE_OK) ADD_FAILURE() << sqlite3_errmsg(db_);
+    char* error = nullptr;
+    if (sqlite3_exec(db_, "BEGIN EXCLUSIVE", nullptr, nullptr, &error) != SQLITE_OK) {
+      ADD_FAILURE() << "could not take the journal's write lock: " << error;
+      sqlite3_free(error);
+    }
+  }
+  ~WriteLock() {
+    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    sqlite3_close(db_);
+  }
+  WriteLock(const WriteLock&) = delete;
+  WriteLock& operator=(const WriteLock&) = delete;
+
+ private:
+  sqlite3* db_ = nullptr;
+};
+
+TEST(JournalEngine, AJournalThatCannotBeWrittenHoldsTheArmEndsTheJobsAndRefusesNewOnes) {
+  TempDir dir;
+  const auto file = dir / "journal.sqlite3";
+  Life life(file);
+  const v1::SubmitJobReply first = life.submit(joint_move(60.0));
+  const v1::SubmitJobReply second = life.submit(joint_move(120.0));
+  ASSERT_EQ(first.state(), v1::JOB_STATE_QUEUED) << first.error().message();
+  ASSERT_EQ(second.state(), v1::JOB_STATE_QUEUED) << second.error().message();
+  life.step();
+  ASSERT_TRUE(life.engine.running());
+  ASSERT_EQ(life.engine.running()->job_id(), first.job_id());
+  const int holds_before = life.backend.holds();
+  const std::size_t pushed_before = life.backend.pushed().size();  // the first job's motion
+  {
+    const WriteLock lock(file);
+    // The first job's next change cannot be recorded: from then on nothing may move.
+    for (int n = 0; n < 400 && (life.engine.running() || life.engine.queued() > 0); ++n)
+      life.step();
+    EXPECT_FALSE(life.engine.running()) << "a job went on with no journal";
+    EXPECT_EQ(life.engine.queued(), 0u) << "a queued job was left waiting with no journal";
+    EXPECT_GT(life.backend.holds(), holds_before) << "the arm was not held";
+    EXPECT_EQ(life.backend.pushed().size(), pushed_before)
+        << "the second job was started (its motion pushed) on a journal that could not be written";
+
+    const v1::SubmitJobReply refused = life.submit(joint_move(90.0));
+    EXPECT_EQ(refused.state(), v1::JOB_STATE_REJECTED);
+    EXPECT_EQ(refused.error().code(), v1::BACKEND_FAULT);
+    EXPECT_NE(refused.error().message().find("journal"), std::string::npos)
+        << refused.error().message();
+  }
+  // The second job was announced ended with the reason, though that could not be recorded.
+  const auto last = std::find_if(life.events.rbegin(), life.events.rend(),
+                                 [&](const Event& e) { return e.job.job_id() == second.job_id(); });
+  ASSERT_NE(last, life.events.rend()) << "the second job's end was never announced";
+  EXPECT_TRUE(last->job.state() == v1::JOB_STATE_FAILED ||
+              last->job.state() == v1::JOB_STATE_CANCELLED)
+      << v1::JobState_Name(last->job.state());
+  EXPECT_EQ(last->job.error().code(), v1::BACKEND_FAULT);
+  EXPECT_NE(last->job.error().message().find("journal"), std::string::npos)
+      << last->job.error().message();
+  // The lock gone, the engine still refuses until a restart: the journal lacks what it said.
+  const v1::SubmitJobReply still = life.submit(joint_move(90.0));
+  EXPECT_EQ(still.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(life.backend.pushed().size(), pushed_before);
 }
 
 }  // namespace

@@ -311,7 +311,9 @@ void JobEngine::reject_submissions(const v1::Error& error) {
 void JobEngine::start_next() {
   if (in_start_next_) return;  // finish() inside this loop re-enters
   in_start_next_ = true;
-  while (!running_ && !starting_ && !queue_.empty() && !estop_ && !shutting_down_) {
+  // Nothing starts on a journal that cannot be written: on_state() ends the queue next frame.
+  while (!running_ && !starting_ && !queue_.empty() && !estop_ && !shutting_down_ &&
+         journal_fault_.empty()) {
     const std::uint64_t id = queue_.front();
     queue_.pop_front();
     Active& a = active_.at(id);
@@ -359,6 +361,7 @@ void JobEngine::run(std::uint64_t id) {
   spdlog::info("job {} running: {} servo frames, phases {}", id, setpoints.size(),
                a.plan->phases.size());
   emit(a);
+  if (!journal_fault_.empty()) return;  // its start is not on record: it must not move
   if (setpoints.empty()) {
     finish(id, v1::JOB_STATE_SUCCEEDED, v1::ERROR_CODE_UNSPECIFIED, "");
     return;

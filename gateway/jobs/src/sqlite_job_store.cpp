@@ -9,6 +9,11 @@
 
 namespace braccio::gateway {
 
+namespace {
+constexpr int kWriterBusyMs = 200;
+constexpr int kReaderBusyMs = 2000;
+}  // namespace
+
 // One prepared statement, reset after each use.
 class SqliteJobStore::Statement {
  public:
@@ -127,8 +132,11 @@ SqliteJobStore::SqliteJobStore(const std::filesystem::path& path, Options option
     throw JournalError("journal " + path.string() + ": cannot open it: " + why);
   }
   try {
-    // Another process (a reader, a checkpoint) may hold the lock for a moment.
-    sqlite3_busy_timeout(db_, 2000);
+    // Another process may hold the lock for a moment. The gateway writes on its io thread, so a
+    // wait there delays every client and the e-stop: a journal locked for longer than
+    // kWriterBusyMs is a journal fault (the arm holds, reported), not a stall. A reader
+    // (braccio replay) can wait longer.
+    sqlite3_busy_timeout(db_, options.read_only ? kReaderBusyMs : kWriterBusyMs);
     if (!options.read_only) {
       exec("PRAGMA journal_mode = WAL");
       exec(options.synchronous == Synchronous::kFull ? "PRAGMA synchronous = FULL"

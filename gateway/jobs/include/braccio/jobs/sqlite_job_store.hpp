@@ -9,7 +9,9 @@
 //
 // Job ids continue from the largest in the file. Finished jobs beyond keep_jobs are pruned,
 // oldest first; unfinished ones never. One writer: the gateway; others (braccio replay) open
-// it read-only. Not thread-safe: one thread at a time (the gateway's io thread).
+// it read-only. Not thread-safe: one thread at a time (the gateway's io thread). A write that
+// finds the file locked by another process waits 200 ms at most, then throws JournalError (the
+// job engine's journal fault: the arm holds); a reader waits up to 2 s.
 //
 // Tables (readable with the sqlite3 shell): jobs (one row per job: its state and submission
 // time as columns for ListJobs, the v1.Job and v1.JobSpec as protobuf blobs, client key,
