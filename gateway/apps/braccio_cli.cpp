@@ -4,6 +4,12 @@
 //           | trajectory FILE.csv | move M1 M2 M3 M4 M5 M6 | home | gripper MM | jobs | cancel ID
 //           | estop [REASON] | reset-estop | monitor | record FILE.csv
 //           | replay JOURNAL [--job ID]... [--since UNIX_S] [--until UNIX_S]   (journal_replay.hpp)
+//           | fault silence MS | fault noise CORRUPT DROP [MS] | fault stall M1..M6
+//           | fault slip OBJECT FRICTION | fault clear
+//
+// Credentials and TLS (apply_credentials in client.hpp): --token-file, --ca-file, --tls, or the
+// environment's BRACCIO_TOKEN / BRACCIO_TOKEN_FILE, BRACCIO_CA_FILE, BRACCIO_TLS=1; the command
+// line wins. --token works too but shows the token to anyone running ps.
 //
 // Jobs are followed live (phase and a progress bar) until they end; the exit status is 0 when
 // the job succeeds, 1 when it is refused or fails, 3 when there is no gateway.
@@ -194,7 +200,18 @@ int main(int argc, char** argv) {
   options.client_name = "braccio-cli";
   app.add_option("--host", options.host, "the gateway's address")->capture_default_str();
   app.add_option("--port", options.port, "the gateway's port")->capture_default_str();
-  app.add_option("--token", options.token, "the gateway's auth.token, if it has one");
+  CredentialFlags credentials;
+  app.add_option("--token", credentials.token,
+                 "a token of the gateway's auth.tokens (visible in ps: prefer --token-file or "
+                 "BRACCIO_TOKEN)");
+  app.add_option("--token-file", credentials.token_file,
+                 "a file whose first line is the token, mode 0600 (else $BRACCIO_TOKEN_FILE, "
+                 "or the token in $BRACCIO_TOKEN)");
+  app.add_option("--ca-file", credentials.ca_file,
+                 "PEM CA to verify the gateway's TLS certificate with; implies --tls (else "
+                 "$BRACCIO_CA_FILE; none: the system's CA store)");
+  app.add_flag("--tls", credentials.tls,
+               "speak TLS to a gateway with listen.tls (else $BRACCIO_TLS=1)");
   bool no_wait = false;
   app.add_flag("--no-wait", no_wait, "return once the job is queued");
 
@@ -261,17 +278,70 @@ int main(int argc, char** argv) {
                  "an object ending farther than this (mm) from its record differs")
       ->capture_default_str();
 
+  auto* fault = app.add_subcommand(
+      "fault",
+      "inject a fault to test a client against it (admin; the gateway's config must enable it)");
+  fault->require_subcommand(1);
+  v1::InjectFault injected;
+  auto* silence = fault->add_subcommand("silence", "the Mega's link says nothing for MS ms");
+  std::uint32_t fault_ms = 0;
+  silence->add_option("ms", fault_ms, "milliseconds, 1..60000")->required();
+  auto* noise =
+      fault->add_subcommand("noise", "the Mega's link corrupts and drops these fractions of bytes");
+  double corrupt = 0.0, drop = 0.0;
+  noise->add_option("corrupt", corrupt, "fraction of bytes corrupted each way, 0..0.5")->required();
+  noise->add_option("drop", drop, "fraction of bytes dropped each way, 0..0.5")->required();
+  noise->add_option("ms", fault_ms, "for how long, ms (0 or none: until 'fault clear')");
+  auto* stall = fault->add_subcommand("stall", "a servo of the twin stops where it is");
+  std::string channel;
+  stall->add_option("channel", channel, "M1..M6")->required();
+  auto* slip = fault->add_subcommand("slip", "an object of the twin gets this friction");
+  std::string slip_object;
+  double friction = 0.0;
+  slip->add_option("object", slip_object, "a scene object (braccio info lists them)")->required();
+  slip->add_option("friction", friction, "the new friction coefficient, 0..1")->required();
+  auto* clear = fault->add_subcommand("clear", "every injected fault undone");
+
   CLI11_PARSE(app, argc, argv);
   std::signal(SIGINT, [](int) { g_interrupted = true; });
 
+  if (*fault) {
+    if (*silence) {
+      injected.set_kind(v1::FAULT_KIND_LINK_SILENCE);
+      injected.set_duration_ms(fault_ms);
+    } else if (*noise) {
+      injected.set_kind(v1::FAULT_KIND_LINK_NOISE);
+      injected.set_corrupt_rate(corrupt);
+      injected.set_drop_rate(drop);
+      injected.set_duration_ms(fault_ms);
+    } else if (*stall) {
+      injected.set_kind(v1::FAULT_KIND_SERVO_STALL);
+      injected.set_channel(channel);
+    } else if (*slip) {
+      injected.set_kind(v1::FAULT_KIND_OBJECT_SLIP);
+      injected.set_object(slip_object);
+      injected.set_friction(friction);
+    } else if (*clear) {
+      injected.set_kind(v1::FAULT_KIND_CLEAR);
+    }
+  }
+
   try {
+    apply_credentials(options, credentials);
     if (*rp) return replay_journal(replay, options);
     auto c = Client::connect(options);
     const v1::Welcome& w = c->welcome();
+    if (*fault) {
+      c->inject_fault(injected);
+      std::printf("fault %s in place\n", v1::FaultKind_Name(injected.kind()).c_str() + 11);
+      return 0;
+    }
     if (*info) {
       std::printf("%s, protocol %u, backend %s (%s)\n", w.server_version().c_str(),
                   w.protocol_version(), v1::BackendKind_Name(w.backend()).c_str() + 13,
                   w.backend_description().c_str());
+      std::printf("session: %s as %s%s\n", w.identity().c_str(),
+                  v1::Role_Name(w.role()).c_str() + 5, options.tls ? ", over TLS" : "");
       std::printf("measures: joints %s, object poses %s, grasp state %s\n",
                   w.capabilities().measured_joints() ? "yes" : "no",
                   w.capabilities().object_poses() ? "yes" : "no",

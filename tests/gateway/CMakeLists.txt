@@ -29,5 +29,7 @@ braccio_add_test(auth_test
 
 # TLS on the TCP port (listen.tls), with certificates made by the openssl command line.
 braccio_add_test(tls_test
-  SOURCES tls_test.cpp
-  LIBS braccio::backends braccio::server)
+  SOURCES tls_test.cpp client_tls_test.cpp
+  LIBS braccio::backends braccio::server braccio::client)
+target_compile_definitions(tls_test PRIVATE BRACCIO_CLI_EXE="$<TARGET_FILE:braccio>")
+add_dependencies(tls_test braccio)

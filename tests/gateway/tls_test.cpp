@@ -20,6 +20,7 @@
 #include "braccio/server/server.hpp"
 #include "fake_backend.hpp"
 #include "read_until_closed.hpp"
+#include "test_certificates.hpp"
 
 namespace braccio::gateway {
 namespace {
@@ -33,37 +34,7 @@ const model::ArmModel& arm() {
   return m;
 }
 
-// A CA, a server certificate it signs for localhost and 127.0.0.1, and a second, unrelated CA.
-class Certificates {
- public:
-  Certificates() {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("braccio-tls-" + std::to_string(::getpid()) + "-" +
-            std::to_string(reinterpret_cast<std::uintptr_t>(this)));
-    std::filesystem::create_directories(dir_);
-    const std::string d = dir_.string();
-    const std::string ec = " -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes ";
-    const std::string script =
-        "cd '" + d + "' && " + "openssl req -x509" + ec +
-        "-keyout ca.key -out ca.pem -days 2 -subj /CN=braccio-test-ca && " + "openssl req -x509" +
-        ec + "-keyout other.key -out other.pem -days 2 -subj /CN=another-ca && " + "openssl req" +
-        ec + "-keyout server.key -out server.csr -subj /CN=localhost && " +
-        "printf 'subjectAltName=DNS:localhost,IP:127.0.0.1\\n' > san.ext && " +
-        "openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial "
-        "-out server.pem -days 2 -extfile san.ext";
-    ok_ = std::system(("(" + script + ") > '" + d + "/openssl.log' 2>&1").c_str()) == 0;
-  }
-  ~Certificates() {
-    std::error_code ec;
-    std::filesystem::remove_all(dir_, ec);
-  }
-  bool ok() const { return ok_; }
-  std::filesystem::path file(const char* name) const { return dir_ / name; }
-
- private:
-  std::filesystem::path dir_;
-  bool ok_ = false;
-};
+using test_support::Certificates;
 
 class TlsGateway {
  public:

@@ -1,7 +1,15 @@
 #include "braccio/client/client.hpp"
 
+#include <sys/stat.h>
+
 #include <array>
 #include <boost/asio.hpp>
+#include <boost/asio/ssl.hpp>
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
 #include <utility>  // before Asio: 1.74's awaitable.hpp uses std::exchange without it
 
 #include "braccio/api/wire_frame.hpp"
@@ -9,12 +17,70 @@
 namespace braccio {
 
 namespace asio = boost::asio;
+namespace ssl = asio::ssl;
 using asio::ip::tcp;
 
 struct Client::Impl {
   asio::io_context io;
-  tcp::socket socket{io};
+  tcp::socket plain{io};                          // without TLS
+  std::unique_ptr<ssl::context> tls_context;      // with TLS
+  std::unique_ptr<ssl::stream<tcp::socket>> tls;  // with TLS
+  tcp::socket& socket() { return tls ? tls->next_layer() : plain; }
+  template <typename F>
+  void with_stream(F&& f) {
+    if (tls)
+      f(*tls);
+    else
+      f(plain);
+  }
+
+  // The io thread's own, touched nowhere else.
+  gateway::WireFrameDecoder decoder{64u << 20};
+  std::array<char, 65536> buffer{};
+  bool reading = false;
+  bool shut = false;
+  std::deque<std::string> writes;  // the front one is in flight
+  asio::steady_timer close_timer{io};
+  bool close_when_written = false;
 };
+
+namespace {
+
+std::string where_of(const Client::Options& o) { return o.host + ":" + std::to_string(o.port); }
+
+// Sets up `stream` to verify the gateway's certificate for `host` (a DNS name, with SNI, or an
+// IP address, checked against the certificate's IP entries).
+void expect_host(ssl::stream<tcp::socket>& stream, const std::string& host) {
+  SSL* ssl = stream.native_handle();
+  boost::system::error_code ec;
+  asio::ip::make_address(host, ec);
+  const bool ok = ec ? (SSL_set1_host(ssl, host.c_str()) == 1 &&
+                        SSL_ctrl(ssl, SSL_CTRL_SET_TLSEXT_HOSTNAME, TLSEXT_NAMETYPE_host_name,
+                                 const_cast<char*>(host.c_str())) == 1)
+                     : X509_VERIFY_PARAM_set1_ip_asc(SSL_get0_param(ssl), host.c_str()) == 1;
+  if (!ok) throw ClientError("TLS: cannot check the gateway's certificate for '" + host + "'");
+  stream.set_verify_mode(ssl::verify_peer);
+}
+
+// Why a TLS handshake with the gateway failed, in words a person can act on.
+std::string handshake_failure(const Client::Options& o, ssl::stream<tcp::socket>& stream,
+                              const boost::system::error_code& ec) {
+  const std::string where = where_of(o);
+  const long verify = SSL_get_verify_result(stream.native_handle());
+  const std::string trusted =
+      o.ca_file.empty() ? "the system's default CA store" : "the CA file " + o.ca_file;
+  if (verify != X509_V_OK) {
+    return "TLS: the gateway at " + where + " is not trusted: its certificate does not verify (" +
+           X509_verify_cert_error_string(verify) + ") for host '" + o.host + "' against " +
+           trusted +
+           ". Give the CA that signed the gateway's certificate (--ca-file or BRACCIO_CA_FILE), "
+           "and connect by a name the certificate holds";
+  }
+  return "TLS: the handshake with the gateway at " + where + " failed: " + ec.message() +
+         " (does its config set listen.tls? a plain gateway: leave out --tls and BRACCIO_TLS)";
+}
+
+}  // namespace
 
 std::unique_ptr<Client> Client::connect(const std::string& host, std::uint16_t port,
                                         const std::string& name) {
@@ -28,18 +94,59 @@ std::unique_ptr<Client> Client::connect(const std::string& host, std::uint16_t p
 std::unique_ptr<Client> Client::connect(const Options& options) {
   std::unique_ptr<Client> c(new Client());
   c->options_ = options;
+  c->options_.tls = options.tls || !options.ca_file.empty();
   c->impl_ = std::make_unique<Impl>();
-  const std::string where = options.host + ":" + std::to_string(options.port);
+  Impl& impl = *c->impl_;
+  const std::string where = where_of(options);
+  if (c->options_.tls) {
+    impl.tls_context = std::make_unique<ssl::context>(ssl::context::tls_client);
+    impl.tls_context->set_options(ssl::context::default_workarounds | ssl::context::no_sslv2 |
+                                  ssl::context::no_sslv3 | ssl::context::no_tlsv1 |
+                                  ssl::context::no_tlsv1_1);
+    boost::system::error_code ec;
+    if (options.ca_file.empty()) {
+      impl.tls_context->set_default_verify_paths(ec);
+      if (ec) throw ClientError("TLS: cannot load the system's CA store: " + ec.message());
+    } else if (impl.tls_context->load_verify_file(options.ca_file, ec)) {
+      throw ClientError("TLS: cannot load the CA file " + options.ca_file + ": " + ec.message() +
+                        " (a PEM file of CA certificates)");
+    }
+    impl.tls = std::make_unique<ssl::stream<tcp::socket>>(impl.io, *impl.tls_context);
+    expect_host(*impl.tls, options.host);
+  }
   try {
-    tcp::resolver resolver(c->impl_->io);
-    asio::connect(c->impl_->socket, resolver.resolve(options.host, std::to_string(options.port)));
-    c->impl_->socket.set_option(tcp::no_delay(true));
+    tcp::resolver resolver(impl.io);
+    asio::connect(impl.socket(), resolver.resolve(options.host, std::to_string(options.port)));
+    impl.socket().set_option(tcp::no_delay(true));
   } catch (const boost::system::system_error& e) {
     throw ClientError("no gateway at " + where + ": " + e.code().message() +
                       " (start one with: braccio-gateway --config assets/config/twin.yaml)");
   }
+  if (impl.tls) {
+    // On this thread, bounded by the request timeout: a server that never answers is an error.
+    std::optional<boost::system::error_code> result;
+    impl.tls->async_handshake(ssl::stream_base::client,
+                              [&](const boost::system::error_code& ec) { result = ec; });
+    impl.io.run_for(options.timeout);
+    if (!result) {
+      boost::system::error_code ignored;
+      impl.socket().close(ignored);
+      impl.io.run();  // the handshake's handler, aborted
+      throw ClientError(
+          "TLS: the gateway at " + where + " did not complete a handshake within " +
+          std::to_string(
+              std::chrono::duration_cast<std::chrono::milliseconds>(options.timeout).count()) +
+          " ms (is it a TLS port?)");
+    }
+    if (*result) throw ClientError(handshake_failure(c->options_, *impl.tls, *result));
+    impl.io.restart();
+  }
   c->connected_ = true;
-  c->reader_ = std::thread([p = c.get()] { p->reader_loop(); });
+  c->io_thread_ = std::thread([p = c.get()] {
+    auto guard = asio::make_work_guard(p->impl_->io);
+    p->start_read();
+    p->impl_->io.run();
+  });
   v1::ClientMessage hello;
   hello.mutable_hello()->set_client_name(options.client_name);
   hello.mutable_hello()->set_token(options.token);
@@ -53,31 +160,83 @@ Client::~Client() { close(); }
 void Client::close() {
   {
     std::lock_guard lock(mutex_);
-    if (closing_) {
-      if (reader_.joinable() && reader_.get_id() != std::this_thread::get_id()) reader_.join();
-      return;
+    if (!closing_) {
+      closing_ = true;
+      paused_ = false;
     }
-    closing_ = true;
-    paused_ = false;
   }
   cv_.notify_all();
-  if (impl_) {
-    boost::system::error_code ec;
-    impl_->socket.shutdown(tcp::socket::shutdown_both, ec);
+  if (!io_thread_.joinable()) return;
+  if (io_thread_.get_id() == std::this_thread::get_id()) {
+    shut_down();  // from a callback: the io thread ends when it returns
+    return;
   }
-  if (reader_.joinable() && reader_.get_id() != std::this_thread::get_id()) reader_.join();
-  if (impl_) {
-    boost::system::error_code ec;
-    impl_->socket.close(ec);
+  // What is written goes out first (at most 1 s), then the socket closes.
+  asio::post(impl_->io, [this] {
+    if (impl_->writes.empty()) {
+      shut_down();
+      return;
+    }
+    impl_->close_when_written = true;
+    impl_->close_timer.expires_after(std::chrono::seconds(1));
+    impl_->close_timer.async_wait([this](const boost::system::error_code& ec) {
+      if (!ec) shut_down();
+    });
+  });
+  io_thread_.join();
+}
+
+void Client::shut_down() {
+  Impl& impl = *impl_;
+  if (impl.shut) return;
+  impl.shut = true;
+  boost::system::error_code ec;
+  impl.close_timer.cancel();
+  impl.socket().shutdown(tcp::socket::shutdown_both, ec);
+  impl.socket().close(ec);
+  impl.io.stop();
+  {
+    std::lock_guard lock(mutex_);
+    connected_ = false;
   }
+  cv_.notify_all();
 }
 
 void Client::write(const v1::ClientMessage& m) {
-  const std::string frame = gateway::encode_wire_frame(m);
-  std::lock_guard lock(write_mutex_);
-  boost::system::error_code ec;
-  asio::write(impl_->socket, asio::buffer(frame), ec);
-  if (ec) throw ClientError("the connection to the gateway is lost: " + ec.message());
+  std::string frame = gateway::encode_wire_frame(m);
+  asio::post(impl_->io, [this, frame = std::move(frame)]() mutable {
+    if (impl_->shut) return;
+    impl_->writes.push_back(std::move(frame));
+    if (impl_->writes.size() == 1) start_write();
+  });
+}
+
+void Client::start_write() {
+  impl_->with_stream([this](auto& stream) {
+    asio::async_write(
+        stream, asio::buffer(impl_->writes.front()),
+        [this](const boost::system::error_code& ec, std::size_t) {
+          if (impl_->shut) return;
+          if (ec) {
+            {
+              std::lock_guard lock(mutex_);
+              connected_ = false;
+              if (!goodbye_ && !closing_) {
+                v1::Error e;
+                e.set_message("the connection to the gateway is lost: " + ec.message());
+                goodbye_ = e;
+              }
+            }
+            cv_.notify_all();
+            return;
+          }
+          impl_->writes.pop_front();
+          if (!impl_->writes.empty())
+            start_write();
+          else if (impl_->close_when_written)
+            shut_down();
+        });
+  });
 }
 
 v1::ServerMessage Client::request(v1::ClientMessage m) {
@@ -171,6 +330,12 @@ v1::Pong Client::ping(const std::string& payload) {
   return expect(m, v1::ServerMessage::kPong).pong();
 }
 
+void Client::inject_fault(const v1::InjectFault& fault) {
+  v1::ClientMessage m;
+  *m.mutable_inject_fault() = fault;
+  expect(m, v1::ServerMessage::kAck);
+}
+
 v1::Job Client::wait_job(std::uint64_t job_id, Duration timeout) {
   std::unique_lock lock(mutex_);
   const bool done = cv_.wait_for(lock, timeout, [&] {
@@ -242,7 +407,7 @@ void Client::pause_reading(bool paused) {
     std::lock_guard lock(mutex_);
     paused_ = paused;
   }
-  cv_.notify_all();
+  if (!paused && io_thread_.joinable()) asio::post(impl_->io, [this] { start_read(); });
 }
 
 bool Client::connected() const {
@@ -255,61 +420,76 @@ std::optional<v1::Error> Client::goodbye() const {
   return goodbye_;
 }
 
-void Client::reader_loop() {
-  gateway::WireFrameDecoder decoder(64u << 20);
-  std::array<char, 65536> buffer;
+void Client::start_read() {
+  Impl& impl = *impl_;
+  if (impl.reading || impl.shut) return;
+  impl.reading = true;
+  impl.with_stream([this](auto& stream) {
+    stream.async_read_some(asio::buffer(impl_->buffer),
+                           [this](const boost::system::error_code& ec, std::size_t n) {
+                             impl_->reading = false;
+                             on_read(ec, n);
+                           });
+  });
+}
+
+void Client::on_read(const boost::system::error_code& ec, std::size_t n) {
+  if (impl_->shut) return;
   std::string why;
-  while (true) {
-    {
-      std::unique_lock lock(mutex_);
-      cv_.wait(lock, [&] { return !paused_ || closing_; });
-      if (closing_) break;
-    }
-    boost::system::error_code ec;
-    const std::size_t n = impl_->socket.read_some(asio::buffer(buffer), ec);
-    if (ec) {
-      why = ec == asio::error::eof ? "the gateway closed the connection" : ec.message();
+  if (ec) {
+    why = ec == asio::error::eof || ec == ssl::error::stream_truncated
+              ? "the gateway closed the connection"
+              : ec.message();
+  }
+  std::string_view data(impl_->buffer.data(), ec ? 0 : n);
+  while (why.empty() && !data.empty()) {
+    const auto st = impl_->decoder.next(data);
+    if (st == gateway::WireFrameDecoder::Status::kNeedMore) break;
+    if (st != gateway::WireFrameDecoder::Status::kFrame) {
+      why = "the gateway sent an invalid frame";
       break;
     }
-    std::string_view data(buffer.data(), n);
-    bool bad = false;
-    while (!data.empty()) {
-      const auto st = decoder.next(data);
-      if (st == gateway::WireFrameDecoder::Status::kNeedMore) break;
-      if (st != gateway::WireFrameDecoder::Status::kFrame) {
-        why = "the gateway sent an invalid frame";
-        bad = true;
-        break;
+    v1::ServerMessage m;
+    if (!m.ParseFromString(impl_->decoder.body())) continue;
+    std::function<void(const v1::Telemetry&)> tcb;
+    std::function<void(const v1::JobEvent&)> ecb;
+    std::optional<v1::JobEvent> event;
+    std::optional<v1::Telemetry> frame;
+    {
+      std::lock_guard lock(mutex_);
+      if (m.request_id() != 0) {
+        responses_[m.request_id()] = std::move(m);
+      } else if (m.has_job_event()) {
+        events_.push_back(m.job_event());
+        jobs_[m.job_event().job().job_id()] = m.job_event().job();
+        ecb = on_job_event_;
+        if (ecb) event = m.job_event();
+      } else if (m.has_telemetry()) {
+        latest_ = m.telemetry();
+        ++telemetry_count_;
+        telemetry_.push_back(m.telemetry());
+        while (telemetry_.size() > options_.telemetry_buffer) telemetry_.pop_front();
+        tcb = on_telemetry_;
+        if (tcb) frame = m.telemetry();
+      } else if (m.has_goodbye()) {
+        goodbye_ = m.goodbye().reason();
+      } else if (m.has_error()) {
+        goodbye_ = m.error();  // an error about no request (a frame the gateway could not read)
       }
-      v1::ServerMessage m;
-      if (!m.ParseFromString(decoder.body())) continue;
-      std::function<void(const v1::Telemetry&)> tcb;
-      std::function<void(const v1::JobEvent&)> ecb;
-      {
-        std::lock_guard lock(mutex_);
-        if (m.request_id() != 0) {
-          responses_[m.request_id()] = std::move(m);
-        } else if (m.has_job_event()) {
-          events_.push_back(m.job_event());
-          jobs_[m.job_event().job().job_id()] = m.job_event().job();
-          ecb = on_job_event_;
-        } else if (m.has_telemetry()) {
-          latest_ = m.telemetry();
-          ++telemetry_count_;
-          telemetry_.push_back(m.telemetry());
-          while (telemetry_.size() > options_.telemetry_buffer) telemetry_.pop_front();
-          tcb = on_telemetry_;
-        } else if (m.has_goodbye()) {
-          goodbye_ = m.goodbye().reason();
-        } else if (m.has_error()) {
-          goodbye_ = m.error();  // an error about no request (a frame the gateway could not read)
-        }
-      }
-      cv_.notify_all();
-      if (ecb) ecb(events_.back());
-      if (tcb) tcb(*latest_);
     }
-    if (bad) break;
+    cv_.notify_all();
+    if (ecb) ecb(*event);
+    if (tcb) tcb(*frame);
+    if (impl_->shut) return;  // a callback closed the client
+  }
+  if (why.empty()) {
+    bool paused;
+    {
+      std::lock_guard lock(mutex_);
+      paused = paused_ && !closing_;
+    }
+    if (!paused) start_read();  // else pause_reading(false) starts it again
+    return;
   }
   {
     std::lock_guard lock(mutex_);
@@ -321,6 +501,62 @@ void Client::reader_loop() {
     }
   }
   cv_.notify_all();
+}
+
+std::string read_token_file(const std::string& path, const std::string& source) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0)
+    throw ClientError(source + " " + path + ": cannot read it: " + std::strerror(errno));
+  if (!S_ISREG(st.st_mode)) throw ClientError(source + " " + path + ": not a regular file");
+  if ((st.st_mode & 077) != 0) {
+    char mode[8];
+    std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    throw ClientError(source + " " + path + " is open to group or others (mode " + mode +
+                      "): a token there is not secret. Make it yours alone: chmod 600 " + path);
+  }
+  std::ifstream in(path);
+  std::string token;
+  if (!in || !std::getline(in, token))
+    throw ClientError(source + " " + path + ": cannot read a line from it");
+  if (!token.empty() && token.back() == '\r') token.pop_back();
+  if (token.empty())
+    throw ClientError(source + " " + path + ": its first line is empty (the token goes there)");
+  return token;
+}
+
+void apply_credentials(Client::Options& options, const CredentialFlags& flags) {
+  const auto env = [](const char* name) -> std::optional<std::string> {
+    const char* v = std::getenv(name);
+    if (v == nullptr || *v == '\0') return std::nullopt;
+    return std::string(v);
+  };
+  if (flags.token && flags.token_file)
+    throw ClientError("--token and --token-file are both given: give one");
+  if (flags.token) {
+    options.token = *flags.token;
+  } else if (flags.token_file) {
+    options.token = read_token_file(*flags.token_file, "--token-file");
+  } else {
+    const auto token = env("BRACCIO_TOKEN");
+    const auto file = env("BRACCIO_TOKEN_FILE");
+    if (token && file)
+      throw ClientError("BRACCIO_TOKEN and BRACCIO_TOKEN_FILE are both set: unset one");
+    if (token) options.token = *token;
+    if (file) options.token = read_token_file(*file, "BRACCIO_TOKEN_FILE");
+  }
+  if (flags.ca_file) {
+    options.ca_file = *flags.ca_file;
+  } else if (const auto ca = env("BRACCIO_CA_FILE")) {
+    options.ca_file = *ca;
+  }
+  if (flags.tls) {
+    options.tls = true;
+  } else if (const auto tls = env("BRACCIO_TLS")) {
+    if (*tls != "0" && *tls != "1")
+      throw ClientError("BRACCIO_TLS is '" + *tls + "': expected 1 (speak TLS) or 0");
+    options.tls = *tls == "1";
+  }
+  if (!options.ca_file.empty()) options.tls = true;
 }
 
 }  // namespace braccio

@@ -7,6 +7,15 @@
 // Every call that fails throws ClientError: the gateway's Error (code, message, field) when
 // it answered with one, or a connection error (code UNSPECIFIED) saying what to do.
 // Thread-safe: calls may come from several threads. May call: the api room only.
+//
+// TLS (Options::tls, for a gateway with listen.tls): OpenSSL through Asio's ssl::stream, TLS 1.2
+// or later, the server's certificate verified against Options::ca_file (else the system's
+// default store) and its host name (or IP address) against Options::host, with SNI set. A
+// certificate that does not verify is a ClientError naming the host and OpenSSL's reason; there
+// is no fallback to plain TCP. Reading and writing run on the client's own io thread (an SSL
+// stream takes one thread at a time); callbacks run there too and must not wait for answers.
+//
+// Credentials and TLS settings from the environment or a file: apply_credentials() below.
 
 #include <chrono>
 #include <condition_variable>
@@ -24,7 +33,13 @@
 #include "braccio/api.hpp"
 #include "braccio/api/job_states.hpp"
 
+namespace boost::system {
+class error_code;
+}
+
 namespace braccio {
+
+using boost_error_code = boost::system::error_code;
 
 class ClientError : public std::runtime_error {
  public:
@@ -48,12 +63,15 @@ class Client {
     std::string host = "127.0.0.1";
     std::uint16_t port = 7447;
     std::string client_name = "braccio-client";
-    std::string token;
+    std::string token;    // Hello.token: one of the gateway's auth.tokens, or empty
+    bool tls = false;     // speak TLS (the gateway's listen.tls); implied by a ca_file
+    std::string ca_file;  // PEM CA(s) to verify the gateway with; empty: the system's store
     Duration timeout = std::chrono::seconds(10);  // for each request
     std::size_t telemetry_buffer = 100000;        // kept telemetry frames (oldest dropped)
   };
 
-  /// Connects and says Hello; throws ClientError if no gateway answers or it refuses us.
+  /// Connects (and with options.tls handshakes, within options.timeout) and says Hello; throws
+  /// ClientError if no gateway answers, its certificate does not verify, or it refuses us.
   static std::unique_ptr<Client> connect(const Options& options);
   static std::unique_ptr<Client> connect(const std::string& host, std::uint16_t port,
                                          const std::string& client_name = "braccio-client");
@@ -77,6 +95,10 @@ class Client {
   void subscribe(std::uint32_t rate_hz);
   void unsubscribe();
   v1::Pong ping(const std::string& payload = {});
+  /// Makes `fault` (proto InjectFault: admin only, on a gateway whose config enables it) and
+  /// returns once it is in place; else throws the gateway's Error (FAULT_INJECTION_DISABLED,
+  /// PERMISSION_DENIED, INVALID_ARGUMENT naming the field).
+  void inject_fault(const v1::InjectFault& fault);
 
   /// Waits until the job reaches a final state (from the job events this client receives:
   /// its own jobs, or every job once subscribed) and returns it.
@@ -106,7 +128,10 @@ class Client {
 
  private:
   Client() = default;
-  void reader_loop();
+  void start_read();  // on the io thread
+  void on_read(const boost_error_code& ec, std::size_t n);
+  void start_write();  // on the io thread
+  void shut_down();    // on the io thread: the socket closes, the io thread ends
   void write(const v1::ClientMessage& m);
   v1::ServerMessage expect(v1::ClientMessage m, v1::ServerMessage::BodyCase body);
 
@@ -114,7 +139,7 @@ class Client {
   std::unique_ptr<Impl> impl_;
   Options options_;
   v1::Welcome welcome_;
-  std::thread reader_;
+  std::thread io_thread_;
 
   mutable std::mutex mutex_;
   std::condition_variable cv_;
@@ -138,5 +163,27 @@ class Client {
 
 /// True for SUCCEEDED, FAILED, CANCELLED, REJECTED.
 using gateway::is_final;
+
+/// The settings a command line gives (each unset when not given).
+struct CredentialFlags {
+  std::optional<std::string> token;       // --token (visible in ps: prefer a file)
+  std::optional<std::string> token_file;  // --token-file
+  std::optional<std::string> ca_file;     // --ca-file
+  bool tls = false;                       // --tls
+};
+
+/// Fills options.token, tls and ca_file, each from the first of: the command line (`flags`),
+/// then the environment: BRACCIO_TOKEN or BRACCIO_TOKEN_FILE (not both), BRACCIO_CA_FILE,
+/// BRACCIO_TLS=1 (or 0). The command line wins because it is said for this one run; the
+/// environment is the shell's standing choice. Giving both a token and a token file at one level
+/// is refused rather than guessed. A CA file implies TLS. A token file's first line is the token
+/// (a trailing CR stripped); the file must be a regular file that neither group nor others may
+/// read or write (as ssh asks of a private key), else a ClientError says how to fix it.
+/// Throws ClientError naming the variable or option at fault.
+void apply_credentials(Client::Options& options, const CredentialFlags& flags = {});
+
+/// The token in `path`, checked as apply_credentials() says; `source` names it in errors
+/// ("BRACCIO_TOKEN_FILE", "--token-file").
+std::string read_token_file(const std::string& path, const std::string& source);
 
 }  // namespace braccio
