@@ -12,7 +12,9 @@
 #include <boost/asio.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -25,6 +27,7 @@
 #include "braccio/backends/backend_factory.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/server.hpp"
+#include "test_certificates.hpp"
 
 namespace braccio::gateway {
 namespace {
@@ -52,11 +55,12 @@ void bound_reads(tcp::socket& socket) {
 // A gateway on the twin (as fast as the CPU allows) with its web port on an OS-chosen port.
 class WebGateway {
  public:
-  explicit WebGateway(const std::string& extra_yaml = "")
-      : config_(parse_config("backend: {kind: twin, twin: {scene: ../scenes/default.yaml, "
-                             "pacing: max}}\nlisten: {port: 0}\nlog: {level: warn}\n" +
-                                 extra_yaml,
-                             kConfigDir)),
+  explicit WebGateway(const std::string& extra_yaml = "", const TlsConfig& tls = {})
+      : config_(with_tls(parse_config("backend: {kind: twin, twin: {scene: ../scenes/default.yaml, "
+                                      "pacing: max}}\nlisten: {port: 0}\nlog: {level: warn}\n" +
+                                          extra_yaml,
+                                      kConfigDir),
+                         tls)),
         backend_(make_backend(config_.backend, arm())),
         server_(io_, config_, arm(), *backend_) {
     server_.start();
@@ -75,6 +79,10 @@ class WebGateway {
   std::uint16_t tcp_port() const { return server_.port(); }
 
  private:
+  static Config with_tls(Config c, const TlsConfig& tls) {
+    c.tls = tls;
+    return c;
+  }
   asio::io_context io_;
   Config config_;
   std::unique_ptr<Backend> backend_;
@@ -131,6 +139,8 @@ class WsClient {
     return {};
   }
   websocket::close_reason close_reason() const { return ws_.reason(); }
+  /// Bytes straight onto the TCP stream, past the WebSocket framing.
+  void send_raw(const std::string& bytes) { asio::write(ws_.next_layer(), asio::buffer(bytes)); }
 
   v1::ServerMessage hello() {
     v1::ClientMessage m;
@@ -318,6 +328,86 @@ TEST(WebSocketPeer, ShutdownSaysGoodbyeToWebClients) {
   EXPECT_EQ(goodbye.goodbye().reason().code(), v1::SHUTTING_DOWN);
   EXPECT_FALSE(client.read());
   stopper.join();
+}
+
+// A message begun and not finished is bounded by limits.frame_timeout_s, as on the TCP port.
+TEST(WebSocketPeer, AMessageLeftHalfSentIsAGoodbyeWithinTheFrameTimeout) {
+  WebGateway gateway(std::string(kWebOn) + "limits: {frame_timeout_s: 0.5}\n");
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  // A masked binary frame announcing 100 bytes, of which 10 are sent.
+  std::string frame = {'\x82', static_cast<char>(0x80 | 100), 1, 2, 3, 4};
+  frame += std::string(10, 'x');
+  const auto sent = std::chrono::steady_clock::now();
+  client.send_raw(frame);
+  const std::optional<v1::ServerMessage> goodbye = client.read();
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
+  ASSERT_TRUE(goodbye && goodbye->has_goodbye()) << (goodbye ? goodbye->DebugString() : "closed");
+  EXPECT_EQ(goodbye->goodbye().reason().code(), v1::MALFORMED_FRAME);
+  EXPECT_NE(goodbye->goodbye().reason().message().find("limits.frame_timeout_s"), std::string::npos)
+      << goodbye->DebugString();
+  EXPECT_GE(waited, 0.4);
+  EXPECT_LT(waited, 5.0);
+  EXPECT_FALSE(client.read()) << "the Goodbye is the last message";
+  EXPECT_EQ(client.close_reason().code, websocket::close_code::policy_error);
+}
+
+// The bound is on a message in progress: an idle page that reads (and so answers the server's
+// pings) stays connected for many frame timeouts.
+TEST(WebSocketPeer, AnIdleClientThatReadsOutlivesTheFrameTimeout) {
+  WebGateway gateway(std::string(kWebOn) + "limits: {frame_timeout_s: 0.3}\n");
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  v1::ClientMessage subscribe;
+  subscribe.set_request_id(2);
+  subscribe.mutable_subscribe()->set_rate_hz(1);
+  client.send(subscribe);
+  for (int i = 0; i < 3; ++i)
+    client.read_until([](const v1::ServerMessage& m) { return m.has_telemetry(); });
+  v1::ClientMessage ping;
+  ping.set_request_id(9);
+  ping.mutable_ping()->set_payload("awake");
+  client.send(ping);
+  EXPECT_EQ(client.read_until([](const v1::ServerMessage& m) { return m.request_id() == 9; })
+                .pong()
+                .payload(),
+            "awake");
+}
+
+// With listen.tls the web port is https/wss with the same certificate.
+TEST(WebSocketPeer, WithListenTlsTheWebPortSpeaksWss) {
+  test_support::Certificates certs;
+  ASSERT_TRUE(certs.ok()) << "openssl could not make the test's certificates";
+  TlsConfig tls;
+  tls.cert = certs.file("server.pem");
+  tls.key = certs.file("server.key");
+  WebGateway gateway(kWebOn, tls);
+  asio::io_context io;
+  asio::ssl::context context(asio::ssl::context::tls_client);
+  context.load_verify_file(certs.file("ca.pem").string());
+  websocket::stream<beast::ssl_stream<tcp::socket>> ws(io, context);
+  ASSERT_TRUE(SSL_set1_host(ws.next_layer().native_handle(), "localhost"));
+  ws.next_layer().set_verify_mode(asio::ssl::verify_peer);
+  beast::get_lowest_layer(ws).connect(
+      tcp::endpoint(asio::ip::address_v4::loopback(), gateway.web_port()));
+  bound_reads(beast::get_lowest_layer(ws));
+  ws.next_layer().handshake(asio::ssl::stream_base::client);
+  ws.handshake("localhost:" + std::to_string(gateway.web_port()), std::string(kWebSocketTarget));
+  ws.binary(true);
+  v1::ClientMessage hello;
+  hello.set_request_id(1);
+  hello.mutable_hello()->set_protocol_version(1);
+  hello.mutable_hello()->set_client_name("wss test");
+  ws.write(asio::buffer(hello.SerializeAsString()));
+  beast::flat_buffer buffer;
+  ws.read(buffer);
+  v1::ServerMessage welcome;
+  const auto data = buffer.cdata();
+  ASSERT_TRUE(welcome.ParseFromArray(data.data(), static_cast<int>(data.size())));
+  EXPECT_TRUE(welcome.has_welcome()) << welcome.DebugString();
+  // A plain ws:// client gets no WebSocket from it.
+  EXPECT_THROW(WsClient plain(gateway.web_port()), boost::system::system_error);
 }
 
 TEST(WebSocketPeer, WebOffByDefaultBindsNoWebPort) {

@@ -218,13 +218,26 @@ void Server::serve_web(tcp::socket socket) {
   std::shared_ptr<std::size_t> counted(http_sessions_.get(),
                                        [keep = http_sessions_](std::size_t* n) { --*n; });
   HttpSession::Options options{config_.web.root, config_.arm.urdf, config_.limits.hello_timeout_s};
+  // https and wss with the TCP port's certificate when listen.tls is set.
+  if (tls_) {
+    serve_http<TlsWebStream>(TlsWebStream(boost::beast::tcp_stream(std::move(socket)), *tls_),
+                             std::move(options), std::move(counted));
+  } else {
+    serve_http<PlainWebStream>(PlainWebStream(std::move(socket)), std::move(options),
+                               std::move(counted));
+  }
+}
+
+template <typename Stream>
+void Server::serve_http(Stream stream, HttpSessionOptions options,
+                        std::shared_ptr<std::size_t> counted) {
   std::weak_ptr<bool> alive = alive_;
-  auto http = std::make_shared<HttpSession>(
-      std::move(socket), std::move(options),
-      [this, alive, counted](boost::beast::tcp_stream stream, HttpRequest request) {
+  auto http = std::make_shared<BasicHttpSession<Stream>>(
+      std::move(stream), std::move(options),
+      [this, alive, counted](Stream upgraded, HttpRequest request) {
         if (!alive.lock() || shutting_down_) return;  // the connection is dropped
-        auto peer = std::make_shared<WebSocketPeer>(
-            std::move(stream), dispatcher_, next_session_id_++, session_limits(config_.limits));
+        auto peer = std::make_shared<BasicWebSocketPeer<Stream>>(
+            std::move(upgraded), dispatcher_, next_session_id_++, session_limits(config_.limits));
         spdlog::debug("web session {} from {}", peer->id(), peer->address());
         peer->start(std::move(request));
         admit(peer);

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <optional>
+#include <type_traits>
 
 #include "braccio/api/error.hpp"
 
@@ -110,8 +111,9 @@ StaticLookup lookup_static_file(const std::filesystem::path& root, std::string_v
 
 // --- WebSocketPeer
 
-WebSocketPeer::WebSocketPeer(beast::tcp_stream stream, RequestHandler& handler, std::uint64_t id,
-                             Limits limits)
+template <typename Stream>
+BasicWebSocketPeer<Stream>::BasicWebSocketPeer(Stream stream, RequestHandler& handler,
+                                               std::uint64_t id, Limits limits)
     : ws_(std::move(stream)),
       handler_(handler),
       id_(id),
@@ -119,6 +121,7 @@ WebSocketPeer::WebSocketPeer(beast::tcp_stream stream, RequestHandler& handler, 
       signal_(ws_.get_executor()),
       grace_(ws_.get_executor()),
       hello_deadline_(ws_.get_executor()),
+      frame_deadline_(ws_.get_executor()),
       outbound_({limits.max_pending_events, limits.max_pending_bytes}) {
   signal_.expires_at(std::chrono::steady_clock::time_point::max());
   boost::system::error_code ec;
@@ -129,13 +132,19 @@ WebSocketPeer::WebSocketPeer(beast::tcp_stream stream, RequestHandler& handler, 
   socket.set_option(tcp::no_delay(true), ec);
   // The peer's own timers bound it; the HTTP request's expiry must not end it later.
   beast::get_lowest_layer(ws_).expires_never();
-  ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+  // A client silent for frame_timeout_s is pinged; one that answers nothing then is closed.
+  websocket::stream_base::timeout timeouts =
+      websocket::stream_base::timeout::suggested(beast::role_type::server);
+  timeouts.idle_timeout = seconds(limits_.frame_timeout_s);
+  timeouts.keep_alive_pings = true;
+  ws_.set_option(timeouts);
   ws_.read_message_max(limits_.max_frame_bytes);
   ws_.binary(true);
 }
 
-void WebSocketPeer::start(HttpRequest request) {
-  auto self = shared_from_this();
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::start(HttpRequest request) {
+  auto self = this->shared_from_this();
   // The Hello is due from the connection's upgrade on, as a TCP client's from its connect.
   hello_deadline_.expires_after(seconds(limits_.hello_timeout_s));
   hello_deadline_.async_wait([self](boost::system::error_code ec) {
@@ -151,13 +160,15 @@ void WebSocketPeer::start(HttpRequest request) {
       [self, r = std::move(request)]() mutable { return self->run(std::move(r)); }, asio::detached);
 }
 
-void WebSocketPeer::set_welcomed(const std::string& client_name) {
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::set_welcomed(const std::string& client_name) {
   welcomed_ = true;
   name_ = client_name.empty() ? address_ : client_name;
   hello_deadline_.cancel();
 }
 
-void WebSocketPeer::send(WireFrame frame) {
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::send(WireFrame frame) {
   if (closed_ || closing_) return;
   if (!outbound_.push(std::move(frame))) {
     spdlog::warn(
@@ -170,18 +181,21 @@ void WebSocketPeer::send(WireFrame frame) {
   signal_.cancel_one();
 }
 
-void WebSocketPeer::push_telemetry(const WireFrame& frame) {
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::push_telemetry(const WireFrame& frame) {
   if (closed_ || closing_) return;
   // WebSocket framing allows no partial non-blocking write: the writer always writes it.
   outbound_.set_telemetry(frame);
   signal_.cancel_one();
 }
 
-void WebSocketPeer::goodbye(const v1::Error& reason) {
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::goodbye(const v1::Error& reason) {
   say_goodbye(reason, websocket::close_code::normal);
 }
 
-void WebSocketPeer::say_goodbye(const v1::Error& reason, websocket::close_code code) {
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::say_goodbye(const v1::Error& reason, websocket::close_code code) {
   if (closed_ || closing_) return;
   v1::ServerMessage m;
   *m.mutable_goodbye()->mutable_reason() = reason;
@@ -189,14 +203,15 @@ void WebSocketPeer::say_goodbye(const v1::Error& reason, websocket::close_code c
   closing_ = true;
   close_code_ = code;
   signal_.cancel_one();
-  auto self = shared_from_this();
+  auto self = this->shared_from_this();
   grace_.expires_after(seconds(limits_.slow_client_grace_s));
   grace_.async_wait([self](boost::system::error_code ec) {
     if (!ec) self->close();
   });
 }
 
-void WebSocketPeer::close() {
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::close() {
   if (closed_) return;
   closed_ = true;
   boost::system::error_code ec;
@@ -206,6 +221,7 @@ void WebSocketPeer::close() {
   signal_.cancel();
   grace_.cancel();
   hello_deadline_.cancel();
+  frame_deadline_.cancel();
   handler_.closed(*this);
 }
 
@@ -216,8 +232,9 @@ void WebSocketPeer::close() {
 #pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 #endif
 
-asio::awaitable<void> WebSocketPeer::run(HttpRequest request) {
-  auto self = shared_from_this();
+template <typename Stream>
+asio::awaitable<void> BasicWebSocketPeer<Stream>::run(HttpRequest request) {
+  auto self = this->shared_from_this();
   boost::system::error_code ec;
   co_await ws_.async_accept(request, asio::redirect_error(asio::use_awaitable, ec));
   if (ec) {
@@ -231,13 +248,24 @@ asio::awaitable<void> WebSocketPeer::run(HttpRequest request) {
   co_await reader();
 }
 
-asio::awaitable<void> WebSocketPeer::reader() {
-  auto self = shared_from_this();
+template <typename Stream>
+asio::awaitable<void> BasicWebSocketPeer<Stream>::reader() {
+  auto self = this->shared_from_this();
   beast::flat_buffer buffer;
   try {
     while (!closed_) {
       buffer.clear();
-      co_await ws_.async_read(buffer, asio::use_awaitable);
+      // Piece by piece, so that a message begun is bounded as a TCP wire frame is.
+      co_await ws_.async_read_some(buffer, 0, asio::use_awaitable);
+      if (!ws_.is_message_done()) {
+        frame_deadline_.expires_after(seconds(limits_.frame_timeout_s));
+        frame_deadline_.async_wait([self](boost::system::error_code ec) {
+          if (!ec) self->on_frame_timeout();
+        });
+        while (!ws_.is_message_done() && !closed_)
+          co_await ws_.async_read_some(buffer, 0, asio::use_awaitable);
+        frame_deadline_.cancel();
+      }
       // After a Goodbye nothing more is handled; the reads go on to receive the close frame.
       if (closing_ || closed_) continue;
       if (ws_.got_text()) {
@@ -266,7 +294,19 @@ asio::awaitable<void> WebSocketPeer::reader() {
   close();
 }
 
-void WebSocketPeer::on_message(std::string_view body) {
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::on_frame_timeout() {
+  if (closed_ || closing_) return;
+  spdlog::info("web session {} ({}): a message left half-sent, closing", id_, name_);
+  say_goodbye(make_error(v1::MALFORMED_FRAME, "a WebSocket message was left half-sent for " +
+                                                  std::to_string(limits_.frame_timeout_s) +
+                                                  " s (limits.frame_timeout_s): the connection "
+                                                  "is closed"),
+              websocket::close_code::policy_error);
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::on_message(std::string_view body) {
   v1::ClientMessage m;
   if (!m.ParseFromArray(body.data(), static_cast<int>(body.size()))) {
     spdlog::info("web session {} ({}): malformed message of {} bytes", id_, name_, body.size());
@@ -295,8 +335,9 @@ void WebSocketPeer::on_message(std::string_view body) {
   }
 }
 
-asio::awaitable<void> WebSocketPeer::writer() {
-  auto self = shared_from_this();
+template <typename Stream>
+asio::awaitable<void> BasicWebSocketPeer<Stream>::writer() {
+  auto self = this->shared_from_this();
   try {
     while (!closed_) {
       if (outbound_.empty()) {
@@ -326,11 +367,13 @@ asio::awaitable<void> WebSocketPeer::writer() {
 
 // --- HttpSession
 
-HttpSession::HttpSession(tcp::socket socket, Options options, Upgrade upgrade)
-    : stream_(std::move(socket)), options_(std::move(options)), upgrade_(std::move(upgrade)) {}
+template <typename Stream>
+BasicHttpSession<Stream>::BasicHttpSession(Stream stream, Options options, Upgrade upgrade)
+    : stream_(std::move(stream)), options_(std::move(options)), upgrade_(std::move(upgrade)) {}
 
-void HttpSession::start() {
-  auto self = shared_from_this();
+template <typename Stream>
+void BasicHttpSession<Stream>::start() {
+  auto self = this->shared_from_this();
   asio::co_spawn(
       stream_.get_executor(), [self] { return self->run(); }, asio::detached);
 }
@@ -349,12 +392,17 @@ http::response<http::string_body> text_response(const HttpRequest& request, http
 
 }  // namespace
 
-asio::awaitable<void> HttpSession::run() {
-  auto self = shared_from_this();
+template <typename Stream>
+asio::awaitable<void> BasicHttpSession<Stream>::run() {
+  auto self = this->shared_from_this();
   beast::flat_buffer buffer;
   try {
+    if constexpr (std::is_same_v<Stream, TlsWebStream>) {
+      beast::get_lowest_layer(stream_).expires_after(seconds(options_.request_timeout_s));
+      co_await stream_.async_handshake(asio::ssl::stream_base::server, asio::use_awaitable);
+    }
     for (;;) {
-      stream_.expires_after(seconds(options_.request_timeout_s));
+      beast::get_lowest_layer(stream_).expires_after(seconds(options_.request_timeout_s));
       http::request_parser<http::string_body> parser;
       parser.header_limit(16 << 10);
       parser.body_limit(64 << 10);  // a GET has none; an upgrade neither
@@ -412,8 +460,13 @@ asio::awaitable<void> HttpSession::run() {
     }
   }
   beast::error_code ec;
-  stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+  beast::get_lowest_layer(stream_).socket().shutdown(tcp::socket::shutdown_send, ec);
 }
+
+template class BasicWebSocketPeer<PlainWebStream>;
+template class BasicWebSocketPeer<TlsWebStream>;
+template class BasicHttpSession<PlainWebStream>;
+template class BasicHttpSession<TlsWebStream>;
 
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop

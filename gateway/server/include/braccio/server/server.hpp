@@ -10,7 +10,8 @@
 // thread.
 //
 // Server: the backend's servo frames come in on its thread and are posted to the io thread,
-// where the job engine and the telemetry see them in order.
+// where the job engine and the telemetry see them in order. With listen.tls, the TCP port and
+// the web port (https, wss) both serve the certificate of listen.tls.
 
 // <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
 // awaitable.hpp uses std::exchange without including it.
@@ -31,6 +32,7 @@
 #include "braccio/server/config.hpp"
 #include "braccio/server/dispatcher.hpp"
 #include "braccio/server/hub.hpp"
+#include "braccio/server/web_session.hpp"
 
 namespace braccio::gateway {
 
@@ -63,6 +65,9 @@ class Server {
                                            std::function<void(boost::asio::ip::tcp::socket)> serve);
   void serve_tcp(boost::asio::ip::tcp::socket socket);
   void serve_web(boost::asio::ip::tcp::socket socket);
+  /// An HTTP session on `stream` (plain or TLS), counted in http_sessions_ until upgraded.
+  template <typename Stream>
+  void serve_http(Stream stream, HttpSessionOptions options, std::shared_ptr<std::size_t> counted);
   /// Makes `peer` (started) a member of the hub; past limits.max_connections it is told
   /// OVERLOADED.
   void admit(const std::shared_ptr<Peer>& peer);

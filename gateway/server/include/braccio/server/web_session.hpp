@@ -9,18 +9,28 @@
 //
 // WebSocketPeer: a Peer with the semantics of a TcpSession (tcp_session.hpp): the same
 // OutboundQueue (responses and job events kept in order up to max_pending_events and
-// max_pending_bytes, telemetry conflated), a Hello due within hello_timeout_s, a Goodbye as the last message, then a close
-// frame. A message over max_frame_bytes is refused by Beast itself (close code 1009), a text
-// message with a Goodbye MALFORMED_FRAME and close code 1003.
+// max_pending_bytes, telemetry conflated), a Hello due within hello_timeout_s, a Goodbye as the
+// last message, then a close frame. A message over max_frame_bytes is refused by Beast itself
+// (close code 1009), a text message with a Goodbye MALFORMED_FRAME and close code 1003. A message
+// begun (its first bytes read) must end within frame_timeout_s, as a TCP client's wire frame must,
+// else a Goodbye MALFORMED_FRAME and close code 1008; a client that sends nothing for
+// frame_timeout_s is pinged, and one that answers nothing (stuck inside a frame's header, say) is
+// closed.
+//
+// Both come plain (PlainWebStream) or over TLS (TlsWebStream: https and wss, the TCP port's
+// listen.tls certificate, the handshake within the HTTP request's timeout).
 
 // <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
 // awaitable.hpp uses std::exchange without including it.
 #include <utility>
 
 #include <boost/asio.hpp>
+#include <boost/asio/ssl.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 #include <chrono>
 #include <deque>
 #include <filesystem>
@@ -36,6 +46,8 @@
 namespace braccio::gateway {
 
 using HttpRequest = boost::beast::http::request<boost::beast::http::string_body>;
+using PlainWebStream = boost::beast::tcp_stream;
+using TlsWebStream = boost::beast::ssl_stream<boost::beast::tcp_stream>;
 
 /// Where the WebSocket API is upgraded.
 inline constexpr std::string_view kWebSocketTarget = "/api";
@@ -57,12 +69,13 @@ struct StaticLookup {
 /// a file whose real path (symbolic links followed) is outside the root.
 StaticLookup lookup_static_file(const std::filesystem::path& root, std::string_view target);
 
-class WebSocketPeer final : public Peer, public std::enable_shared_from_this<WebSocketPeer> {
+template <typename Stream>
+class BasicWebSocketPeer final : public Peer,
+                                 public std::enable_shared_from_this<BasicWebSocketPeer<Stream>> {
  public:
   using Limits = TcpSession::Limits;
 
-  WebSocketPeer(boost::beast::tcp_stream stream, RequestHandler& handler, std::uint64_t id,
-                Limits limits);
+  BasicWebSocketPeer(Stream stream, RequestHandler& handler, std::uint64_t id, Limits limits);
 
   /// Completes the upgrade `request` asked for, then starts the reader and the writer.
   void start(HttpRequest request);
@@ -86,8 +99,9 @@ class WebSocketPeer final : public Peer, public std::enable_shared_from_this<Web
   void on_message(std::string_view body);
   void say_goodbye(const v1::Error& reason, boost::beast::websocket::close_code code);
   void reply(const v1::ServerMessage& m) { send(wire_frame_of(m)); }
+  void on_frame_timeout();
 
-  boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
+  boost::beast::websocket::stream<Stream> ws_;
   RequestHandler& handler_;
   std::uint64_t id_;
   Limits limits_;
@@ -101,28 +115,43 @@ class WebSocketPeer final : public Peer, public std::enable_shared_from_this<Web
   boost::asio::steady_timer signal_;
   boost::asio::steady_timer grace_;
   boost::asio::steady_timer hello_deadline_;
+  boost::asio::steady_timer frame_deadline_;  // armed while a message is half read
   OutboundQueue outbound_;
 };
 
-class HttpSession final : public std::enable_shared_from_this<HttpSession> {
- public:
-  struct Options {
-    std::filesystem::path root;       // the static files
-    std::filesystem::path arm_urdf;   // served as /arm.urdf
-    double request_timeout_s = 10.0;  // to send a request's header and body
-  };
-  /// Takes the connection over once the client asked for the WebSocket API.
-  using Upgrade = std::function<void(boost::beast::tcp_stream stream, HttpRequest request)>;
+using WebSocketPeer = BasicWebSocketPeer<PlainWebStream>;
+using TlsWebSocketPeer = BasicWebSocketPeer<TlsWebStream>;
+extern template class BasicWebSocketPeer<PlainWebStream>;
+extern template class BasicWebSocketPeer<TlsWebStream>;
 
-  HttpSession(boost::asio::ip::tcp::socket socket, Options options, Upgrade upgrade);
+struct HttpSessionOptions {
+  std::filesystem::path root;       // the static files
+  std::filesystem::path arm_urdf;   // served as /arm.urdf
+  double request_timeout_s = 10.0;  // to send a request's header and body (and handshake)
+};
+
+template <typename Stream>
+class BasicHttpSession final : public std::enable_shared_from_this<BasicHttpSession<Stream>> {
+ public:
+  using Options = HttpSessionOptions;
+  /// Takes the connection over once the client asked for the WebSocket API.
+  using Upgrade = std::function<void(Stream stream, HttpRequest request)>;
+
+  /// `stream` over an accepted socket; a TlsWebStream handshakes first (as the server).
+  BasicHttpSession(Stream stream, Options options, Upgrade upgrade);
   void start();
 
  private:
   boost::asio::awaitable<void> run();
 
-  boost::beast::tcp_stream stream_;
+  Stream stream_;
   Options options_;
   Upgrade upgrade_;
 };
+
+using HttpSession = BasicHttpSession<PlainWebStream>;
+using TlsHttpSession = BasicHttpSession<TlsWebStream>;
+extern template class BasicHttpSession<PlainWebStream>;
+extern template class BasicHttpSession<TlsWebStream>;
 
 }  // namespace braccio::gateway
