@@ -89,12 +89,22 @@ function onWelcome(welcome) {
     ['grasps', caps.grasp_state],
     ['gripper pose', caps.gripper_pose],
   ];
-  setText('capabilities', measured.map(([n, has]) => `${has ? '✓' : '✗'} ${n}`).join('  '));
+  const predicted = [
+    ['object poses', caps.predicted_object_poses],
+    ['grasps', caps.predicted_grasp_state],
+  ].filter(([, has]) => has);
+  setText('capabilities', measured.map(([n, has]) => `${has ? '✓' : '✗'} ${n}`).join('  ') +
+      predicted.map(([n]) => `  ≈ ${n} (predicted)`).join(''));
   $('capabilities').title =
       'What this backend measures (Welcome.capabilities); what it cannot is computed from commands or not shown';
   view.setWorkspace(welcome.workspace);
   view.setSceneObjects(welcome.scene_objects, caps.object_poses);
   $('predicted-note').hidden = caps.object_poses || welcome.scene_objects.length === 0;
+  // A shadow twin follows the arm's setpoints: its objects move, but they are what should
+  // happen, not what was seen.
+  $('predicted-note').lastChild.textContent = caps.predicted_object_poses ?
+      'predicted by the shadow twin, not measured' :
+      'not measured: where the scene starts it';
   plots.setLimits(welcome.limits.joints, caps.measured_joints);
   buildSliders(welcome.limits.joints);
   updateControls();
