@@ -20,6 +20,12 @@ backend:
   mega:
     emulator:
       scene: default   # the twin's table, ball and box: assets/scenes/default.yaml, or a path
+    preflight: true      # each job first dry-run on a twin copy of the cell (as mega.yaml)
+    # The cell the dry run believes in, kept apart from the physics behind the emulator (which
+    # stands for the real cell): a test that swaps emulator.scene for a slippery ball still has
+    # its job accepted, and the live run finds the slip, as on a real arm. Without cell_scene the
+    # dry run would take emulator.scene.
+    cell_scene: default
 limits:
   max_queue_depth: 16          # queued jobs, the running one not counted
   max_frame_bytes: 1048576     # a request's wire frame

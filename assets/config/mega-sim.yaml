@@ -15,6 +15,8 @@ backend:
   kind: mega
   mega:
     emulator: {}           # program: PATH (default: this build's braccio-mega-sim), elf: PATH, record: FILE.csv (every pulse)
+    preflight: true        # each job first dry-run on a twin copy of the cell (as mega.yaml)
+    # cell_scene: default  # the cell for the dry run; without it the table alone plus the job's object
 limits:
   max_queue_depth: 16          # queued jobs, the running one not counted
   max_frame_bytes: 1048576     # a request's wire frame

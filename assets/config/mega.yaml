@@ -15,6 +15,12 @@ backend:
   kind: mega
   mega:
     device: /dev/ttyACM0   # the Mega's serial port (ls /dev/ttyACM*), 250000 baud 8N1
+    # Every job first runs on a twin copy of the cell at full speed, from the arm's commanded
+    # pose, with its ball or box put at the pick point; one that grasps nothing, drops the
+    # object or puts a link on the table is refused (PREFLIGHT_FAILED) before anything moves.
+    preflight: true        # false: no dry run
+    # cell_scene: cell.yaml  # the cell's table and objects (relative to this file, or default);
+    #                        # without it the default scene's table alone, plus the job's object
 limits:
   max_queue_depth: 16          # queued jobs, the running one not counted
   max_frame_bytes: 1048576     # a request's wire frame

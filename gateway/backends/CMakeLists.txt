@@ -7,6 +7,8 @@ braccio_room(backends
     src/backend_factory.cpp
     src/twin/twin_backend.cpp
     src/mega/mega_backend.cpp
+    src/mega/cell_twin.cpp
+    src/mega/shadow_twin.cpp
     src/mega/emulator_process.cpp
     src/mega/firmware_identity.cpp
     src/mega/serial_speed.cpp

@@ -8,6 +8,7 @@
 #                          measured (the e-stop's round trip under the load, memory, outcomes)
 #   braccio-journal-bench  the job journal's cost per job: SubmitJob round trip and bytes on disk,
 #                          in memory vs SQLite (synchronous NORMAL and FULL)
+#   braccio-preflight-bench the Mega's preflight (dry run + judging) against the job's motion time
 set(_bench_defs
   BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
   BRACCIO_BENCH_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin.yaml"
@@ -27,3 +28,10 @@ if(BRACCIO_BUILD_TESTS)
   add_test(NAME gateway_load_test COMMAND braccio-load-bench --duration 60)
   set_tests_properties(gateway_load_test PROPERTIES LABELS "slow;load" TIMEOUT 300)
 endif()
+
+# braccio-preflight-bench: the Mega's preflight (a dry run on a twin of the cell) against the
+# job's motion time, in process (no gateway).
+add_executable(braccio-preflight-bench preflight_bench.cpp)
+target_link_libraries(braccio-preflight-bench PRIVATE braccio::backends braccio::jobs
+                                                      braccio::planning CLI11::CLI11)
+braccio_warnings(braccio-preflight-bench)

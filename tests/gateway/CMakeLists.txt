@@ -33,3 +33,9 @@ braccio_add_test(tls_test
   LIBS braccio::backends braccio::server braccio::client)
 target_compile_definitions(tls_test PRIVATE BRACCIO_CLI_EXE="$<TARGET_FILE:braccio>")
 add_dependencies(tls_test braccio)
+
+# Preflight: the Mega backend's dry run on a twin copy of the cell, and the engine refusing
+# what fails it (the real Bullet twin, the real planner).
+braccio_add_test(preflight_test
+  SOURCES preflight_test.cpp
+  LIBS braccio::api braccio::planning braccio::backends braccio::jobs)

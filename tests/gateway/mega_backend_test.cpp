@@ -153,6 +153,36 @@ TEST(MegaConfig, TheEmulatorIsTheBuildsUnlessGivenRelativeToTheConfig) {
       << high;
 }
 
+TEST(MegaConfig, PreflightAndShadowAreOnUnlessTurnedOffAndTheCellSceneIsAFileOrDefault) {
+  const BackendConfig plain = parse_backend("backend: {kind: mega, mega: {device: /dev/ttyACM0}}");
+  EXPECT_TRUE(plain.mega.preflight);
+  EXPECT_TRUE(plain.mega.cell_scene.empty());
+  const BackendConfig off =
+      parse_backend("backend: {kind: mega, mega: {device: /dev/ttyACM0, preflight: false}}");
+  EXPECT_FALSE(off.mega.preflight);
+  const BackendConfig cell =
+      parse_backend("backend: {kind: mega, mega: {device: /dev/ttyACM0, cell_scene: default}}");
+  EXPECT_EQ(cell.mega.cell_scene.filename(), "default.yaml");
+  EXPECT_TRUE(cell.mega.cell_scene.is_absolute());
+  EXPECT_TRUE(std::filesystem::is_regular_file(cell.mega.cell_scene));
+  EXPECT_TRUE(plain.mega.shadow);
+  EXPECT_FALSE(parse_backend("backend: {kind: mega, mega: {device: /dev/ttyACM0, shadow: false}}")
+                   .mega.shadow);
+  const std::string flag =
+      error_of("backend: {kind: mega, mega: {device: /dev/ttyACM0, preflight: maybe}}");
+  EXPECT_EQ(flag, "test.yaml: backend.mega.preflight: expected true or false, got 'maybe'");
+  const std::string missing =
+      error_of("backend: {kind: mega, mega: {device: /dev/ttyACM0, cell_scene: cell.yaml}}");
+  EXPECT_EQ(missing.rfind("test.yaml: backend.mega.cell_scene: expected a scene file", 0), 0u)
+      << missing;
+  EXPECT_NE(missing.find("/etc/braccio/config/cell.yaml is none"), std::string::npos) << missing;
+  const std::string typo =
+      error_of("backend: {kind: mega, mega: {device: /dev/ttyACM0, preflite: true}}");
+  EXPECT_EQ(typo,
+            "test.yaml: backend.mega.preflite: is not a key here: use device, emulator, "
+            "preflight, cell_scene, shadow");
+}
+
 TEST(MegaBackend, AMissingDeviceIsAFaultNamingItAndNothingIsPlayed) {
   const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
   MegaBackendConfig config;

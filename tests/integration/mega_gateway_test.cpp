@@ -82,7 +82,8 @@ TEST_F(MegaGateway, WelcomeSaysItIsTheMegaAndMeasuresNothing) {
   EXPECT_FALSE(w.capabilities().grasp_state());
   EXPECT_FALSE(w.capabilities().gripper_pose());
   EXPECT_DOUBLE_EQ(w.limits().servo_frame_s(), 0.020);
-  EXPECT_EQ(w.scene_objects_size(), 0);
+  // The shadow twin's cell (the default scene): predicted, never measured.
+  EXPECT_EQ(w.scene_objects_size(), 2);
   // Connected and identified before it listened: healthy, with the firmware's home pose.
   c->subscribe(50);
   auto t = c->next_telemetry(2s);
@@ -323,6 +324,151 @@ TEST(MegaGatewayOnALossyLink, EveryJobSucceedsOrFailsWithALinkReason) {
   // The firmware under simavr plays every setpoint at these rates (tests/firmware); a job lost
   // to them here would be the backend's doing.
   EXPECT_EQ(succeeded, 3);
+  EXPECT_EQ(gateway.stop(SIGTERM), 0);
+}
+
+// --- Preflight (backend.mega.preflight, on by default): every job first on a twin copy of the
+// cell. mega-sim has no physics: the arm is blind, and only the dry run can tell.
+
+TEST_F(MegaGateway, APickOfTheBall30MillimetresTooHighIsRefusedByThePreflightAndNothingMoves) {
+  auto c = connect("preflight");
+  EXPECT_TRUE(c->welcome().capabilities().preflight());
+  c->subscribe(50);
+  auto before = c->next_telemetry(2s);
+  ASSERT_TRUE(before);
+  std::array<double, 6> pose{};
+  for (int i = 0; i < 6; ++i) pose[static_cast<std::size_t>(i)] = before->commanded_servo_deg(i);
+  const auto r =
+      c->submit(pick_place(point(-130, -130, 50), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(r.error().code(), v1::PREFLIGHT_FAILED) << r.error().message();
+  const std::string& m = r.error().message();
+  EXPECT_EQ(m.rfind("preflight on the twin: nothing grasped", 0), 0u) << m;
+  EXPECT_TRUE(m.find("(phase lift, t = ") != std::string::npos ||
+              m.find("(phase transfer, t = ") != std::string::npos)
+      << m;
+  EXPECT_EQ(c->list_jobs(true).jobs_size(), 0) << "a refused job was queued";
+  // The commanded pose stays where it was, a second on.
+  c->next_telemetry(0ms);
+  std::optional<v1::Telemetry> t;
+  const auto until = std::chrono::steady_clock::now() + 1s;
+  while (std::chrono::steady_clock::now() < until) {
+    t = c->next_telemetry(2s);
+    ASSERT_TRUE(t);
+    EXPECT_LT(max_difference(*t, pose), 0.01);
+  }
+  // The same pick at the ball's centre passes its dry run.
+  const auto good =
+      c->submit(pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
+  EXPECT_EQ(good.state(), v1::JOB_STATE_QUEUED) << good.error().message();
+}
+
+TEST(MegaGatewayWithoutPreflight, APickOfTheBall30MillimetresTooHighIsAccepted) {
+  const std::string config = (std::filesystem::temp_directory_path() /
+                              ("braccio-mega-no-preflight-" + std::to_string(getpid()) + ".yaml"))
+                                 .string();
+  std::ofstream(config) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
+                        << "log: {level: warn}\n"
+                        << "backend: {kind: mega, mega: {emulator: {}, preflight: false}}\n";
+  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+  std::filesystem::remove(config);
+  auto c = Client::connect("127.0.0.1", gateway.port(), "no-preflight");
+  EXPECT_FALSE(c->welcome().capabilities().preflight());
+  const auto r =
+      c->submit(pick_place(point(-130, -130, 50), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
+  EXPECT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  EXPECT_EQ(gateway.stop(SIGTERM), 0);
+}
+
+TEST(MegaGatewayPreflight, TheTwinHasNoPreflightItIsTheTwin) {
+  GatewayProcess gateway(BRACCIO_GATEWAY_EXE,
+                         std::string(BRACCIO_ASSETS_DIR) + "/config/twin-max.yaml");
+  auto c = Client::connect("127.0.0.1", gateway.port(), "twin");
+  EXPECT_EQ(c->welcome().backend(), v1::BACKEND_KIND_TWIN);
+  EXPECT_FALSE(c->welcome().capabilities().preflight());
+  EXPECT_EQ(gateway.stop(SIGTERM), 0);
+}
+
+// --- The shadow twin (backend.mega.shadow, on by default): on mega-sim no physics is behind the
+// firmware, so a twin of the cell follows what it plays and telemetry carries its prediction.
+
+const v1::ObjectTelemetry* object_named(const v1::Telemetry& t, const std::string& name) {
+  for (const auto& o : t.objects()) {
+    if (o.name() == name) return &o;
+  }
+  return nullptr;
+}
+
+TEST_F(MegaGateway, TheShadowTwinPredictsTheBallHeldThroughTheCarryAndPutAtThePlacePoint) {
+  auto c = connect("shadow");
+  const v1::Capabilities& caps = c->welcome().capabilities();
+  EXPECT_TRUE(caps.predicted_object_poses());
+  EXPECT_TRUE(caps.predicted_grasp_state());
+  EXPECT_FALSE(caps.object_poses()) << "a prediction is not a measurement";
+  EXPECT_FALSE(caps.grasp_state()) << "a prediction is not a measurement";
+  EXPECT_EQ(c->welcome().scene_objects_size(), 2);  // the default scene's ball and box
+  c->subscribe(50);
+  const auto r =
+      c->submit(pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  int frames = 0;
+  int transfer_frames = 0;
+  int held_in_transfer = 0;
+  const auto deadline = std::chrono::steady_clock::now() + 60s;
+  std::optional<v1::Job> done;
+  while (!done && std::chrono::steady_clock::now() < deadline) {
+    const auto t = c->next_telemetry(2s);
+    ASSERT_TRUE(t);
+    const v1::ObjectTelemetry* ball = object_named(*t, "ball");
+    ASSERT_NE(ball, nullptr);
+    EXPECT_TRUE(ball->predicted());
+    if (t->job_id() == r.job_id() && t->job_phase() == "transfer") {
+      ++transfer_frames;
+      if (ball->grasp() == v1::GRASP_STATE_HELD) ++held_in_transfer;
+    }
+    if (++frames % 10 == 0) {
+      const v1::Job j = c->get_job(r.job_id());
+      if (j.state() != v1::JOB_STATE_QUEUED && j.state() != v1::JOB_STATE_RUNNING) done = j;
+    }
+  }
+  ASSERT_TRUE(done) << "the pick/place did not end";
+  ASSERT_EQ(done->state(), v1::JOB_STATE_SUCCEEDED) << done->error().message();
+  ASSERT_GT(transfer_frames, 10);
+  // A frame or two of lag at the phase's ends at most.
+  EXPECT_GE(held_in_transfer, transfer_frames - 3) << held_in_transfer << " of " << transfer_frames;
+  // Settled: the predicted ball within 5 mm of the place point.
+  std::this_thread::sleep_for(500ms);
+  c->next_telemetry(0ms);
+  std::optional<v1::Telemetry> t;
+  for (int k = 0; k < 3; ++k) t = c->next_telemetry(2s);
+  ASSERT_TRUE(t);
+  const v1::ObjectTelemetry* ball = object_named(*t, "ball");
+  ASSERT_NE(ball, nullptr);
+  EXPECT_TRUE(ball->predicted());
+  EXPECT_LT(std::hypot(ball->pose().x_mm() + 130.0, ball->pose().y_mm() - 130.0), 5.0)
+      << ball->pose().x_mm() << ", " << ball->pose().y_mm();
+  EXPECT_NE(ball->grasp(), v1::GRASP_STATE_HELD);
+}
+
+TEST(MegaGatewayWithoutShadow, NoObjectsAreReportedOrPredicted) {
+  const std::string config = (std::filesystem::temp_directory_path() /
+                              ("braccio-mega-no-shadow-" + std::to_string(getpid()) + ".yaml"))
+                                 .string();
+  std::ofstream(config) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
+                        << "log: {level: warn}\n"
+                        << "backend: {kind: mega, mega: {emulator: {}, shadow: false}}\n";
+  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+  std::filesystem::remove(config);
+  auto c = Client::connect("127.0.0.1", gateway.port(), "no-shadow");
+  EXPECT_FALSE(c->welcome().capabilities().predicted_object_poses());
+  EXPECT_FALSE(c->welcome().capabilities().predicted_grasp_state());
+  EXPECT_EQ(c->welcome().scene_objects_size(), 0);
+  c->subscribe(50);
+  for (int k = 0; k < 5; ++k) {
+    const auto t = c->next_telemetry(2s);
+    ASSERT_TRUE(t);
+    EXPECT_EQ(t->objects_size(), 0);
+  }
   EXPECT_EQ(gateway.stop(SIGTERM), 0);
 }
 

@@ -4,6 +4,19 @@
 #include <cstdlib>
 
 namespace braccio::gateway {
+namespace {
+
+bool flag_or(const ConfigReader& r, const YAML::Node& node, const std::string& key,
+             const std::string& path, bool fallback) {
+  const YAML::Node value = r.at(node, key, path);
+  if (!value) return fallback;
+  const std::string text = value.IsScalar() ? value.Scalar() : YAML::Dump(value);
+  if (text == "true") return true;
+  if (text == "false") return false;
+  r.fail(path + key, "expected true or false, got '" + text + "'");
+}
+
+}  // namespace
 
 BackendConfig parse_backend_config(const ConfigReader& r, const YAML::Node& backend,
                                    const std::filesystem::path& base_dir) {
@@ -36,8 +49,20 @@ BackendConfig parse_backend_config(const ConfigReader& r, const YAML::Node& back
 MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& mega,
                                     const std::filesystem::path& base_dir) {
   const std::string path = "backend.mega.";
-  r.only_keys(mega, path, {"device", "emulator"});
+  r.only_keys(mega, path, {"device", "emulator", "preflight", "cell_scene", "shadow"});
   MegaBackendConfig c;
+  c.preflight = flag_or(r, mega, "preflight", path, true);
+  c.shadow = flag_or(r, mega, "shadow", path, true);
+  if (r.at(mega, "cell_scene", path)) {
+    const std::filesystem::path p(r.text(mega, "cell_scene", path));
+    c.cell_scene = p == "default"    ? std::filesystem::path(BRACCIO_DEFAULT_SCENE)
+                   : p.is_absolute() ? p
+                                     : (base_dir / p).lexically_normal();
+    if (!std::filesystem::is_regular_file(c.cell_scene)) {
+      r.fail(path + "cell_scene", "expected a scene file (assets/scenes/*.yaml) or default, " +
+                                      c.cell_scene.string() + " is none");
+    }
+  }
   const bool device = r.at(mega, "device", path).IsDefined();
   const bool emulator = r.at(mega, "emulator", path).IsDefined();
   if (device == emulator) {

@@ -3,6 +3,8 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
 
 #include "braccio/api/error.hpp"
 #include "braccio/api/job_states.hpp"
@@ -57,7 +59,64 @@ bool same_spec(const v1::JobSpec& a, const v1::JobSpec& b) {
   return a.SerializeAsString() == b.SerializeAsString();
 }
 
+constexpr int kPreflightSettleFrames = 5;
+
 }  // namespace
+
+std::optional<JobFailure> preflight(const Backend& backend, const MotionRequest& request,
+                                    const Plan& plan, const model::ServoDegrees& start,
+                                    std::optional<double> object_yaw_rad) {
+  if (plan.frames.empty()) return {};
+  DryRunRequest dry;
+  dry.start = start;
+  // The servos are at their last setpoint within a frame or two (planned within their speed);
+  // what follows is the arm at rest. A fifth of the live twin's half second of settling.
+  dry.settle_frames = kPreflightSettleFrames;
+  dry.setpoints.reserve(plan.frames.size());
+  std::uint64_t seq = 1;
+  for (const model::ServoDegrees& f : plan.frames) dry.setpoints.push_back({seq++, f});
+  if (const auto* pp = std::get_if<PickPlaceRequest>(&request);
+      pp && (pp->object == ObjectKind::kBall || pp->object == ObjectKind::kBox)) {
+    SceneObject o;
+    o.name = to_string(pp->object);
+    o.shape =
+        pp->object == ObjectKind::kBox ? SceneObject::Shape::kBox : SceneObject::Shape::kSphere;
+    const Eigen::Vector3d& p = pp->p_pick_m;
+    const double yaw = pp->object_yaw_rad ? *pp->object_yaw_rad
+                       : object_yaw_rad   ? *object_yaw_rad
+                                          : std::atan2(p.y(), p.x());  // square to the arm
+    o.X_WO =
+        Eigen::Translation3d(p.x(), p.y(), 0.0) * Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ());
+    dry.objects.push_back(std::move(o));
+  }
+  const std::optional<std::vector<BackendState>> states = backend.dry_run(dry);
+  if (!states) return {};
+  // Judged as a live job on the twin is: every grasp check the twin's capabilities allow.
+  const Supervisor judge(BackendCapabilities{
+      .measured_joints = true, .object_poses = true, .grasp_state = true, .gripper_pose = true});
+  Supervisor::Watch watch;
+  const int n = static_cast<int>(plan.frames.size());
+  for (std::size_t k = 0; k < states->size(); ++k) {
+    const BackendState& s = (*states)[k];
+    const int index = std::min(static_cast<int>(k), n - 1);
+    std::optional<JobFailure> failure;
+    if (!s.healthy) {
+      failure = JobFailure{v1::PREFLIGHT_FAILED, s.fault};
+    } else if (!s.refusal.empty()) {
+      failure = JobFailure{v1::PREFLIGHT_FAILED, "the twin refused a setpoint: " + s.refusal};
+    } else if (static_cast<int>(k) < n) {
+      failure = judge.check_grasp(plan, index, s, watch);
+    }
+    if (!failure) continue;
+    char when[64];
+    std::snprintf(when, sizeof when, ", t = %.2f s)",
+                  static_cast<double>(k + 1) * plan.servo_frame_s);
+    return JobFailure{v1::PREFLIGHT_FAILED, "preflight on the twin: " + failure->message +
+                                                " (phase " +
+                                                plan.phases[plan.phase_at(index)].name + when};
+  }
+  return {};
+}
 
 JobEngine::JobEngine(const Planner& planner, Backend& backend, JobStore& store, Options options,
                      EventCallback on_event, Post post)
@@ -135,14 +194,23 @@ void JobEngine::set_plan(Active& a, Plan plan) {
 }
 
 PlanWorker::Ticket JobEngine::plan_async(const MotionRequest& request,
-                                         const model::ServoDegrees& start,
-                                         void (JobEngine::*on_planned)(PlanWorker::Ticket,
-                                                                       PlanWorker::Result)) {
-  return worker_.plan({request, start, supervisor_.object_yaw_near(request, latest_)},
-                      [this, on_planned, alive = std::weak_ptr<bool>(alive_)](
-                          PlanWorker::Ticket ticket, PlanWorker::Result plan) {
-                        if (alive.lock()) (this->*on_planned)(ticket, std::move(plan));
-                      });
+                                         const model::ServoDegrees& start, OnPlanned on_planned) {
+  const std::optional<double> yaw = supervisor_.object_yaw_near(request, latest_);
+  // Written on the worker's thread before the result is posted, read on ours after it.
+  auto failure = std::make_shared<std::optional<JobFailure>>();
+  PlanWorker::AfterPlan after_plan;
+  if (supervisor_.capabilities().preflight) {
+    after_plan = [&backend = backend_, request, start, yaw, failure](const Plan& plan) {
+      *failure = preflight(backend, request, plan, start, yaw);
+    };
+  }
+  return worker_.plan(
+      {request, start, yaw},
+      [this, on_planned, failure, alive = std::weak_ptr<bool>(alive_)](PlanWorker::Ticket ticket,
+                                                                       PlanWorker::Result plan) {
+        if (alive.lock()) (this->*on_planned)(ticket, std::move(plan), std::move(*failure));
+      },
+      std::move(after_plan));
 }
 
 void JobEngine::submit(const v1::JobSpec& spec, const std::string& client, std::uint64_t session,
@@ -239,7 +307,8 @@ void JobEngine::plan_next_submission() {
       plan_async(submissions_.front().request, start, &JobEngine::on_submission_planned);
 }
 
-void JobEngine::on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Result plan) {
+void JobEngine::on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Result plan,
+                                      std::optional<JobFailure> preflight_failure) {
   if (submission_ticket_ != ticket) return;  // abandoned, and already answered
   submission_ticket_.reset();
   Submission sub = std::move(submissions_.front());
@@ -256,6 +325,12 @@ void JobEngine::on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Res
   if (!plan) {
     spdlog::info("job from {} rejected: {}", sub.client, plan.error().message);
     *reply.mutable_error() = to_error(plan.error());
+    answer(sub, reply);
+    return plan_next_submission();
+  }
+  if (preflight_failure) {
+    spdlog::info("job from {} rejected: {}", sub.client, preflight_failure->message);
+    *reply.mutable_error() = make_error(preflight_failure->code, preflight_failure->message);
     answer(sub, reply);
     return plan_next_submission();
   }
@@ -328,13 +403,17 @@ void JobEngine::start_next() {
   in_start_next_ = false;
 }
 
-void JobEngine::on_start_planned(PlanWorker::Ticket ticket, PlanWorker::Result plan) {
+void JobEngine::on_start_planned(PlanWorker::Ticket ticket, PlanWorker::Result plan,
+                                 std::optional<JobFailure> preflight_failure) {
   if (!starting_ || starting_->ticket != ticket) return;  // cancelled or ended meanwhile
   const std::uint64_t id = starting_->job_id;
   starting_.reset();
   if (!plan) {
     finish(id, v1::JOB_STATE_FAILED, to_error_code(plan.error().failure),
            "cannot start from the arm's present pose: " + plan.error().message);
+  } else if (preflight_failure) {
+    finish(id, v1::JOB_STATE_FAILED, preflight_failure->code,
+           "planned again from the arm's present pose, " + preflight_failure->message);
   } else {
     set_plan(active_.at(id), std::move(*plan));
     run(id);
@@ -553,6 +632,7 @@ void JobEngine::on_state(const BackendState& s) {
     job.set_phase(plan.phases[phase].name);
   }
   if (auto failure = supervisor_.check_grasp(plan, idx, s, a.watch)) return fail_running(*failure);
+  if (auto failure = supervisor_.check_tracking(s, a.watch)) return fail_running(*failure);
   if (new_phase) emit(a);
   if (s.executed_seq >= a.last_seq && supervisor_.arrived(s, a.watch)) {
     finish(*running_, v1::JOB_STATE_SUCCEEDED, v1::ERROR_CODE_UNSPECIFIED, "");

@@ -19,10 +19,10 @@ PlanWorker::~PlanWorker() {
   if (thread_.joinable()) thread_.join();
 }
 
-PlanWorker::Ticket PlanWorker::plan(Request request, Done done) {
+PlanWorker::Ticket PlanWorker::plan(Request request, Done done, AfterPlan after_plan) {
   std::lock_guard lock(mutex_);
   const Ticket ticket = next_ticket_++;
-  waiting_.push_back({ticket, std::move(request), std::move(done), {}});
+  waiting_.push_back({ticket, std::move(request), std::move(done), std::move(after_plan), {}});
   wake_.notify_one();
   return ticket;
 }
@@ -51,6 +51,10 @@ void PlanWorker::run(std::stop_token worker_stop) {
     Result result = interrupt.check() ? Result(unexpected(*interrupt.check()))
                                       : planner_.plan(task.request.motion, task.request.start,
                                                       task.request.object_yaw_rad, interrupt);
+    if (result && task.after_plan) {
+      task.after_plan(*result);
+      if (auto stop = interrupt.check()) result = unexpected(*stop);
+    }
     {
       std::lock_guard lock(mutex_);
       current_ = 0;

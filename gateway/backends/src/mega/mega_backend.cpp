@@ -12,9 +12,11 @@
 
 #include <termios.h>
 
+#include "braccio/backends/mega/cell_twin.hpp"
 #include "braccio/backends/mega/emulator_process.hpp"
 #include "braccio/backends/mega/firmware_identity.hpp"
 #include "braccio/backends/mega/harness_channel.hpp"
+#include "braccio/backends/mega/shadow_twin.hpp"
 #include "braccio/backends/twin/twin_backend.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
@@ -616,6 +618,11 @@ class MegaBackend::Link {
     link.connected = phase_ == Phase::kRunning;
     s.link = link;
     if (harness_ && phase_ == Phase::kRunning) harness_->fill(owner_.model_, s, recently_played_);
+    if (owner_.shadow_) {
+      // What the firmware played this frame; off the link, nothing: the shadow holds.
+      if (phase_ == Phase::kRunning) owner_.shadow_->follow(reconnects_, status_frame_, commanded);
+      s.objects = owner_.shadow_->objects();
+    }
     {
       std::lock_guard lock(owner_.mutex_);
       s.queued = owner_.pending_.size() + owner_.in_firmware_;
@@ -687,6 +694,21 @@ MegaBackend::MegaBackend(const model::ArmModel& model, const MegaBackendConfig& 
   latest_.healthy = false;
   latest_.fault = "not connected yet";
   if (has_twin()) scene_objects_ = scene_objects_of(sim::load_scene(config_.emulator->scene));
+  if (config_.preflight) {
+    cell_ = std::make_unique<const CellTwin>(
+        model_,
+        cell_scene_of(config_.cell_scene,
+                      config_.emulator ? config_.emulator->scene : std::filesystem::path(),
+                      BRACCIO_DEFAULT_SCENE),
+        sim::load_scene(BRACCIO_DEFAULT_SCENE));
+  }
+  if (config_.shadow && !has_twin()) {
+    shadow_ = std::make_unique<ShadowTwin>(
+        model_,
+        sim::load_scene(config_.cell_scene.empty() ? std::filesystem::path(BRACCIO_DEFAULT_SCENE)
+                                                   : config_.cell_scene));
+    scene_objects_ = scene_objects_of(shadow_->cell());
+  }
 }
 
 MegaBackend::~MegaBackend() { stop(); }
@@ -696,7 +718,18 @@ bool MegaBackend::has_twin() const { return config_.emulator && !config_.emulato
 BackendCapabilities MegaBackend::capabilities() const {
   // Only the emulator's twin measures: a board's servos report nothing.
   const bool twin = has_twin();
-  return {.measured_joints = twin, .object_poses = twin, .grasp_state = twin, .gripper_pose = twin};
+  return {.measured_joints = twin,
+          .object_poses = twin,
+          .grasp_state = twin,
+          .gripper_pose = twin,
+          .predicted_object_poses = shadow_ != nullptr,
+          .predicted_grasp_state = shadow_ != nullptr,
+          .preflight = cell_ != nullptr};
+}
+
+std::optional<std::vector<BackendState>> MegaBackend::dry_run(const DryRunRequest& request) const {
+  if (!cell_) return std::nullopt;
+  return cell_->dry_run(request);
 }
 
 std::vector<SceneObject> MegaBackend::scene_objects() const { return scene_objects_; }

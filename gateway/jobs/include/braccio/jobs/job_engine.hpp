@@ -24,6 +24,13 @@
 // max_planning_s: an e-stop, a cancel or a shutdown acts at once, abandons the planning in
 // progress, and answers the submissions still being planned (REJECTED with the reason).
 //
+// Preflight (backend.capabilities().preflight: a Mega with `preflight: true`): every plan, at
+// submission and again when a queued job is planned anew to start, is then run on the backend's
+// twin copy of the cell (Backend::dry_run, see preflight() below) on the same PlanWorker thread
+// and within the same max_planning_s. A failed dry run REJECTS the submission with
+// PREFLIGHT_FAILED (nothing queued, nothing moved), or ends the starting job FAILED with it
+// before any setpoint is pushed.
+//
 // Every fault goes the same road: the backend holds, the job ends FAILED (or CANCELLED) with
 // its reason, the store records it and the event is pushed. A backend fault (healthy = false)
 // also ends every queued job, and new jobs are refused while the backend reports it. The
@@ -62,6 +69,19 @@
 #include "braccio/planning/planner.hpp"
 
 namespace braccio::gateway {
+
+/// The preflight of `plan` (made for `request` from `start`, with the object's yaw the planner
+/// was given): backend.dry_run() with the plan's setpoints and, for a pick/place of a ball or a
+/// box, that object resting on the table at the pick point (a box at the request's yaw, else at
+/// `object_yaw_rad`, else square to the arm as the planner then grasps it); its states judged as
+/// a live job on the twin is (Supervisor with every twin capability: the grasp from the lift to
+/// the release) and by their health (a link on or under the table, a refused setpoint). The
+/// failure is PREFLIGHT_FAILED, "preflight on the twin: <reason> (phase <name>, t = X.XX s)",
+/// t from the plan's start; nothing when it went well or the backend has no preflight. Any
+/// thread; moves nothing.
+std::optional<JobFailure> preflight(const Backend& backend, const MotionRequest& request,
+                                    const Plan& plan, const model::ServoDegrees& start,
+                                    std::optional<double> object_yaw_rad);
 
 class JobEngine {
  public:
@@ -146,14 +166,18 @@ class JobEngine {
   void journal_failed(const std::string& why);
   /// An answer to a SubmitJob whose client key names `original`, or a refusal if the spec differs.
   v1::SubmitJobReply answer_retry(const JobRecord& original, const v1::JobSpec& spec) const;
+  /// A plan's result, with its preflight's failure if it had one.
+  using OnPlanned = void (JobEngine::*)(PlanWorker::Ticket, PlanWorker::Result,
+                                        std::optional<JobFailure>);
   PlanWorker::Ticket plan_async(const MotionRequest& request, const model::ServoDegrees& start,
-                                void (JobEngine::*on_planned)(PlanWorker::Ticket,
-                                                              PlanWorker::Result));
+                                OnPlanned on_planned);
   void plan_next_submission();
-  void on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Result plan);
+  void on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Result plan,
+                             std::optional<JobFailure> preflight_failure);
   void reject_submissions(const v1::Error& error);
   void start_next();
-  void on_start_planned(PlanWorker::Ticket ticket, PlanWorker::Result plan);
+  void on_start_planned(PlanWorker::Ticket ticket, PlanWorker::Result plan,
+                        std::optional<JobFailure> preflight_failure);
   void run(std::uint64_t id);
   /// Ends the running job, the one starting and every queued one (e-stop, shutdown, fault).
   void end_all(v1::ErrorCode code, const std::string& why, const std::string& not_started_prefix);

@@ -6,7 +6,11 @@
 // refuses it with kTimedOut past it) and a ticket; abandon(ticket) stops its planning within
 // about a millisecond, or drops it before it starts. Every result, abandoned ones too, is
 // handed to `deliver`, which must run the given function on the owner's thread (the io
-// thread's post); the owner knows by the ticket whether it still wants it.
+// thread's post); the owner knows by the ticket whether it still wants it. A request's
+// AfterPlan (the job engine's preflight) runs on the worker's thread once its plan is made,
+// within the same time limit: past the limit, or abandoned meanwhile, the result is that
+// refusal instead of the plan. It cannot be stopped midway; it is skipped when the planning
+// failed.
 //
 // Thread-safe. The destructor abandons the plan in progress, joins the thread and drops the
 // requests not yet started (their Done never comes).
@@ -38,6 +42,8 @@ class PlanWorker {
     model::ServoDegrees start{};
     std::optional<double> object_yaw_rad;
   };
+  /// Run on the worker's thread with a plan once it is made (see above).
+  using AfterPlan = std::function<void(const Plan&)>;
 
   /// The planner must outlive the worker. `time_limit_s` > 0.
   PlanWorker(const Planner& planner, double time_limit_s, Deliver deliver);
@@ -45,7 +51,7 @@ class PlanWorker {
   PlanWorker(const PlanWorker&) = delete;
   PlanWorker& operator=(const PlanWorker&) = delete;
 
-  Ticket plan(Request request, Done done);
+  Ticket plan(Request request, Done done, AfterPlan after_plan = {});
   /// Stops (or never starts) the planning of `ticket`; its Done still comes, with kAbandoned.
   void abandon(Ticket ticket);
 
@@ -54,6 +60,7 @@ class PlanWorker {
     Ticket ticket = 0;
     Request request;
     Done done;
+    AfterPlan after_plan;
     std::stop_source stop;
   };
   void run(std::stop_token worker_stop);

@@ -19,6 +19,15 @@
 // closes the port and connects again by itself (restarting the emulator, which then boots as a
 // board does on open), healthy again once identified. hold() is the firmware's flush_queue:
 // the arm holds the pose it is at, powered; nothing here makes it go limp.
+//
+// Preflight (config preflight: true, the default): dry_run() runs a job on a fresh twin copy of
+// the cell (cell_twin.hpp), on the caller's thread, sharing nothing with the io thread.
+//
+// The shadow twin (config shadow: true, the default, and no physics behind the firmware): the
+// io thread hands each status's commanded pose to a ShadowTwin (shadow_twin.hpp) and fills
+// every state's objects with its prediction (ObjectReport::predicted, maybe a frame or two
+// old); capabilities() then say predicted_object_poses and predicted_grasp_state, never the
+// measured ones, and scene_objects() are the shadow's cell.
 
 #include <atomic>
 #include <deque>
@@ -31,6 +40,9 @@
 #include "braccio/backends/mega/mega_config.hpp"
 
 namespace braccio::gateway {
+
+class CellTwin;
+class ShadowTwin;
 
 class MegaBackend final : public Backend {
  public:
@@ -55,6 +67,9 @@ class MegaBackend final : public Backend {
   std::size_t queued() const override;
   model::ServoDegrees last_commanded() const override;
   BackendState latest() const override;
+  /// The job on a twin copy of the cell (cell_twin.hpp); nothing when preflight is off. Any
+  /// thread.
+  std::optional<std::vector<BackendState>> dry_run(const DryRunRequest& request) const override;
 
   static constexpr double kServoFrameS = 0.020;  // the firmware's frame (identify checks it)
 
@@ -67,6 +82,8 @@ class MegaBackend final : public Backend {
   const model::ArmModel& model_;
   MegaBackendConfig config_;
   std::vector<SceneObject> scene_objects_;  // the emulator's scene, if it has one
+  std::unique_ptr<const CellTwin> cell_;    // the preflight's cell, when it is on
+  std::unique_ptr<ShadowTwin> shadow_;      // when on and no physics is behind the firmware
   StateCallback on_state_;
 
   mutable std::mutex mutex_;

@@ -10,6 +10,17 @@
 // It is a config choice rather than a device path so that one command runs the gateway on the
 // emulator: a pty's path is only known once the emulator runs, and the backend can restart
 // the emulator when its link is lost, as a real Mega resets when its port is opened again.
+//
+// Preflight (MegaBackend::dry_run, cell_twin.hpp): `preflight: true` (the default) runs every
+// job first on a twin copy of the cell; `cell_scene:` is that cell, a scene file (relative to
+// the config) or `default` (assets/scenes/default.yaml). Without it the cell is the emulator's
+// scene when it has one, else the default scene's table alone (a board's cell is unknown: the
+// job's object is put in for each run).
+//
+// The shadow twin (shadow_twin.hpp): `shadow: true` (the default) has a twin of the cell follow
+// what the firmware plays when no physics is behind it (a board, or the emulator without a
+// scene); telemetry then carries its objects and grasps as predicted. Its cell: cell_scene, or
+// the default scene with its objects.
 
 #include <filesystem>
 #include <optional>
@@ -39,6 +50,9 @@ struct MegaEmulatorConfig {
 struct MegaBackendConfig {
   std::string device;                          // the serial device, when no emulator
   std::optional<MegaEmulatorConfig> emulator;  // start braccio-mega-sim instead
+  bool preflight = true;                       // dry-run every job on a twin copy of the cell
+  std::filesystem::path cell_scene;            // empty: as the header says
+  bool shadow = true;                          // a twin follows the played setpoints
 };
 
 }  // namespace braccio::gateway
