@@ -83,6 +83,34 @@ def ping(payload: bytes) -> Request:
     return m, "pong"
 
 
+FAULT_KINDS = {
+    "silence": api_pb2.FAULT_KIND_LINK_SILENCE,
+    "noise": api_pb2.FAULT_KIND_LINK_NOISE,
+    "stall": api_pb2.FAULT_KIND_SERVO_STALL,
+    "slip": api_pb2.FAULT_KIND_OBJECT_SLIP,
+    "clear": api_pb2.FAULT_KIND_CLEAR,
+}
+
+
+def inject_fault(kind, **fields) -> Request:
+    """kind: a name of FAULT_KINDS or an api_pb2.FaultKind; fields: InjectFault's (duration_ms,
+    corrupt_rate, drop_rate, channel, object, friction)."""
+    m = api_pb2.ClientMessage()
+    if isinstance(kind, str):
+        if kind not in FAULT_KINDS:
+            raise ValueError(
+                f"fault kind {kind!r}: expected one of {', '.join(FAULT_KINDS)} (or a FaultKind)"
+            )
+        kind = FAULT_KINDS[kind]
+    m.inject_fault.kind = kind
+    for name, value in fields.items():
+        if name not in ("duration_ms", "corrupt_rate", "drop_rate", "channel", "object",
+                        "friction"):
+            raise TypeError(f"inject_fault: no field {name!r} in InjectFault")
+        setattr(m.inject_fault, name, value)
+    return m, "ack"
+
+
 def body_of(answer: "api_pb2.ServerMessage", expected: str):
     """The answer's body if it is `expected`; raises GatewayError for an Error answer."""
     kind = answer.WhichOneof("body")

@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import asyncio
 import socket
+import ssl
 from collections import OrderedDict
 from typing import AsyncIterator, Callable, Dict, List, Optional
 
+from . import _credentials
 from . import _protocol as proto
 from ._feed import Feed
 from .errors import ClientTimeout, Disconnected
@@ -51,13 +53,25 @@ class AsyncClient:
         port: int = proto.DEFAULT_PORT,
         *,
         name: str = "braccio-python",
-        token: str = "",
+        token: Optional[str] = None,
         timeout: float = 10.0,
         buffer: int = 10000,
+        token_file: Optional[str] = None,
+        tls: Optional[bool] = None,
+        ca_file: Optional[str] = None,
     ) -> "AsyncClient":
-        """Connects and says Hello (see Client)."""
+        """Connects (over TLS as Client does) and says Hello (see Client)."""
+        credentials = _credentials.resolve(token, token_file, tls, ca_file)
+        context = _credentials.tls_context(credentials.ca_file) if credentials.tls else None
         try:
-            reader, writer = await asyncio.wait_for(asyncio.open_connection(host, port), timeout)
+            reader, writer = await asyncio.wait_for(
+                asyncio.open_connection(
+                    host, port, ssl=context, server_hostname=host if context else None
+                ),
+                timeout,
+            )
+        except ssl.SSLError as e:
+            raise _credentials.handshake_failure(host, port, credentials.ca_file, e) from None
         except (OSError, asyncio.TimeoutError) as e:
             raise Disconnected(
                 api_pb2.ERROR_CODE_UNSPECIFIED,
@@ -69,7 +83,7 @@ class AsyncClient:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         client = cls(reader, writer, timeout, buffer)
         try:
-            client.welcome = await client._call(*proto.hello(name, token))
+            client.welcome = await client._call(*proto.hello(name, credentials.token))
         except BaseException:
             await client.close()
             raise
@@ -167,6 +181,10 @@ class AsyncClient:
 
     async def unsubscribe(self) -> None:
         await self._call(*proto.unsubscribe())
+
+    async def inject_fault(self, kind, **fields) -> None:
+        """See Client.inject_fault."""
+        await self._call(*proto.inject_fault(kind, **fields))
 
     async def ping(self, payload: bytes = b"") -> "api_pb2.Pong":
         return await self._call(*proto.ping(payload))

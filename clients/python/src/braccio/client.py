@@ -9,12 +9,15 @@ from several threads.
 
 from __future__ import annotations
 
+import select
 import socket
+import ssl
 import threading
 import time
 from collections import OrderedDict
 from typing import Callable, Dict, Iterator, List, Optional
 
+from . import _credentials
 from . import _protocol as proto
 from ._feed import Feed
 from .errors import ClientTimeout, Disconnected
@@ -28,9 +31,66 @@ JobCallback = Callable[["api_pb2.JobEvent"], None]
 _KEPT_JOBS = 1000
 
 
+class _TlsChannel:
+    """An SSL socket shared by the reader thread and the writers: OpenSSL takes one thread at a
+    time on a connection, so each call holds a lock, the socket is non-blocking, and a call that
+    must wait for the network waits outside the lock."""
+
+    def __init__(self, sock: ssl.SSLSocket):
+        sock.setblocking(False)
+        self._sock = sock
+        self._lock = threading.Lock()
+
+    def _wait(self, want_read: bool) -> None:
+        try:
+            if want_read:
+                select.select([self._sock], [], [])
+            else:
+                select.select([], [self._sock], [])
+        except (OSError, ValueError) as e:  # closed under us
+            raise OSError(f"the connection closed: {e}") from None
+
+    def recv(self, n: int) -> bytes:
+        while True:
+            with self._lock:
+                try:
+                    return self._sock.recv(n)
+                except ssl.SSLWantReadError:
+                    want_read = True
+                except ssl.SSLWantWriteError:
+                    want_read = False
+                except ssl.SSLZeroReturnError:
+                    return b""
+            self._wait(want_read)
+
+    def sendall(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            with self._lock:
+                try:
+                    view = view[self._sock.send(view):]
+                    continue
+                except ssl.SSLWantWriteError:
+                    want_read = False
+                except ssl.SSLWantReadError:
+                    want_read = True
+            self._wait(want_read)
+
+    def shutdown(self, how: int) -> None:
+        with self._lock:
+            self._sock.shutdown(how)
+
+    def close(self) -> None:
+        self._sock.close()
+
+
 class Client:
-    """Connects to the gateway at host:port and says Hello; raises Disconnected if no gateway
-    answers, GatewayError if it refuses the Hello (wrong token, protocol version)."""
+    """Connects to the gateway at host:port (over TLS with tls=True or a ca_file, verifying the
+    gateway's certificate and host name) and says Hello; raises Disconnected if no gateway
+    answers or its certificate does not verify, GatewayError if it refuses the Hello (wrong
+    token, protocol version). token, token_file, tls and ca_file left None are taken from the
+    environment (BRACCIO_TOKEN, BRACCIO_TOKEN_FILE, BRACCIO_TLS, BRACCIO_CA_FILE): see
+    braccio._credentials for the rules."""
 
     def __init__(
         self,
@@ -38,9 +98,12 @@ class Client:
         port: int = proto.DEFAULT_PORT,
         *,
         name: str = "braccio-python",
-        token: str = "",
+        token: Optional[str] = None,
         timeout: float = 10.0,
         buffer: int = 10000,
+        token_file: Optional[str] = None,
+        tls: Optional[bool] = None,
+        ca_file: Optional[str] = None,
     ):
         self.timeout = timeout  # for each request's answer, seconds
         self._lock = threading.Condition()
@@ -54,21 +117,32 @@ class Client:
         self._goodbye: Optional["api_pb2.Error"] = None
         self._why_closed = ""
         self._connected = False
+        credentials = _credentials.resolve(token, token_file, tls, ca_file)
+        context = _credentials.tls_context(credentials.ca_file) if credentials.tls else None
         try:
-            self._sock = socket.create_connection((host, port), timeout=timeout)
+            raw = socket.create_connection((host, port), timeout=timeout)
         except OSError as e:
             raise Disconnected(
                 api_pb2.ERROR_CODE_UNSPECIFIED,
                 f"no gateway at {host}:{port}: {e.strerror or e} (start one with: "
                 "braccio-gateway --config assets/config/twin.yaml)",
             ) from None
-        self._sock.settimeout(None)
-        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        raw.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if context is not None:
+            try:
+                tls_sock = context.wrap_socket(raw, server_hostname=host)  # handshakes, verifies
+            except (ssl.SSLError, OSError) as e:
+                raw.close()
+                raise _credentials.handshake_failure(host, port, credentials.ca_file, e) from None
+            self._sock = _TlsChannel(tls_sock)
+        else:
+            raw.settimeout(None)
+            self._sock = raw
         self._connected = True
         self._reader = threading.Thread(target=self._read_loop, name="braccio-reader", daemon=True)
         self._reader.start()
         try:
-            self.welcome: "api_pb2.Welcome" = self._call(*proto.hello(name, token))
+            self.welcome: "api_pb2.Welcome" = self._call(*proto.hello(name, credentials.token))
         except BaseException:
             self.close()
             raise
@@ -184,6 +258,13 @@ class Client:
 
     def ping(self, payload: bytes = b"") -> "api_pb2.Pong":
         return self._call(*proto.ping(payload))
+
+    def inject_fault(self, kind, **fields) -> None:
+        """Makes a fault on the gateway (admin, and only where its config enables it: else
+        GatewayError FAULT_INJECTION_DISABLED). `kind`: "silence" (duration_ms), "noise"
+        (corrupt_rate, drop_rate, duration_ms), "stall" (channel "M1".."M6"), "slip" (object,
+        friction), "clear", or an api_pb2.FaultKind. Returns once the fault is in place."""
+        self._call(*proto.inject_fault(kind, **fields))
 
     # --- pushed messages ---------------------------------------------------------------------
 
