@@ -33,5 +33,5 @@ endif()
 # job's motion time, in process (no gateway).
 add_executable(braccio-preflight-bench preflight_bench.cpp)
 target_link_libraries(braccio-preflight-bench PRIVATE braccio::backends braccio::jobs
-                                                      braccio::planning CLI11::CLI11)
+                                                      braccio::planning braccio::sim CLI11::CLI11)
 braccio_warnings(braccio-preflight-bench)

@@ -2,8 +2,10 @@
 // the Mega backend, against the job's motion time. For each job, planned from home with the
 // gateway's planner (the Mega's 20 ms frame, default speed 0.6): the motion time (the plan's
 // duration), the preflight (JobEngine's preflight(): MegaBackend::dry_run on a fresh twin of the
-// cell, then the judging), and their ratio; the dry run split into building the world (a dry
-// run of no frames) and stepping it. Goal: preflight <= 5 % of the motion time.
+// cell, then the judging), and their ratio; and what building a TwinWorld of the default scene
+// costs (a stepped dry run builds one; the rest is stepping, the profile's Bullet solver). A
+// run clear of every object is judged on the kinematics (cell_twin.hpp): the trajectory here.
+// Goal: preflight <= 5 % of the motion time.
 //
 // The jobs: the lab report's ball pick/place (-130, -130, 20) -> (-130, 130, 20) mm, its box
 // pick/place (160, -200, 20) -> (200, 60, 20) mm, and a Cartesian trajectory through 6
@@ -26,6 +28,8 @@
 #include "braccio/model/arm_model.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/planner.hpp"
+#include "braccio/sim/scene.hpp"
+#include "braccio/sim/twin_world.hpp"
 
 using namespace braccio;
 using namespace braccio::gateway;
@@ -66,6 +70,7 @@ int main(int argc, char** argv) {
   config.device = "/dev/braccio-bench-no-port";  // never opened: dry_run needs no link
   const MegaBackend mega(arm, config);
   const model::ServoDegrees home = model::joints_to_servo(arm, arm.home());
+  const sim::Scene default_scene = sim::load_scene(BRACCIO_DEFAULT_SCENE);
 
   PickPlaceRequest ball;
   ball.p_pick_m = {-0.130, -0.130, 0.020};
@@ -81,8 +86,8 @@ int main(int argc, char** argv) {
   const std::vector<Job> jobs = {
       {"ball pick/place", ball}, {"box pick/place", box}, {"trajectory, 6 waypoints", path}};
 
-  std::printf("%-24s %8s %7s %12s %10s %10s %8s %s\n", "job", "motion_s", "frames", "preflight_s",
-              "build_s", "step_s", "ratio", "verdict");
+  std::printf("%-24s %8s %7s %12s %10s %8s %s\n", "job", "motion_s", "frames", "preflight_s",
+              "build_s", "ratio", "verdict");
   bool all_met = true;
   for (const Job& job : jobs) {
     const auto plan = planner.plan(job.request, home);
@@ -93,15 +98,14 @@ int main(int argc, char** argv) {
     std::optional<JobFailure> verdict;
     const double preflight_s = median_s(
         repeats, [&] { verdict = preflight(mega, job.request, *plan, home, std::nullopt); });
-    DryRunRequest empty;
-    empty.start = home;
-    empty.settle_frames = 0;
-    const double build_s = median_s(repeats, [&] { (void)mega.dry_run(empty); });
+    // The world a stepped dry run builds first: the default scene's (the cell and the object).
+    const double build_s =
+        median_s(repeats, [&] { const sim::TwinWorld world(arm, default_scene); });
     const double motion_s = plan->duration_s();
     const double ratio = preflight_s / motion_s;
     all_met = all_met && ratio <= 0.05;
-    std::printf("%-24s %8.2f %7zu %12.4f %10.4f %10.4f %7.2f%% %s\n", job.name.c_str(), motion_s,
-                plan->frames.size(), preflight_s, build_s, preflight_s - build_s, 100.0 * ratio,
+    std::printf("%-24s %8.2f %7zu %12.4f %10.4f %7.2f%% %s\n", job.name.c_str(), motion_s,
+                plan->frames.size(), preflight_s, build_s, 100.0 * ratio,
                 verdict ? verdict->message.c_str() : "passed");
   }
   std::printf("goal (preflight <= 5 %% of the motion time): %s\n", all_met ? "met" : "NOT met");
