@@ -4,12 +4,22 @@
 // move the same bytes through the same client loop (encode, write, read one frame, parse).
 //
 //   braccio-rtt-bench [--requests 20000] [--warmup 2000] [--gateway EXE] [--config FILE]
+//                     [--tls-requests 4000] [--submits 400] [--connects 200] [--no-echo]
 //
 // The servers (the gateway process, the echo thread) run on CPU 1, the client on CPU 0.
 // Requests are sequential: one in flight. Each kind runs in alternating rounds (gateway, echo,
 // gateway, echo, ...) so that drift in the machine hits both alike.
+//
+// Then TLS beside plain TCP: a second gateway on the same config with listen.tls (a CA and a
+// certificate for 127.0.0.1 made with the openssl command line), both driven through
+// braccio::Client (the library users have): Ping and a SubmitJob's reply (a short move, cancelled
+// untimed after each) in alternating rounds, and the connect time (TCP, TLS handshake, Hello to
+// Welcome), with the ratio TLS / plain of each figure.
 
 #include <cinttypes>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <functional>
 
 #include <CLI/CLI.hpp>
@@ -164,6 +174,162 @@ void run_requests(FrameConn& conn, std::uint64_t& request_id, std::size_t count,
   }
 }
 
+// A CA and a server certificate for 127.0.0.1 in a temporary directory, and a copy of the
+// gateway's config with listen.tls pointing at them (removed at exit).
+class TlsSetup {
+ public:
+  explicit TlsSetup(const std::string& config) {
+    dir_ = std::filesystem::temp_directory_path() / ("braccio-rtt-tls-" + std::to_string(getpid()));
+    std::filesystem::create_directories(dir_);
+    const std::string ec = " -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes ";
+    const std::string script =
+        "cd '" + dir_.string() + "' && openssl req -x509" + ec +
+        "-keyout ca.key -out ca.pem -days 2 -subj /CN=rtt-bench-ca && openssl req" + ec +
+        "-keyout server.key -out server.csr -subj /CN=127.0.0.1 && printf "
+        "'subjectAltName=IP:127.0.0.1\\n' > san.ext && openssl x509 -req -in server.csr -CA "
+        "ca.pem -CAkey ca.key -CAcreateserial -out server.pem -days 2 -extfile san.ext";
+    if (std::system(("(" + script + ") > /dev/null 2>&1").c_str()) != 0)
+      throw std::runtime_error("openssl could not make the bench's certificates in " +
+                               dir_.string());
+    // The config's own text, its relative paths made absolute, with listen.tls added.
+    const std::filesystem::path base = std::filesystem::absolute(config).parent_path();
+    std::ifstream in(config);
+    std::ofstream out(dir_ / "tls.yaml");
+    bool in_listen = false;
+    for (std::string line; std::getline(in, line);) {
+      for (const char* key : {"urdf: ", "scene: "}) {
+        const auto at = line.find(key);
+        if (at != std::string::npos && line.find(": /", at) == std::string::npos) {
+          const std::size_t value = at + std::string(key).size();
+          const std::size_t end = line.find_first_of(" #", value);
+          const std::string rel = line.substr(value, end - value);
+          line = line.substr(0, value) + (base / rel).lexically_normal().string() +
+                 (end == std::string::npos ? "" : line.substr(end));
+        }
+      }
+      out << line << "\n";
+      if (line.rfind("listen:", 0) == 0) {
+        in_listen = true;
+        out << "  tls: {cert: " << (dir_ / "server.pem").string()
+            << ", key: " << (dir_ / "server.key").string() << "}\n";
+      }
+    }
+    if (!in_listen)
+      throw std::runtime_error(config + " has no listen: section to add listen.tls to");
+  }
+  ~TlsSetup() {
+    std::error_code ec;
+    std::filesystem::remove_all(dir_, ec);
+  }
+  std::string config() const { return (dir_ / "tls.yaml").string(); }
+  std::string ca() const { return (dir_ / "ca.pem").string(); }
+
+ private:
+  std::filesystem::path dir_;
+};
+
+double us_since(std::uint64_t t0) { return static_cast<double>(mono_ns() - t0) * 1e-3; }
+
+void print_pair(const char* what, const Stats& plain, const Stats& tls) {
+  std::printf("%-13s %-6s %9.1f %9.1f %9.1f %9.1f %9.1f\n", what, "plain", plain.p50, plain.p99,
+              plain.p999, plain.mean, plain.max);
+  std::printf("%-13s %-6s %9.1f %9.1f %9.1f %9.1f %9.1f\n", what, "TLS", tls.p50, tls.p99, tls.p999,
+              tls.mean, tls.max);
+  std::printf("%-13s %-6s %9.2f %9.2f %9.2f %9.2f\n\n", what, "ratio", tls.p50 / plain.p50,
+              tls.p99 / plain.p99, tls.p999 / plain.p999, tls.mean / plain.mean);
+}
+
+/// Plain TCP and TLS side by side, through braccio::Client.
+void tls_beside_plain(const std::string& gateway_exe, const std::string& config, int server_cpu,
+                      std::size_t requests, std::size_t submits, std::size_t connects) {
+  TlsSetup setup(config);
+  GatewayChild plain_gw(gateway_exe, config, server_cpu);
+  GatewayChild tls_gw(gateway_exe, setup.config(), server_cpu);
+  Client::Options plain;
+  plain.host = "127.0.0.1";
+  plain.port = plain_gw.port();
+  plain.client_name = "rtt-bench";
+  Client::Options tls = plain;
+  tls.port = tls_gw.port();
+  tls.tls = true;
+  tls.ca_file = setup.ca();
+  std::printf(
+      "TLS beside plain TCP, through braccio::Client: gateways on ports %u (plain) and %u "
+      "(listen.tls, ECDSA P-256 certificate); %zu Pings, %zu SubmitJob replies and %zu connects "
+      "each, in %d alternating rounds\n",
+      plain_gw.port(), tls_gw.port(), requests, submits, connects, kRounds);
+  std::printf("%-13s %-6s %9s %9s %9s %9s %9s\n", "measure", "port", "p50 us", "p99 us", "p99.9 us",
+              "mean us", "max us");
+  auto pc = Client::connect(plain);
+  auto tc = Client::connect(tls);
+  v1::JobSpec spec;  // a short move: the reply waits for its plan
+  for (double d : {90.0, 95.0, 90.0, 90.0, 90.0, 73.0}) spec.mutable_joint_move()->add_servo_deg(d);
+  spec.mutable_joint_move()->set_speed_fraction(1.0);
+  spec.set_label("rtt-bench");
+
+  const auto pings = [](Client& c, std::size_t n, std::vector<double>* out) {
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::uint64_t t0 = mono_ns();
+      c.ping();
+      if (out) out->push_back(us_since(t0));
+    }
+  };
+  const auto submit_replies = [&spec](Client& c, std::size_t n, std::vector<double>* out) {
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::uint64_t t0 = mono_ns();
+      const v1::SubmitJobReply r = c.submit(spec);
+      if (out) out->push_back(us_since(t0));
+      if (r.state() == v1::JOB_STATE_REJECTED)
+        throw std::runtime_error("SubmitJob refused: " + r.error().message());
+      // Untimed: the next one finds the queue empty (at full speed it may have ended already).
+      try {
+        if (!is_final(c.cancel(r.job_id()).state()))
+          c.wait_job(r.job_id(), std::chrono::seconds(10));
+      } catch (const ClientError& e) {
+        if (e.code() != v1::JOB_FINISHED) throw;
+      }
+    }
+  };
+  const auto connect_times = [](const Client::Options& o, std::size_t n, std::vector<double>* out) {
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::uint64_t t0 = mono_ns();
+      auto c = Client::connect(o);
+      if (out) out->push_back(us_since(t0));
+    }
+  };
+
+  pings(*pc, requests / 10, nullptr);
+  pings(*tc, requests / 10, nullptr);
+  std::vector<double> pp, tp, ps, ts, pconn, tconn;
+  for (int round = 0; round < kRounds; ++round) {
+    pings(*pc, requests / kRounds, &pp);
+    pings(*tc, requests / kRounds, &tp);
+  }
+  print_pair("Ping", stats_of(pp), stats_of(tp));
+  submit_replies(*pc, submits / 10, nullptr);
+  submit_replies(*tc, submits / 10, nullptr);
+  for (int round = 0; round < kRounds; ++round) {
+    submit_replies(*pc, submits / kRounds, &ps);
+    submit_replies(*tc, submits / kRounds, &ts);
+  }
+  print_pair("SubmitJob", stats_of(ps), stats_of(ts));
+  connect_times(plain, connects / 10, nullptr);
+  connect_times(tls, connects / 10, nullptr);
+  for (int round = 0; round < kRounds; ++round) {
+    connect_times(plain, connects / kRounds, &pconn);
+    connect_times(tls, connects / kRounds, &tconn);
+  }
+  const Stats pcs = stats_of(pconn);
+  const Stats tcs = stats_of(tconn);
+  print_pair("connect+Hello", pcs, tcs);
+  std::printf("TLS handshake (connect+Hello, TLS minus plain): p50 %.1f us, mean %.1f us\n\n",
+              tcs.p50 - pcs.p50, tcs.mean - pcs.mean);
+  pc.reset();
+  tc.reset();
+  tls_gw.stop();
+  plain_gw.stop();
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -176,6 +342,12 @@ int main(int argc, char** argv) {
   app.add_option("--warmup", warmup, "requests before measuring");
   app.add_option("--gateway", gateway_exe, "braccio-gateway executable");
   app.add_option("--config", config, "gateway config");
+  std::size_t tls_requests = 4000, submits = 400, connects = 200;
+  bool no_echo = false;
+  app.add_option("--tls-requests", tls_requests, "Pings per port in the TLS comparison");
+  app.add_option("--submits", submits, "SubmitJob replies per port in the TLS comparison");
+  app.add_option("--connects", connects, "connects per port in the TLS comparison");
+  app.add_flag("--no-echo", no_echo, "only the TLS comparison");
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -183,6 +355,10 @@ int main(int argc, char** argv) {
     const int server_cpu = ncpu >= 2 ? 1 : -1;
     const int client_cpu = ncpu >= 2 ? 0 : -1;
     pin_to_cpu(client_cpu);
+    if (no_echo) {
+      tls_beside_plain(gateway_exe, config, server_cpu, tls_requests, submits, connects);
+      return 0;
+    }
     GatewayChild gw(gateway_exe, config, server_cpu);
     EchoServer echo(server_cpu);
     std::printf(
@@ -271,8 +447,9 @@ int main(int argc, char** argv) {
       std::printf("%-9s goal (p99 <= gRPC's 79 us and <= 1.5 x echo's p99 %.1f us): %s\n\n", k.name,
                   1.5 * es.p99, ok ? "met" : "NOT met");
     }
-    std::printf("round-trip goal: %s\n", goal_ok ? "met" : "NOT met");
+    std::printf("round-trip goal: %s\n\n", goal_ok ? "met" : "NOT met");
     gw.stop();
+    tls_beside_plain(gateway_exe, config, server_cpu, tls_requests, submits, connects);
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "braccio-rtt-bench: %s\n", e.what());
