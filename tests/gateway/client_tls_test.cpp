@@ -315,8 +315,8 @@ TEST_F(Environment, TheCliSpeaksTlsWithItsCaAndTokenFromTheEnvironment) {
   EXPECT_TRUE(has(flag.output, "alice as OPERATOR")) << flag.output;
   ::chmod(file.c_str(), 0644);
   const CliRun open_file = run_cli("", "--host localhost --port " + port + " --tls --ca-file '" +
-                                        certs.file("ca.pem").string() + "' --token-file '" +
-                                        file.string() + "' info");
+                                           certs.file("ca.pem").string() + "' --token-file '" +
+                                           file.string() + "' info");
   EXPECT_EQ(open_file.status, 1) << open_file.output;
   EXPECT_TRUE(has(open_file.output, "chmod 600")) << open_file.output;
 }
