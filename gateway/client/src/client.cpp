@@ -204,6 +204,16 @@ void Client::shut_down() {
 
 void Client::write(const v1::ClientMessage& m) {
   std::string frame = gateway::encode_wire_frame(m);
+  if (!impl_->tls) {
+    // Plain TCP: written on the caller's thread, as a blocking write beside the io thread's
+    // pending read (the kernel takes both at once), which saves a hop to the io thread per
+    // request. An SSL stream cannot be shared so: it goes through the io thread below.
+    std::lock_guard lock(write_mutex_);
+    boost::system::error_code ec;
+    asio::write(impl_->plain, asio::buffer(frame), ec);
+    if (ec) throw ClientError("the connection to the gateway is lost: " + ec.message());
+    return;
+  }
   asio::post(impl_->io, [this, frame = std::move(frame)]() mutable {
     if (impl_->shut) return;
     impl_->writes.push_back(std::move(frame));
