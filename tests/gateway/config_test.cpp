@@ -194,6 +194,18 @@ TEST(Config, AMisspeltKeyIsRefusedWithTheKeysAllowed) {
   expect_error("limits: {max_queue_dept: 3}", "limits.max_queue_dept", {"max_queue_depth"});
 }
 
+// Faults on demand are off unless the config turns them on; their section is checked as every
+// other is.
+TEST(Config, FaultInjectionIsOffUnlessTurnedOn) {
+  EXPECT_FALSE(parse("").faults.injection);
+  EXPECT_FALSE(parse("faults: {injection: false}").faults.injection);
+  EXPECT_TRUE(parse("faults: {injection: true}").faults.injection);
+  expect_error("faults: {injecton: true}", "faults.injecton", {"injection"});
+  expect_error("faults: {injection: maybe}", "faults.injection", {"true"});
+  expect_error("faults: on", "faults", {"mapping"});
+  expect_error("fault: {injection: true}", "fault", {"faults"});
+}
+
 TEST(Config, LoadingReadsTheFileWithPathsRelativeToIt) {
   const std::filesystem::path dir =
       std::filesystem::temp_directory_path() /

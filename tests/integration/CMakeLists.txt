@@ -78,3 +78,19 @@ target_compile_definitions(journal_test PRIVATE
   BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
 add_dependencies(journal_test braccio-gateway braccio)
 gtest_discover_tests(journal_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+
+# Faults on demand (InjectFault): on the twin paced to the wall clock and on the firmware in
+# simavr, each gateway on a config the test writes. About 60 s alone; RUN_SERIAL for the
+# emulator's pacing, as the other mega-sim suites.
+if(TARGET braccio-mega-sim)
+  add_executable(fault_injection_test fault_injection_test.cpp)
+  target_link_libraries(fault_injection_test PRIVATE ${BRACCIO_INTEGRATION_LIBS} GTest::gtest
+                                                     GTest::gtest_main)
+  braccio_warnings(fault_injection_test)
+  target_compile_definitions(fault_injection_test PRIVATE
+    BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
+    BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
+  add_dependencies(fault_injection_test braccio-gateway braccio-mega-sim)
+  gtest_discover_tests(fault_injection_test PROPERTIES LABELS "integration;slow" RUN_SERIAL TRUE
+                       DISCOVERY_TIMEOUT 60)
+endif()

@@ -1,6 +1,7 @@
 #include "braccio/jobs/supervision.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <sstream>
 
 namespace braccio::gateway {
@@ -73,6 +74,27 @@ std::optional<JobFailure> Supervisor::check_grasp(const Plan& plan, int idx, con
                                                 mm(o.X_WO.translation()) +
                                                 "); lower the speed fraction or squeeze harder"};
     }
+  }
+  return {};
+}
+
+std::optional<JobFailure> Supervisor::check_tracking(const BackendState& s, Watch& watch) const {
+  if (!caps_.measured_joints || !s.measured) return {};
+  for (int i = 0; i < model::kArmJointCount; ++i) {
+    const double measured = (*s.measured)[i], commanded = s.commanded[i];
+    double& since = watch.off_since_s[static_cast<std::size_t>(i)];
+    if (std::abs(measured - commanded) <= kTrackingErrorDeg) {
+      since = -1.0;
+      continue;
+    }
+    if (since < 0.0) since = s.time_s;
+    if (s.time_s - since + 1e-9 < kTrackingTimeS) continue;
+    char buf[200];
+    std::snprintf(buf, sizeof buf,
+                  "M%d is not following: measured %.1f deg, commanded %.1f deg for %.2f s (a "
+                  "stalled or blocked servo)",
+                  i + 1, measured, commanded, s.time_s - since);
+    return JobFailure{v1::BACKEND_FAULT, buf};
   }
   return {};
 }

@@ -187,7 +187,8 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
     c.backend = parse_backend_config(r, YAML::Node(), base_dir);
     return c;
   }
-  r.only_keys(root, "", {"listen", "auth", "log", "arm", "backend", "limits", "web", "journal"});
+  r.only_keys(root, "",
+              {"listen", "auth", "log", "arm", "backend", "limits", "web", "journal", "faults"});
   if (const YAML::Node listen = r.section(root, "listen", "")) {
     r.only_keys(listen, "listen.", {"address", "port", "tls"});
     c.listen_address = r.text_or(listen, "address", "listen.", c.listen_address);
@@ -213,6 +214,10 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
   if (const YAML::Node l = r.section(root, "limits", "")) read_limits(r, l, c.limits);
   if (const YAML::Node w = r.section(root, "web", "")) read_web(r, w, base_dir, c.web);
   if (const YAML::Node j = r.section(root, "journal", "")) read_journal(r, j, base_dir, c.journal);
+  if (const YAML::Node f = r.section(root, "faults", "")) {
+    r.only_keys(f, "faults.", {"injection"});
+    c.faults.injection = r.flag_or(f, "injection", "faults.", c.faults.injection);
+  }
   return c;
 }
 

@@ -2,8 +2,10 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 
 #include "braccio/api/error.hpp"
 #include "braccio/api/protocol.hpp"
@@ -52,19 +54,59 @@ const char* request_name(v1::ClientMessage::BodyCase body) {
   }
 }
 
+std::optional<FaultInjection::Kind> fault_kind_of(v1::FaultKind kind) {
+  switch (kind) {
+    case v1::FAULT_KIND_LINK_SILENCE:
+      return FaultInjection::Kind::kLinkSilence;
+    case v1::FAULT_KIND_LINK_NOISE:
+      return FaultInjection::Kind::kLinkNoise;
+    case v1::FAULT_KIND_SERVO_STALL:
+      return FaultInjection::Kind::kServoStall;
+    case v1::FAULT_KIND_OBJECT_SLIP:
+      return FaultInjection::Kind::kObjectSlip;
+    case v1::FAULT_KIND_CLEAR:
+      return FaultInjection::Kind::kClear;
+    default:
+      return std::nullopt;
+  }
+}
+
+// Who makes each fault, for the refusal on a backend that does not.
+const char* makers_of(FaultInjection::Kind kind) {
+  switch (kind) {
+    case FaultInjection::Kind::kLinkSilence:
+    case FaultInjection::Kind::kLinkNoise:
+      return "the Mega backend on its emulator (backend.mega.emulator), never on a board";
+    case FaultInjection::Kind::kServoStall:
+    case FaultInjection::Kind::kObjectSlip:
+      return "the twin backend (backend.kind: twin)";
+    case FaultInjection::Kind::kClear:
+      break;
+  }
+  return "every backend that makes any fault";
+}
+
+std::string fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
+  return buf;
+}
+
 // A peer may pile up requests behind a held Hello; past this many it is not worth keeping.
 constexpr std::size_t kMaxHeldMessages = 64;
 
 }  // namespace
 
 Dispatcher::Dispatcher(boost::asio::io_context& io, const Config& config, JobEngine& engine,
-                       Hub& hub, v1::Welcome welcome, std::function<void()> on_jobs_changed)
+                       Hub& hub, v1::Welcome welcome, std::function<void()> on_jobs_changed,
+                       Backend* backend)
     : io_(io),
       config_(config),
       engine_(engine),
       hub_(hub),
       welcome_(std::move(welcome)),
-      on_jobs_changed_(std::move(on_jobs_changed)) {}
+      on_jobs_changed_(std::move(on_jobs_changed)),
+      backend_(backend) {}
 
 void Dispatcher::closed(Peer& peer) {
   // Posted: a peer closes from inside the hub's loops.
@@ -178,6 +220,120 @@ bool Dispatcher::permitted(const Peer& peer, const v1::ClientMessage& m, v1::Ser
   return false;
 }
 
+void Dispatcher::inject_fault(const Peer& peer, const v1::InjectFault& f, v1::ServerMessage& out) {
+  const auto error = [&](v1::ErrorCode code, std::string message, std::string field = {}) {
+    *out.mutable_error() = make_error(code, std::move(message), std::move(field));
+  };
+  if (!config_.faults.injection || backend_ == nullptr) {
+    return error(v1::FAULT_INJECTION_DISABLED,
+                 "this gateway makes no faults on demand: its config does not enable them "
+                 "(faults: {injection: true}, for test configs only)");
+  }
+  const std::optional<FaultInjection::Kind> kind = fault_kind_of(f.kind());
+  if (!kind) {
+    return error(v1::INVALID_ARGUMENT,
+                 "inject_fault.kind = " + std::to_string(static_cast<int>(f.kind())) +
+                     " is not a fault: give LINK_SILENCE, LINK_NOISE, SERVO_STALL, OBJECT_SLIP "
+                     "or CLEAR",
+                 "inject_fault.kind");
+  }
+  const std::vector<FaultInjection::Kind> makes = backend_->injectable_faults();
+  if (std::find(makes.begin(), makes.end(), *kind) == makes.end()) {
+    std::string enabled;
+    for (FaultInjection::Kind k : makes)
+      enabled += (enabled.empty() ? "" : ", ") + std::string(to_string(k));
+    return error(v1::FAULT_INJECTION_DISABLED,
+                 std::string("this backend (") + to_string(backend_->kind()) + ") cannot make a " +
+                     to_string(*kind) + ": " + makers_of(*kind) + " can" +
+                     (enabled.empty() ? "; this one makes none" : "; this one makes: " + enabled));
+  }
+  FaultInjection fault;
+  fault.kind = *kind;
+  std::string what = to_string(*kind);
+  const auto rate_ok = [&](double rate, const char* name) {
+    if (std::isfinite(rate) && rate >= 0.0 && rate <= 0.5) return true;
+    error(v1::INVALID_ARGUMENT,
+          std::string("inject_fault.") + name + " = " + fixed(rate, 3) +
+              " is outside 0..0.5 (a fraction of the bytes, each way)",
+          std::string("inject_fault.") + name);
+    return false;
+  };
+  switch (*kind) {
+    case FaultInjection::Kind::kLinkSilence:
+      if (f.duration_ms() < 1 || f.duration_ms() > 60000) {
+        return error(v1::INVALID_ARGUMENT,
+                     "inject_fault.duration_ms = " + std::to_string(f.duration_ms()) +
+                         " is outside 1..60000 ms for a link silence",
+                     "inject_fault.duration_ms");
+      }
+      fault.duration_s = f.duration_ms() * 1e-3;
+      what += " for " + std::to_string(f.duration_ms()) + " ms";
+      break;
+    case FaultInjection::Kind::kLinkNoise:
+      if (!rate_ok(f.corrupt_rate(), "corrupt_rate") || !rate_ok(f.drop_rate(), "drop_rate"))
+        return;
+      if (f.corrupt_rate() == 0.0 && f.drop_rate() == 0.0) {
+        return error(v1::INVALID_ARGUMENT,
+                     "link noise with inject_fault.corrupt_rate and drop_rate both 0 is no noise: "
+                     "give either above 0 (at most 0.5)",
+                     "inject_fault.corrupt_rate");
+      }
+      if (f.duration_ms() > 60000) {
+        return error(v1::INVALID_ARGUMENT,
+                     "inject_fault.duration_ms = " + std::to_string(f.duration_ms()) +
+                         " is outside 0..60000 ms for link noise (0: until CLEAR)",
+                     "inject_fault.duration_ms");
+      }
+      fault.duration_s = f.duration_ms() * 1e-3;
+      fault.corrupt_rate = f.corrupt_rate();
+      fault.drop_rate = f.drop_rate();
+      what += ", corrupt " + fixed(f.corrupt_rate(), 3) + " drop " + fixed(f.drop_rate(), 3) +
+              (f.duration_ms() == 0 ? std::string(" until cleared")
+                                    : " for " + std::to_string(f.duration_ms()) + " ms");
+      break;
+    case FaultInjection::Kind::kServoStall: {
+      const std::string& c = f.channel();
+      if (c.size() != 2 || c[0] != 'M' || c[1] < '1' || c[1] > '6') {
+        return error(v1::INVALID_ARGUMENT,
+                     "inject_fault.channel = '" + c + "' is not a servo: give M1..M6",
+                     "inject_fault.channel");
+      }
+      fault.servo_index = c[1] - '1';
+      what += " of " + c;
+      break;
+    }
+    case FaultInjection::Kind::kObjectSlip: {
+      const std::vector<std::string> names = backend_->object_names();
+      if (std::find(names.begin(), names.end(), f.object()) == names.end()) {
+        std::string list;
+        for (const std::string& n : names) list += (list.empty() ? "" : ", ") + n;
+        return error(v1::INVALID_ARGUMENT,
+                     "inject_fault.object = '" + f.object() +
+                         "' is not one of the scene's objects: give " +
+                         (list.empty() ? std::string("(none here)") : list),
+                     "inject_fault.object");
+      }
+      if (!std::isfinite(f.friction()) || f.friction() < 0.0 || f.friction() > 1.0) {
+        return error(v1::INVALID_ARGUMENT,
+                     "inject_fault.friction = " + fixed(f.friction(), 3) +
+                         " is outside 0..1 (the friction coefficient; the scene's is about 1)",
+                     "inject_fault.friction");
+      }
+      fault.object = f.object();
+      fault.friction = f.friction();
+      what += " of the " + f.object() + " to friction " + fixed(f.friction(), 3);
+      break;
+    }
+    case FaultInjection::Kind::kClear:
+      break;
+  }
+  if (std::optional<std::string> why = backend_->inject_fault(fault)) {
+    return error(v1::FAULT_INJECTION_DISABLED, "the backend cannot make this fault now: " + *why);
+  }
+  spdlog::warn("session {}: fault injected by {}: {}", peer.id(), identity_of(peer), what);
+  out.mutable_ack();
+}
+
 void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
   if (hold_if_throttled(peer, m)) return;
   v1::ServerMessage out;
@@ -233,8 +389,7 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
       return;
     }
     case v1::ClientMessage::kInjectFault:
-      // The faults on demand are issue 10's part 6, being built: refused until then.
-      error(v1::FAULT_INJECTION_DISABLED, "this gateway makes no faults on demand");
+      inject_fault(peer, m.inject_fault(), out);
       break;
     case v1::ClientMessage::kCancelJob: {
       auto r = engine_.cancel(m.cancel_job().job_id(), identity_of(peer));
@@ -320,7 +475,7 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
                                      std::to_string(kProtocolVersion) +
                                      "): set one of hello, submit_job, cancel_job, get_job, "
                                      "list_jobs, estop, reset_estop, "
-                                     "subscribe, unsubscribe, ping");
+                                     "subscribe, unsubscribe, ping, inject_fault");
       break;
   }
   send();

@@ -56,6 +56,22 @@ v1::BackendKind to_proto(BackendKind kind) {
   return v1::BACKEND_KIND_UNSPECIFIED;
 }
 
+v1::FaultKind to_proto(FaultInjection::Kind kind) {
+  switch (kind) {
+    case FaultInjection::Kind::kLinkSilence:
+      return v1::FAULT_KIND_LINK_SILENCE;
+    case FaultInjection::Kind::kLinkNoise:
+      return v1::FAULT_KIND_LINK_NOISE;
+    case FaultInjection::Kind::kServoStall:
+      return v1::FAULT_KIND_SERVO_STALL;
+    case FaultInjection::Kind::kObjectSlip:
+      return v1::FAULT_KIND_OBJECT_SLIP;
+    case FaultInjection::Kind::kClear:
+      return v1::FAULT_KIND_CLEAR;
+  }
+  return v1::FAULT_KIND_UNSPECIFIED;
+}
+
 void fill_telemetry(const BackendState& s, v1::Telemetry& t) {
   t.set_sim_time_s(s.time_s);
   for (double d : s.commanded) t.add_commanded_servo_deg(d);
@@ -90,7 +106,8 @@ void fill_telemetry(const BackendState& s, v1::Telemetry& t) {
 }
 
 v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
-                         const MotionLimits& motion, const LimitsConfig& limits) {
+                         const MotionLimits& motion, const LimitsConfig& limits,
+                         bool fault_injection) {
   v1::Welcome w;
   w.set_server_version(kServerVersion);
   w.set_protocol_version(kProtocolVersion);
@@ -104,6 +121,10 @@ v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
   w.mutable_capabilities()->set_predicted_object_poses(caps.predicted_object_poses);
   w.mutable_capabilities()->set_predicted_grasp_state(caps.predicted_grasp_state);
   w.mutable_capabilities()->set_preflight(caps.preflight);
+  if (fault_injection) {
+    for (FaultInjection::Kind k : backend.injectable_faults())
+      w.mutable_capabilities()->add_injectable_faults(to_proto(k));
+  }
   v1::Limits* l = w.mutable_limits();
   const model::ServoDegrees home = model::joints_to_servo(model, model.home());
   for (int i = 0; i < model::kJointCount; ++i) {

@@ -2,7 +2,9 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <optional>
 
 #include "braccio/model/servo_calibration.hpp"
@@ -138,18 +140,67 @@ BackendState TwinBackend::latest() const {
   return latest_;
 }
 
+std::vector<FaultInjection::Kind> TwinBackend::injectable_faults() const {
+  return {FaultInjection::Kind::kServoStall, FaultInjection::Kind::kObjectSlip,
+          FaultInjection::Kind::kClear};
+}
+
+std::optional<std::string> TwinBackend::inject_fault(const FaultInjection& fault) {
+  switch (fault.kind) {
+    case FaultInjection::Kind::kServoStall:
+      if (fault.servo_index < 0 || fault.servo_index >= model::kJointCount)
+        return "servo index " + std::to_string(fault.servo_index) + " is not one: 0..5 (M1..M6)";
+      break;
+    case FaultInjection::Kind::kObjectSlip: {
+      const bool known =
+          std::any_of(scene_->objects.begin(), scene_->objects.end(),
+                      [&](const sim::ObjectSpec& o) { return o.name == fault.object; });
+      if (!known) return "no object named '" + fault.object + "' in the twin's scene";
+      if (!std::isfinite(fault.friction) || fault.friction < 0.0 || fault.friction > 1.0)
+        return "friction " + std::to_string(fault.friction) + " is outside 0..1";
+      break;
+    }
+    case FaultInjection::Kind::kClear:
+      break;
+    case FaultInjection::Kind::kLinkSilence:
+    case FaultInjection::Kind::kLinkNoise:
+      return std::string("the twin has no serial link: a ") + to_string(fault.kind) +
+             " needs the Mega backend on its emulator";
+  }
+  {
+    std::lock_guard lock(mutex_);
+    faults_.push_back(fault);
+  }
+  wake_.notify_all();
+  return std::nullopt;
+}
+
 void TwinBackend::run() {
   using clock = std::chrono::steady_clock;
   const double frame = servo_frame_s();
   auto next = clock::now();
   while (true) {
     std::optional<Setpoint> sp;
+    std::vector<FaultInjection> faults;
     {
       std::lock_guard lock(mutex_);
       if (stop_) break;
       if (!queue_.empty()) {
         sp = queue_.front();
         queue_.pop_front();
+      }
+      faults.swap(faults_);
+    }
+    for (const FaultInjection& f : faults) {
+      // Checked by inject_fault(); the twin refuses only once it has faulted, which it reports.
+      if (f.kind == FaultInjection::Kind::kServoStall) {
+        if (auto r = world_->stall_servo(f.servo_index); !r)
+          spdlog::warn("twin: servo stall not made: {}", r.error().message);
+      } else if (f.kind == FaultInjection::Kind::kObjectSlip) {
+        if (auto r = world_->set_object_friction(f.object, f.friction); !r)
+          spdlog::warn("twin: object slip not made: {}", r.error().message);
+      } else if (f.kind == FaultInjection::Kind::kClear) {
+        world_->clear_faults();
       }
     }
     std::string refusal;

@@ -4,10 +4,14 @@
 // - the grasp: from the end of the lift to the release an object must be held, and one held
 //   from the start of the lift on must stay held (grasp state): a drop during the lift is
 //   OBJECT_DROPPED, not "nothing grasped";
+// - tracking: a measured joint (M1..M5) that stays more than kTrackingErrorDeg from its
+//   command for kTrackingTimeS fails the job BACKEND_FAULT naming it (a stalled or blocked
+//   servo); the gripper is left out, as it stops at the object it closes on;
 // - arrival: a job ends once the arm has reached its last setpoint (measured joints), or as
 //   soon as the last setpoint is played where the joints cannot be measured.
 // A backend that cannot measure something is never failed for it.
 
+#include <array>
 #include <optional>
 #include <string>
 
@@ -29,7 +33,16 @@ class Supervisor {
   struct Watch {
     std::string held_object;  // the object held since the lift
     int settle_frames = 0;    // servo frames since the last setpoint was played
+    // Per joint M1..M5: the backend time since which it has been off its command (< 0: on it).
+    std::array<double, model::kArmJointCount> off_since_s{-1.0, -1.0, -1.0, -1.0, -1.0};
   };
+
+  // The twin's servos lag a planned motion by 6.0 servo degrees at worst (M4 in a full-speed
+  // joint move, above 5 degrees for 0.4 s: fault_injection_test's
+  // TheTwinsNormalTrackingErrorStaysInsideTheStallCheck prints it). Past 10 degrees for 0.3 s
+  // the servo is not moving with its command: stalled, or blocked by something in its way.
+  static constexpr double kTrackingErrorDeg = 10.0;
+  static constexpr double kTrackingTimeS = 0.3;
 
   explicit Supervisor(BackendCapabilities caps) : caps_(caps) {}
   const BackendCapabilities& capabilities() const { return caps_; }
@@ -43,6 +56,10 @@ class Supervisor {
   /// (or the backend cannot tell).
   std::optional<JobFailure> check_grasp(const Plan& plan, int index, const BackendState& state,
                                         Watch& watch) const;
+
+  /// The tracking check for one servo frame of a running job (measured joints only): a failure
+  /// once a joint has been off its command by more than kTrackingErrorDeg for kTrackingTimeS.
+  std::optional<JobFailure> check_tracking(const BackendState& state, Watch& watch) const;
 
   /// After the last setpoint has been played: true once the arm has arrived (within 1 servo
   /// degree on M1..M5, or after half a second of settling at most), at once where the joints

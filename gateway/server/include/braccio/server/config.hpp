@@ -11,6 +11,7 @@
 //   limits: {...}             below
 //   web: {enabled, address, port, root}   HTTP and the WebSocket API (off by default)
 //   journal: {state_dir, synchronous, keep_jobs}   the job journal (absent: jobs in memory)
+//   faults: {injection}      InjectFault, for testing clients (off by default)
 
 #include <cstdint>
 #include <filesystem>
@@ -70,6 +71,12 @@ struct TlsConfig {
   bool enabled() const { return !cert.empty(); }
 };
 
+// Faults on demand (InjectFault) for users testing their own clients: never on an arm that
+// matters. Only tests' own configs turn it on.
+struct FaultsConfig {
+  bool injection = false;
+};
+
 struct Config {
   std::filesystem::path source;  // the file, for messages
   std::string listen_address = "127.0.0.1";
@@ -84,6 +91,7 @@ struct Config {
   LimitsConfig limits;
   WebConfig web;
   JournalConfig journal;
+  FaultsConfig faults;
 };
 
 /// Refuses a missing, unreadable or empty file and a directory.

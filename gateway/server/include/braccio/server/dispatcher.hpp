@@ -6,6 +6,9 @@
 // address that sent wrong tokens is held on a timer (HelloThrottle) before it is checked, with
 // the requests behind it. One response per
 // request, naming its request_id; an Error answer says what was wrong and what is allowed.
+// InjectFault (admin) is checked field by field and handed to the backend only where the config
+// turns injection on (faults.injection) and the backend makes that fault; each one is logged
+// with who asked.
 
 // <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
 // awaitable.hpp uses std::exchange without including it.
@@ -28,9 +31,12 @@ namespace braccio::gateway {
 class Dispatcher final : public RequestHandler {
  public:
   /// `welcome` is the Welcome every client gets (its session_id set per peer);
-  /// `on_jobs_changed` is called after a request that may have changed the jobs or e-stop.
+  /// `on_jobs_changed` is called after a request that may have changed the jobs or e-stop;
+  /// `backend` makes the faults InjectFault asks for (none: every InjectFault is refused). It
+  /// must outlive the dispatcher.
   Dispatcher(boost::asio::io_context& io, const Config& config, JobEngine& engine, Hub& hub,
-             v1::Welcome welcome, std::function<void()> on_jobs_changed);
+             v1::Welcome welcome, std::function<void()> on_jobs_changed,
+             Backend* backend = nullptr);
   ~Dispatcher() override { *alive_ = false; }
 
   void handle(Peer& peer, const v1::ClientMessage& message) override;
@@ -55,6 +61,8 @@ class Dispatcher final : public RequestHandler {
   /// Fills `out` with PERMISSION_DENIED and returns false if the session may not make `m`.
   bool permitted(const Peer& peer, const v1::ClientMessage& m, v1::ServerMessage& out);
   const std::string& identity_of(const Peer& peer) const;
+  /// Checks an InjectFault and puts it in place; fills `out` with the Ack or the Error.
+  void inject_fault(const Peer& peer, const v1::InjectFault& f, v1::ServerMessage& out);
 
   boost::asio::io_context& io_;
   const Config& config_;
@@ -62,6 +70,7 @@ class Dispatcher final : public RequestHandler {
   Hub& hub_;
   v1::Welcome welcome_;
   std::function<void()> on_jobs_changed_;
+  Backend* backend_ = nullptr;
   bool shutting_down_ = false;
   std::unordered_map<std::uint64_t, Session> sessions_;  // welcomed peers
   HelloThrottle throttle_;

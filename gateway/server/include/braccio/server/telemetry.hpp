@@ -16,13 +16,16 @@ std::uint64_t unix_time_ns();
 
 v1::GraspState to_proto(ObjectGrasp grasp);
 v1::BackendKind to_proto(BackendKind kind);
+v1::FaultKind to_proto(FaultInjection::Kind kind);
 
 /// The arm's part of a telemetry frame (the job, e-stop and queue fields are the server's).
 void fill_telemetry(const BackendState& state, v1::Telemetry& out);
 
 /// What a client learns on Hello: the backend, its pacing and what it measures, the limits, the
-/// workspace, the scene's objects.
+/// workspace, the scene's objects; with `fault_injection` (faults.injection), the faults the
+/// backend can make on demand in Capabilities.injectable_faults (none otherwise).
 v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
-                         const MotionLimits& motion, const LimitsConfig& limits);
+                         const MotionLimits& motion, const LimitsConfig& limits,
+                         bool fault_injection = false);
 
 }  // namespace braccio::gateway

@@ -6,6 +6,10 @@
 // `pacing` sim seconds per wall second, or as fast as the CPU allows (pacing 0, "max"); an idle
 // twin runs at wall-clock pace so that telemetry goes on at 50 Hz and the CPU stays free. A thin
 // adapter: every physical decision is the twin's.
+//
+// Faults on demand (inject_fault, any thread): a servo stall and an object's friction, checked
+// at once and put in place by the twin's thread at the start of its next servo frame, before
+// any later setpoint plays (TwinWorld::stall_servo, set_object_friction, clear_faults).
 
 #include <atomic>
 #include <condition_variable>
@@ -51,6 +55,9 @@ class TwinBackend final : public Backend {
   model::ServoDegrees last_commanded() const override;
   BackendState latest() const override;
 
+  std::vector<FaultInjection::Kind> injectable_faults() const override;
+  std::optional<std::string> inject_fault(const FaultInjection& fault) override;
+
  private:
   void run();
   BackendState convert() const;
@@ -64,6 +71,7 @@ class TwinBackend final : public Backend {
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::deque<Setpoint> queue_;
+  std::vector<FaultInjection> faults_;  // injected, for the twin's thread to put in place
   model::ServoDegrees last_commanded_{};
   BackendState latest_;
   std::uint64_t executed_seq_ = 0;
