@@ -391,5 +391,25 @@ TEST(JobEnginePreflight, WithPreflightOffTheSamePickIsAccepted) {
   EXPECT_FALSE(rig.live.pushed().empty());
 }
 
+// The journal keeps a shadow twin's objects as predicted, never as seen.
+TEST(JobEnginePreflight, APredictedObjectIsJournalledAsPredicted) {
+  EngineRig rig(false);
+  ObjectReport ball;
+  ball.name = "ball";
+  ball.X_WO.translation() = Eigen::Vector3d(-0.130, 0.130, 0.020);
+  ball.predicted = true;
+  rig.live.set_objects({ball});
+  v1::JobSpec spec;
+  for (double d : {80.0, 95.0, 85.0, 95.0, 90.0, 60.0}) spec.mutable_joint_move()->add_servo_deg(d);
+  const v1::SubmitJobReply r = rig.submit(spec);
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  for (int i = 0; i < 2000 && rig.engine.running(); ++i) rig.engine.on_state(rig.live.step());
+  const auto record = rig.store.record(r.job_id());
+  ASSERT_TRUE(record);
+  ASSERT_EQ(record->job.state(), v1::JOB_STATE_SUCCEEDED);
+  ASSERT_EQ(record->final_objects.size(), 1u);
+  EXPECT_TRUE(record->final_objects[0].predicted());
+}
+
 }  // namespace
 }  // namespace braccio::gateway

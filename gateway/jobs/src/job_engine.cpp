@@ -40,6 +40,7 @@ std::vector<v1::ObjectTelemetry> objects_of(const BackendState& s) {
                                     v1::GRASP_STATE_TOUCHED,     v1::GRASP_STATE_HELD,
                                     v1::GRASP_STATE_SLIPPING,    v1::GRASP_STATE_DROPPED};
     t.set_grasp(grasp[static_cast<int>(o.grasp)]);
+    t.set_predicted(o.predicted);  // a shadow twin's, kept as what it is
   }
   return out;
 }
