@@ -73,9 +73,10 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
           },
           [this](std::function<void()> f) { asio::post(io_, std::move(f)); }),
       hub_(io, [this](std::uint64_t seq) { return telemetry_frame(seq); }),
-      dispatcher_(io, config_, engine_, hub_,
-                  make_welcome(model, backend, planner_.limits(), config.limits),
-                  [this] { state_dirty_ = true; }),
+      dispatcher_(
+          io, config_, engine_, hub_,
+          make_welcome(model, backend, planner_.limits(), config.limits, config.faults.injection),
+          [this] { state_dirty_ = true; }, &backend),
       acceptor_(io),
       web_acceptor_(io) {
   const auto bind = [](tcp::acceptor& acceptor, const std::string& address_text, std::uint16_t port,

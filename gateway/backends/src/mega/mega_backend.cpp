@@ -220,6 +220,7 @@ class MegaBackend::Link {
         emulator_ =
             std::make_unique<EmulatorProcess>(*owner_.config_.emulator, kEmulatorStartTimeout);
         device_ = emulator_->pty();
+        owner_.set_emulator_control(emulator_->control());
         // With a scene, the twin behind the firmware reports on the emulator's side channel.
         harness_.reset();
         if (!emulator_->channel().empty())
@@ -712,6 +713,47 @@ MegaBackend::MegaBackend(const model::ArmModel& model, const MegaBackendConfig& 
 }
 
 MegaBackend::~MegaBackend() { stop(); }
+
+void MegaBackend::set_emulator_control(std::string path) {
+  std::lock_guard lock(mutex_);
+  emulator_control_ = std::move(path);
+}
+
+std::vector<FaultInjection::Kind> MegaBackend::injectable_faults() const {
+  if (!config_.emulator) return {};  // a board's link is real: never faults on demand
+  return {FaultInjection::Kind::kLinkSilence, FaultInjection::Kind::kLinkNoise,
+          FaultInjection::Kind::kClear};
+}
+
+std::optional<std::string> MegaBackend::inject_fault(const FaultInjection& fault) {
+  if (!config_.emulator)
+    return std::string("a board's link is real: faults on demand need backend.mega.emulator");
+  HarnessControl control;
+  switch (fault.kind) {
+    case FaultInjection::Kind::kLinkSilence:
+      control.kind = HarnessControl::Kind::kLinkSilence;
+      break;
+    case FaultInjection::Kind::kLinkNoise:
+      control.kind = HarnessControl::Kind::kLinkNoise;
+      control.corrupt_rate = fault.corrupt_rate;
+      control.drop_rate = fault.drop_rate;
+      break;
+    case FaultInjection::Kind::kClear:
+      control.kind = HarnessControl::Kind::kClear;
+      break;
+    case FaultInjection::Kind::kServoStall:
+    case FaultInjection::Kind::kObjectSlip:
+      return std::string("the emulator makes link faults only; a ") + to_string(fault.kind) +
+             " needs the twin backend";
+  }
+  control.duration_s = fault.duration_s;
+  std::string path;
+  {
+    std::lock_guard lock(mutex_);
+    path = emulator_control_;
+  }
+  return send_harness_control(path, control);
+}
 
 bool MegaBackend::has_twin() const { return config_.emulator && !config_.emulator->scene.empty(); }
 

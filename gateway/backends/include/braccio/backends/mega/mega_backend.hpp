@@ -70,6 +70,9 @@ class MegaBackend final : public Backend {
   /// The job on a twin copy of the cell (cell_twin.hpp); nothing when preflight is off. Any
   /// thread.
   std::optional<std::vector<BackendState>> dry_run(const DryRunRequest& request) const override;
+  /// Link silence and noise, and clear, on the emulator (its control socket); none on a board.
+  std::vector<FaultInjection::Kind> injectable_faults() const override;
+  std::optional<std::string> inject_fault(const FaultInjection& fault) override;
 
   static constexpr double kServoFrameS = 0.020;  // the firmware's frame (identify checks it)
 
@@ -78,6 +81,8 @@ class MegaBackend final : public Backend {
   friend class Link;
 
   bool has_twin() const;
+  /// The running emulator's control socket, from the io thread when it starts one.
+  void set_emulator_control(std::string path);
 
   const model::ArmModel& model_;
   MegaBackendConfig config_;
@@ -90,6 +95,7 @@ class MegaBackend final : public Backend {
   std::deque<Setpoint> pending_;  // pushed, not yet sent to the firmware
   std::size_t in_firmware_ = 0;   // sent and not yet played
   bool hold_requested_ = false;
+  std::string emulator_control_;  // the running emulator's control socket
   model::ServoDegrees last_commanded_{};
   BackendState latest_;
 
