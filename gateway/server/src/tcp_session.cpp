@@ -178,6 +178,21 @@ asio::awaitable<bool> TcpSession::handshake() {
     const WireFrame frame = wire_frame_of(m);
     co_await asio::async_write(socket_, asio::buffer(*frame),
                                asio::redirect_error(asio::use_awaitable, ec));
+    // Closing with the client's bytes unread (its Hello) resets the connection, and the reset
+    // can overtake the Goodbye: end our side, then read what it sent until it closes (within
+    // the grace, at most 64 KiB) before closing.
+    socket_.shutdown(tcp::socket::shutdown_send, ec);
+    auto self = shared_from_this();
+    grace_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+        std::chrono::duration<double>(limits_.slow_client_grace_s)));
+    grace_.async_wait([self](boost::system::error_code wait_ec) {
+      if (!wait_ec) self->close();
+    });
+    std::array<char, 4096> discard{};
+    for (std::size_t drained = 0; !ec && !closed_ && drained < (64u << 10);) {
+      drained += co_await socket_.async_read_some(asio::buffer(discard),
+                                                  asio::redirect_error(asio::use_awaitable, ec));
+    }
     close();
     co_return false;
   }
