@@ -6,6 +6,7 @@
 #include <limits>
 #include <memory>
 
+#include "braccio/backends/twin/twin_backend.hpp"
 #include "braccio/model/floor_guard.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
@@ -14,22 +15,6 @@
 
 namespace braccio::gateway {
 namespace {
-
-ObjectGrasp convert_grasp(sim::GraspState g) {
-  switch (g) {
-    case sim::GraspState::kFree:
-      return ObjectGrasp::kFree;
-    case sim::GraspState::kTouched:
-      return ObjectGrasp::kTouched;
-    case sim::GraspState::kHeld:
-      return ObjectGrasp::kHeld;
-    case sim::GraspState::kSlipping:
-      return ObjectGrasp::kSlipping;
-    case sim::GraspState::kDropped:
-      return ObjectGrasp::kDropped;
-  }
-  return ObjectGrasp::kUnknown;
-}
 
 sim::ObjectSpec::Shape shape_of(SceneObject::Shape s) {
   return s == SceneObject::Shape::kBox ? sim::ObjectSpec::Shape::kBox
@@ -296,7 +281,7 @@ std::vector<BackendState> CellTwin::dry_run(const DryRunRequest& request) const 
     s.gripper_opening_m = ts.gripper_opening_m;
     s.X_WG = ts.X_WG;
     for (const sim::ObjectState& o : ts.objects)
-      s.objects.push_back({o.name, o.X_WO, convert_grasp(o.grasp), false});
+      s.objects.push_back({o.name, o.X_WO, grasp_of(o.grasp), false});
     s.healthy = ts.health.ok;
     s.fault = ts.health.fault;
     s.refusal = refusal;

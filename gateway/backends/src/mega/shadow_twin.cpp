@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "braccio/backends/twin/twin_backend.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/sim/sim_error.hpp"
 #include "braccio/sim/twin_world.hpp"
@@ -14,22 +15,6 @@ namespace {
 
 constexpr std::uint32_t kMaxFramesPerStatus = 10;
 constexpr std::size_t kMaxQueued = 50;  // a second behind: drop the oldest, never block
-
-ObjectGrasp convert_grasp(sim::GraspState g) {
-  switch (g) {
-    case sim::GraspState::kFree:
-      return ObjectGrasp::kFree;
-    case sim::GraspState::kTouched:
-      return ObjectGrasp::kTouched;
-    case sim::GraspState::kHeld:
-      return ObjectGrasp::kHeld;
-    case sim::GraspState::kSlipping:
-      return ObjectGrasp::kSlipping;
-    case sim::GraspState::kDropped:
-      return ObjectGrasp::kDropped;
-  }
-  return ObjectGrasp::kUnknown;
-}
 
 }  // namespace
 
@@ -117,7 +102,7 @@ void ShadowTwin::step(const Played& p) {
   for (std::uint32_t i = 0; i < frames; ++i) world_->advance_frame();
   std::vector<ObjectReport> now;
   for (const sim::ObjectState& o : world_->state().objects)
-    now.push_back({o.name, o.X_WO, convert_grasp(o.grasp), true});
+    now.push_back({o.name, o.X_WO, grasp_of(o.grasp), true});
   std::lock_guard lock(mutex_);
   objects_ = std::move(now);
   frames_stepped_ += frames;

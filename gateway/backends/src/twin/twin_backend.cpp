@@ -12,25 +12,6 @@
 #include "braccio/sim/twin_world.hpp"
 
 namespace braccio::gateway {
-namespace {
-
-ObjectGrasp convert_grasp(sim::GraspState g) {
-  switch (g) {
-    case sim::GraspState::kFree:
-      return ObjectGrasp::kFree;
-    case sim::GraspState::kTouched:
-      return ObjectGrasp::kTouched;
-    case sim::GraspState::kHeld:
-      return ObjectGrasp::kHeld;
-    case sim::GraspState::kSlipping:
-      return ObjectGrasp::kSlipping;
-    case sim::GraspState::kDropped:
-      return ObjectGrasp::kDropped;
-  }
-  return ObjectGrasp::kUnknown;
-}
-
-}  // namespace
 
 TwinBackend::TwinBackend(const model::ArmModel& model, const TwinBackendConfig& config)
     : model_(model), config_(config) {
@@ -56,6 +37,22 @@ std::vector<std::string> TwinBackend::object_names() const {
   std::vector<std::string> names;
   for (const sim::ObjectSpec& o : scene_->objects) names.push_back(o.name);
   return names;
+}
+
+ObjectGrasp grasp_of(sim::GraspState g) {
+  switch (g) {
+    case sim::GraspState::kFree:
+      return ObjectGrasp::kFree;
+    case sim::GraspState::kTouched:
+      return ObjectGrasp::kTouched;
+    case sim::GraspState::kHeld:
+      return ObjectGrasp::kHeld;
+    case sim::GraspState::kSlipping:
+      return ObjectGrasp::kSlipping;
+    case sim::GraspState::kDropped:
+      return ObjectGrasp::kDropped;
+  }
+  return ObjectGrasp::kUnknown;
 }
 
 std::vector<SceneObject> scene_objects_of(const sim::Scene& scene) {
@@ -90,7 +87,7 @@ BackendState TwinBackend::convert() const {
   s.gripper_opening_m = ts.gripper_opening_m;
   s.X_WG = ts.X_WG;
   for (const sim::ObjectState& o : ts.objects)
-    s.objects.push_back({o.name, o.X_WO, convert_grasp(o.grasp)});
+    s.objects.push_back({o.name, o.X_WO, grasp_of(o.grasp)});
   s.healthy = ts.health.ok;
   s.fault = ts.health.fault;
   return s;
