@@ -5,11 +5,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
-#include <deque>
 #include <functional>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -18,23 +15,19 @@
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/planner.hpp"
 #include "fake_backend.hpp"
+#include "job_engine_rig.hpp"
 
 namespace braccio::gateway {
 namespace {
 
+using test_support::arm;
+using test_support::ball_pick_place_spec;
+using test_support::ball_pick_request;
 using test_support::FakeBackend;
-
-const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
-  return m;
-}
-
-const Planner& planner() {
-  static const Planner p(arm(), Planner::Options{.servo_frame_s = FakeBackend::kServoFrameS});
-  return p;
-}
-
-model::ServoDegrees home() { return model::joints_to_servo(arm(), arm().home()); }
+using test_support::home;
+using test_support::JobEngineRig;
+using test_support::planner;
+using Event = JobEngineRig::Event;
 
 constexpr BackendCapabilities kAllCaps{
     .measured_joints = true, .object_poses = true, .grasp_state = true, .gripper_pose = true};
@@ -57,25 +50,8 @@ Plan joint_move_plan(const model::ServoDegrees& target, const model::ServoDegree
   return *plan;
 }
 
-v1::JobSpec pick_place(double pick_x_mm = -130, double pick_y_mm = -130) {
-  v1::JobSpec spec;
-  v1::PickPlace* m = spec.mutable_pick_place();
-  m->mutable_pick()->set_x_mm(pick_x_mm);
-  m->mutable_pick()->set_y_mm(pick_y_mm);
-  m->mutable_pick()->set_z_mm(20);
-  m->mutable_place()->set_x_mm(-130);
-  m->mutable_place()->set_y_mm(130);
-  m->mutable_place()->set_z_mm(20);
-  m->set_object(v1::OBJECT_KIND_BALL);
-  return spec;
-}
-
 Plan pick_place_plan(const model::ServoDegrees& start) {
-  PickPlaceRequest r;
-  r.p_pick_m = {-0.130, -0.130, 0.020};
-  r.p_place_m = {-0.130, 0.130, 0.020};
-  r.object = ObjectKind::kBall;
-  auto plan = planner().pick_place(r, start, std::nullopt);
+  auto plan = planner().pick_place(ball_pick_request(), start, std::nullopt);
   EXPECT_TRUE(plan) << plan.error().message;
   return *plan;
 }
@@ -88,128 +64,18 @@ ObjectReport ball(ObjectGrasp grasp) {
   return o;
 }
 
-struct Event {
-  v1::Job job;
-  std::uint64_t session = 0;
+struct RigParts {
+  FakeBackend backend;
+  InMemoryJobStore store;
 };
 
-// What the engine's plan worker hands back, run on the test's thread when it asks.
-class Inbox {
- public:
-  void post(std::function<void()> f) {
-    std::lock_guard lock(mutex_);
-    items_.push_back(std::move(f));
-    arrived_.notify_one();
-  }
-  /// Runs one item, waiting up to `timeout` for it; false if none came.
-  bool run_one(std::chrono::milliseconds timeout) {
-    std::unique_lock lock(mutex_);
-    if (!arrived_.wait_for(lock, timeout, [this] { return !items_.empty(); })) return false;
-    std::function<void()> f = std::move(items_.front());
-    items_.pop_front();
-    lock.unlock();
-    f();
-    return true;
-  }
-
- private:
-  std::mutex mutex_;
-  std::condition_variable arrived_;
-  std::deque<std::function<void()>> items_;
-};
-
-// The engine on a fake backend, recording every event; planning on the engine's real worker
-// thread, its results run here by settle().
-class Rig {
+// The engine on a fake backend with the capabilities given, the jobs in memory.
+class Rig : public RigParts, public JobEngineRig {
  public:
   explicit Rig(BackendCapabilities caps = kAllCaps, std::uint32_t max_queue_depth = 16,
                std::size_t history = 100, double max_planning_s = 5.0)
-      : backend(caps, home()),
-        store(history),
-        engine(
-            planner(), backend, store, JobEngine::Options{max_queue_depth, max_planning_s},
-            [this](const v1::Job& job, std::uint64_t session) {
-              events.push_back({job, session});
-            },
-            [this](std::function<void()> f) { inbox.post(std::move(f)); }) {}
-  Rig(const Rig&) = delete;
-  Rig& operator=(const Rig&) = delete;
-
-  /// Runs the plans' results until nothing is being planned (failing after 10 s).
-  void settle() {
-    while (engine.planning()) {
-      if (!inbox.run_one(std::chrono::seconds(10))) {
-        ADD_FAILURE() << "no plan came back within 10 s";
-        return;
-      }
-    }
-  }
-  /// Submits and waits for the answer.
-  v1::SubmitJobReply submit_reply(const v1::JobSpec& spec, std::uint64_t session = 7) {
-    std::optional<v1::SubmitJobReply> reply;
-    engine.submit(spec, "alice", session, [&](const v1::SubmitJobReply& r) { reply = r; });
-    settle();
-    EXPECT_TRUE(reply) << "submit was never answered";
-    return reply.value_or(v1::SubmitJobReply());
-  }
-  std::uint64_t submit(const v1::JobSpec& spec, std::uint64_t session = 7) {
-    const v1::SubmitJobReply r = submit_reply(spec, session);
-    EXPECT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
-    return r.job_id();
-  }
-  v1::Job job(std::uint64_t id) const {
-    auto j = engine.get(id);
-    EXPECT_TRUE(j) << id;
-    return j ? *j : v1::Job();
-  }
-  v1::JobState state(std::uint64_t id) const { return job(id).state(); }
-  BackendState step() {
-    BackendState s = backend.step();
-    engine.on_state(s);
-    settle();  // a job that ended may have started the next one's planning
-    return s;
-  }
-  void steps(int n) {
-    for (int i = 0; i < n; ++i) step();
-  }
-  /// Steps until every job has ended and the backend's queue is dry, then `extra` more frames.
-  int run_until_idle(int extra = 3, int max_frames = 20000) {
-    int n = 0;
-    while (n < max_frames && (backend.queued() > 0 || engine.running() != nullptr ||
-                              engine.queued() > 0 || engine.planning())) {
-      step();
-      ++n;
-    }
-    for (int i = 0; i < extra; ++i, ++n) step();
-    return n;
-  }
-  std::vector<v1::Job> events_of(std::uint64_t id) const {
-    std::vector<v1::Job> out;
-    for (const Event& e : events) {
-      if (e.job.job_id() == id) out.push_back(e.job);
-    }
-    return out;
-  }
-  std::vector<v1::JobState> states_of(std::uint64_t id) const {
-    std::vector<v1::JobState> out;
-    for (const v1::Job& j : events_of(id)) {
-      if (out.empty() || out.back() != j.state()) out.push_back(j.state());
-    }
-    return out;
-  }
-  /// The setpoints pushed with seq in [first, first + n).
-  std::vector<model::ServoDegrees> pushed_from(std::size_t index) const {
-    std::vector<model::ServoDegrees> out;
-    for (std::size_t i = index; i < backend.pushed().size(); ++i)
-      out.push_back(backend.pushed()[i].servo_deg);
-    return out;
-  }
-
-  FakeBackend backend;
-  InMemoryJobStore store;
-  std::vector<Event> events;
-  Inbox inbox;  // before the engine: its worker may post until the engine is gone
-  JobEngine engine;
+      : RigParts{FakeBackend(caps, home()), InMemoryJobStore(history)},
+        JobEngineRig(backend, store, JobEngine::Options{max_queue_depth, max_planning_s}) {}
 };
 
 using States = std::vector<v1::JobState>;
@@ -714,7 +580,7 @@ TEST(JobEngine, APickThatHoldsNothingFailsGraspFailedAtTheEndOfTheLift) {
   rig.backend.set_objects({ball(ObjectGrasp::kFree)});
   const Plan plan = pick_place_plan(home());
   ASSERT_TRUE(plan.grasp);
-  const std::uint64_t id = rig.submit(pick_place());
+  const std::uint64_t id = rig.submit(ball_pick_place_spec());
   ASSERT_EQ(rig.backend.pushed().size(), plan.frames.size());
 
   // Nothing is checked before the lift has ended.
@@ -751,7 +617,7 @@ TEST(JobEngine, ADropDuringTheTransferFailsObjectDroppedNamingTheObjectAndPhase)
   const int close = plan.phases[2].first_frame;
   const int drop = plan.grasp->held_from + 5;
   ASSERT_LT(drop, plan.phases[5].first_frame);
-  const std::uint64_t id = rig.submit(pick_place());
+  const std::uint64_t id = rig.submit(ball_pick_place_spec());
   play_pick_place(rig, id, plan.frames.size(), [&](int k) {
     if (k < close) return ObjectGrasp::kFree;
     return k < drop ? ObjectGrasp::kHeld : ObjectGrasp::kDropped;
@@ -779,7 +645,7 @@ TEST(JobEngine, ADropDuringTheLiftIsObjectDroppedNotNothingGrasped) {
   const int drop = lift + (plan.grasp->held_from - lift) / 2;
   ASSERT_GT(drop, lift);
   ASSERT_LT(drop, plan.grasp->held_from);
-  const std::uint64_t id = rig.submit(pick_place());
+  const std::uint64_t id = rig.submit(ball_pick_place_spec());
   play_pick_place(rig, id, plan.frames.size(), [&](int k) {
     if (k < close) return ObjectGrasp::kFree;
     return k < drop ? ObjectGrasp::kHeld : ObjectGrasp::kDropped;
@@ -798,7 +664,7 @@ TEST(JobEngine, APickPlaceThatHoldsTheObjectThroughoutSucceeds) {
   const Plan plan = pick_place_plan(home());
   const int close = plan.phases[2].first_frame;
   const int open = plan.grasp->held_until;
-  const std::uint64_t id = rig.submit(pick_place());
+  const std::uint64_t id = rig.submit(ball_pick_place_spec());
   play_pick_place(rig, id, plan.frames.size(), [&](int k) {
     return k >= close && k < open + 2 ? ObjectGrasp::kHeld : ObjectGrasp::kFree;
   });
@@ -811,7 +677,7 @@ TEST(JobEngine, APickPlaceOnABackendWithoutGraspStateIsNotChecked) {
   rig.backend.set_kind(BackendKind::kMega);
   rig.backend.set_objects({ball(ObjectGrasp::kFree)});
   const Plan plan = pick_place_plan(home());
-  const std::uint64_t id = rig.submit(pick_place());
+  const std::uint64_t id = rig.submit(ball_pick_place_spec());
   ASSERT_EQ(rig.backend.pushed().size(), plan.frames.size());
   // What the test sets is never reported (grasp unknown), and nothing is failed for it.
   play_pick_place(rig, id, plan.frames.size(), [](int) { return ObjectGrasp::kDropped; });
@@ -989,7 +855,7 @@ TEST(JobEngine, WithNoHistoryACancelStillAnswersWithTheCancelledJob) {
 
 TEST(JobEngine, AnUnreachablePickIsRejectedWithoutAnIdAndMovesNothing) {
   Rig rig;
-  const v1::SubmitJobReply r = rig.submit_reply(pick_place(1000, 0));
+  const v1::SubmitJobReply r = rig.submit_reply(ball_pick_place_spec(1000, 0));
   EXPECT_EQ(r.state(), v1::JOB_STATE_REJECTED);
   EXPECT_EQ(r.job_id(), 0u);
   EXPECT_TRUE(r.error().code() == v1::OUTSIDE_WORKSPACE || r.error().code() == v1::UNREACHABLE)

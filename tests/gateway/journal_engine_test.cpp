@@ -6,40 +6,25 @@
 #include <sqlite3.h>
 
 #include <algorithm>
-#include <chrono>
-#include <condition_variable>
-#include <deque>
-#include <functional>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "braccio/jobs/job_engine.hpp"
 #include "braccio/jobs/sqlite_job_store.hpp"
-#include "braccio/model/servo_calibration.hpp"
-#include "braccio/planning/planner.hpp"
 #include "fake_backend.hpp"
+#include "job_engine_rig.hpp"
 #include "temp_dir.hpp"
 
 namespace braccio::gateway {
 namespace {
 
 using test_support::FakeBackend;
+using test_support::home;
+using test_support::JobEngineRig;
 using test_support::TempDir;
-
-const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
-  return m;
-}
-
-const Planner& planner() {
-  static const Planner p(arm(), Planner::Options{.servo_frame_s = FakeBackend::kServoFrameS});
-  return p;
-}
-
-model::ServoDegrees home() { return model::joints_to_servo(arm(), arm().home()); }
+using Event = JobEngineRig::Event;
 
 v1::JobSpec joint_move(double base_deg) {
   v1::JobSpec spec;
@@ -50,97 +35,26 @@ v1::JobSpec joint_move(double base_deg) {
   return spec;
 }
 
-// The engine's plan results, run on the test's thread.
-class Inbox {
- public:
-  void post(std::function<void()> f) {
-    std::lock_guard lock(mutex_);
-    items_.push_back(std::move(f));
-    arrived_.notify_one();
-  }
-  bool run_one() {
-    std::unique_lock lock(mutex_);
-    if (!arrived_.wait_for(lock, std::chrono::seconds(10), [this] { return !items_.empty(); }))
-      return false;
-    std::function<void()> f = std::move(items_.front());
-    items_.pop_front();
-    lock.unlock();
-    f();
-    return true;
-  }
-
- private:
-  std::mutex mutex_;
-  std::condition_variable arrived_;
-  std::deque<std::function<void()>> items_;
-};
-
-struct Event {
-  v1::Job job;
-  std::uint64_t session = 0;
-  std::optional<v1::Job> on_record;  // what the journal held when the event was announced
-};
-
-// One gateway's life on a journal file: the store, a fake backend, the engine.
-class Life {
- public:
-  explicit Life(const std::filesystem::path& file)
-      : store(file, {}),
-        backend(BackendCapabilities{}, home()),
-        engine(
-            planner(), backend, store, JobEngine::Options{},
-            [this](const v1::Job& job, std::uint64_t session) {
-              events.push_back({job, session, store.get(job.job_id())});
-            },
-            [this](std::function<void()> f) { inbox.post(std::move(f)); }) {}
-
-  void settle() {
-    while (engine.planning()) {
-      if (!inbox.run_one()) {
-        ADD_FAILURE() << "no plan came back within 10 s";
-        return;
-      }
-    }
-  }
-  v1::SubmitJobReply submit(const v1::JobSpec& spec, const std::string& key = {},
-                            const std::string& client = "alice", std::uint64_t session = 7) {
-    std::optional<v1::SubmitJobReply> reply;
-    engine.submit(
-        spec, client, session,
-        [&](const v1::SubmitJobReply& r) {
-          reply = r;
-          if (r.job_id() != 0) answered_on_record = store.get(r.job_id());
-        },
-        key);
-    settle();
-    EXPECT_TRUE(reply) << "submit was never answered";
-    return reply.value_or(v1::SubmitJobReply());
-  }
-  void step() {
-    engine.on_state(backend.step());
-    settle();
-  }
-  void run_until_idle() {
-    for (int n = 0; n < 20000 && (backend.queued() > 0 || engine.running() || engine.queued() > 0);
-         ++n)
-      step();
-  }
-
+struct LifeParts {
   SqliteJobStore store;
   FakeBackend backend;
-  std::vector<Event> events;
-  std::optional<v1::Job> answered_on_record;
-  Inbox inbox;  // before the engine: its worker may post until the engine is gone
-  JobEngine engine;
+};
+
+// One gateway's life on a journal file: the store, a fake backend (measuring nothing), the engine.
+class Life : public LifeParts, public JobEngineRig {
+ public:
+  explicit Life(const std::filesystem::path& file)
+      : LifeParts{SqliteJobStore(file, {}), FakeBackend(BackendCapabilities{}, home())},
+        JobEngineRig(backend, store) {}
 };
 
 TEST(JournalEngine, EveryChangeIsOnRecordBeforeItIsAnnouncedOrAnswered) {
   TempDir dir;
   Life life(dir / "journal.sqlite3");
-  const v1::SubmitJobReply r = life.submit(joint_move(60.0));
+  const v1::SubmitJobReply r = life.submit_reply(joint_move(60.0));
   ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
   ASSERT_TRUE(life.answered_on_record) << "QUEUED answered before the journal held the job";
-  life.run_until_idle();
+  life.run_until_idle(/*extra=*/0);
   life.engine.estop("test", "alice");
   ASSERT_GE(life.events.size(), 3u);  // queued, running, succeeded
   for (const Event& e : life.events) {
@@ -173,8 +87,8 @@ TEST(JournalEngine, ARestartEndsTheRunningJobInterruptedAndTheQueuedOnesWithoutM
   std::uint64_t running = 0, queued = 0;
   {
     Life before(file);
-    running = before.submit(joint_move(60.0)).job_id();
-    queued = before.submit(joint_move(120.0)).job_id();
+    running = before.submit_reply(joint_move(60.0)).job_id();
+    queued = before.submit_reply(joint_move(120.0)).job_id();
     before.step();
     before.step();
     ASSERT_EQ(before.store.get(running)->state(), v1::JOB_STATE_RUNNING);
@@ -202,7 +116,7 @@ TEST(JournalEngine, ARestartEndsTheRunningJobInterruptedAndTheQueuedOnesWithoutM
   EXPECT_EQ(after.engine.running(), nullptr);
   EXPECT_FALSE(after.engine.estopped());
   // Ids go on from the largest.
-  const v1::SubmitJobReply next = after.submit(joint_move(90.0));
+  const v1::SubmitJobReply next = after.submit_reply(joint_move(90.0));
   EXPECT_EQ(next.job_id(), queued + 1);
   // A second recovery finds nothing left.
   EXPECT_EQ(after.engine.recover_after_restart(), 0u);
@@ -218,7 +132,7 @@ TEST(JournalEngine, AnEStopEngagedAtTheCrashIsEngagedAfterTheRestart) {
   Life after(file);
   after.engine.recover_after_restart();
   EXPECT_TRUE(after.engine.estopped());
-  EXPECT_EQ(after.submit(joint_move(60.0)).error().code(), v1::ESTOP_ACTIVE);
+  EXPECT_EQ(after.submit_reply(joint_move(60.0)).error().code(), v1::ESTOP_ACTIVE);
 }
 
 TEST(JournalEngine, ARetryWithTheSameClientKeyAnswersTheOriginalJob) {
@@ -227,19 +141,20 @@ TEST(JournalEngine, ARetryWithTheSameClientKeyAnswersTheOriginalJob) {
   std::uint64_t original = 0;
   {
     Life life(file);
-    const v1::SubmitJobReply first = life.submit(joint_move(60.0), "k-1");
+    const v1::SubmitJobReply first = life.submit_reply(joint_move(60.0), {.key = "k-1"});
     ASSERT_EQ(first.state(), v1::JOB_STATE_QUEUED);
     EXPECT_FALSE(first.duplicate());
     original = first.job_id();
-    const v1::SubmitJobReply again = life.submit(joint_move(60.0), "k-1", "alice", 9);
+    const v1::SubmitJobReply again =
+        life.submit_reply(joint_move(60.0), {.key = "k-1", .session = 9});
     EXPECT_EQ(again.job_id(), original);
     EXPECT_TRUE(again.duplicate());
     EXPECT_EQ(again.state(), v1::JOB_STATE_RUNNING) << "the original's state now";
     // The retrying session follows the job from now on.
-    life.run_until_idle();
+    life.run_until_idle(/*extra=*/0);
     EXPECT_EQ(life.events.back().session, 9u);
 
-    const v1::SubmitJobReply other = life.submit(joint_move(61.0), "k-1");
+    const v1::SubmitJobReply other = life.submit_reply(joint_move(61.0), {.key = "k-1"});
     EXPECT_EQ(other.state(), v1::JOB_STATE_REJECTED);
     EXPECT_EQ(other.error().code(), v1::INVALID_ARGUMENT);
     EXPECT_EQ(other.error().field(), "submit_job.client_key");
@@ -247,20 +162,22 @@ TEST(JournalEngine, ARetryWithTheSameClientKeyAnswersTheOriginalJob) {
         << other.error().message();
 
     // The key is the client's: another client's same key is another job.
-    const v1::SubmitJobReply bobs = life.submit(joint_move(60.0), "k-1", "bob");
+    const v1::SubmitJobReply bobs =
+        life.submit_reply(joint_move(60.0), {.key = "k-1", .client = "bob"});
     EXPECT_EQ(bobs.state(), v1::JOB_STATE_QUEUED);
     EXPECT_NE(bobs.job_id(), original);
     EXPECT_FALSE(bobs.duplicate());
 
-    const v1::SubmitJobReply long_key = life.submit(joint_move(60.0), std::string(129, 'x'));
+    const v1::SubmitJobReply long_key =
+        life.submit_reply(joint_move(60.0), {.key = std::string(129, 'x')});
     EXPECT_EQ(long_key.state(), v1::JOB_STATE_REJECTED);
     EXPECT_NE(long_key.error().message().find("at most 128"), std::string::npos);
-    life.run_until_idle();
+    life.run_until_idle(/*extra=*/0);
   }
   // A restart keeps the key: the retry after it still answers the original.
   Life after(file);
   after.engine.recover_after_restart();
-  const v1::SubmitJobReply retry = after.submit(joint_move(60.0), "k-1");
+  const v1::SubmitJobReply retry = after.submit_reply(joint_move(60.0), {.key = "k-1"});
   EXPECT_EQ(retry.job_id(), original);
   EXPECT_TRUE(retry.duplicate());
   EXPECT_EQ(retry.state(), v1::JOB_STATE_SUCCEEDED);
@@ -314,8 +231,8 @@ TEST(JournalEngine, AJournalThatCannotBeWrittenHoldsTheArmEndsTheJobsAndRefusesN
   TempDir dir;
   const auto file = dir / "journal.sqlite3";
   Life life(file);
-  const v1::SubmitJobReply first = life.submit(joint_move(60.0));
-  const v1::SubmitJobReply second = life.submit(joint_move(120.0));
+  const v1::SubmitJobReply first = life.submit_reply(joint_move(60.0));
+  const v1::SubmitJobReply second = life.submit_reply(joint_move(120.0));
   ASSERT_EQ(first.state(), v1::JOB_STATE_QUEUED) << first.error().message();
   ASSERT_EQ(second.state(), v1::JOB_STATE_QUEUED) << second.error().message();
   life.step();
@@ -334,7 +251,7 @@ TEST(JournalEngine, AJournalThatCannotBeWrittenHoldsTheArmEndsTheJobsAndRefusesN
     EXPECT_EQ(life.backend.pushed().size(), pushed_before)
         << "the second job was started (its motion pushed) on a journal that could not be written";
 
-    const v1::SubmitJobReply refused = life.submit(joint_move(90.0));
+    const v1::SubmitJobReply refused = life.submit_reply(joint_move(90.0));
     EXPECT_EQ(refused.state(), v1::JOB_STATE_REJECTED);
     EXPECT_EQ(refused.error().code(), v1::BACKEND_FAULT);
     EXPECT_NE(refused.error().message().find("journal"), std::string::npos)
@@ -351,7 +268,7 @@ TEST(JournalEngine, AJournalThatCannotBeWrittenHoldsTheArmEndsTheJobsAndRefusesN
   EXPECT_NE(last->job.error().message().find("journal"), std::string::npos)
       << last->job.error().message();
   // The lock gone, the engine still refuses until a restart: the journal lacks what it said.
-  const v1::SubmitJobReply still = life.submit(joint_move(90.0));
+  const v1::SubmitJobReply still = life.submit_reply(joint_move(90.0));
   EXPECT_EQ(still.state(), v1::JOB_STATE_REJECTED);
   EXPECT_EQ(life.backend.pushed().size(), pushed_before);
 }

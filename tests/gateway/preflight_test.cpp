@@ -6,11 +6,8 @@
 
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
-#include <deque>
 #include <fstream>
 #include <functional>
-#include <mutex>
 #include <optional>
 #include <sstream>
 #include <string>
@@ -25,23 +22,21 @@
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/planner.hpp"
 #include "fake_backend.hpp"
+#include "job_engine_rig.hpp"
 
 namespace braccio::gateway {
 namespace {
 
+using test_support::arm;
+using test_support::ball_pick_place_spec;
+using test_support::ball_pick_request;
 using test_support::FakeBackend;
+using test_support::home;
+using test_support::JobEngineRig;
+using test_support::planner;
 
-const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
-  return m;
-}
-
-const Planner& planner() {
-  static const Planner p(arm(), Planner::Options{.servo_frame_s = MegaBackend::kServoFrameS});
-  return p;
-}
-
-model::ServoDegrees home() { return model::joints_to_servo(arm(), arm().home()); }
+static_assert(MegaBackend::kServoFrameS == test_support::kServoFrameS,
+              "the planner plans for the Mega's frame");
 
 // A board nobody opens: dry_run needs no link.
 MegaBackendConfig board(bool preflight = true) {
@@ -49,14 +44,6 @@ MegaBackendConfig board(bool preflight = true) {
   c.device = "/dev/braccio-no-such-port";
   c.preflight = preflight;
   return c;
-}
-
-PickPlaceRequest ball_pick(double pick_z_m = 0.020) {
-  PickPlaceRequest r;
-  r.p_pick_m = {-0.130, -0.130, pick_z_m};
-  r.p_place_m = {-0.130, 0.130, 0.020};
-  r.object = ObjectKind::kBall;
-  return r;
 }
 
 DryRunRequest dry_run_of(const Plan& plan, const model::ServoDegrees& start,
@@ -113,7 +100,7 @@ std::vector<Setpoint> into_the_table() {
 TEST(MegaPreflight, ABallPickPlaceHoldsTheBallThroughTheCarryAndPutsItAtThePlacePoint) {
   MegaBackend mega(arm(), board());
   ASSERT_TRUE(mega.capabilities().preflight);
-  const auto plan = planner().pick_place(ball_pick(), home(), std::nullopt);
+  const auto plan = planner().pick_place(ball_pick_request(), home(), std::nullopt);
   ASSERT_TRUE(plan) << plan.error().message;
   ASSERT_TRUE(plan->grasp);
   const DryRunRequest request = dry_run_of(*plan, home(), {ball_at(-0.130, -0.130)});
@@ -143,7 +130,7 @@ TEST(MegaPreflight, ABallPickPlaceHoldsTheBallThroughTheCarryAndPutsItAtThePlace
 
 TEST(MegaPreflight, APick30MillimetresTooHighGraspsNothing) {
   MegaBackend mega(arm(), board());
-  const auto plan = planner().pick_place(ball_pick(0.050), home(), std::nullopt);
+  const auto plan = planner().pick_place(ball_pick_request(0.050), home(), std::nullopt);
   ASSERT_TRUE(plan) << plan.error().message;
   const auto states = mega.dry_run(dry_run_of(*plan, home(), {ball_at(-0.130, -0.130)}));
   ASSERT_TRUE(states);
@@ -286,78 +273,27 @@ class ArmWithCell final : public Backend {
   const MegaBackend& cell_;
 };
 
-class Inbox {
- public:
-  void post(std::function<void()> f) {
-    std::lock_guard lock(mutex_);
-    items_.push_back(std::move(f));
-    arrived_.notify_one();
-  }
-  bool run_one(std::chrono::milliseconds timeout) {
-    std::unique_lock lock(mutex_);
-    if (!arrived_.wait_for(lock, timeout, [this] { return !items_.empty(); })) return false;
-    std::function<void()> f = std::move(items_.front());
-    items_.pop_front();
-    lock.unlock();
-    f();
-    return true;
-  }
-
- private:
-  std::mutex mutex_;
-  std::condition_variable arrived_;
-  std::deque<std::function<void()>> items_;
-};
-
-struct EngineRig {
-  explicit EngineRig(bool preflight)
-      : live({}, home(), BackendKind::kMega),
-        mega(arm(), board(preflight)),
-        backend(live, mega),
-        store(100),
-        engine(
-            planner(), backend, store, JobEngine::Options{},
-            [this](const v1::Job& job, std::uint64_t) { events.push_back(job); },
-            [this](std::function<void()> f) { inbox.post(std::move(f)); }) {}
-
-  v1::SubmitJobReply submit(const v1::JobSpec& spec) {
-    std::optional<v1::SubmitJobReply> reply;
-    engine.submit(spec, "alice", 7, [&](const v1::SubmitJobReply& r) { reply = r; });
-    while (engine.planning()) {
-      if (!inbox.run_one(std::chrono::seconds(30))) {
-        ADD_FAILURE() << "no plan came back within 30 s";
-        break;
-      }
-    }
-    EXPECT_TRUE(reply);
-    return reply.value_or(v1::SubmitJobReply());
-  }
-
+struct EngineRigParts {
   FakeBackend live;
   MegaBackend mega;
   ArmWithCell backend;
   InMemoryJobStore store;
-  std::vector<v1::Job> events;
-  Inbox inbox;
-  JobEngine engine;
 };
 
-v1::JobSpec ball_pick_spec(double pick_z_mm) {
-  v1::JobSpec spec;
-  v1::PickPlace* m = spec.mutable_pick_place();
-  m->mutable_pick()->set_x_mm(-130);
-  m->mutable_pick()->set_y_mm(-130);
-  m->mutable_pick()->set_z_mm(pick_z_mm);
-  m->mutable_place()->set_x_mm(-130);
-  m->mutable_place()->set_y_mm(130);
-  m->mutable_place()->set_z_mm(20);
-  m->set_object(v1::OBJECT_KIND_BALL);
-  return spec;
-}
+// The engine on the fake arm whose dry runs are the Mega's; a plan and its dry run within 30 s.
+struct EngineRig : EngineRigParts, JobEngineRig {
+  explicit EngineRig(bool preflight)
+      : EngineRigParts{FakeBackend({}, home(), BackendKind::kMega),
+                       MegaBackend(arm(), board(preflight)), ArmWithCell(live, mega),
+                       InMemoryJobStore(100)},
+        JobEngineRig(live, backend, store) {
+    plan_timeout = std::chrono::seconds(30);
+  }
+};
 
 TEST(JobEnginePreflight, APickTooHighIsRejectedAsPreflightFailedNamingThePhaseAndNothingMoves) {
   EngineRig rig(true);
-  const v1::SubmitJobReply r = rig.submit(ball_pick_spec(50));
+  const v1::SubmitJobReply r = rig.submit_reply(ball_pick_place_spec(-130, -130, 50));
   EXPECT_EQ(r.state(), v1::JOB_STATE_REJECTED);
   EXPECT_EQ(r.error().code(), v1::PREFLIGHT_FAILED) << r.error().message();
   const std::string& m = r.error().message();
@@ -377,7 +313,7 @@ TEST(JobEnginePreflight, APickTooHighIsRejectedAsPreflightFailedNamingThePhaseAn
 
 TEST(JobEnginePreflight, AGoodPickIsAcceptedAfterItsDryRun) {
   EngineRig rig(true);
-  const v1::SubmitJobReply r = rig.submit(ball_pick_spec(20));
+  const v1::SubmitJobReply r = rig.submit_reply(ball_pick_place_spec(-130, -130, 20));
   EXPECT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
   EXPECT_EQ(rig.backend.dry_runs.load(), 1);
   EXPECT_FALSE(rig.live.pushed().empty());
@@ -385,7 +321,7 @@ TEST(JobEnginePreflight, AGoodPickIsAcceptedAfterItsDryRun) {
 
 TEST(JobEnginePreflight, WithPreflightOffTheSamePickIsAccepted) {
   EngineRig rig(false);
-  const v1::SubmitJobReply r = rig.submit(ball_pick_spec(50));
+  const v1::SubmitJobReply r = rig.submit_reply(ball_pick_place_spec(-130, -130, 50));
   EXPECT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
   EXPECT_EQ(rig.backend.dry_runs.load(), 0);
   EXPECT_FALSE(rig.live.pushed().empty());
@@ -401,9 +337,9 @@ TEST(JobEnginePreflight, APredictedObjectIsJournalledAsPredicted) {
   rig.live.set_objects({ball});
   v1::JobSpec spec;
   for (double d : {80.0, 95.0, 85.0, 95.0, 90.0, 60.0}) spec.mutable_joint_move()->add_servo_deg(d);
-  const v1::SubmitJobReply r = rig.submit(spec);
+  const v1::SubmitJobReply r = rig.submit_reply(spec);
   ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
-  for (int i = 0; i < 2000 && rig.engine.running(); ++i) rig.engine.on_state(rig.live.step());
+  for (int i = 0; i < 2000 && rig.engine.running(); ++i) rig.step();
   const auto record = rig.store.record(r.job_id());
   ASSERT_TRUE(record);
   ASSERT_EQ(record->job.state(), v1::JOB_STATE_SUCCEEDED);
