@@ -56,6 +56,37 @@ std::vector<pid_t> children_of(pid_t pid) {
   return out;
 }
 
+// A gateway config on the Mega backend, in a temporary file named after `tag` and removed with
+// this: the project's arm, warnings only, and `mega` as the body of backend.mega (YAML flow
+// style, e.g. "emulator: {}, shadow: false").
+class MegaConfig {
+ public:
+  MegaConfig(const std::string& tag, const std::string& mega)
+      : path_((std::filesystem::temp_directory_path() /
+               ("braccio-mega-" + tag + "-" + std::to_string(getpid()) + ".yaml"))
+                  .string()) {
+    std::ofstream(path_) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
+                         << "log: {level: warn}\n"
+                         << "backend: {kind: mega, mega: {" << mega << "}}\n";
+  }
+  ~MegaConfig() {
+    std::error_code ignored;
+    std::filesystem::remove(path_, ignored);
+  }
+  MegaConfig(const MegaConfig&) = delete;
+  MegaConfig& operator=(const MegaConfig&) = delete;
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+// A gateway started on a MegaConfig (its file gone once the gateway has read it).
+GatewayProcess mega_gateway(const std::string& tag, const std::string& mega) {
+  const MegaConfig config(tag, mega);
+  return GatewayProcess(BRACCIO_GATEWAY_EXE, config.path());
+}
+
 class MegaGateway : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -287,15 +318,7 @@ TEST_F(MegaGateway, TheEmulatorEndsWithTheGateway) {
 // job either plays all its setpoints or fails naming the link or the firmware, never something
 // else, and the gateway stays up and healthy.
 TEST(MegaGatewayOnALossyLink, EveryJobSucceedsOrFailsWithALinkReason) {
-  const std::string config = (std::filesystem::temp_directory_path() /
-                              ("braccio-mega-lossy-" + std::to_string(getpid()) + ".yaml"))
-                                 .string();
-  std::ofstream(config) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
-                        << "log: {level: warn}\n"
-                        << "backend: {kind: mega, mega: {emulator: {corrupt_rate: 0.01, "
-                           "drop_rate: 0.01}}}\n";
-  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
-  std::filesystem::remove(config);
+  GatewayProcess gateway = mega_gateway("lossy", "emulator: {corrupt_rate: 0.01, drop_rate: 0.01}");
   auto c = Client::connect("127.0.0.1", gateway.port(), "lossy");
   int succeeded = 0;
   const std::vector<v1::JobSpec> jobs = {
@@ -364,14 +387,7 @@ TEST_F(MegaGateway, APickOfTheBall30MillimetresTooHighIsRefusedByThePreflightAnd
 }
 
 TEST(MegaGatewayWithoutPreflight, APickOfTheBall30MillimetresTooHighIsAccepted) {
-  const std::string config = (std::filesystem::temp_directory_path() /
-                              ("braccio-mega-no-preflight-" + std::to_string(getpid()) + ".yaml"))
-                                 .string();
-  std::ofstream(config) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
-                        << "log: {level: warn}\n"
-                        << "backend: {kind: mega, mega: {emulator: {}, preflight: false}}\n";
-  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
-  std::filesystem::remove(config);
+  GatewayProcess gateway = mega_gateway("no-preflight", "emulator: {}, preflight: false");
   auto c = Client::connect("127.0.0.1", gateway.port(), "no-preflight");
   EXPECT_FALSE(c->welcome().capabilities().preflight());
   const auto r =
@@ -451,14 +467,7 @@ TEST_F(MegaGateway, TheShadowTwinPredictsTheBallHeldThroughTheCarryAndPutAtThePl
 }
 
 TEST(MegaGatewayWithoutShadow, NoObjectsAreReportedOrPredicted) {
-  const std::string config = (std::filesystem::temp_directory_path() /
-                              ("braccio-mega-no-shadow-" + std::to_string(getpid()) + ".yaml"))
-                                 .string();
-  std::ofstream(config) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
-                        << "log: {level: warn}\n"
-                        << "backend: {kind: mega, mega: {emulator: {}, shadow: false}}\n";
-  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
-  std::filesystem::remove(config);
+  GatewayProcess gateway = mega_gateway("no-shadow", "emulator: {}, shadow: false");
   auto c = Client::connect("127.0.0.1", gateway.port(), "no-shadow");
   EXPECT_FALSE(c->welcome().capabilities().predicted_object_poses());
   EXPECT_FALSE(c->welcome().capabilities().predicted_grasp_state());
@@ -522,17 +531,12 @@ std::array<double, 6> commanded(const v1::Telemetry& t) {
 TEST(MegaGatewayOnABoardWithoutReset, ASecondGatewayPicksUpTheFirmwaresSequence) {
   StandaloneEmulator emulator;
   ASSERT_FALSE(emulator.pty().empty()) << "braccio-mega-sim printed no pty line";
-  const std::string config = (std::filesystem::temp_directory_path() /
-                              ("braccio-mega-device-" + std::to_string(getpid()) + ".yaml"))
-                                 .string();
-  std::ofstream(config) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
-                        << "log: {level: warn}\n"
-                        << "backend: {kind: mega, mega: {device: " << emulator.pty() << "}}\n";
+  const MegaConfig config("device", "device: " + emulator.pty());
   const std::vector<std::array<double, 6>> targets = {
       {60, 110, 70, 100, 120, 30}, {120, 80, 100, 80, 60, 60}, {90, 100, 80, 90, 90, 73}};
   std::array<double, 6> left_at{90, 90, 90, 90, 90, 73};  // the firmware's boot pose
   for (std::size_t g = 0; g < targets.size(); ++g) {
-    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config.path());
     auto c = Client::connect("127.0.0.1", gateway.port(), "gateway " + std::to_string(g));
     c->subscribe(50);
     auto t = c->next_telemetry(2s);
@@ -552,7 +556,6 @@ TEST(MegaGatewayOnABoardWithoutReset, ASecondGatewayPicksUpTheFirmwaresSequence)
     c.reset();
     ASSERT_EQ(gateway.stop(SIGTERM), 0);
   }
-  std::filesystem::remove(config);
 }
 
 // A firmware refusal end to end. The planner never makes a setpoint this build's firmware
@@ -562,15 +565,8 @@ TEST(MegaGatewayOnABoardWithoutReset, ASecondGatewayPicksUpTheFirmwaresSequence)
 // its channel, value and limit; the arm holds where it was last played; the link's health
 // counts the refusal, and the next job, within both limits, runs from the pose held.
 TEST(MegaGatewayOnANarrowerFirmware, ARefusedSetpointFailsTheJobAndTheArmHolds) {
-  const std::string config = (std::filesystem::temp_directory_path() /
-                              ("braccio-mega-narrow-" + std::to_string(getpid()) + ".yaml"))
-                                 .string();
-  std::ofstream(config) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
-                        << "log: {level: warn}\n"
-                        << "backend: {kind: mega, mega: {emulator: {elf: "
-                        << BRACCIO_FW_TEST_M1_120_ELF << "}}}\n";
-  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
-  std::filesystem::remove(config);
+  GatewayProcess gateway =
+      mega_gateway("narrow", std::string("emulator: {elf: ") + BRACCIO_FW_TEST_M1_120_ELF + "}");
   auto c = Client::connect("127.0.0.1", gateway.port(), "narrow");
   c->subscribe(50);
   auto t = c->next_telemetry(2s);
@@ -714,19 +710,14 @@ Placement place(const std::vector<Frame>& recorded, std::size_t from,
 // and the pose held before, between and after the jobs. The plans are made here by the same
 // planner from the same config and start pose (deterministic), as the gateway made them.
 TEST(MegaGatewayPulses, TheRecordedPulsesAreThePlannedSetpointsFrameByFrame) {
-  const std::string stem =
-      (std::filesystem::temp_directory_path() / ("braccio-mega-pulses-" + std::to_string(getpid())))
-          .string();
-  const std::string config_path = stem + ".yaml", record = stem + ".csv";
-  std::ofstream(config_path) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
-                             << "log: {level: warn}\n"
-                             << "backend: {kind: mega, mega: {emulator: {record: " << record
-                             << "}}}\n";
-  const gateway::Config config = gateway::load_config(config_path);
+  const std::string record = (std::filesystem::temp_directory_path() /
+                              ("braccio-mega-pulses-" + std::to_string(getpid()) + ".csv"))
+                                 .string();
+  const MegaConfig config_file("pulses", "emulator: {record: " + record + "}");
+  const gateway::Config config = gateway::load_config(config_file.path());
   const model::ArmModel arm = model::ArmModel::load(config.arm.urdf);
 
-  auto gateway_process = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config_path);
-  std::filesystem::remove(config_path);
+  auto gateway_process = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config_file.path());
   auto c = Client::connect("127.0.0.1", gateway_process->port(), "pulses");
   const gateway::Planner planner(
       arm, gateway::planner_options(config.limits, c->welcome().limits().servo_frame_s()));
