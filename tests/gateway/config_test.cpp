@@ -194,6 +194,14 @@ TEST(Config, AMisspeltKeyIsRefusedWithTheKeysAllowed) {
   expect_error("limits: {max_queue_dept: 3}", "limits.max_queue_dept", {"max_queue_depth"});
 }
 
+// A key or value holding control bytes is echoed with them escaped: a NUL would have ended the
+// message before the key (the fuzzer found this), an escape sequence would reach the terminal.
+TEST(Config, ControlBytesInAKeyOrValueAreEscapedInTheMessage) {
+  expect_error(std::string("\"\\0x\": 1"), "\\x00x", {"is not a key here", "listen"});
+  expect_error("log: {level: \"in\\0fo\\e[31m\"}", "log.level",
+               {"'in\\x00fo\\x1b[31m' is not a level", "trace"});
+}
+
 // Faults on demand are off unless the config turns them on; their section is checked as every
 // other is.
 TEST(Config, FaultInjectionIsOffUnlessTurnedOn) {

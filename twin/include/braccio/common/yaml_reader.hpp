@@ -23,7 +23,26 @@ class YamlReader {
   const std::string& source() const { return source_; }
 
   [[noreturn]] void fail(const std::string& key, const std::string& what) const {
-    throw Error(source_ + ": " + key + ": " + what);
+    throw Error(source_ + ": " + printable(key) + ": " + printable(what));
+  }
+
+  /// `text` with control bytes (but newlines and tabs) written as \xNN: a key or value echoed
+  /// from the file may hold a NUL, which would end the message there, or a terminal escape.
+  static std::string printable(const std::string& text) {
+    std::string out;
+    out.reserve(text.size());
+    for (const char ch : text) {
+      const auto byte = static_cast<unsigned char>(ch);
+      if ((byte >= 0x20 && byte != 0x7f) || ch == '\n' || ch == '\t') {
+        out += ch;
+        continue;
+      }
+      constexpr char kHex[] = "0123456789abcdef";
+      out += "\\x";
+      out += kHex[byte >> 4];
+      out += kHex[byte & 0xf];
+    }
+    return out;
   }
 
   /// Parses a whole file; an empty file is a null node.

@@ -1,0 +1,1 @@
+log: {level: "in\0fo"}
