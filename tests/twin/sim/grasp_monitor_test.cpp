@@ -54,7 +54,33 @@ TEST(GraspMonitor, SlippingThenDropped) {
   EXPECT_EQ(feed(m, {.left = true, .p_GO = {0, 0, -0.001}}), GraspState::kSlipping);
   EXPECT_EQ(feed(m, {.p_GO = {0, 0, -0.01}}), GraspState::kDropped);
   EXPECT_EQ(feed(m, {.table = true}), GraspState::kDropped);  // sticky on the table
-  EXPECT_EQ(feed(m, {.left = true, .table = true}), GraspState::kTouched);
+  // A pad resting on it is no new grasp; both pads closing on it again are.
+  EXPECT_EQ(feed(m, {.left = true, .table = true}), GraspState::kDropped);
+  EXPECT_EQ(feed(m, {.left = true, .right = true, .table = true}), GraspState::kTouched);
+}
+
+// A ball that slides out along one pad reaches the table with that pad still on it: dropped,
+// and it stays dropped while the pad rests on it. (It used to be reported merely touched, so a
+// job never learnt of the drop.)
+TEST(GraspMonitor, SlidOutAlongOnePadToTheTableIsDropped) {
+  GraspMonitor m;
+  feed(m, {.left = true, .right = true});
+  EXPECT_EQ(feed(m, {.left = true, .p_GO = {0, 0, -0.004}}), GraspState::kSlipping);
+  EXPECT_EQ(feed(m, {.left = true, .p_GO = {0, 0, -0.012}}), GraspState::kSlipping);
+  EXPECT_EQ(feed(m, {.left = true, .table = true, .p_GO = {0, 0, -0.03}}), GraspState::kDropped);
+  EXPECT_EQ(feed(m, {.left = true, .table = true, .p_GO = {0, 0, -0.03}}), GraspState::kDropped);
+}
+
+// Set down on the table, a held ball whose contacts flicker to one pad is placed, not dropped:
+// it has not moved in the hand. Opening on the table is a release.
+TEST(GraspMonitor, APlacementWithAFlickeringPadIsNotADrop) {
+  GraspMonitor m;
+  feed(m, {.left = true, .right = true});
+  EXPECT_EQ(feed(m, {.right = true, .table = true, .p_GO = {0, 0, 0.0005}}), GraspState::kTouched);
+  GraspMonitor released;
+  feed(released, {.left = true, .right = true});
+  EXPECT_EQ(feed(released, {.left = true, .table = true, .opening = true, .p_GO = {0, 0, -0.03}}),
+            GraspState::kTouched);
 }
 
 TEST(GraspMonitor, ReleasedWhenTheGripperOpensInTheAir) {

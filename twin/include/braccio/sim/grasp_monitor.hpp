@@ -3,11 +3,14 @@
 // pose and the gripper centre's pose (all from the physics). Pure logic, no Bullet.
 //
 //   free --arm contact--> touched --both pads, off the table--> held <--> slipping
-//   held/slipping --no pad, gripper not opening--> dropped (until the arm touches it again)
+//   held/slipping --no pad, gripper not opening--> dropped (until both pads touch it again)
+//   held/slipping --one pad, on the table, kFallenM from where it was gripped, gripper not
+//                   opening--> dropped (it slid out along the pad)
 //   held/slipping --no pad, gripper opening--> free (released)
 //
 // Slipping: the object moves relative to the gripper faster than kSlipSpeed, or only one pad
-// still touches it while it is off the table.
+// still touches it while it is off the table. A held object set down on the table with both
+// pads is touched (placed), not dropped.
 
 #include <Eigen/Geometry>
 
@@ -18,6 +21,9 @@ namespace braccio::sim {
 class GraspMonitor {
  public:
   static constexpr double kSlipSpeed = 0.005;  // m/s relative to the gripper: 0.1 mm per frame
+  // How far from its grip point (in the gripper frame) a held object that reaches the table with
+  // one pad has fallen: a placement's contacts may flicker to one pad, but it moves no 10 mm.
+  static constexpr double kFallenM = 0.01;
 
   struct Input {
     ContactSummary contacts;
