@@ -12,7 +12,9 @@
 // --control PATH opens the control socket (HARNESS_CHANNEL.md), with or without a scene: the
 // gateway's faults on demand at run time, link silence (nothing crosses the link either way for
 // a while) and link noise (corrupt and drop rates as --corrupt and --drop give them at start,
-// for a while or until cleared). Never over the serial link.
+// for a while or until cleared); with --scene also a servo stalled where it is and an object's
+// friction lowered until it slips, applied to the twin between two of its frames. Never over the
+// serial link.
 //
 //   braccio-mega-sim [--elf FILE] [--pacing realtime|max|FACTOR] [--link PATH]
 //                    [--corrupt RATE] [--drop RATE] [--delay-ms MS] [--seed N]
@@ -227,9 +229,30 @@ int main(int argc, char** argv) {
                                              : std::numeric_limits<double>::infinity();
             std::cerr << "braccio-mega-sim: link noise, corrupt " << c.corrupt_rate << " drop "
                       << c.drop_rate << " each way\n";
+          } else if (c.kind == Kind::kServoStall || c.kind == Kind::kObjectSlip) {
+            // Between two slices of AVR time, so between two twin frames (they step inside
+            // run_until, on this thread).
+            if (!physics) {
+              std::cerr << "braccio-mega-sim: a " << to_string(c.kind)
+                        << " needs the twin's physics (--scene): ignored\n";
+              continue;
+            }
+            const std::optional<std::string> refused =
+                c.kind == Kind::kServoStall ? physics->stall_servo(c.servo_index)
+                                            : physics->set_object_friction(c.object, c.friction);
+            if (refused) {
+              std::cerr << "braccio-mega-sim: the twin refused a " << to_string(c.kind) << ": "
+                        << *refused << "\n";
+            } else if (c.kind == Kind::kServoStall) {
+              std::cerr << "braccio-mega-sim: M" << c.servo_index + 1 << " stalled\n";
+            } else {
+              std::cerr << "braccio-mega-sim: the " << c.object << "'s friction is now "
+                        << c.friction << "\n";
+            }
           } else {
             silent_until = 0.0;
             noisy_until = 0.0;
+            if (physics) physics->clear_faults();
             std::cerr << "braccio-mega-sim: faults cleared\n";
           }
         }

@@ -55,6 +55,19 @@ PhysicsCoupling::PhysicsCoupling(MegaSim& sim, const model::ArmModel& model,
 
 PhysicsCoupling::~PhysicsCoupling() { sim_.set_periodic_hook(0, 0, {}); }
 
+std::optional<std::string> PhysicsCoupling::stall_servo(int index) {
+  if (auto r = twin_->stall_servo(index); !r) return r.error().message;
+  return std::nullopt;
+}
+
+std::optional<std::string> PhysicsCoupling::set_object_friction(const std::string& object,
+                                                                double friction) {
+  if (auto r = twin_->set_object_friction(object, friction); !r) return r.error().message;
+  return std::nullopt;
+}
+
+void PhysicsCoupling::clear_faults() { twin_->clear_faults(); }
+
 void PhysicsCoupling::on_tick() {
   // Frames are counted in the hook's own ticks: the cycle it is called at runs a few cycles past
   // its tick (an instruction's end), and by a varying amount.

@@ -20,6 +20,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "braccio/backends/mega/harness_channel.hpp"
@@ -51,6 +52,16 @@ class PhysicsCoupling {
   std::uint64_t frames() const { return record_.frame; }
   std::uint64_t refused_commands() const { return refused_; }
   const std::string& last_refusal() const { return last_refusal_; }
+
+  /// Faults on demand (the gateway's control records, HARNESS_CHANNEL.md): servo `index` (0..5)
+  /// stalled where its joint is, an object's friction (0..1), both undone by clear_faults()
+  /// (TwinWorld::stall_servo, set_object_friction, clear_faults). Call on the thread that runs
+  /// the MegaSim, between two of its run_until calls and never from a frame callback: so a fault
+  /// lands between two twin frames, never during one. The twin's reason for a person if it
+  /// refuses (an index outside 0..5, an unknown object, a friction outside 0..1), else nothing.
+  std::optional<std::string> stall_servo(int index);
+  std::optional<std::string> set_object_friction(const std::string& object, double friction);
+  void clear_faults();
 
   /// The servo degrees a pulse of `width_us` means (Servo library: 544..2400 us for 0..180).
   static double servo_deg_of_width(double width_us);

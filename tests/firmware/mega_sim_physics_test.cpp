@@ -225,6 +225,13 @@ TEST(HarnessRecord, RefusesBytesThatAreNotARecordSayingWhy) {
   bad.push_back(0);
   EXPECT_FALSE(gateway::decode_harness_record(bad.data(), bad.size(), &why));
   EXPECT_NE(why.find("past the record's end"), std::string::npos) << why;
+  // Three objects said, two sent: too few bytes left for a third's name length, pose and grasp.
+  bad = good;
+  bad[6] = 3;  // the object count, u16 little-endian after the magic and version
+  EXPECT_FALSE(gateway::decode_harness_record(bad.data(), bad.size(), &why));
+  EXPECT_NE(why.find("3 objects need at least 174 bytes, the record has 123 left"),
+            std::string::npos)
+      << why;
   HarnessRecord nan = sample_record();
   nan.measured[2] = std::nan("");
   const auto nan_bytes = gateway::encode_harness_record(nan);

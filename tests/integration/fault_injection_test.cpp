@@ -4,8 +4,10 @@
 // ball whose friction is lowered during the carry is dropped. On the firmware in simavr: a
 // silent link fails the job naming the link, telemetry says it is down, and the backend
 // reconnects; link noise at 2 % is retransmitted through and the job succeeds; the faults only
-// the twin makes are refused naming it. Each gateway's config is written by the test (faults:
-// {injection: true}); no shipped config enables them.
+// a twin makes are refused naming it. With the twin behind the emulator (mega-physics), the
+// stall and the slip are made by the harness's twin and reach the client as on the twin backend.
+// Each gateway's config is written by the test (faults: {injection: true}); no shipped config
+// enables them.
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -43,6 +45,17 @@ std::string twin_config() {
 std::string mega_sim_config() {
   return "arm: {urdf: " + kAssets + "/braccio.urdf}\n" +
          "backend: {kind: mega, mega: {emulator: {}}}\n"
+         "log: {level: warn}\n"
+         "faults: {injection: true}\n";
+}
+
+// The firmware in the loop (as assets/config/mega-physics.yaml): the emulator with the twin's
+// physics behind it, the dry run on the default scene.
+std::string mega_physics_config() {
+  const std::string scene = kAssets + "/scenes/default.yaml";
+  return "arm: {urdf: " + kAssets + "/braccio.urdf}\n" +
+         "backend: {kind: mega, mega: {emulator: {scene: " + scene + "}, cell_scene: " + scene +
+         "}}\n"
          "log: {level: warn}\n"
          "faults: {injection: true}\n";
 }
@@ -95,6 +108,54 @@ class FaultGateway : public ::testing::Test {
         return false;
     }
     return false;
+  }
+
+  /// The arm holds after a failure: once what was queued before it has played out (the frames
+  /// streamed ahead, till the hold reaches the backend), for 25 telemetry frames its commanded
+  /// pose stays put (to `commanded_slack_deg`: the Mega reports a played setpoint's pose or the
+  /// firmware's, rounded to 0.01 deg) and, where the backend measures joints, so does the
+  /// measured arm, within `measured_slack_deg`, with the servos powered (healthy: never limp).
+  static void expect_arm_holds(Client& c, double commanded_slack_deg, double measured_slack_deg) {
+    // Until the commanded pose has been still for 0.2 s (at most 3 s): how long the arm went on
+    // after the failure is printed, not asserted.
+    const auto failed_at = std::chrono::steady_clock::now();
+    auto still_since = failed_at;
+    std::optional<v1::Telemetry> previous;
+    while (std::chrono::steady_clock::now() - still_since < 200ms &&
+           std::chrono::steady_clock::now() - failed_at < 3s) {
+      auto t = c.next_telemetry(1s);
+      if (!t || t->commanded_servo_deg_size() != 6) continue;
+      bool moved = !previous;
+      for (int i = 0; i < 6 && previous; ++i) {
+        moved |= std::abs(t->commanded_servo_deg(i) - previous->commanded_servo_deg(i)) >
+                 commanded_slack_deg;
+      }
+      if (moved) still_since = std::chrono::steady_clock::now();
+      previous = t;
+    }
+    std::printf("the commanded pose was still %.0f ms after the failure was seen\n",
+                std::chrono::duration<double, std::milli>(still_since - failed_at).count());
+    auto first = c.next_telemetry(2s);
+    ASSERT_TRUE(first);
+    std::optional<v1::Telemetry> last;
+    for (int k = 0; k < 25; ++k) {
+      auto t = c.next_telemetry(1s);
+      if (!t) continue;
+      last = t;
+      EXPECT_TRUE(t->health().ok()) << t->health().fault();
+    }
+    ASSERT_TRUE(last);
+    ASSERT_EQ(last->commanded_servo_deg_size(), 6);
+    for (int i = 0; i < 6; ++i) {
+      EXPECT_NEAR(last->commanded_servo_deg(i), first->commanded_servo_deg(i), commanded_slack_deg)
+          << "M" << i + 1;
+    }
+    if (last->measured_servo_deg_size() == 6 && first->measured_servo_deg_size() == 6) {
+      for (int i = 0; i < 5; ++i) {
+        EXPECT_NEAR(last->measured_servo_deg(i), first->measured_servo_deg(i), measured_slack_deg)
+            << "M" << i + 1 << " moved while the arm should hold";
+      }
+    }
   }
 
   std::filesystem::path config_;
@@ -330,6 +391,89 @@ TEST_F(FaultGateway, LinkNoiseAtTwoPercentIsRetransmittedThroughAndTheJobSucceed
   EXPECT_TRUE(l.connected());
   EXPECT_GT(l.retransmitted(), 0u) << "no block was sent again through 2 % noise";
   EXPECT_GT(l.host_bad_blocks() + l.firmware_bad_blocks(), 0u);
+  ASSERT_TRUE(inject(*c, clear()).has_ack());
+}
+
+// --- The firmware in the loop (the emulator with the twin behind it) --------------------------
+
+TEST_F(FaultGateway, WithTheFirmwareInTheLoopTheEmulatorMakesEveryFault) {
+  start(mega_physics_config());
+  auto c = connect("physics");
+  const auto& listed = c->welcome().capabilities().injectable_faults();
+  ASSERT_EQ(listed.size(), 5);
+  EXPECT_EQ(listed[0], v1::FAULT_KIND_LINK_SILENCE);
+  EXPECT_EQ(listed[1], v1::FAULT_KIND_LINK_NOISE);
+  EXPECT_EQ(listed[2], v1::FAULT_KIND_SERVO_STALL);
+  EXPECT_EQ(listed[3], v1::FAULT_KIND_OBJECT_SLIP);
+  EXPECT_EQ(listed[4], v1::FAULT_KIND_CLEAR);
+  v1::InjectFault slip;
+  slip.set_kind(v1::FAULT_KIND_OBJECT_SLIP);
+  slip.set_object("anvil");
+  slip.set_friction(0.1);
+  const v1::ServerMessage r = inject(*c, slip);
+  ASSERT_TRUE(r.has_error()) << r.DebugString();
+  EXPECT_EQ(r.error().code(), v1::INVALID_ARGUMENT);
+  EXPECT_NE(r.error().message().find("ball"), std::string::npos) << r.error().message();
+}
+
+// The firmware knows nothing of the stall: it goes on pulsing its command, the twin behind it
+// keeps M2 where it was, and the side channel's measured joint lags until the Supervisor's
+// tracking check fails the job, as on the twin backend.
+TEST_F(FaultGateway, WithTheFirmwareInTheLoopAStalledServoFailsTheJobNamingItAndTheArmHolds) {
+  start(mega_physics_config());
+  auto c = connect("physics-stall");
+  c->subscribe(50);
+  auto r = c->submit(kBallPickPlace);
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  ASSERT_TRUE(wait_phase(*c, r.job_id(), "descend"));
+  ASSERT_TRUE(inject(*c, stall("M2")).has_ack());
+  const v1::Job j = c->wait_job(r.job_id(), 60s);
+  ASSERT_EQ(j.state(), v1::JOB_STATE_FAILED) << j.DebugString();
+  EXPECT_EQ(j.error().code(), v1::BACKEND_FAULT) << j.error().message();
+  EXPECT_NE(j.error().message().find("M2 is not following"), std::string::npos)
+      << j.error().message();
+  EXPECT_NE(j.phase(), "approach") << "failed before the stall";
+  // Held: the stalled M2 stays where it stopped, the others where the hold left them.
+  expect_arm_holds(*c, 0.06, 1.0);
+
+  // Cleared, the servo follows again: a move that takes M2 far from where it stalled succeeds
+  // (home would not tell: it is within the check's 10 degrees of the stalled M2).
+  ASSERT_TRUE(inject(*c, clear()).has_ack());
+  auto next = c->submit(joint_move({30, 130, 40, 150, 20, 73}, 0.5));
+  ASSERT_EQ(next.state(), v1::JOB_STATE_QUEUED) << next.error().message();
+  const v1::Job h = c->wait_job(next.job_id(), 60s);
+  EXPECT_EQ(h.state(), v1::JOB_STATE_SUCCEEDED) << h.error().message();
+}
+
+TEST_F(FaultGateway, WithTheFirmwareInTheLoopABallWhoseFrictionIsLoweredDuringTheCarryIsDropped) {
+  start(mega_physics_config());
+  auto c = connect("physics-slip");
+  c->subscribe(50);
+  auto r = c->submit(kBallPickPlace);
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  ASSERT_TRUE(wait_phase(*c, r.job_id(), "transfer"));
+  v1::InjectFault slip;
+  slip.set_kind(v1::FAULT_KIND_OBJECT_SLIP);
+  slip.set_object("ball");
+  slip.set_friction(0.02);
+  ASSERT_TRUE(inject(*c, slip).has_ack());
+  const v1::Job j = c->wait_job(r.job_id(), 60s);
+  ASSERT_EQ(j.state(), v1::JOB_STATE_FAILED) << j.DebugString();
+  EXPECT_EQ(j.error().code(), v1::OBJECT_DROPPED) << j.error().message();
+  EXPECT_NE(j.error().message().find("ball"), std::string::npos) << j.error().message();
+  // Telemetry says the same, measured by the twin behind the firmware: the ball is out.
+  std::optional<v1::Telemetry> t;
+  for (int k = 0; k < 3; ++k) t = c->next_telemetry(1s);
+  ASSERT_TRUE(t);
+  bool ball_out = false;
+  for (const auto& o : t->objects()) {
+    if (o.name() == "ball") {
+      EXPECT_FALSE(o.predicted()) << "the emulator's twin measures it";
+      ball_out = o.grasp() != v1::GRASP_STATE_HELD && o.grasp() != v1::GRASP_STATE_SLIPPING;
+    }
+  }
+  EXPECT_TRUE(ball_out);
+  expect_arm_holds(*c, 0.06, 1.0);
   ASSERT_TRUE(inject(*c, clear()).has_ack());
 }
 

@@ -79,7 +79,8 @@ const char* makers_of(FaultInjection::Kind kind) {
       return "the Mega backend on its emulator (backend.mega.emulator), never on a board";
     case FaultInjection::Kind::kServoStall:
     case FaultInjection::Kind::kObjectSlip:
-      return "the twin backend (backend.kind: twin)";
+      return "the twin backend (backend.kind: twin) or the Mega's emulator with its twin "
+             "(backend.mega.emulator.scene)";
     case FaultInjection::Kind::kClear:
       break;
   }

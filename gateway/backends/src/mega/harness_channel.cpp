@@ -171,6 +171,12 @@ std::optional<HarnessRecord> decode_harness_record(const std::uint8_t* bytes, st
     fail(why, "the fault text's length " + std::to_string(fault_bytes) + " is past the record");
     return std::nullopt;
   }
+  if (in.left() < count * kObjectFixedBytes) {
+    fail(why, std::to_string(count) + " objects need at least " +
+                  std::to_string(count * kObjectFixedBytes) + " bytes, the record has " +
+                  std::to_string(in.left()) + " left");
+    return std::nullopt;
+  }
   for (std::uint16_t i = 0; i < count; ++i) {
     HarnessObject o;
     std::uint8_t name_bytes = 0, grasp = 0;
@@ -192,26 +198,69 @@ std::optional<HarnessRecord> decode_harness_record(const std::uint8_t* bytes, st
 }
 
 namespace {
-// magic, version, kind, duration, corrupt rate, drop rate.
-constexpr std::size_t kControlBytes = 4 + 2 + 1 + 3 * 8;
+// Every control record: magic, version, kind.
+constexpr std::size_t kControlHeaderBytes = 4 + 2 + 1;
+// The link kinds and clear: the header, duration, corrupt rate, drop rate.
+constexpr std::size_t kLinkControlBytes = kControlHeaderBytes + 3 * 8;
+// A servo stall: the header, the servo's index.
+constexpr std::size_t kStallControlBytes = kControlHeaderBytes + 1;
+// An object slip: the header, friction, the name's length; then the name.
+constexpr std::size_t kSlipControlFixedBytes = kControlHeaderBytes + 8 + 1;
 }  // namespace
+
+const char* to_string(HarnessControl::Kind kind) {
+  switch (kind) {
+    case HarnessControl::Kind::kLinkSilence:
+      return "link silence";
+    case HarnessControl::Kind::kLinkNoise:
+      return "link noise";
+    case HarnessControl::Kind::kClear:
+      return "clear";
+    case HarnessControl::Kind::kServoStall:
+      return "servo stall";
+    case HarnessControl::Kind::kObjectSlip:
+      return "object slip";
+  }
+  return "unknown";
+}
 
 std::vector<std::uint8_t> encode_harness_control(const HarnessControl& c) {
   Writer w;
   w.put(HarnessControl::kMagic);
   w.put(HarnessControl::kVersion);
   w.put(static_cast<std::uint8_t>(c.kind));
-  w.put(c.duration_s);
-  w.put(c.corrupt_rate);
-  w.put(c.drop_rate);
+  switch (c.kind) {
+    case HarnessControl::Kind::kServoStall:
+      if (c.servo_index < 0 || c.servo_index > 255) {
+        throw HarnessChannelError("a servo stall's index " + std::to_string(c.servo_index) +
+                                  " does not fit its byte");
+      }
+      w.put(static_cast<std::uint8_t>(c.servo_index));
+      break;
+    case HarnessControl::Kind::kObjectSlip:
+      if (c.object.size() > HarnessControl::kMaxObjectNameBytes) {
+        throw HarnessChannelError("an object slip's object name of " +
+                                  std::to_string(c.object.size()) + " bytes: at most " +
+                                  std::to_string(HarnessControl::kMaxObjectNameBytes));
+      }
+      w.put(c.friction);
+      w.put(static_cast<std::uint8_t>(c.object.size()));
+      w.bytes.insert(w.bytes.end(), c.object.begin(), c.object.end());
+      break;
+    default:  // the link kinds and clear, as version 1 has always written them
+      w.put(c.duration_s);
+      w.put(c.corrupt_rate);
+      w.put(c.drop_rate);
+      break;
+  }
   return std::move(w.bytes);
 }
 
 std::optional<HarnessControl> decode_harness_control(const std::uint8_t* bytes, std::size_t length,
                                                      std::string* why) {
-  if (length != kControlBytes) {
-    fail(why, "control record of " + std::to_string(length) + " bytes: expected " +
-                  std::to_string(kControlBytes));
+  if (length < kControlHeaderBytes) {
+    fail(why, "control record of " + std::to_string(length) + " bytes: expected at least " +
+                  std::to_string(kControlHeaderBytes));
     return std::nullopt;
   }
   Reader r(bytes, length);
@@ -222,10 +271,7 @@ std::optional<HarnessControl> decode_harness_control(const std::uint8_t* bytes, 
   r.get(magic);
   r.get(version);
   r.get(kind);
-  r.get(c.duration_s);
-  r.get(c.corrupt_rate);
-  r.get(c.drop_rate);
-  char buf[160];
+  char buf[200];
   if (magic != HarnessControl::kMagic) {
     std::snprintf(buf, sizeof buf, "control magic 0x%08x: expected 0x%08x (\"BHK1\")", magic,
                   HarnessControl::kMagic);
@@ -237,12 +283,56 @@ std::optional<HarnessControl> decode_harness_control(const std::uint8_t* bytes, 
                   std::to_string(HarnessControl::kVersion));
     return std::nullopt;
   }
-  if (kind < 1 || kind > 3) {
-    fail(why,
-         "control kind " + std::to_string(kind) + ": expected 1 (silence), 2 (noise), 3 (clear)");
+  if (kind < 1 || kind > 5) {
+    fail(why, "control kind " + std::to_string(kind) +
+                  ": expected 1 (silence), 2 (noise), 3 (clear), 4 (servo stall), 5 (object slip)");
     return std::nullopt;
   }
   c.kind = static_cast<HarnessControl::Kind>(kind);
+  const auto wrong_length = [&](std::size_t expected) {
+    fail(why, std::string("control record (") + to_string(c.kind) + ") of " +
+                  std::to_string(length) + " bytes: expected " + std::to_string(expected));
+    return std::nullopt;
+  };
+
+  if (c.kind == HarnessControl::Kind::kServoStall) {
+    if (length != kStallControlBytes) return wrong_length(kStallControlBytes);
+    std::uint8_t index = 0;
+    r.get(index);
+    if (index >= HarnessControl::kServoCount) {
+      fail(why, "control servo index " + std::to_string(index) + ": expected 0..5 (M1..M6)");
+      return std::nullopt;
+    }
+    c.servo_index = index;
+    return c;
+  }
+
+  if (c.kind == HarnessControl::Kind::kObjectSlip) {
+    if (length < kSlipControlFixedBytes) return wrong_length(kSlipControlFixedBytes);
+    std::uint8_t name_bytes = 0;
+    r.get(c.friction);
+    r.get(name_bytes);
+    if (length != kSlipControlFixedBytes + name_bytes)
+      return wrong_length(kSlipControlFixedBytes + name_bytes);
+    r.get_text(name_bytes, c.object);
+    if (!std::isfinite(c.friction) || c.friction < 0.0 ||
+        c.friction > HarnessControl::kMaxFriction) {
+      std::snprintf(buf, sizeof buf, "control friction %g: expected 0..1", c.friction);
+      fail(why, buf);
+      return std::nullopt;
+    }
+    if (name_bytes == 0 || name_bytes > HarnessControl::kMaxObjectNameBytes) {
+      fail(why, "control object name of " + std::to_string(name_bytes) +
+                    " bytes: expected 1..63 (a scene object's name)");
+      return std::nullopt;
+    }
+    return c;
+  }
+
+  if (length != kLinkControlBytes) return wrong_length(kLinkControlBytes);
+  r.get(c.duration_s);
+  r.get(c.corrupt_rate);
+  r.get(c.drop_rate);
   const bool silence = c.kind == HarnessControl::Kind::kLinkSilence;
   if (!std::isfinite(c.duration_s) || c.duration_s < 0.0 ||
       c.duration_s > HarnessControl::kMaxDurationS || (silence && c.duration_s == 0.0)) {
@@ -270,10 +360,15 @@ std::optional<std::string> send_harness_control(const std::filesystem::path& soc
   if (path.size() >= sizeof address.sun_path)
     return "the emulator's control socket path " + path + " is too long";
   std::memcpy(address.sun_path, path.c_str(), path.size() + 1);
+  std::vector<std::uint8_t> bytes;
+  try {
+    bytes = encode_harness_control(control);
+  } catch (const HarnessChannelError& e) {
+    return std::string(e.what());
+  }
   const int fd = ::socket(AF_UNIX, SOCK_SEQPACKET | SOCK_CLOEXEC, 0);
   if (fd < 0) return std::string("socket: ") + std::strerror(errno);
   std::optional<std::string> why;
-  const std::vector<std::uint8_t> bytes = encode_harness_control(control);
   if (::connect(fd, reinterpret_cast<const sockaddr*>(&address), sizeof address) != 0) {
     why = "cannot reach the emulator's control socket " + path + ": " + std::strerror(errno) +
           " (is it restarting after a lost link?)";

@@ -721,6 +721,11 @@ void MegaBackend::set_emulator_control(std::string path) {
 
 std::vector<FaultInjection::Kind> MegaBackend::injectable_faults() const {
   if (!config_.emulator) return {};  // a board's link is real: never faults on demand
+  if (has_twin()) {  // the twin behind the emulator stalls servos and lets objects slip
+    return {FaultInjection::Kind::kLinkSilence, FaultInjection::Kind::kLinkNoise,
+            FaultInjection::Kind::kServoStall, FaultInjection::Kind::kObjectSlip,
+            FaultInjection::Kind::kClear};
+  }
   return {FaultInjection::Kind::kLinkSilence, FaultInjection::Kind::kLinkNoise,
           FaultInjection::Kind::kClear};
 }
@@ -743,8 +748,28 @@ std::optional<std::string> MegaBackend::inject_fault(const FaultInjection& fault
       break;
     case FaultInjection::Kind::kServoStall:
     case FaultInjection::Kind::kObjectSlip:
-      return std::string("the emulator makes link faults only; a ") + to_string(fault.kind) +
-             " needs the twin backend";
+      if (!has_twin()) {
+        return std::string("the emulator without a scene makes link faults only; a ") +
+               to_string(fault.kind) +
+               " needs the twin backend or the emulator's twin (backend.mega.emulator.scene)";
+      }
+      if (fault.kind == FaultInjection::Kind::kServoStall) {
+        if (fault.servo_index < 0 || fault.servo_index >= model::kJointCount)
+          return "servo index " + std::to_string(fault.servo_index) + " is not one: 0..5 (M1..M6)";
+        control.kind = HarnessControl::Kind::kServoStall;
+        control.servo_index = fault.servo_index;
+      } else {
+        const bool known =
+            std::any_of(scene_objects_.begin(), scene_objects_.end(),
+                        [&](const SceneObject& o) { return o.name == fault.object; });
+        if (!known) return "no object named '" + fault.object + "' in the emulator's scene";
+        if (!std::isfinite(fault.friction) || fault.friction < 0.0 || fault.friction > 1.0)
+          return "friction " + std::to_string(fault.friction) + " is outside 0..1";
+        control.kind = HarnessControl::Kind::kObjectSlip;
+        control.object = fault.object;
+        control.friction = fault.friction;
+      }
+      break;
   }
   control.duration_s = fault.duration_s;
   std::string path;

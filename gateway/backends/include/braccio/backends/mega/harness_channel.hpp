@@ -75,23 +75,42 @@ std::optional<HarnessRecord> decode_harness_record(const std::uint8_t* bytes, st
 /// A fault the gateway asks the emulator for (InjectFault), one per packet on its control
 /// socket: link silence (nothing crosses the serial link for duration_s), link noise (the
 /// corrupt and drop rates of --corrupt and --drop on every byte each way, for duration_s or
-/// until cleared), or clear (the link as it was started).
+/// until cleared), a servo stall (the twin's servo servo_index stops where it is until cleared),
+/// an object slip (the twin's object `object` takes friction `friction` until cleared), or clear
+/// (every one undone: the link as it was started, the servos free, the scene's frictions). The
+/// stall and the slip need the twin behind the emulator (--scene).
 struct HarnessControl {
   static constexpr std::uint32_t kMagic = 0x314B4842;  // "BHK1"
   static constexpr std::uint16_t kVersion = 1;
   static constexpr double kMaxDurationS = 60.0;
   static constexpr double kMaxRate = 0.5;
-  enum class Kind : std::uint8_t { kLinkSilence = 1, kLinkNoise = 2, kClear = 3 };
+  static constexpr int kServoCount = 6;  // M1..M6
+  static constexpr std::size_t kMaxObjectNameBytes = 63;
+  static constexpr double kMaxFriction = 1.0;
+  enum class Kind : std::uint8_t {
+    kLinkSilence = 1,
+    kLinkNoise = 2,
+    kClear = 3,
+    kServoStall = 4,
+    kObjectSlip = 5,
+  };
   Kind kind = Kind::kClear;
   double duration_s = 0.0;    // silence: (0, 60]; noise: [0, 60], 0 = until cleared
   double corrupt_rate = 0.0;  // noise: 0..0.5 of the bytes each way
   double drop_rate = 0.0;     // noise: 0..0.5
+  int servo_index = 0;        // servo stall: 0..5 (M1..M6)
+  std::string object{};       // object slip: the scene's name, 1..63 bytes
+  double friction = 0.0;      // object slip: the new friction coefficient, 0..1
 };
+const char* to_string(HarnessControl::Kind kind);  // "link silence", ..., "object slip"
 
-/// The control record's bytes (one packet; HARNESS_CHANNEL.md).
+/// The control record's bytes (one packet; HARNESS_CHANNEL.md): the link kinds and clear in 31
+/// bytes, a stall in 8, a slip in 16 and its object's name. Throws HarnessChannelError for what
+/// the layout cannot carry (a servo index outside 0..255, an object name past 63 bytes); other
+/// out-of-range fields are written as they are, for the reader to refuse.
 std::vector<std::uint8_t> encode_harness_control(const HarnessControl& control);
 /// The control record in `bytes`, or why they are not one (length, magic, version, kind, a
-/// duration or rate out of its range).
+/// duration, rate, servo index, friction or object name out of its range).
 std::optional<HarnessControl> decode_harness_control(const std::uint8_t* bytes, std::size_t length,
                                                      std::string* why = nullptr);
 /// Sends `control` to the harness listening at `socket_path`; the reason for a person if it

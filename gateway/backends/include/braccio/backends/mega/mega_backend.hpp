@@ -70,7 +70,11 @@ class MegaBackend final : public Backend {
   /// The job on a twin copy of the cell (cell_twin.hpp); nothing when preflight is off. Any
   /// thread.
   std::optional<std::vector<BackendState>> dry_run(const DryRunRequest& request) const override;
-  /// Link silence and noise, and clear, on the emulator (its control socket); none on a board.
+  /// Link silence and noise, and clear, on the emulator (its control socket); with the twin
+  /// behind it (has_twin()) also a servo stall and an object slip, which the harness applies to
+  /// its twin between two frames (the measured joint then lags its command; the object's grasp
+  /// comes back on the side channel). None on a board. inject_fault() checks the servo index,
+  /// the object (the emulator's scene) and the friction (0..1) itself; any thread.
   std::vector<FaultInjection::Kind> injectable_faults() const override;
   std::optional<std::string> inject_fault(const FaultInjection& fault) override;
 
