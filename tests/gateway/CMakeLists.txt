@@ -39,3 +39,8 @@ add_dependencies(tls_test braccio)
 braccio_add_test(preflight_test
   SOURCES preflight_test.cpp
   LIBS braccio::api braccio::planning braccio::backends braccio::jobs)
+
+# The Mega's shadow twin: a real TwinWorld on its own thread following a planned pick's poses.
+braccio_add_test(shadow_twin_test
+  SOURCES shadow_twin_test.cpp
+  LIBS braccio::planning braccio::sim braccio::backends)

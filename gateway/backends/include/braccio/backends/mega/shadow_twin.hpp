@@ -10,13 +10,17 @@
 // once: the physics runs on the shadow's own thread, fed by a queue, so the serial io thread
 // never waits for it. Each followed frame is one servo frame of physics with that pose as the
 // servos' command (a status that skipped frames steps as many, up to 10); so the prediction a
-// state carries (objects()) may be that of a frame or two before. Nothing followed, nothing
-// moves: after a hold or a lost link the shadow holds as the firmware does. A pose of a new
-// connection (after the link was lost and found again) starts a fresh world at that pose, the
-// objects resting where the shadow last saw them (a held one put down under the gripper).
+// state carries (objects()) may be that of a frame or two before. The queue holds 50 statuses
+// (a second of them): when it is full, follow() drops the OLDEST queued status for the new one,
+// never the new one, as the newest pose is what the shadow must reach (the frames dropped are
+// then stepped at the next pose kept, up to 10). Nothing followed, nothing moves: after a hold
+// or a lost link the shadow holds as the firmware does. A pose of a new connection (after the
+// link was lost and found again) starts a fresh world at that pose, the objects resting where
+// the shadow last saw them (a held one put down under the gripper).
 //
-// Thread-safe: follow() and objects() from any thread; the destructor joins the thread. The
-// model must outlive the twin.
+// Thread-safe: follow() and objects() from any thread. The destructor stops the thread once the
+// status it is stepping is done (what is still queued is dropped) and joins it. The model must
+// outlive the twin.
 
 #include <condition_variable>
 #include <cstdint>
