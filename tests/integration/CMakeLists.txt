@@ -13,6 +13,22 @@ if(TARGET braccio-mega-sim)
 endif()
 set(BRACCIO_INTEGRATION_LIBS braccio::client braccio::api braccio::planning yaml-cpp)
 
+# gtest_discover_tests flattens a list given in PROPERTIES: LABELS "integration;slow" became
+# LABELS integration and a property named slow, and the RUN_SERIAL after it was lost. So the
+# discovered tests of `target` are labelled here, after discovery (its TEST_LIST, <target>_TESTS),
+# with the labels given and, if SERIAL, RUN_SERIAL.
+function(braccio_label_discovered_tests target)
+  cmake_parse_arguments(ARG "SERIAL" "" "LABELS" ${ARGN})
+  set(script "${CMAKE_CURRENT_BINARY_DIR}/${target}_labels.cmake")
+  set(properties "LABELS [==[${ARG_LABELS}]==]")
+  if(ARG_SERIAL)
+    string(APPEND properties " RUN_SERIAL TRUE")
+  endif()
+  file(WRITE "${script}"
+       "if(${target}_TESTS)\n  set_tests_properties(\${${target}_TESTS} PROPERTIES ${properties})\nendif()\n")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES "${script}")
+endfunction()
+
 foreach(config ${BRACCIO_INTEGRATION_CONFIGS})
   if(config STREQUAL "twin-max")
     set(name gateway_integration_test)
@@ -32,9 +48,9 @@ foreach(config ${BRACCIO_INTEGRATION_CONFIGS})
     # Left out for now: the job-timing check (two jobs' durations within one frame). A job ends
     # when the measured arm arrives, and the status and the harness's frames meet in wall time,
     # so on a loaded machine the arrival moves by a frame now and then (40 ms seen once in 3).
-    gtest_discover_tests(${name} PROPERTIES LABELS "integration;slow" RUN_SERIAL TRUE
-                         DISCOVERY_TIMEOUT 60
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
                          TEST_FILTER "-*TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHolds*")
+    braccio_label_discovered_tests(${name} LABELS integration slow SERIAL)
   elseif(config MATCHES "^mega")
     # About 40 s alone (the twin's is slow for its physics): not labelled slow. The job-timing
     # check is left out here too: a job's clock starts when its setpoints are streamed, and the
@@ -44,7 +60,8 @@ foreach(config ${BRACCIO_INTEGRATION_CONFIGS})
                          DISCOVERY_TIMEOUT 60
                          TEST_FILTER "-*TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHolds*")
   else()
-    gtest_discover_tests(${name} PROPERTIES LABELS "integration;slow" DISCOVERY_TIMEOUT 60)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+    braccio_label_discovered_tests(${name} LABELS integration slow)
   endif()
 endforeach()
 
@@ -91,6 +108,6 @@ if(TARGET braccio-mega-sim)
     BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
     BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
   add_dependencies(fault_injection_test braccio-gateway braccio-mega-sim)
-  gtest_discover_tests(fault_injection_test PROPERTIES LABELS "integration;slow" RUN_SERIAL TRUE
-                       DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(fault_injection_test DISCOVERY_TIMEOUT 60)
+  braccio_label_discovered_tests(fault_injection_test LABELS integration slow SERIAL)
 endif()
