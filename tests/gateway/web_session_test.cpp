@@ -9,6 +9,7 @@
 #include <sys/time.h>
 #include <unistd.h>
 
+#include <array>
 #include <boost/asio.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
@@ -20,6 +21,7 @@
 #include <fstream>
 #include <memory>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <thread>
 
@@ -141,6 +143,16 @@ class WsClient {
   websocket::close_reason close_reason() const { return ws_.reason(); }
   /// Bytes straight onto the TCP stream, past the WebSocket framing.
   void send_raw(const std::string& bytes) { asio::write(ws_.next_layer(), asio::buffer(bytes)); }
+  /// Bytes straight off the TCP stream until the server ends it (true) or reads time out.
+  bool read_raw_until_eof(std::string& bytes) {
+    std::array<char, 4096> chunk;
+    for (;;) {
+      beast::error_code ec;
+      const std::size_t n = ws_.next_layer().read_some(asio::buffer(chunk), ec);
+      bytes.append(chunk.data(), n);
+      if (ec) return ec == asio::error::eof || ec == asio::error::connection_reset;
+    }
+  }
 
   v1::ServerMessage hello() {
     v1::ClientMessage m;
@@ -330,30 +342,89 @@ TEST(WebSocketPeer, ShutdownSaysGoodbyeToWebClients) {
   stopper.join();
 }
 
-// A message begun and not finished is bounded by limits.frame_timeout_s, as on the TCP port.
-// DISABLED: at 413dc51 it fails every run in a fresh build (the 10 bytes sent are not seen as a
-// message begun until the client's pongs make up the 100: no Goodbye, 3.8 s), though it passed
-// in the build it was written in. Open in issue 11's note: the bound is not proven until it runs.
-TEST(WebSocketPeer, DISABLED_AMessageLeftHalfSentIsAGoodbyeWithinTheFrameTimeout) {
-  WebGateway gateway(std::string(kWebOn) + "limits: {frame_timeout_s: 0.5}\n");
-  WsClient client(gateway.web_port());
-  ASSERT_TRUE(client.hello().has_welcome());
-  // A masked binary frame announcing 100 bytes, of which 10 are sent.
-  std::string frame = {'\x82', static_cast<char>(0x80 | 100), 1, 2, 3, 4};
-  frame += std::string(10, 'x');
-  const auto sent = std::chrono::steady_clock::now();
-  client.send_raw(frame);
-  const std::optional<v1::ServerMessage> goodbye = client.read();
-  const double waited =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
+// A client frame's header as the wire has it: FIN and opcode, then the payload length (< 126)
+// with the mask bit, then a mask key.
+std::string masked_header(unsigned char fin_and_opcode, unsigned char payload_bytes) {
+  return {static_cast<char>(fin_and_opcode), static_cast<char>(0x80 | payload_bytes), 1, 2, 3, 4};
+}
+constexpr unsigned char kFinalBinary = 0x82;
+constexpr unsigned char kFirstBinary = 0x02;  // FIN = 0: continuation frames follow
+constexpr unsigned char kFinalContinuation = 0x80;
+
+constexpr const char* kHalfSecondFrames = "limits: {frame_timeout_s: 0.5}\n";
+
+// After the Goodbye, the close frame (policy error, 1008) and nothing else.
+template <typename Client>
+void expect_half_sent_goodbye(Client& client, const std::optional<v1::ServerMessage>& goodbye) {
   ASSERT_TRUE(goodbye && goodbye->has_goodbye()) << (goodbye ? goodbye->DebugString() : "closed");
   EXPECT_EQ(goodbye->goodbye().reason().code(), v1::MALFORMED_FRAME);
   EXPECT_NE(goodbye->goodbye().reason().message().find("limits.frame_timeout_s"), std::string::npos)
       << goodbye->DebugString();
-  EXPECT_GE(waited, 0.4);
-  EXPECT_LT(waited, 5.0);
   EXPECT_FALSE(client.read()) << "the Goodbye is the last message";
   EXPECT_EQ(client.close_reason().code, websocket::close_code::policy_error);
+}
+
+// A message begun and not finished is bounded by limits.frame_timeout_s, as on the TCP port.
+// The client reads meanwhile (and so would answer pings).
+TEST(WebSocketPeer, AMessageLeftHalfSentIsAGoodbyeWithinTheFrameTimeout) {
+  WebGateway gateway(std::string(kWebOn) + kHalfSecondFrames);
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  const auto sent = std::chrono::steady_clock::now();
+  client.send_raw(masked_header(kFinalBinary, 100) + std::string(10, 'x'));  // 10 of 100 bytes
+  const std::optional<v1::ServerMessage> goodbye = client.read();
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
+  expect_half_sent_goodbye(client, goodbye);
+  EXPECT_GE(waited, 0.4) << "not before the frame timeout";
+  EXPECT_LT(waited, 5.0);
+}
+
+// A header and then nothing at all, not a payload byte nor an answer to a ping: Beast holds the
+// header and reports no read, and the bound holds all the same.
+TEST(WebSocketPeer, AFrameHeaderAloneIsAGoodbyeWithinTheFrameTimeout) {
+  WebGateway gateway(std::string(kWebOn) + kHalfSecondFrames);
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  client.send_raw(masked_header(kFinalBinary, 100));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // neither sends nor reads
+  expect_half_sent_goodbye(client, client.read());
+}
+
+// A message in frames (a first frame with FIN = 0, then continuations) whose last frame is
+// left half-sent, the client silent after it.
+TEST(WebSocketPeer, AMessageSplitAcrossFramesLeftUnfinishedIsAGoodbye) {
+  WebGateway gateway(std::string(kWebOn) + kHalfSecondFrames);
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  client.send_raw(masked_header(kFirstBinary, 10) + std::string(10, 'x') +
+                  masked_header(kFinalContinuation, 50) + std::string(5, 'y'));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  expect_half_sent_goodbye(client, client.read());
+}
+
+// A message finished within the frame timeout though sent in pieces is served.
+TEST(WebSocketPeer, AMessageSentInPiecesWithinTheFrameTimeoutIsServed) {
+  WebGateway gateway(std::string(kWebOn) + "limits: {frame_timeout_s: 2}\n");
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  v1::ClientMessage ping;
+  ping.set_request_id(5);
+  ping.mutable_ping()->set_payload("in pieces");
+  const std::string body = ping.SerializeAsString();
+  ASSERT_LT(body.size(), 126u);
+  std::string frame = masked_header(kFinalBinary, static_cast<unsigned char>(body.size()));
+  const char key[4] = {1, 2, 3, 4};
+  for (std::size_t i = 0; i < body.size(); ++i) frame += static_cast<char>(body[i] ^ key[i % 4]);
+  const std::size_t half = frame.size() / 2;
+  client.send_raw(frame.substr(0, 3));  // inside the header
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  client.send_raw(frame.substr(3, half - 3));
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  client.send_raw(frame.substr(half));
+  const v1::ServerMessage pong =
+      client.read_until([](const v1::ServerMessage& m) { return m.request_id() == 5; });
+  EXPECT_EQ(pong.pong().payload(), "in pieces") << pong.DebugString();
 }
 
 // The bound is on a message in progress: an idle page that reads (and so answers the server's
@@ -376,6 +447,63 @@ TEST(WebSocketPeer, AnIdleClientThatReadsOutlivesTheFrameTimeout) {
                 .pong()
                 .payload(),
             "awake");
+}
+
+// A wss client that verifies the test CA's certificate for localhost.
+class WssClient {
+ public:
+  WssClient(std::uint16_t port, const test_support::Certificates& certs)
+      : context_(asio::ssl::context::tls_client), ws_(io_, context_) {
+    context_.load_verify_file(certs.file("ca.pem").string());
+    if (!SSL_set1_host(ws_.next_layer().native_handle(), "localhost"))
+      throw std::runtime_error("SSL_set1_host");
+    ws_.next_layer().set_verify_mode(asio::ssl::verify_peer);
+    beast::get_lowest_layer(ws_).connect(tcp::endpoint(asio::ip::address_v4::loopback(), port));
+    bound_reads(beast::get_lowest_layer(ws_));
+    ws_.next_layer().handshake(asio::ssl::stream_base::client);
+    ws_.handshake("localhost:" + std::to_string(port), std::string(kWebSocketTarget));
+    ws_.binary(true);
+  }
+  v1::ServerMessage hello() {
+    v1::ClientMessage m;
+    m.set_request_id(1);
+    m.mutable_hello()->set_protocol_version(1);
+    m.mutable_hello()->set_client_name("wss test");
+    ws_.write(asio::buffer(m.SerializeAsString()));
+    return read().value_or(v1::ServerMessage{});
+  }
+  std::optional<v1::ServerMessage> read() {
+    beast::flat_buffer buffer;
+    beast::error_code ec;
+    ws_.read(buffer, ec);
+    if (ec == websocket::error::closed) return std::nullopt;
+    if (ec) throw beast::system_error(ec);
+    v1::ServerMessage m;
+    const auto data = buffer.cdata();
+    EXPECT_TRUE(m.ParseFromArray(data.data(), static_cast<int>(data.size())));
+    return m;
+  }
+  websocket::close_reason close_reason() const { return ws_.reason(); }
+  /// Bytes straight into the TLS stream, past the WebSocket framing.
+  void send_raw(const std::string& bytes) { asio::write(ws_.next_layer(), asio::buffer(bytes)); }
+
+ private:
+  asio::io_context io_;
+  asio::ssl::context context_;
+  websocket::stream<beast::ssl_stream<tcp::socket>> ws_;
+};
+
+// Between messages a client that sends nothing is pinged, and closed if it answers nothing.
+TEST(WebSocketPeer, ASilentClientIsPingedThenClosed) {
+  WebGateway gateway(std::string(kWebOn) + "limits: {frame_timeout_s: 0.3}\n");
+  WsClient client(gateway.web_port());
+  ASSERT_TRUE(client.hello().has_welcome());
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // neither sends nor reads
+  std::string bytes;
+  EXPECT_TRUE(client.read_raw_until_eof(bytes)) << "the server did not end the connection";
+  ASSERT_GE(bytes.size(), 2u);
+  EXPECT_EQ(static_cast<unsigned char>(bytes[0]), 0x89) << "a ping (FIN, opcode 9) first";
+  EXPECT_EQ(bytes.find('\x88'), std::string::npos) << "closed, not a close frame sent";
 }
 
 // With listen.tls the web port is https/wss with the same certificate.
@@ -411,6 +539,26 @@ TEST(WebSocketPeer, WithListenTlsTheWebPortSpeaksWss) {
   EXPECT_TRUE(welcome.has_welcome()) << welcome.DebugString();
   // A plain ws:// client gets no WebSocket from it.
   EXPECT_THROW(WsClient plain(gateway.web_port()), boost::system::system_error);
+}
+
+// The bound on a message begun holds over TLS: a half-sent message, and a header alone.
+TEST(WebSocketPeer, OverWssAMessageLeftHalfSentIsAGoodbyeToo) {
+  test_support::Certificates certs;
+  ASSERT_TRUE(certs.ok()) << "openssl could not make the test's certificates";
+  TlsConfig tls;
+  tls.cert = certs.file("server.pem");
+  tls.key = certs.file("server.key");
+  WebGateway gateway(std::string(kWebOn) + kHalfSecondFrames, tls);
+  WssClient half_sent(gateway.web_port(), certs);
+  ASSERT_TRUE(half_sent.hello().has_welcome());
+  half_sent.send_raw(masked_header(kFinalBinary, 100) + std::string(10, 'x'));
+  expect_half_sent_goodbye(half_sent, half_sent.read());
+
+  WssClient header_alone(gateway.web_port(), certs);
+  ASSERT_TRUE(header_alone.hello().has_welcome());
+  header_alone.send_raw(masked_header(kFinalBinary, 100));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  expect_half_sent_goodbye(header_alone, header_alone.read());
 }
 
 TEST(WebSocketPeer, WebOffByDefaultBindsNoWebPort) {

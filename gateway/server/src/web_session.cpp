@@ -122,6 +122,7 @@ BasicWebSocketPeer<Stream>::BasicWebSocketPeer(Stream stream, RequestHandler& ha
       grace_(ws_.get_executor()),
       hello_deadline_(ws_.get_executor()),
       frame_deadline_(ws_.get_executor()),
+      watch_(ws_.get_executor()),
       outbound_({limits.max_pending_events, limits.max_pending_bytes}) {
   signal_.expires_at(std::chrono::steady_clock::time_point::max());
   boost::system::error_code ec;
@@ -132,12 +133,15 @@ BasicWebSocketPeer<Stream>::BasicWebSocketPeer(Stream stream, RequestHandler& ha
   socket.set_option(tcp::no_delay(true), ec);
   // The peer's own timers bound it; the HTTP request's expiry must not end it later.
   beast::get_lowest_layer(ws_).expires_never();
-  // A client silent for frame_timeout_s is pinged; one that answers nothing then is closed.
+  // Beast's idle timeout stays off: watch() pings, and only between messages. (Beast's timer
+  // times out at once if it fires while the close frame is written, cutting the Goodbye off.)
   websocket::stream_base::timeout timeouts =
       websocket::stream_base::timeout::suggested(beast::role_type::server);
-  timeouts.idle_timeout = seconds(limits_.frame_timeout_s);
-  timeouts.keep_alive_pings = true;
+  timeouts.idle_timeout = websocket::stream_base::none();
+  timeouts.keep_alive_pings = false;
   ws_.set_option(timeouts);
+  // Called within the reader's read, which holds the peer.
+  ws_.control_callback([this](websocket::frame_type, beast::string_view) { heard_ = true; });
   ws_.read_message_max(limits_.max_frame_bytes);
   ws_.binary(true);
 }
@@ -222,6 +226,7 @@ void BasicWebSocketPeer<Stream>::close() {
   grace_.cancel();
   hello_deadline_.cancel();
   frame_deadline_.cancel();
+  watch_.cancel();
   handler_.closed(*this);
 }
 
@@ -243,6 +248,7 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::run(HttpRequest request) {
     co_return;
   }
   open_ = true;
+  watch();
   asio::co_spawn(
       ws_.get_executor(), [self] { return self->writer(); }, asio::detached);
   co_await reader();
@@ -255,17 +261,17 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::reader() {
   try {
     while (!closed_) {
       buffer.clear();
-      // Piece by piece, so that a message begun is bounded as a TCP wire frame is.
-      co_await ws_.async_read_some(buffer, 0, asio::use_awaitable);
-      if (!ws_.is_message_done()) {
-        frame_deadline_.expires_after(seconds(limits_.frame_timeout_s));
-        frame_deadline_.async_wait([self](boost::system::error_code ec) {
-          if (!ec) self->on_frame_timeout();
-        });
-        while (!ws_.is_message_done() && !closed_)
-          co_await ws_.async_read_some(buffer, 0, asio::use_awaitable);
-        frame_deadline_.cancel();
-      }
+      // Piece by piece (a limit of 0 is none: each read ends with the payload bytes at hand),
+      // so that a message begun is bounded as a TCP wire frame is. A read ends with payload
+      // only: a header alone is seen by watch().
+      do {
+        co_await ws_.async_read_some(buffer, 0, asio::use_awaitable);
+        heard_ = true;
+        if (!ws_.is_message_done()) note_message_begun();
+      } while (!ws_.is_message_done() && !closed_);
+      ++messages_read_;
+      message_timed_ = false;
+      frame_deadline_.cancel();
       // After a Goodbye nothing more is handled; the reads go on to receive the close frame.
       if (closing_ || closed_) continue;
       if (ws_.got_text()) {
@@ -295,8 +301,48 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::reader() {
 }
 
 template <typename Stream>
-void BasicWebSocketPeer<Stream>::on_frame_timeout() {
+void BasicWebSocketPeer<Stream>::note_message_begun() {
+  if (message_timed_ || closed_ || closing_) return;
+  message_timed_ = true;
+  auto self = this->shared_from_this();
+  const std::uint64_t message = messages_read_;
+  frame_deadline_.expires_after(seconds(limits_.frame_timeout_s));
+  frame_deadline_.async_wait([self, message](boost::system::error_code ec) {
+    if (!ec) self->on_frame_timeout(message);
+  });
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::watch() {
   if (closed_ || closing_) return;
+  auto self = this->shared_from_this();
+  if (!ws_.is_message_done()) {
+    // Within a message: the frame deadline bounds it (Beast may hold its header alone).
+    note_message_begun();
+    silent_watches_ = 0;
+  } else if (heard_) {
+    silent_watches_ = 0;
+  } else if (++silent_watches_ >= 8) {
+    spdlog::info("web session {} ({}): silent for {} s, a ping unanswered: closing", id_, name_,
+                 2 * limits_.frame_timeout_s);
+    close();
+    return;
+  } else if (silent_watches_ >= 4 && !pinging_) {
+    // Silent for frame_timeout_s: a live client answers a ping.
+    pinging_ = true;
+    ws_.async_ping({}, [self](boost::system::error_code) { self->pinging_ = false; });
+  }
+  heard_ = false;
+  watch_.expires_after(seconds(limits_.frame_timeout_s / 4));
+  watch_.async_wait([self](boost::system::error_code ec) {
+    if (!ec) self->watch();
+  });
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::on_frame_timeout(std::uint64_t message) {
+  // A deadline that had fired as its message ended is not the next message's.
+  if (closed_ || closing_ || message != messages_read_) return;
   spdlog::info("web session {} ({}): a message left half-sent, closing", id_, name_);
   say_goodbye(make_error(v1::MALFORMED_FRAME, "a WebSocket message was left half-sent for " +
                                                   std::to_string(limits_.frame_timeout_s) +
@@ -345,6 +391,13 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::writer() {
         if (closing_) {
           // The Goodbye is written: the close frame follows it, then the socket goes.
           co_await ws_.async_close(close_code_, asio::redirect_error(asio::use_awaitable, ec));
+          if constexpr (std::is_same_v<Stream, TlsWebStream>) {
+            // The client ended its TLS (close_notify) with no close frame Beast could read (it
+            // went into a half-sent message's payload): end ours too, or it sees a truncation.
+            if (ec == asio::error::eof)
+              co_await ws_.next_layer().async_shutdown(
+                  asio::redirect_error(asio::use_awaitable, ec));
+          }
           close();
           break;
         }

@@ -11,11 +11,19 @@
 // OutboundQueue (responses and job events kept in order up to max_pending_events and
 // max_pending_bytes, telemetry conflated), a Hello due within hello_timeout_s, a Goodbye as the
 // last message, then a close frame. A message over max_frame_bytes is refused by Beast itself
-// (close code 1009), a text message with a Goodbye MALFORMED_FRAME and close code 1003. A message
-// begun (its first bytes read) must end within frame_timeout_s, as a TCP client's wire frame must,
-// else a Goodbye MALFORMED_FRAME and close code 1008; a client that sends nothing for
-// frame_timeout_s is pinged, and one that answers nothing (stuck inside a frame's header, say) is
-// closed.
+// (close code 1009), a text message with a Goodbye MALFORMED_FRAME and close code 1003.
+//
+// A message begun must end within frame_timeout_s, as a TCP client's wire frame must, else a
+// Goodbye MALFORMED_FRAME naming the key and close code 1008. Begun is Beast's
+// is_message_done() false: from its first frame's header on, whether or not any payload came
+// (a header alone is seen within frame_timeout_s / 4, the watch's period), across continuation
+// frames. Only a message whose frames so far are all empty and not final goes unseen (Beast
+// reports nothing then); it holds no data and is kept as an idle client is. After that Goodbye
+// the client's answers go into the half-sent payload, so the close ends by slow_client_grace_s.
+// Between messages a client silent for frame_timeout_s is pinged, and closed when silent for
+// twice that; within a message no ping is sent (a client stuck there would send its pong as
+// payload). The peer pings itself: Beast's idle timer, firing as the close frame went out,
+// closed the socket under the Goodbye.
 //
 // Both come plain (PlainWebStream) or over TLS (TlsWebStream: https and wss, the TCP port's
 // listen.tls certificate, the handshake within the HTTP request's timeout).
@@ -99,7 +107,11 @@ class BasicWebSocketPeer final : public Peer,
   void on_message(std::string_view body);
   void say_goodbye(const v1::Error& reason, boost::beast::websocket::close_code code);
   void reply(const v1::ServerMessage& m) { send(wire_frame_of(m)); }
-  void on_frame_timeout();
+  void on_frame_timeout(std::uint64_t message);
+  // Arms the frame deadline for the message in progress, once per message.
+  void note_message_begun();
+  // Every frame_timeout_s / 4: a message begun without a byte read yet, and the keep-alive.
+  void watch();
 
   boost::beast::websocket::stream<Stream> ws_;
   RequestHandler& handler_;
@@ -116,6 +128,12 @@ class BasicWebSocketPeer final : public Peer,
   boost::asio::steady_timer grace_;
   boost::asio::steady_timer hello_deadline_;
   boost::asio::steady_timer frame_deadline_;  // armed while a message is half read
+  boost::asio::steady_timer watch_;
+  std::uint64_t messages_read_ = 0;  // messages completed; the one in progress is the next
+  bool message_timed_ = false;       // frame_deadline_ is armed for message messages_read_
+  bool heard_ = false;               // anything read (a frame, a pong) since the last watch
+  int silent_watches_ = 0;           // watches in a row between messages with nothing heard
+  bool pinging_ = false;             // a ping is being written
   OutboundQueue outbound_;
 };
 
