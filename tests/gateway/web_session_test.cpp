@@ -351,7 +351,10 @@ constexpr unsigned char kFinalBinary = 0x82;
 constexpr unsigned char kFirstBinary = 0x02;  // FIN = 0: continuation frames follow
 constexpr unsigned char kFinalContinuation = 0x80;
 
-constexpr const char* kHalfSecondFrames = "limits: {frame_timeout_s: 0.5}\n";
+// The grace well past the clients' sleeps below: the Goodbye, then the close frame, are read
+// before the server ends the connection (a close reply after that would meet a reset).
+constexpr const char* kHalfSecondFrames =
+    "limits: {frame_timeout_s: 0.5, slow_client_grace_s: 4}\n";
 
 // After the Goodbye, the close frame (policy error, 1008) and nothing else.
 template <typename Client>
