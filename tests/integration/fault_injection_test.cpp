@@ -60,6 +60,9 @@ std::string mega_physics_config() {
          "faults: {injection: true}\n";
 }
 
+const v1::JobSpec kBallPickPlace =
+    pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL);
+
 // A gateway on a config the test writes to a file of its own.
 class FaultGateway : public ::testing::Test {
  protected:
@@ -158,12 +161,42 @@ class FaultGateway : public ::testing::Test {
     }
   }
 
+  /// On the started gateway: the ball's friction lowered to 0.02 in the carry fails the pick
+  /// OBJECT_DROPPED naming the ball, and telemetry says the same, measured (never predicted):
+  /// the ball is out of the gripper. Returns the client, subscribed.
+  std::unique_ptr<Client> expect_a_slip_in_the_carry_drops_the_ball(const std::string& name) {
+    auto c = connect(name);
+    c->subscribe(50);
+    auto r = c->submit(kBallPickPlace);
+    EXPECT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+    EXPECT_TRUE(wait_phase(*c, r.job_id(), "transfer"));
+    v1::InjectFault slip;
+    slip.set_kind(v1::FAULT_KIND_OBJECT_SLIP);
+    slip.set_object("ball");
+    slip.set_friction(0.02);
+    EXPECT_TRUE(inject(*c, slip).has_ack());
+    const v1::Job j = c->wait_job(r.job_id(), 60s);
+    EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED) << j.DebugString();
+    EXPECT_EQ(j.error().code(), v1::OBJECT_DROPPED) << j.error().message();
+    EXPECT_NE(j.error().message().find("ball"), std::string::npos) << j.error().message();
+    std::optional<v1::Telemetry> t;
+    for (int k = 0; k < 3; ++k) t = c->next_telemetry(1s);
+    EXPECT_TRUE(t);
+    bool ball_out = false;
+    const v1::Telemetry last = t.value_or(v1::Telemetry());
+    for (const auto& o : last.objects()) {
+      if (o.name() == "ball") {
+        EXPECT_FALSE(o.predicted()) << "the backend measures it";
+        ball_out = o.grasp() != v1::GRASP_STATE_HELD && o.grasp() != v1::GRASP_STATE_SLIPPING;
+      }
+    }
+    EXPECT_TRUE(ball_out);
+    return c;
+  }
+
   std::filesystem::path config_;
   std::unique_ptr<GatewayProcess> gateway_;
 };
-
-const v1::JobSpec kBallPickPlace =
-    pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL);
 
 // --- The twin ---------------------------------------------------------------------------------
 
@@ -293,33 +326,8 @@ TEST_F(FaultGateway, AStallLastsUntilClearThenTheSameJobSucceeds) {
 
 TEST_F(FaultGateway, ABallWhoseFrictionIsLoweredDuringTheCarryIsDropped) {
   start(twin_config());
-  auto c = connect("slip");
-  c->subscribe(50);
-  auto r = c->submit(kBallPickPlace);
-  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
-  ASSERT_TRUE(wait_phase(*c, r.job_id(), "transfer"));
-  v1::InjectFault slip;
-  slip.set_kind(v1::FAULT_KIND_OBJECT_SLIP);
-  slip.set_object("ball");
-  slip.set_friction(0.02);
-  ASSERT_TRUE(inject(*c, slip).has_ack());
-  const v1::Job j = c->wait_job(r.job_id(), 30s);
-  ASSERT_EQ(j.state(), v1::JOB_STATE_FAILED) << j.DebugString();
-  EXPECT_EQ(j.error().code(), v1::OBJECT_DROPPED) << j.error().message();
-  EXPECT_NE(j.error().message().find("ball"), std::string::npos) << j.error().message();
-  // Telemetry says the same: the ball is out of the gripper.
-  std::optional<v1::Telemetry> t;
-  for (int k = 0; k < 3; ++k) t = c->next_telemetry(1s);
-  ASSERT_TRUE(t);
-  bool ball_out = false;
-  for (const auto& o : t->objects()) {
-    if (o.name() == "ball")
-      ball_out = o.grasp() != v1::GRASP_STATE_HELD && o.grasp() != v1::GRASP_STATE_SLIPPING;
-  }
-  EXPECT_TRUE(ball_out);
+  expect_a_slip_in_the_carry_drops_the_ball("slip");
 }
-
-// --- The firmware in simavr ---------------------------------------------------------------------
 
 TEST_F(FaultGateway, OnTheEmulatorOnlyLinkFaultsAreMadeAndAStallIsRefusedNamingTheTwin) {
   start(mega_sim_config());
@@ -447,32 +455,7 @@ TEST_F(FaultGateway, WithTheFirmwareInTheLoopAStalledServoFailsTheJobNamingItAnd
 
 TEST_F(FaultGateway, WithTheFirmwareInTheLoopABallWhoseFrictionIsLoweredDuringTheCarryIsDropped) {
   start(mega_physics_config());
-  auto c = connect("physics-slip");
-  c->subscribe(50);
-  auto r = c->submit(kBallPickPlace);
-  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
-  ASSERT_TRUE(wait_phase(*c, r.job_id(), "transfer"));
-  v1::InjectFault slip;
-  slip.set_kind(v1::FAULT_KIND_OBJECT_SLIP);
-  slip.set_object("ball");
-  slip.set_friction(0.02);
-  ASSERT_TRUE(inject(*c, slip).has_ack());
-  const v1::Job j = c->wait_job(r.job_id(), 60s);
-  ASSERT_EQ(j.state(), v1::JOB_STATE_FAILED) << j.DebugString();
-  EXPECT_EQ(j.error().code(), v1::OBJECT_DROPPED) << j.error().message();
-  EXPECT_NE(j.error().message().find("ball"), std::string::npos) << j.error().message();
-  // Telemetry says the same, measured by the twin behind the firmware: the ball is out.
-  std::optional<v1::Telemetry> t;
-  for (int k = 0; k < 3; ++k) t = c->next_telemetry(1s);
-  ASSERT_TRUE(t);
-  bool ball_out = false;
-  for (const auto& o : t->objects()) {
-    if (o.name() == "ball") {
-      EXPECT_FALSE(o.predicted()) << "the emulator's twin measures it";
-      ball_out = o.grasp() != v1::GRASP_STATE_HELD && o.grasp() != v1::GRASP_STATE_SLIPPING;
-    }
-  }
-  EXPECT_TRUE(ball_out);
+  std::unique_ptr<Client> c = expect_a_slip_in_the_carry_drops_the_ball("physics-slip");
   expect_arm_holds(*c, 0.06, 1.0);
   ASSERT_TRUE(inject(*c, clear()).has_ack());
 }
