@@ -1,8 +1,8 @@
 // The 3D view: the table (z = 0, z up, the API's world frame), the arm built from the URDF's
 // links and joint frames, and the scene's objects where telemetry puts them. Units inside are
 // metres (the URDF's); the API's millimetres are divided by 1000 on the way in.
-import * as THREE from 'three';
-import {OrbitControls} from 'three/addons/OrbitControls.js';
+import * as THREE from '../vendor/three/three.module.js';
+import {OrbitControls} from '../vendor/three/addons/OrbitControls.js';
 
 import {jointPositionsFromServo} from './urdf.js';
 
