@@ -32,12 +32,13 @@ def screenshot_dir():
 
 
 def check_vendor():
-    api_json = WEB_ROOT / "vendor" / "api.json"
+    """web/vendor/api.js: the API's static coders, made by scripts/web-deps from api.proto."""
+    api_js = WEB_ROOT / "vendor" / "api.js"
     proto = REPO / "proto" / "braccio" / "v1" / "api.proto"
-    if not api_json.exists():
-        pytest.fail(f"{api_json} is missing: run scripts/web-deps (scripts/install-deps runs it)")
-    if api_json.stat().st_mtime < proto.stat().st_mtime:
-        pytest.fail(f"{api_json} is older than {proto}: run scripts/web-deps to remake it")
+    if not api_js.exists():
+        pytest.fail(f"{api_js} is missing: run scripts/web-deps (scripts/install-deps runs it)")
+    if api_js.stat().st_mtime < proto.stat().st_mtime:
+        pytest.fail(f"{api_js} is older than {proto}: run scripts/web-deps to remake it")
 
 
 def gateway_config(tmp_path, base):

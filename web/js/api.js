@@ -1,18 +1,21 @@
 // The gateway's API over its WebSocket (/api): one braccio.v1.ClientMessage or ServerMessage
-// per binary WebSocket message, the same messages as the TCP API. The types come from
-// vendor/api.json, made by scripts/web-deps from proto/braccio/v1/api.proto (the one source);
-// protobuf.js's light build (vendor/protobuf/protobuf.min.js, a classic script) decodes them.
+// per binary WebSocket message, the same messages as the TCP API. The types are static code,
+// vendor/api.js, made by scripts/web-deps with protobufjs-cli's pbjs from
+// proto/braccio/v1/api.proto (the one source), on protobuf.js's minimal runtime: no eval, which
+// the page's Content-Security-Policy refuses (protobuf.js's reflection makes its coders with it).
 
 const PROTOCOL_VERSION = 1;  // Hello.protocol_version: the version of api.proto this page speaks
 
 export async function loadApiTypes() {
-  const response = await fetch('vendor/api.json');
-  if (!response.ok)
-    throw new Error(`vendor/api.json: ${response.status} (run scripts/web-deps to make it)`);
-  const root = globalThis.protobuf.Root.fromJSON(await response.json());
+  let api;
+  try {
+    api = await import('../vendor/api.js');
+  } catch (e) {
+    throw new Error(`vendor/api.js: ${e.message} (run scripts/web-deps to make it)`);
+  }
   return {
-    ClientMessage: root.lookupType('braccio.v1.ClientMessage'),
-    ServerMessage: root.lookupType('braccio.v1.ServerMessage'),
+    ClientMessage: api.braccio.v1.ClientMessage,
+    ServerMessage: api.braccio.v1.ServerMessage,
   };
 }
 
