@@ -1,6 +1,10 @@
 """The dashboard's browser tests: a real braccio-gateway on the twin with its web port, and
 Debian's headless Chromium driven by chromedriver (python3-selenium).
 
+The gateway serves the page under SECURITY_HEADERS (a Content-Security-Policy among them);
+open_dashboard (test_dashboard.py) checks that the page carries them and runs under them with
+no violation.
+
 Environment (set by CTest, tests/web/CMakeLists.txt):
   BRACCIO_GATEWAY          the braccio-gateway executable
   BRACCIO_SCREENSHOT_DIR   where screenshots go (a CI artifact), default ./screenshots
@@ -23,6 +27,33 @@ WEB_ROOT = REPO / "web"
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
 WINDOW = (1400, 1000)
+
+# What the gateway's web port sends on every HTTP response (gateway/server, web_session): the
+# page may load only what its own origin serves (no inline script or style, no eval), may not
+# be framed, and leaks no referrer.
+CSP = (
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; connect-src 'self'; "
+    "object-src 'none'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+)
+SECURITY_HEADERS = {
+    "content-security-policy": CSP,
+    "x-frame-options": "DENY",
+    "x-content-type-options": "nosniff",
+    "referrer-policy": "no-referrer",
+    "cross-origin-opener-policy": "same-origin",
+    "cross-origin-resource-policy": "same-origin",
+}
+
+
+def csp_directives(policy):
+    """A policy as {directive: [sources]}: equal policies compare equal whatever the order of
+    their directives and the spaces between them."""
+    directives = {}
+    for directive in policy.split(";"):
+        if directive.strip():
+            name, *sources = directive.split()
+            directives[name.lower()] = sources
+    return directives
 
 
 def screenshot_dir():

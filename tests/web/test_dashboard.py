@@ -1,7 +1,8 @@
 """The dashboard in a real browser against a real gateway on the twin: it draws the arm where
 the telemetry puts it, a pick and place clicked on the table succeeds and the ball is drawn at
 its place point, the E-STOP button stops a running job, and a second page sees the first
-page's job live. Screenshots go to BRACCIO_SCREENSHOT_DIR."""
+page's job live. Each page is checked to run under the gateway's Content-Security-Policy with no
+violation (open_dashboard). Screenshots go to BRACCIO_SCREENSHOT_DIR."""
 
 import io
 import math
@@ -13,7 +14,7 @@ from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 
 from arm_geometry import Arm, any_pixel, colour_near, project
-from conftest import ASSETS, screenshot_dir
+from conftest import ASSETS, SECURITY_HEADERS, csp_directives, screenshot_dir
 
 ARM_COLOUR = 0xE8730C  # web/js/scene.js ARM_COLOUR
 ARM = Arm(ASSETS / "braccio.urdf")
@@ -31,8 +32,23 @@ def wait_js(driver, expression, what, timeout=30.0, args=()):
         time.sleep(0.05)
 
 
+# Run in each new document before its own scripts: records the Content-Security-Policy
+# violations its events report (an eval refused inside a try, too, which the console may not).
+CSP_WATCH = """
+if (!window.cspViolations) {
+  window.cspViolations = [];
+  document.addEventListener('securitypolicyviolation', (e) => window.cspViolations.push(
+      `${e.violatedDirective} refused ${e.blockedURI || 'inline'} at ${e.sourceFile}:${e.lineNumber}`));
+}
+"""
+
+
 def open_dashboard(driver, url):
-    driver.get(url)
+    watch = driver.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": CSP_WATCH})
+    try:
+        driver.get(url)
+    finally:
+        driver.execute_cdp_cmd("Page.removeScriptToEvaluateOnNewDocument", {"identifier": watch["identifier"]})
     wait_js(
         driver,
         "document.body.dataset.state === 'connected' && window.dashboard?.state.telemetry",
@@ -49,9 +65,51 @@ def open_dashboard(driver, url):
             "return Math.abs(v.width - 2 - c.width) < 1 && Math.abs(v.height - 2 - c.height) < 1 && [c.width, c.height];"
         )
         if now and now == last:
-            return
+            break
         last = now
-    raise AssertionError(f"the 3D view's size did not settle: {last}")
+    else:
+        raise AssertionError(f"the 3D view's size did not settle: {last}")
+    check_under_the_csp(driver)
+
+
+def check_under_the_csp(driver):
+    """The page, loaded and connected, came with the gateway's security headers and runs under
+    its Content-Security-Policy with nothing refused: no violation reported, none in the console."""
+    console = driver.get_log("browser")
+    refused = [
+        e["message"]
+        for e in console
+        if e.get("source") == "security" or "Content Security Policy" in e["message"] or "Refused to" in e["message"]
+    ]
+    violations = driver.execute_script("return window.cspViolations;")
+    assert violations == [] and refused == [], f"the page broke its Content-Security-Policy: {violations} {refused}"
+    # The headers of the page's response, as the page's origin sees them.
+    headers = driver.execute_async_script(
+        "const done = arguments[arguments.length - 1];"
+        "fetch(location.href, {cache: 'no-store'})"
+        "  .then((r) => done(Object.fromEntries(arguments[0].map((h) => [h, r.headers.get(h)]))))"
+        "  .catch((e) => done({error: String(e)}));",
+        list(SECURITY_HEADERS),
+    )
+    for name, value in SECURITY_HEADERS.items():
+        got = headers.get(name)
+        if name == "content-security-policy":
+            assert got and csp_directives(got) == csp_directives(value), f"{name}: {got!r}, not {value!r}"
+        else:
+            assert got and got.lower() == value.lower(), f"{name}: {got!r}, not {value!r}"
+    # And the browser holds this document to it: an inline script and a style attribute added
+    # are refused (the test's own scripts may eval: DevTools' evaluations are exempt).
+    ran = driver.execute_script(
+        "const s = document.createElement('script'); s.textContent = 'window.inlineScriptRan = true;';"
+        "document.head.append(s); s.remove();"
+        "const i = document.createElement('i'); i.setAttribute('style', 'color: rgb(1, 2, 3)');"
+        "document.body.append(i); const styled = getComputedStyle(i).color === 'rgb(1, 2, 3)'; i.remove();"
+        "return {script: window.inlineScriptRan === true, style: styled};"
+    )
+    assert ran == {"script": False, "style": False}, f"the page is not under its policy: {ran}"
+    reported = wait_js(driver, "window.cspViolations.length >= 2 && window.cspViolations", "the refusals reported", 5)
+    assert [v.split()[0] for v in reported] == ["script-src-elem", "style-src-attr"], reported
+    driver.get_log("browser")  # the refusals' messages, not to be taken for the next page's
 
 
 def rendered(driver):
