@@ -3,17 +3,20 @@ Debian's headless Chromium driven by chromedriver (python3-selenium).
 
 The gateway serves the page under SECURITY_HEADERS (a Content-Security-Policy among them);
 open_dashboard (test_dashboard.py) checks that the page carries them and runs under them with
-no violation.
+no violation. other_origin: a second local web server, another site's page in the browser.
 
 Environment (set by CTest, tests/web/CMakeLists.txt):
   BRACCIO_GATEWAY          the braccio-gateway executable
   BRACCIO_SCREENSHOT_DIR   where screenshots go (a CI artifact), default ./screenshots
 """
 
+import http.server
 import os
 import signal
 import subprocess
+import threading
 import time
+import urllib.parse
 from pathlib import Path
 
 import pytest
@@ -134,6 +137,58 @@ def start_gateway(tmp_path):
     yield start
     for g in started:
         g.stop()
+
+
+class OtherOrigin:
+    """Another site: a plain HTTP server on 127.0.0.1 at a port of its own (so another origin than
+    the gateway's web port), with no security headers. It serves .pages ({"/path": text}, .html
+    as HTML, the rest as JavaScript) and web/vendor/'s scripts, as a page copying the
+    dashboard's would. Its address: .url."""
+
+    def __init__(self):
+        self.pages = {}
+        pages = self.pages
+        vendor = (WEB_ROOT / "vendor").resolve()
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def do_GET(self):
+                path = urllib.parse.urlsplit(self.path).path
+                if path in pages:
+                    body = pages[path].encode()
+                elif path.startswith("/vendor/") and path.endswith(".js"):
+                    file = (WEB_ROOT / path.lstrip("/")).resolve()
+                    if not file.is_relative_to(vendor) or not file.is_file():
+                        return self.send_error(404)
+                    body = file.read_bytes()
+                else:
+                    return self.send_error(404)
+                html = path.endswith(".html")
+                self.send_response(200)
+                self.send_header("Content-Type", f"text/{'html' if html else 'javascript'}; charset=utf-8")
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
+
+            def log_message(self, *args):
+                pass
+
+        self.server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.server.server_address[1]}/"
+        self.thread = threading.Thread(target=self.server.serve_forever, daemon=True)
+        self.thread.start()
+
+    def stop(self):
+        self.server.shutdown()
+        self.server.server_close()
+        self.thread.join()
+
+
+@pytest.fixture
+def other_origin():
+    """OtherOrigin, stopped after the test."""
+    site = OtherOrigin()
+    yield site
+    site.stop()
 
 
 @pytest.fixture(scope="session")
