@@ -10,6 +10,7 @@
 #include <array>
 #include <boost/asio.hpp>
 #include <boost/asio/ssl.hpp>
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
@@ -165,6 +166,66 @@ TEST(Tls, APlainClientIsToldThePortSpeaksTlsAndTheServerGoesOn) {
   asio::write(good.stream, asio::buffer(encode_wire_frame(hello())));
   const std::optional<v1::ServerMessage> welcome = read_message(good.stream);
   EXPECT_TRUE(welcome && welcome->has_welcome());
+}
+
+// The TLS handshake, then Hello and its Welcome.
+void handshake_and_hello(TlsClient& c) {
+  boost::system::error_code ec;
+  c.stream.handshake(ssl::stream_base::client, ec);
+  ASSERT_FALSE(ec) << ec.message();
+  asio::write(c.stream, asio::buffer(encode_wire_frame(hello())));
+  const std::optional<v1::ServerMessage> welcome = read_message(c.stream);
+  ASSERT_TRUE(welcome && welcome->has_welcome());
+}
+
+// A welcomed client that sends the first bytes of a TLS record and no more holds no slot for
+// ever: the record is bounded by frame_timeout_s as a half-sent frame is.
+TEST(Tls, ATlsRecordLeftHalfSentIsClosedWithinTheFrameTimeout) {
+  Certificates certs;
+  ASSERT_TRUE(certs.ok());
+  Config config = tls_config(certs);
+  config.limits.frame_timeout_s = 0.4;
+  TlsGateway g(config);
+  TlsClient c(g.port(), certs.file("ca.pem"), "localhost");
+  ASSERT_NO_FATAL_FAILURE(handshake_and_hello(c));
+  // An application-data record's header announcing 256 bytes, then 10 of them, past TLS.
+  const std::string half(
+      "\x17\x03\x03\x01\x00"
+      "0123456789",
+      15);
+  const auto sent = std::chrono::steady_clock::now();
+  asio::write(c.stream.next_layer(), asio::buffer(half));
+  std::optional<v1::ServerMessage> m;
+  while ((m = read_message(c.stream)) && !m->has_goodbye()) {
+  }
+  const auto took = std::chrono::steady_clock::now() - sent;
+  ASSERT_TRUE(m) << "closed without a Goodbye";
+  EXPECT_EQ(m->goodbye().reason().code(), v1::MALFORMED_FRAME) << m->DebugString();
+  EXPECT_NE(m->goodbye().reason().message().find("limits.frame_timeout_s"), std::string::npos);
+  EXPECT_GE(took, std::chrono::milliseconds(350));
+  EXPECT_LT(took, std::chrono::seconds(3)) << "the bound is frame_timeout_s and a watch period";
+  for (int i = 0; i < 100 && g.sessions() > 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_EQ(g.sessions(), 0u) << "the connection's slot came back";
+}
+
+// A welcomed client that stays silent between records is no half-sent record: kept.
+TEST(Tls, AnIdleTlsClientOutlivesTheFrameTimeout) {
+  Certificates certs;
+  ASSERT_TRUE(certs.ok());
+  Config config = tls_config(certs);
+  config.limits.frame_timeout_s = 0.2;
+  TlsGateway g(config);
+  TlsClient c(g.port(), certs.file("ca.pem"), "localhost");
+  ASSERT_NO_FATAL_FAILURE(handshake_and_hello(c));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  v1::ClientMessage ping;
+  ping.set_request_id(2);
+  ping.mutable_ping()->set_payload("still here");
+  asio::write(c.stream, asio::buffer(encode_wire_frame(ping)));
+  const std::optional<v1::ServerMessage> pong = read_message(c.stream);
+  ASSERT_TRUE(pong) << "closed while idle";
+  EXPECT_TRUE(pong->has_pong()) << pong->DebugString();
 }
 
 TEST(Tls, ACertificateOrKeyThatCannotBeLoadedIsRefusedNamingTheKey) {

@@ -23,6 +23,7 @@ TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_
       signal_(socket_.get_executor()),
       grace_(socket_.get_executor()),
       deadline_(socket_.get_executor()),
+      tls_watch_(socket_.get_executor()),
       outbound_({limits.max_pending_events, limits.max_pending_bytes}) {
   signal_.expires_at(std::chrono::steady_clock::time_point::max());
   boost::system::error_code ec;
@@ -58,9 +59,10 @@ void TcpSession::set_welcomed(const std::string& client_name) {
 
 void TcpSession::update_deadline(bool mid_frame) {
   using clock = std::chrono::steady_clock;
-  const Deadline want = !welcomed_  ? Deadline::kHello
-                        : mid_frame ? Deadline::kFrame
-                                    : Deadline::kNone;
+  mid_frame_ = mid_frame;
+  const Deadline want = !welcomed_                 ? Deadline::kHello
+                        : mid_frame || mid_record_ ? Deadline::kFrame
+                                                   : Deadline::kNone;
   if (want == deadline_kind_) return;  // the usual case: no timer work per read
   deadline_kind_ = want;
   if (want == Deadline::kNone) {
@@ -78,11 +80,27 @@ void TcpSession::update_deadline(bool mid_frame) {
   });
 }
 
+void TcpSession::watch_tls_record() {
+  if (closed_ || closing_) return;
+  if (SSL_has_pending(tls_->native_handle()) == 1 && !mid_record_) {
+    mid_record_ = true;
+    update_deadline(mid_frame_);
+  }
+  auto self = shared_from_this();
+  tls_watch_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(limits_.frame_timeout_s / 4)));
+  tls_watch_.async_wait([self](boost::system::error_code ec) {
+    if (!ec) self->watch_tls_record();
+  });
+}
+
 void TcpSession::on_deadline() {
   if (closed_ || closing_) return;
   const bool hello = deadline_kind_ == Deadline::kHello;
   spdlog::info("session {} ({}): {}, closing", id_, name_,
-               hello ? "no Hello in time" : "a frame left half-sent");
+               hello                        ? "no Hello in time"
+               : mid_record_ && !mid_frame_ ? "a TLS record left half-sent"
+                                            : "a frame left half-sent");
   goodbye(hello ? make_error(v1::HELLO_REQUIRED,
                              "no Hello within " + std::to_string(limits_.hello_timeout_s) +
                                  " s of connecting (limits.hello_timeout_s): the connection is "
@@ -152,6 +170,7 @@ void TcpSession::close() {
   grace_.cancel();
   deadline_kind_ = Deadline::kNone;
   deadline_.cancel();
+  tls_watch_.cancel();
   handler_.closed(*this);
 }
 
@@ -208,6 +227,7 @@ asio::awaitable<bool> TcpSession::handshake() {
   auto self = shared_from_this();
   asio::co_spawn(
       socket_.get_executor(), [self] { return self->writer(); }, asio::detached);
+  watch_tls_record();
   co_return true;
 }
 
@@ -222,6 +242,7 @@ asio::awaitable<void> TcpSession::reader() {
           tls_ ? co_await tls_->async_read_some(asio::buffer(buffer), asio::use_awaitable)
                : co_await socket_.async_read_some(asio::buffer(buffer), asio::use_awaitable);
       std::string_view data(buffer.data(), n);
+      mid_record_ = false;  // a record ended: its plaintext is here
       while (!data.empty() && !closed_ && !closing_) {
         const WireFrameDecoder::Status st = decoder.next(data);
         if (st == WireFrameDecoder::Status::kNeedMore) {

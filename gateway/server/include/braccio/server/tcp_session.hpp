@@ -12,7 +12,10 @@
 //
 // With a TLS context (listen.tls) the session first completes a TLS handshake, within the
 // Hello's deadline, and every byte goes through it. A client that opens with anything but a
-// TLS handshake record is told so in a plain-text Goodbye and closed.
+// TLS handshake record is told so in a plain-text Goodbye and closed. A TLS record begun and
+// left unfinished (its bytes reach OpenSSL, no plaintext reaches the session) is bounded by
+// frame_timeout_s as a half-sent frame is: a watch every frame_timeout_s / 4 asks OpenSSL
+// whether it holds part of a record (SSL_has_pending).
 
 // <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
 // awaitable.hpp uses std::exchange without including it.
@@ -68,6 +71,8 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
   /// (Re)arms the one deadline that applies now: the Hello's, or the half-read frame's.
   void update_deadline(bool mid_frame);
   void on_deadline();
+  /// Over TLS, every frame_timeout_s / 4: a record begun arms the frame deadline.
+  void watch_tls_record();
   void reply(const v1::ServerMessage& m) { send(wire_frame_of(m)); }
 
   boost::asio::ip::tcp::socket socket_;
@@ -84,6 +89,9 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
   boost::asio::steady_timer signal_;
   boost::asio::steady_timer grace_;
   boost::asio::steady_timer deadline_;
+  boost::asio::steady_timer tls_watch_;
+  bool mid_frame_ = false;   // the wire frame decoder holds part of a frame
+  bool mid_record_ = false;  // OpenSSL holds part of a record (seen by watch_tls_record)
   enum class Deadline { kNone, kHello, kFrame } deadline_kind_ = Deadline::kNone;
   std::chrono::steady_clock::time_point hello_by_;
   OutboundQueue outbound_;
