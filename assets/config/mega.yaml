@@ -5,8 +5,13 @@
 listen:
   address: 127.0.0.1     # loopback only; 0.0.0.0 to serve the network
   port: 7447             # 0 = any free port (braccio-gateway prints the one it bound)
+# A real arm hurts what it hits: this gateway starts only with a token (or auth.open: true).
+# Make one and its hash, then put the hash here and the token in the clients' BRACCIO_TOKEN_FILE:
+#   openssl rand -hex 32 > ~/.braccio-token && chmod 600 ~/.braccio-token
+#   build/default/gateway/braccio-gateway --hash-token < ~/.braccio-token
 auth:
-  token: ""              # empty: Hello needs no token
+  tokens: []             # [{name: lab, role: admin, sha256: <64 hex digits>}]
+  open: false            # true: no token, every local user, process and web page may move the arm
 log:
   level: warn
 arm:

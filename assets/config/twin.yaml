@@ -36,3 +36,7 @@ web:
   enabled: true
   address: 127.0.0.1     # loopback only; 0.0.0.0 to serve the network
   port: 0                # 0 = any free port, printed as "web listening on ADDRESS:PORT"; 7448 for a fixed one
+  # Only the gateway's own page may open /api (its Origin), and only under localhost or an IP
+  # address (its Host: no DNS rebinding). To serve it under a name or embed it elsewhere:
+  # allowed_hosts: [braccio.lab.example]            # names the page is reached by ("name:port" for one port)
+  # allowed_origins: [https://dash.lab.example]     # other sites' pages that may use the API

@@ -8,6 +8,7 @@ braccio_room(server
     src/hub.cpp
     src/outbound_queue.cpp
     src/tcp_session.cpp
+    src/web_access.cpp
     src/web_session.cpp
     src/dispatcher.cpp
     src/telemetry.cpp

@@ -1,5 +1,6 @@
 # The gateway's rooms, one suite per concept.
 find_package(SQLite3 REQUIRED)  # the journal's tests read its file directly too
+find_package(spdlog REQUIRED)  # auth_test reads what the gateway logs
 braccio_add_test(gateway_test
   SOURCES
     wire_frame_test.cpp
@@ -25,7 +26,7 @@ braccio_add_test(web_session_test
 # Roles, tokens and the brake on guessing, against a real Server on real sockets.
 braccio_add_test(auth_test
   SOURCES auth_test.cpp
-  LIBS braccio::backends braccio::server)
+  LIBS braccio::backends braccio::server spdlog::spdlog)
 
 # TLS on the TCP port (listen.tls), with certificates made by the openssl command line.
 braccio_add_test(tls_test

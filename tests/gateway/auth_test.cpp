@@ -7,13 +7,18 @@
 #include <sys/socket.h>
 #include <sys/time.h>
 
+#include <spdlog/sinks/ringbuffer_sink.h>
+#include <spdlog/spdlog.h>
+
 #include <boost/asio.hpp>
 #include <chrono>
 #include <deque>
+#include <filesystem>
 #include <memory>
 #include <optional>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "braccio/api/wire_frame.hpp"
 #include "braccio/server/config.hpp"
@@ -70,9 +75,9 @@ class Gateway {
 // One raw TCP client: whole messages in, whole messages out; a read gives up after 5 s.
 class Connection {
  public:
-  explicit Connection(std::uint16_t port) : socket_(io_) {
+  explicit Connection(std::uint16_t port, long read_timeout_s = 5) : socket_(io_) {
     socket_.connect(tcp::endpoint(asio::ip::address_v4::loopback(), port));
-    timeval tv{5, 0};
+    timeval tv{read_timeout_s, 0};
     setsockopt(socket_.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
   }
 
@@ -199,25 +204,47 @@ TEST(HelloThrottle, TheDelayDoublesPerFailureUpToItsBoundAndIsForgotten) {
   EXPECT_EQ(t.admit_at("10.0.0.1", t0), t0) << "no failure yet: at once";
   t.failed("10.0.0.1", t0);
   EXPECT_EQ(t.admit_at("10.0.0.1", t0), t0 + 100ms);
-  // Another Hello from it meanwhile waits its own turn after that one.
-  EXPECT_EQ(t.admit_at("10.0.0.1", t0), t0 + 200ms);
+  // Another Hello from it meanwhile is checked at the same turn, never behind that one.
+  EXPECT_EQ(t.admit_at("10.0.0.1", t0), t0 + 100ms);
   EXPECT_EQ(t.admit_at("10.0.0.2", t0), t0) << "another address is not slowed";
   t.failed("10.0.0.1", t0 + 200ms);
   t.failed("10.0.0.1", t0 + 200ms);
   t.failed("10.0.0.1", t0 + 200ms);  // four failures: 800 ms, bounded to 400
   EXPECT_EQ(t.admit_at("10.0.0.1", t0 + 200ms), t0 + 600ms);
   EXPECT_EQ(t.admit_at("10.0.0.1", t0 + 1h), t0 + 1h) << "forgotten after forget_after";
+  t.failed("10.0.0.3", t0);
+  t.succeeded("10.0.0.3");
+  EXPECT_EQ(t.admit_at("10.0.0.3", t0), t0) << "the right token clears the address";
 }
 
-TEST(HelloThrottle, AddressesRememberedAreBounded) {
+// The jam the issue found: each held Hello booked a turn further out, and a connection that
+// closed kept its booking, so 100 wrong-and-close Hellos held the right token for 800 s.
+TEST(HelloThrottle, HellosAskingForATurnBookNothingSoTheRightTokenWaitsAtMostTheMaximum) {
+  HelloThrottle t;  // 250 ms doubling to 8 s
+  const auto t0 = HelloThrottle::Clock::time_point{} + 1h;
+  for (int i = 0; i < 6; ++i) t.failed("10.0.0.1", t0);
+  for (int i = 0; i < 100; ++i) EXPECT_EQ(t.admit_at("10.0.0.1", t0 + 10ms), t0 + 8s);
+  EXPECT_EQ(t.admit_at("10.0.0.1", t0 + 10ms), t0 + 8s);
+  EXPECT_EQ(t.admit_at("10.0.0.1", t0 + 9s), t0 + 9s);
+}
+
+TEST(HelloThrottle, AFullTableForgetsTheAddressWithTheOldestFailure) {
   HelloThrottle::Options o;
   o.max_addresses = 3;
   HelloThrottle t(o);
-  const auto now = HelloThrottle::Clock::now();
-  for (int i = 0; i < 100; ++i) t.failed("10.0.0." + std::to_string(i), now);
-  EXPECT_LE(t.addresses(), 4u);
-  // Those not remembered share one record: a new address is slowed as one of them.
-  EXPECT_GT(t.admit_at("10.0.1.1", now), now);
+  const auto t0 = HelloThrottle::Clock::time_point{} + 1h;
+  for (int i = 0; i < 100; ++i) t.failed("10.0.0." + std::to_string(i), t0 + i * 1ms);
+  EXPECT_EQ(t.addresses(), 3u);
+  const auto now = t0 + 100ms;
+  EXPECT_GT(t.admit_at("10.0.0.99", now), now) << "the newest are remembered";
+  EXPECT_GT(t.admit_at("10.0.0.97", now), now);
+  EXPECT_EQ(t.admit_at("10.0.0.96", now), now) << "the oldest were forgotten";
+  EXPECT_EQ(t.admit_at("10.0.1.1", now), now) << "a new address shares nobody's back-off";
+  // A failure again moves an address to the newest: 97 stays when another comes.
+  t.failed("10.0.0.97", now);
+  t.failed("10.0.0.200", now);
+  EXPECT_GT(t.admit_at("10.0.0.97", now), now);
+  EXPECT_EQ(t.admit_at("10.0.0.98", now), now);
 }
 
 TEST(Auth, HostOfAnAddressDropsThePort) {
@@ -408,6 +435,82 @@ TEST(AuthServer, WrongTokensFromOneAddressAreAnsweredEverMoreSlowlyWithoutStalli
   const std::optional<v1::ServerMessage> pong = c.read();
   ASSERT_TRUE(pong && pong->has_pong());
   EXPECT_EQ(pong->request_id(), 2u);
+}
+
+// 6 wrong guesses, then 100 connections that send a wrong Hello and close at once: the right
+// token from the same address is welcomed within the back-off's maximum (8 s), not after the
+// 800 s of bookings the throttle used to keep for them.
+TEST(AuthServer, WrongAndClosedHellosDoNotHoldTheRightTokenPastTheMaximumBackOff) {
+  Gateway g(config_with_tokens());
+  std::vector<std::unique_ptr<Connection>> guesses;
+  v1::ClientMessage wrong;
+  wrong.set_request_id(1);
+  wrong.mutable_hello()->set_protocol_version(1);
+  wrong.mutable_hello()->set_token("guess");
+  for (int i = 0; i < 6; ++i) {
+    guesses.push_back(std::make_unique<Connection>(g.port()));
+    guesses.back()->send(wrong);
+  }
+  for (auto& c : guesses) {
+    const std::optional<v1::ServerMessage> refused = c->read();
+    ASSERT_TRUE(refused && refused->has_error());
+    EXPECT_EQ(refused->error().code(), v1::UNAUTHENTICATED);
+  }
+  for (int i = 0; i < 100; ++i) Connection(g.port()).send(wrong);
+  Connection right(g.port(), 12);
+  const auto start = std::chrono::steady_clock::now();
+  const v1::ServerMessage welcome = right.hello("alice-secret");
+  const auto took = std::chrono::steady_clock::now() - start;
+  ASSERT_TRUE(welcome.has_welcome()) << welcome.DebugString();
+  EXPECT_LE(took, 8500ms);
+}
+
+// A real arm (a serial device) with no token refuses to start, naming both ways out; with
+// auth.open: true it starts, and says at every start who may move it.
+TEST(AuthConfig, ARealArmWithoutTokensStartsOnlyWhenTheConfigSaysItIsOpen) {
+  const std::string board = "backend: {kind: mega, mega: {device: /dev/ttyACM0}}\n";
+  try {
+    parse_config(board, ".", "arm.yaml");
+    ADD_FAILURE() << "a real arm with no token was accepted";
+  } catch (const ConfigError& e) {
+    const std::string m = e.what();
+    EXPECT_EQ(m.rfind("arm.yaml: auth.tokens: ", 0), 0u) << m;
+    EXPECT_NE(m.find("auth.open: true"), std::string::npos) << m;
+  }
+  EXPECT_THROW(parse_config(board + "auth: {token: ''}\n", "."), ConfigError);
+  EXPECT_TRUE(parse_config(board + "auth: {open: true}\n", ".").auth_open);
+  EXPECT_NO_THROW(parse_config(board + "auth: {tokens: [{name: lab, role: admin, sha256: " +
+                                   hex_of(sha256_of("s")) + "}]}\n",
+                               "."));
+  // Simulators stay open on loopback.
+  EXPECT_NO_THROW(parse_config("backend: {kind: mega, mega: {emulator: {}}}\n", "."));
+  EXPECT_NO_THROW(parse_config("", "."));
+  const std::filesystem::path shipped =
+      std::filesystem::path(BRACCIO_DEFAULT_URDF).parent_path() / "config";
+  for (const char* name : {"twin.yaml", "twin-max.yaml", "mega-sim.yaml", "mega-physics.yaml"})
+    EXPECT_NO_THROW(load_config(shipped / name)) << name;
+  try {
+    load_config(shipped / "mega.yaml");
+    ADD_FAILURE() << "the shipped mega.yaml starts open";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("auth.tokens"), std::string::npos) << e.what();
+  }
+
+  Config open = parse_config(board + "auth: {open: true}\nlisten: {port: 0}\n", ".");
+  auto sink = std::make_shared<spdlog::sinks::ringbuffer_sink_mt>(16);
+  const auto before = spdlog::default_logger();
+  spdlog::set_default_logger(std::make_shared<spdlog::logger>("test", sink));
+  {
+    asio::io_context io;
+    test_support::FakeBackend backend;
+    Server server(io, open, arm(), backend);
+  }
+  spdlog::set_default_logger(before);
+  std::string logged;
+  for (const std::string& line : sink->last_formatted()) logged += line;
+  EXPECT_NE(logged.find("auth.open: true and no token on a real arm (/dev/ttyACM0)"),
+            std::string::npos)
+      << logged;
 }
 
 TEST(AuthServer, AGatewayWithoutTokensRefusesToListenBeyondTheLoopback) {

@@ -653,6 +653,188 @@ TEST(HttpSession, PastTheConnectionLimitAnHttpClientIsToldServiceUnavailable) {
   EXPECT_EQ(again, http::status::ok);
 }
 
+// --- Who may use the web port (web_access.hpp): Host, Origin, headers
+
+// GET `target` with this Host header (none: no header at all) over HTTP/1.1.
+http::response<http::string_body> get_with_host(std::uint16_t port, const std::string& target,
+                                                const std::optional<std::string>& host) {
+  asio::io_context io;
+  tcp::socket socket(io);
+  socket.connect(tcp::endpoint(asio::ip::address_v4::loopback(), port));
+  bound_reads(socket);
+  http::request<http::empty_body> request(http::verb::get, target, 11);
+  if (host) request.set(http::field::host, *host);
+  http::write(socket, request);
+  beast::flat_buffer buffer;
+  http::response<http::string_body> response;
+  http::read(socket, buffer, response);
+  return response;
+}
+
+// The answer to a WebSocket upgrade of /api with this Host and Origin (none: no header), as a
+// browser asks for it: 101 when served, else the refusal (its body says why).
+http::response<http::string_body> upgrade(std::uint16_t port, const std::string& host,
+                                          const std::optional<std::string>& origin) {
+  asio::io_context io;
+  tcp::socket socket(io);
+  socket.connect(tcp::endpoint(asio::ip::address_v4::loopback(), port));
+  bound_reads(socket);
+  http::request<http::empty_body> request(http::verb::get, std::string(kWebSocketTarget), 11);
+  request.set(http::field::host, host);
+  request.set(http::field::upgrade, "websocket");
+  request.set(http::field::connection, "Upgrade");
+  request.set(http::field::sec_websocket_key, "dGhlIHNhbXBsZSBub25jZQ==");
+  request.set(http::field::sec_websocket_version, "13");
+  if (origin) request.set(http::field::origin, *origin);
+  http::write(socket, request);
+  beast::flat_buffer buffer;
+  http::response_parser<http::string_body> parser;
+  parser.skip(false);
+  http::read_header(socket, buffer, parser);
+  // A 101 has no body to read; a refusal's body is the reason.
+  if (parser.get().result() != http::status::switching_protocols)
+    http::read(socket, buffer, parser);
+  return parser.release();
+}
+
+std::string at_port(const std::string& host, std::uint16_t port) {
+  return host + ":" + std::to_string(port);
+}
+
+TEST(WebAccess, AnUpgradeFromAnotherSitesPageIsRefused403AndNoJobRuns) {
+  WebGateway gateway(kWebOn);
+  const std::uint16_t port = gateway.web_port();
+  const std::string host = at_port("127.0.0.1", port);
+  for (const std::string& origin :
+       {std::string("http://evil.example"), std::string("https://evil.example"),
+        "http://127.0.0.1:" + std::to_string(port + 1), std::string("null"),
+        "https://127.0.0.1:" + std::to_string(port)}) {
+    const auto refused = upgrade(port, host, origin);
+    EXPECT_EQ(refused.result(), http::status::forbidden) << origin;
+    EXPECT_NE(refused.body().find("web.allowed_origins"), std::string::npos) << refused.body();
+    EXPECT_NE(refused.body().find(origin), std::string::npos) << refused.body();
+  }
+  // What the page could have sent never reached the dispatcher: the gateway has no job.
+  WsClient own(port);
+  ASSERT_TRUE(own.hello().has_welcome());
+  v1::ClientMessage list;
+  list.set_request_id(7);
+  list.mutable_list_jobs()->set_include_finished(true);
+  own.send(list);
+  const v1::ServerMessage jobs =
+      own.read_until([](const v1::ServerMessage& m) { return m.request_id() == 7; });
+  ASSERT_TRUE(jobs.has_job_list()) << jobs.DebugString();
+  EXPECT_EQ(jobs.job_list().jobs_size(), 0);
+}
+
+TEST(WebAccess, ThePagesOwnOriginInEachLoopbackSpellingAndNoOriginAreServed) {
+  WebGateway gateway(kWebOn);
+  const std::uint16_t port = gateway.web_port();
+  for (const std::string origin : {"127.0.0.1", "localhost", "LOCALHOST", "127.0.0.2", "[::1]"}) {
+    EXPECT_EQ(upgrade(port, at_port("127.0.0.1", port), "http://" + at_port(origin, port)).result(),
+              http::status::switching_protocols)
+        << origin;
+  }
+  EXPECT_EQ(upgrade(port, at_port("localhost", port), std::nullopt).result(),
+            http::status::switching_protocols)
+      << "a client that is no browser sends no Origin";
+}
+
+TEST(WebAccess, AllowedOriginsAndHostsOpenTheWebPortToThoseNamed) {
+  WebGateway gateway(
+      std::string("web: {enabled: true, port: 0, allowed_origins: "
+                  "['https://Dash.Lab.example', 'http://tools.example:8080'], "
+                  "allowed_hosts: ['braccio.lab.example', 'arm.example:9000']}\n"));
+  const std::uint16_t port = gateway.web_port();
+  const std::string host = at_port("127.0.0.1", port);
+  EXPECT_EQ(upgrade(port, host, "https://dash.lab.example").result(),
+            http::status::switching_protocols);
+  EXPECT_EQ(upgrade(port, host, "http://tools.example:8080").result(),
+            http::status::switching_protocols);
+  EXPECT_EQ(upgrade(port, host, "http://tools.example:8081").result(), http::status::forbidden);
+  EXPECT_EQ(get_with_host(port, "/", "braccio.lab.example").result(), http::status::ok);
+  EXPECT_EQ(get_with_host(port, "/", "braccio.lab.example:443").result(), http::status::ok);
+  EXPECT_EQ(get_with_host(port, "/", "arm.example:9000").result(), http::status::ok);
+  EXPECT_EQ(get_with_host(port, "/", "arm.example:9001").result(),
+            http::status::misdirected_request);
+  // A page served under an allowed host name is same-origin with it.
+  EXPECT_EQ(upgrade(port, at_port("braccio.lab.example", port),
+                    "http://" + at_port("braccio.lab.example", port))
+                .result(),
+            http::status::switching_protocols);
+}
+
+TEST(WebAccess, AForeignHostIsRefusedOnThePageAndTheApi) {
+  WebGateway gateway(kWebOn);
+  const std::uint16_t port = gateway.web_port();
+  for (const std::string& host : {std::string("evil.example"), at_port("evil.example", port),
+                                  std::string("127.0.0.1.evil.example")}) {
+    const auto page = get_with_host(port, "/", host);
+    EXPECT_EQ(page.result(), http::status::misdirected_request) << host;
+    EXPECT_NE(page.body().find("Host '" + host + "'"), std::string::npos) << page.body();
+    EXPECT_NE(page.body().find("web.allowed_hosts"), std::string::npos) << page.body();
+    const auto api = upgrade(port, host, "http://" + host);
+    EXPECT_EQ(api.result(), http::status::misdirected_request) << host;
+  }
+  EXPECT_EQ(get_with_host(port, "/", std::nullopt).result(), http::status::bad_request)
+      << "HTTP/1.1 needs a Host";
+  for (const std::string& host : {at_port("127.0.0.1", port), at_port("localhost", port),
+                                  at_port("[::1]", port), std::string("127.0.0.1")}) {
+    EXPECT_EQ(get_with_host(port, "/", host).result(), http::status::ok) << host;
+  }
+}
+
+TEST(WebAccess, EveryResponseCarriesTheSecurityHeaders) {
+  WebGateway gateway(kWebOn);
+  const std::uint16_t port = gateway.web_port();
+  for (const char* target : {"/", "/js/main.js", "/nothing.html", "/api"}) {
+    const auto r = get(port, target);
+    for (const WebHeader& h : kWebSecurityHeaders) {
+      EXPECT_EQ(r[std::string(h.name)], std::string(h.value)) << target << ": " << h.name;
+    }
+  }
+  const auto csp = get(port, "/")["Content-Security-Policy"];
+  EXPECT_NE(csp.find("frame-ancestors 'none'"), std::string::npos);
+  EXPECT_NE(csp.find("connect-src 'self'"), std::string::npos);
+  EXPECT_EQ(get_with_host(port, "/", "evil.example")["X-Frame-Options"], "DENY") << "a refusal too";
+}
+
+TEST(WebAccess, TheChecksAsFunctions) {
+  WebAccess a;
+  a.port = 7448;
+  a.address = "127.0.0.1";
+  EXPECT_FALSE(refuse_host(a, "", false, 10)) << "HTTP/1.0 without Host";
+  EXPECT_TRUE(refuse_host(a, "", false, 11));
+  EXPECT_TRUE(refuse_host(a, "exa mple", true, 11));
+  EXPECT_TRUE(refuse_host(a, "[::1", true, 11));
+  EXPECT_TRUE(refuse_host(a, "localhost:0", true, 11));
+  EXPECT_TRUE(refuse_host(a, "localhost:99999", true, 11));
+  EXPECT_FALSE(refuse_host(a, "192.168.1.20:7448", true, 11));
+  EXPECT_FALSE(refuse_origin(a, "http://127.0.0.1:7448", true, "127.0.0.1:7448"));
+  EXPECT_FALSE(refuse_origin(a, "http://localhost:7448", true, "127.0.0.1:7448"));
+  EXPECT_TRUE(refuse_origin(a, "http://localhost", true, "localhost"));
+  EXPECT_TRUE(refuse_origin(a, "http://localhost:7448/page", true, "localhost:7448"));
+  EXPECT_TRUE(refuse_origin(a, "file://", true, "localhost:7448"));
+  EXPECT_TRUE(refuse_origin(a, "http://192.168.1.20:7448", true, "127.0.0.1:7448"))
+      << "another machine's page at the same port is another site";
+  EXPECT_FALSE(refuse_origin(a, "http://192.168.1.20:7448", true, "192.168.1.20:7448"))
+      << "the page as reached at this machine's address is its own";
+  a.tls = true;
+  EXPECT_TRUE(refuse_origin(a, "http://127.0.0.1:7448", true, "127.0.0.1:7448"))
+      << "an http page may not use the wss API";
+  a.port = 443;
+  EXPECT_FALSE(refuse_origin(a, "https://localhost", true, "localhost"));
+  std::string error;
+  EXPECT_EQ(normalized_allowed_origin("HTTPS://Dash.Example:443", error), "https://dash.example");
+  EXPECT_EQ(normalized_allowed_origin("https://dash.example/", error), "");
+  EXPECT_NE(error.find("no path"), std::string::npos) << error;
+  EXPECT_EQ(normalized_allowed_origin("dash.example", error), "");
+  EXPECT_EQ(normalized_allowed_host("Arm.Example:9000", error), "arm.example:9000");
+  EXPECT_EQ(normalized_allowed_host("[::1]", error), "[::1]");
+  EXPECT_EQ(normalized_allowed_host("http://arm.example", error), "");
+  EXPECT_NE(error.find("no scheme"), std::string::npos) << error;
+}
+
 TEST(HttpSession, AMissingRootIsA404ThatSaysSo) {
   const StaticLookup r = lookup_static_file("/nonexistent/braccio-web", "/index.html");
   EXPECT_EQ(r.status, http::status::not_found);
@@ -707,6 +889,12 @@ TEST(WebConfig, ErrorsNameTheKey) {
   expect_config_error("web: {enabled: maybe}", "web.enabled", "");
   expect_config_error("web: {root: ''}", "web.root", "must name a directory");
   expect_config_error("web: 3", "web", "expected a mapping");
+  expect_config_error("web: {allowed_origins: 'http://a.example'}", "web.allowed_origins",
+                      "expected a list");
+  expect_config_error("web: {allowed_origins: ['http://a.example/x']}", "web.allowed_origins[0]",
+                      "not an origin");
+  expect_config_error("web: {allowed_hosts: [a.example, 'a b']}", "web.allowed_hosts[1]",
+                      "not a host");
 }
 
 }  // namespace

@@ -7,12 +7,6 @@
 #include <stdexcept>
 
 namespace braccio::gateway {
-namespace {
-
-constexpr const char* kOverflow = "(addresses not remembered)";
-
-}  // namespace
-
 std::string_view role_name(Role role) {
   switch (role) {
     case Role::kObserver:
@@ -99,47 +93,46 @@ HelloThrottle::Clock::duration HelloThrottle::delay_after(unsigned failures) con
   return std::min(d, options_.max_delay);
 }
 
-void HelloThrottle::forget_old(Clock::time_point now) {
-  for (auto it = by_host_.begin(); it != by_host_.end();) {
-    const Record& r = it->second;
-    const bool idle = r.next_turn <= now && now - r.last_failure >= options_.forget_after;
-    it = idle ? by_host_.erase(it) : std::next(it);
-  }
+void HelloThrottle::forget(std::unordered_map<std::string, Record>::iterator it) {
+  by_age_.erase(it->second.age);
+  by_host_.erase(it);
 }
 
 HelloThrottle::Clock::time_point HelloThrottle::admit_at(const std::string& host,
                                                          Clock::time_point now) {
-  auto it = by_host_.find(host);
-  if (it == by_host_.end() && by_host_.size() >= options_.max_addresses)
-    it = by_host_.find(kOverflow);
+  const auto it = by_host_.find(host);
   if (it == by_host_.end()) return now;  // no failure to its name: nothing remembered
-  Record& r = it->second;
-  if (r.next_turn <= now && now - r.last_failure >= options_.forget_after) {
-    by_host_.erase(it);
+  const Record& r = it->second;
+  if (now - r.last_failure >= options_.forget_after) {
+    forget(it);
     return now;
   }
-  const Clock::time_point turn = std::max(now, r.next_turn);
-  r.next_turn = turn + delay_after(r.failures);
-  return turn;
+  return std::max(now, r.last_failure + delay_after(r.failures));
 }
 
 void HelloThrottle::failed(const std::string& host, Clock::time_point now) {
+  // The oldest first: those past forget_after go, then the oldest if the table is full.
+  while (!by_age_.empty()) {
+    const auto oldest = by_host_.find(by_age_.front());
+    const bool stale = now - oldest->second.last_failure >= options_.forget_after;
+    const bool full = by_host_.size() >= options_.max_addresses && by_host_.count(host) == 0;
+    if (!stale && !full) break;
+    forget(oldest);
+  }
   auto it = by_host_.find(host);
   if (it == by_host_.end()) {
-    if (by_host_.size() >= options_.max_addresses) forget_old(now);
-    // Too many guessing addresses to remember each: those not remembered share one record.
-    const bool full = by_host_.size() >= options_.max_addresses;
-    it = by_host_.emplace(full ? std::string(kOverflow) : host, Record{}).first;
+    it = by_host_.emplace(host, Record{}).first;
+    it->second.age = by_age_.insert(by_age_.end(), host);
+  } else {
+    by_age_.splice(by_age_.end(), by_age_, it->second.age);
   }
   Record& r = it->second;
   ++r.failures;
-  r.last_failure = now;
-  r.next_turn = std::max(r.next_turn, now + delay_after(r.failures));
+  r.last_failure = std::max(r.last_failure, now);
 }
 
 void HelloThrottle::succeeded(const std::string& host) {
-  auto it = by_host_.find(host);
-  if (it != by_host_.end()) it->second.failures = 0;
+  if (const auto it = by_host_.find(host); it != by_host_.end()) forget(it);
 }
 
 std::string host_of(const std::string& address) {

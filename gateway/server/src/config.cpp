@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "braccio/planning/planner.hpp"
+#include "braccio/server/web_access.hpp"
 
 namespace braccio::gateway {
 namespace {
@@ -72,7 +73,8 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
 
 void read_auth(const ConfigReader& r, const YAML::Node& auth, Config& c) {
   const std::string p = "auth.";
-  r.only_keys(auth, p, {"tokens", "token"});
+  r.only_keys(auth, p, {"tokens", "token", "open"});
+  c.auth_open = r.flag_or(auth, "open", p, c.auth_open);
   c.token = r.text_or(auth, "token", p, "");
   const YAML::Node list = r.at(auth, "tokens", p);
   if (list && !list.IsNull() && !list.IsSequence())
@@ -141,7 +143,7 @@ void check_ip_address(const ConfigReader& r, const std::string& key, const std::
 void read_web(const ConfigReader& r, const YAML::Node& w, const std::filesystem::path& base_dir,
               WebConfig& web) {
   const std::string p = "web.";
-  r.only_keys(w, p, {"enabled", "address", "port", "root"});
+  r.only_keys(w, p, {"enabled", "address", "port", "root", "allowed_hosts", "allowed_origins"});
   web.enabled = r.flag_or(w, "enabled", p, web.enabled);
   web.address = r.text_or(w, "address", p, web.address);
   check_ip_address(r, p + "address", web.address);
@@ -152,6 +154,22 @@ void read_web(const ConfigReader& r, const YAML::Node& w, const std::filesystem:
     if (root.empty()) r.fail(p + "root", "must name a directory (or be left out)");
     web.root = resolve(base_dir, root);
   }
+  const auto read_list = [&](const char* key, std::vector<std::string>& out,
+                             std::string (*normalized)(std::string_view, std::string&)) {
+    const YAML::Node list = r.at(w, key, p);
+    if (!list || list.IsNull()) return;
+    if (!list.IsSequence()) r.fail(p + key, "expected a list of strings");
+    for (std::size_t i = 0; i < list.size(); ++i) {
+      const std::string at = p + key + "[" + std::to_string(i) + "]";
+      if (!list[i].IsScalar()) r.fail(at, "expected a string");
+      std::string error;
+      const std::string entry = normalized(list[i].Scalar(), error);
+      if (entry.empty()) r.fail(at, error);
+      out.push_back(entry);
+    }
+  };
+  read_list("allowed_hosts", web.allowed_hosts, &normalized_allowed_host);
+  read_list("allowed_origins", web.allowed_origins, &normalized_allowed_origin);
 }
 
 void read_journal(const ConfigReader& r, const YAML::Node& j, const std::filesystem::path& base_dir,
@@ -218,7 +236,17 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
     r.only_keys(f, "faults.", {"injection"});
     c.faults.injection = r.flag_or(f, "injection", "faults.", c.faults.injection);
   }
+  if (drives_real_arm(c) && c.tokens.empty() && !c.auth_open)
+    r.fail("auth.tokens",
+           "backend.mega.device drives a real arm and the config gives no token: every local "
+           "user, process and web page could move it. Give auth.tokens ({name, role, sha256}; "
+           "braccio-gateway --hash-token prints a token's sha256), or say auth.open: true to "
+           "run it open on loopback anyway");
   return c;
+}
+
+bool drives_real_arm(const Config& config) {
+  return config.backend.kind == BackendKind::kMega && !config.backend.mega.device.empty();
 }
 
 bool is_log_level(std::string_view level) {

@@ -104,6 +104,11 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
           "prints a token's sha256) or listen on 127.0.0.1");
   };
   refuse_open(config.listen_address, "listen.address");
+  if (drives_real_arm(config) && config.tokens.empty())
+    spdlog::warn(
+        "auth.open: true and no token on a real arm ({}): every local user, process and web "
+        "page that reaches 127.0.0.1 may move it. Give auth.tokens to close it",
+        config.backend.mega.device);
   if (config.tls.enabled()) {
     namespace ssl = asio::ssl;
     tls_ = std::make_unique<ssl::context>(ssl::context::tls_server);
@@ -218,7 +223,12 @@ void Server::serve_web(tcp::socket socket) {
   // Held by the session's upgrade callback: released when the session ends or is upgraded.
   std::shared_ptr<std::size_t> counted(http_sessions_.get(),
                                        [keep = http_sessions_](std::size_t* n) { --*n; });
-  HttpSession::Options options{config_.web.root, config_.arm.urdf, config_.limits.hello_timeout_s};
+  HttpSession::Options options{config_.web.root, config_.arm.urdf, config_.limits.hello_timeout_s,
+                               WebAccess{}};
+  options.access.port = web_port();
+  options.access.address = config_.web.address;
+  options.access.allowed_hosts = config_.web.allowed_hosts;
+  options.access.allowed_origins = config_.web.allowed_origins;
   // https and wss with the TCP port's certificate when listen.tls is set.
   if (tls_) {
     serve_http<TlsWebStream>(TlsWebStream(boost::beast::tcp_stream(std::move(socket)), *tls_),

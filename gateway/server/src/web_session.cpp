@@ -422,7 +422,9 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::writer() {
 
 template <typename Stream>
 BasicHttpSession<Stream>::BasicHttpSession(Stream stream, Options options, Upgrade upgrade)
-    : stream_(std::move(stream)), options_(std::move(options)), upgrade_(std::move(upgrade)) {}
+    : stream_(std::move(stream)), options_(std::move(options)), upgrade_(std::move(upgrade)) {
+  options_.access.tls = std::is_same_v<Stream, TlsWebStream>;
+}
 
 template <typename Stream>
 void BasicHttpSession<Stream>::start() {
@@ -433,9 +435,19 @@ void BasicHttpSession<Stream>::start() {
 
 namespace {
 
+template <typename Body>
+void add_security_headers(http::response<Body>& res) {
+  for (const WebHeader& h : kWebSecurityHeaders)
+    res.set(beast::string_view(h.name.data(), h.name.size()),
+            beast::string_view(h.value.data(), h.value.size()));
+}
+
+std::string_view view_of(beast::string_view s) { return {s.data(), s.size()}; }
+
 http::response<http::string_body> text_response(const HttpRequest& request, http::status status,
                                                 std::string text) {
   http::response<http::string_body> res(status, request.version());
+  add_security_headers(res);
   res.set(http::field::content_type, "text/plain; charset=utf-8");
   res.keep_alive(request.keep_alive());
   res.body() = std::move(text) + "\n";
@@ -444,6 +456,13 @@ http::response<http::string_body> text_response(const HttpRequest& request, http
 }
 
 }  // namespace
+
+template <typename Stream>
+std::string BasicHttpSession<Stream>::peer_address() {
+  boost::system::error_code ec;
+  const auto ep = beast::get_lowest_layer(stream_).socket().remote_endpoint(ec);
+  return ec ? std::string("?") : ep.address().to_string() + ":" + std::to_string(ep.port());
+}
 
 template <typename Stream>
 asio::awaitable<void> BasicHttpSession<Stream>::run() {
@@ -463,13 +482,31 @@ asio::awaitable<void> BasicHttpSession<Stream>::run() {
       HttpRequest request = parser.release();
       const std::string_view target(request.target().data(), request.target().size());
       const std::string_view path = target.substr(0, target.find_first_of("?#"));
-      if (websocket::is_upgrade(request) && path == kWebSocketTarget) {
-        upgrade_(std::move(stream_), std::move(request));
-        co_return;
-      }
+      const auto host_field = request.find(http::field::host);
+      const bool has_host = host_field != request.end();
+      const std::string_view host = has_host ? view_of(host_field->value()) : std::string_view();
+      std::optional<std::string> refused =
+          refuse_host(options_.access, host, has_host, request.version());
       std::optional<http::response<http::string_body>> text;
       std::optional<http::response<http::file_body>> file;
-      if (request.method() != http::verb::get) {
+      if (refused) {
+        spdlog::warn("web: refused {} {} from {}: {}", view_of(request.method_string()),
+                     std::string(path), peer_address(), *refused);
+        text = text_response(
+            request, has_host ? http::status::misdirected_request : http::status::bad_request,
+            *refused);
+      } else if (websocket::is_upgrade(request) && path == kWebSocketTarget) {
+        const auto origin = request.find(http::field::origin);
+        refused =
+            refuse_origin(options_.access, origin != request.end() ? view_of(origin->value()) : "",
+                          origin != request.end(), host);
+        if (!refused) {
+          upgrade_(std::move(stream_), std::move(request));
+          co_return;
+        }
+        spdlog::warn("web: refused the WebSocket API to {}: {}", peer_address(), *refused);
+        text = text_response(request, http::status::forbidden, *refused);
+      } else if (request.method() != http::verb::get) {
         text = text_response(request, http::status::method_not_allowed,
                              "only GET is served here (and a WebSocket upgrade of /api)");
         text->set(http::field::allow, "GET");
@@ -496,6 +533,7 @@ asio::awaitable<void> BasicHttpSession<Stream>::run() {
           file->set(http::field::content_type,
                     beast::string_view(found.content_type.data(), found.content_type.size()));
           file->keep_alive(request.keep_alive());
+          add_security_headers(*file);
           file->prepare_payload();
         }
       }

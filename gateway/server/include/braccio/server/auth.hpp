@@ -15,6 +15,7 @@
 #include <array>
 #include <chrono>
 #include <cstddef>
+#include <list>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -51,11 +52,18 @@ struct AccessToken {
 const AccessToken* find_token(const std::vector<AccessToken>& tokens, std::string_view presented);
 
 /// Slows down guessing: a Hello from an address that has sent wrong tokens is checked no
-/// sooner than a delay after the one before it, the delay doubling with each failure from
+/// sooner than a delay after its last failure, the delay doubling with each failure from
 /// first_delay up to max_delay, forgotten after forget_after without a failure. The caller
-/// holds the Hello until then on a timer (the io thread never sleeps). Addresses remembered
-/// are bounded by max_addresses (one more: past the bound, the addresses not remembered share
-/// one record, so a guesser from many addresses slows itself down as one).
+/// holds the Hello until then on a timer (the io thread never sleeps).
+///
+/// A Hello waits that address's present back-off and nothing else: never behind other held
+/// Hellos (a stranger's wrong-and-close connections cannot push the right token's turn out),
+/// so the right token is checked within max_delay of arriving whatever came before it. The
+/// price: the Hellos an address holds at its turn are checked together, so a guesser gets as
+/// many guesses per back-off as it holds connections (limits.max_connections bounds them): a
+/// token must be a long random secret (docs/security.md), which no guessing reaches.
+/// Addresses remembered are bounded by max_addresses: a failure from a new one past the bound
+/// forgets the address whose last failure is the oldest.
 class HelloThrottle {
  public:
   using Clock = std::chrono::steady_clock;
@@ -69,8 +77,8 @@ class HelloThrottle {
   HelloThrottle() : HelloThrottle(Options{}) {}
   explicit HelloThrottle(Options options) : options_(options) {}
 
-  /// When a Hello from `host`, arriving at `now`, may be checked (`now` when it has no
-  /// failures to its name); reserves that turn.
+  /// When a Hello from `host`, arriving at `now`, may be checked: `now` when it has no
+  /// failures to its name, else its last failure plus the delay its failures earned.
   Clock::time_point admit_at(const std::string& host, Clock::time_point now);
   void failed(const std::string& host, Clock::time_point now);
   void succeeded(const std::string& host);
@@ -79,14 +87,15 @@ class HelloThrottle {
  private:
   struct Record {
     unsigned failures = 0;
-    Clock::time_point next_turn{};
     Clock::time_point last_failure{};
+    std::list<std::string>::iterator age;  // its place in by_age_
   };
   Clock::duration delay_after(unsigned failures) const;
-  void forget_old(Clock::time_point now);
+  void forget(std::unordered_map<std::string, Record>::iterator it);
 
   Options options_;
   std::unordered_map<std::string, Record> by_host_;
+  std::list<std::string> by_age_;  // the hosts, oldest last failure first
 };
 
 /// The host part of "host:port" ("::1" of "::1:5000").

@@ -4,12 +4,13 @@
 // relative to the file's directory. Loading throws ConfigError naming the file, the key and
 // what is allowed; keys not given take the defaults below.
 //
-//   listen: {address, port, tls: {cert, key}}   auth: {tokens: [{name, role, sha256}]}
+//   listen: {address, port, tls: {cert, key}}   auth: {tokens: [{name, role, sha256}], open}
 //   log: {level}
 //   arm: {urdf}               the arm, shared by every backend and the planner
 //   backend: {kind, twin: {...}}   parsed by the backends (backend_config.hpp)
 //   limits: {...}             below
-//   web: {enabled, address, port, root}   HTTP and the WebSocket API (off by default)
+//   web: {enabled, address, port, root, allowed_hosts, allowed_origins}   HTTP and the
+//                             WebSocket API (off by default; web_access.hpp: who may use it)
 //   journal: {state_dir, synchronous, keep_jobs}   the job journal (absent: jobs in memory)
 //   faults: {injection}      InjectFault, for testing clients (off by default)
 
@@ -17,6 +18,7 @@
 #include <filesystem>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "braccio/backends/backend_config.hpp"
 #include "braccio/server/auth.hpp"
@@ -51,6 +53,9 @@ struct WebConfig {
   std::string address = "127.0.0.1";  // loopback: the dashboard is not on the network unasked
   std::uint16_t port = 7448;          // 0 = any free port
   std::filesystem::path root;         // static files; default the build's BRACCIO_DEFAULT_WEB_ROOT
+  // Beyond the loopback names and IP literals at the web port (web_access.hpp), lower case.
+  std::vector<std::string> allowed_hosts;    // Host names: "name" (any port) or "name:port"
+  std::vector<std::string> allowed_origins;  // pages elsewhere: "https://name[:port]"
 };
 
 struct JournalConfig {
@@ -85,6 +90,9 @@ struct Config {
   std::string token;  // auth.token, deprecated: one admin token named "admin"
   // auth.tokens, and auth.token's as the last; none: the gateway is open (loopback only).
   std::vector<AccessToken> tokens;
+  // auth.open: a gateway on a real arm (a serial device) with no tokens starts only with this
+  // said, since every local process and page could then move the arm. Simulators need not.
+  bool auth_open = false;
   std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
   ArmConfig arm;
   BackendConfig backend;
@@ -99,6 +107,9 @@ Config load_config(const std::filesystem::path& path);
 /// An empty string gives the defaults.
 Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir,
                     std::string_view source_name = "<string>");
+
+/// Whether the backend drives hardware (a serial device), so that a wrong move hurts.
+bool drives_real_arm(const Config& config);
 
 /// trace, debug, info, warn, error, critical or off.
 bool is_log_level(std::string_view level);

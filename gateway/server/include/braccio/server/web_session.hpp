@@ -5,7 +5,9 @@
 //
 // HttpSession: one accepted connection before (or without) an upgrade. It serves GET of
 // files under the web root (never outside it) and /arm.urdf (the config's arm), and hands a
-// WebSocket upgrade of /api to the server, which makes it a WebSocketPeer.
+// WebSocket upgrade of /api to the server, which makes it a WebSocketPeer. Before either, the
+// request's Host must be this gateway's (else 421) and an upgrade's Origin the page's own
+// (else 403), as web_access.hpp says; every response carries kWebSecurityHeaders.
 //
 // WebSocketPeer: a Peer with the semantics of a TcpSession (tcp_session.hpp): the same
 // OutboundQueue (responses and job events kept in order up to max_pending_events and
@@ -50,6 +52,7 @@
 #include "braccio/server/outbound_queue.hpp"
 #include "braccio/server/peer.hpp"
 #include "braccio/server/tcp_session.hpp"
+#include "braccio/server/web_access.hpp"
 
 namespace braccio::gateway {
 
@@ -146,6 +149,7 @@ struct HttpSessionOptions {
   std::filesystem::path root;       // the static files
   std::filesystem::path arm_urdf;   // served as /arm.urdf
   double request_timeout_s = 10.0;  // to send a request's header and body (and handshake)
+  WebAccess access;                 // who may ask (its tls is set from the stream)
 };
 
 template <typename Stream>
@@ -161,6 +165,7 @@ class BasicHttpSession final : public std::enable_shared_from_this<BasicHttpSess
 
  private:
   boost::asio::awaitable<void> run();
+  std::string peer_address();
 
   Stream stream_;
   Options options_;
