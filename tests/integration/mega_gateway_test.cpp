@@ -68,6 +68,10 @@ class MegaConfig {
     std::ofstream(path_) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
                          << "log: {level: warn}\n"
                          << "backend: {kind: mega, mega: {" << mega << "}}\n";
+    // A device is a real arm to the gateway, which then starts open only when told so: here
+    // the device is an emulator's pty.
+    if (mega.rfind("device:", 0) == 0)
+      std::ofstream(path_, std::ios::app) << "auth: {open: true}\n";
   }
   ~MegaConfig() {
     std::error_code ignored;
