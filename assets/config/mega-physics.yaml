@@ -27,11 +27,11 @@ backend:
     # dry run would take emulator.scene.
     cell_scene: default
 limits:
-  max_queue_depth: 16          # queued jobs, the running one not counted
+  max_queue_depth: 16          # queued jobs, the running one not counted (1..10000)
   max_frame_bytes: 1048576     # a request's wire frame
   max_pending_events: 1024     # per client; past it the client is disconnected (SLOW_CONSUMER)
-  slow_client_grace_s: 1.0
-  accel_deg_s2: 0              # planner's acceleration, servo deg/s^2; 0 = the servos' own (URDF)
+  slow_client_grace_s: 1.0     # to flush a Goodbye before the socket is closed (0.01..60 s)
+  accel_deg_s2: 0              # planner's acceleration, servo deg/s^2 (1..1000000); 0 = the servos' own (URDF)
   default_speed_fraction: 0.6  # of the servos' rated speed, when a job gives 0 (0.01..1)
   max_trajectory_waypoints: 2000
   max_trajectory_samples: 20000

@@ -153,9 +153,14 @@ TEST(Config, AnInvalidLimitNamesTheKeyAndTheRange) {
   expect_error("limits: {max_frame_bytes: 10}", "limits.max_frame_bytes", {"64..", "10"});
   expect_error("limits: {max_pending_events: 0}", "limits.max_pending_events", {"1..", "got 0"});
   expect_error("limits: {slow_client_grace_s: 0}", "limits.slow_client_grace_s", {"positive"});
+  expect_error("limits: {slow_client_grace_s: 1e300}", "limits.slow_client_grace_s", {"0.01..60"});
+  expect_error("limits: {accel_deg_s2: 1e-300}", "limits.accel_deg_s2", {"1..1000000"});
+  expect_error("limits: {max_trajectory_samples: 0}", "limits.max_trajectory_samples", {"2.."});
+  expect_error("limits: {max_trajectory_waypoints: 0}", "limits.max_trajectory_waypoints", {"1.."});
+  expect_error("limits: {max_queue_depth: 4000000000}", "limits.max_queue_depth", {"1..10000"});
   expect_error("limits: {slow_client_grace_s: soon}", "limits.slow_client_grace_s",
                {"number", "soon"});
-  expect_error("limits: {accel_deg_s2: -1}", "limits.accel_deg_s2", {"0", "positive"});
+  expect_error("limits: {accel_deg_s2: -1}", "limits.accel_deg_s2", {"0", "1..1000000"});
   expect_error("limits: {default_speed_fraction: 1.5}", "limits.default_speed_fraction",
                {"[0.01, 1]"});
   expect_error("limits: {default_speed_fraction: 0}", "limits.default_speed_fraction",
@@ -167,7 +172,7 @@ TEST(Config, AnInvalidLimitNamesTheKeyAndTheRange) {
                {"whole number", "many"});
   expect_error("limits: {max_queue_depth: 2.5}", "limits.max_queue_depth", {"whole number"});
   expect_error("limits: {max_trajectory_waypoints: -3}", "limits.max_trajectory_waypoints",
-               {"0.."});
+               {"1.."});
   expect_error("limits: {max_trajectory_samples: x}", "limits.max_trajectory_samples",
                {"whole number"});
   expect_error("limits: {job_history: -1}", "limits.job_history", {"0.."});

@@ -114,6 +114,17 @@ TEST(JobSpecMapping, EveryKindMapsAndNoKindIsRefused) {
   EXPECT_EQ(none.error().field(), "spec");
 }
 
+// 5e-321 mm/s is 0 m/s in a double, which means "no cap": it stays a speed, for the planner
+// to refuse as below its minimum.
+TEST(JobSpecMapping, ASpeedCapTooSmallForMetresIsNotNoCap) {
+  v1::JobSpec traj;
+  traj.mutable_trajectory()->add_waypoints()->set_x_mm(100);
+  traj.mutable_trajectory()->set_max_speed_mm_s(5e-321);
+  auto tr = to_motion_request(traj);
+  ASSERT_TRUE(tr);
+  EXPECT_GT(std::get<TrajectoryRequest>(*tr).max_speed_m_s, 0.0);
+}
+
 TEST(JobSpecMapping, AnEnumValueTheProtoDoesNotDefineIsRefused) {
   v1::JobSpec spec;
   spec.mutable_pick_place()->mutable_pick();

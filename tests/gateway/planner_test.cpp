@@ -191,6 +191,20 @@ TEST(Planner, ATinyGripperSpeedCapIsRefused) {
   EXPECT_EQ(plan.error().field, "trajectory.max_speed_mm_s");
 }
 
+TEST(Planner, ABoxYawOutsideOneTurnEitherWayIsRefused) {
+  for (const double yaw_deg : {361.0, -361.0, 1e308}) {
+    PickPlaceRequest r;
+    r.p_pick_m = {0.160, -0.200, 0.020};
+    r.p_place_m = {0.200, 0.060, 0.020};
+    r.object = ObjectKind::kBox;
+    r.object_yaw_rad = yaw_deg * M_PI / 180.0;
+    auto plan = planner().pick_place(r, home(), std::nullopt);
+    ASSERT_FALSE(plan) << yaw_deg;
+    EXPECT_EQ(plan.error().field, "pick_place.object_yaw_deg");
+    EXPECT_NE(plan.error().message.find("-360..360"), std::string::npos) << plan.error().message;
+  }
+}
+
 TEST(Planner, NoPlanIsLongerThanTheMaximumJobDuration) {
   Planner::Options o;
   o.servo_frame_s = 0.02;

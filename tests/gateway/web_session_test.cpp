@@ -643,6 +643,7 @@ TEST(HttpSession, PastTheConnectionLimitAnHttpClientIsToldServiceUnavailable) {
   const auto busy = get(gateway.web_port(), "/");
   EXPECT_EQ(busy.result(), http::status::service_unavailable);
   EXPECT_NE(busy.body().find("limits.max_connections"), std::string::npos) << busy.body();
+  EXPECT_EQ(busy["X-Frame-Options"], "DENY") << "the security headers on a refusal too";
   idle.close();
   // Served again once the idle session has ended (the server sees its end soon, not at once).
   http::status again = http::status::service_unavailable;

@@ -1,6 +1,7 @@
 #include "braccio/jobs/job_spec_mapping.hpp"
 
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "braccio/api/error.hpp"
@@ -81,6 +82,10 @@ Expected<MotionRequest, v1::Error> trajectory(const v1::Trajectory& m) {
   }
   r.sample_step_m = model::mm_to_m(m.sample_step_mm());
   r.max_speed_m_s = model::mm_to_m(m.max_speed_mm_s());
+  // A speed too small for a double in m/s is still a speed, not 0 ("no cap"): the planner
+  // refuses it as below its minimum.
+  if (r.max_speed_m_s == 0.0 && m.max_speed_mm_s() > 0.0)
+    r.max_speed_m_s = std::numeric_limits<double>::denorm_min();
   r.wrist_roll_rad = model::deg_to_rad(m.wrist_roll_deg());
   r.gripper_servo_deg = m.gripper_servo_deg();
   r.speed_fraction = m.speed_fraction();

@@ -104,8 +104,10 @@ Expected<Plan, PlanError> Planner::pick_place(const PickPlaceRequest& m, const S
   const model::Joint& g = model_.actuated_joint(model::kGripper);
   std::optional<double> yaw;
   if (m.object_yaw_rad) {
-    if (!std::isfinite(*m.object_yaw_rad)) {
-      return refuse(PlanFailure::kInvalidArgument, "pick_place.object_yaw_deg is not finite",
+    if (!std::isfinite(*m.object_yaw_rad) ||
+        std::abs(*m.object_yaw_rad) > 2.0 * model::kPi + 1e-9) {
+      return refuse(PlanFailure::kInvalidArgument,
+                    "pick_place.object_yaw_deg must be a finite angle in -360..360 degrees",
                     "pick_place.object_yaw_deg");
     }
     yaw = m.object_yaw_rad;

@@ -12,8 +12,6 @@
 namespace braccio::gateway {
 namespace {
 
-constexpr long long kU32Max = std::numeric_limits<std::uint32_t>::max();
-
 std::filesystem::path resolve(const std::filesystem::path& base, const std::string& p) {
   std::filesystem::path path(p);
   return path.is_absolute() ? path : (base / path).lexically_normal();
@@ -27,18 +25,19 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
                "max_trajectory_samples", "job_history", "max_job_duration_s", "max_pending_bytes",
                "max_connections", "hello_timeout_s", "frame_timeout_s", "max_planning_s",
                "job_history_bytes"});
-  auto u32 = [&](const char* key, std::uint32_t fallback, long long low) {
-    return static_cast<std::uint32_t>(r.integer_or(l, key, p, fallback, low, kU32Max));
-  };
-  m.max_queue_depth = u32("max_queue_depth", m.max_queue_depth, 1);
+  m.max_queue_depth = static_cast<std::uint32_t>(
+      r.integer_or(l, "max_queue_depth", p, m.max_queue_depth, 1, 10000));
   // At most what braccio::Client reads (64 MiB).
   m.max_frame_bytes = static_cast<std::uint32_t>(
       r.integer_or(l, "max_frame_bytes", p, m.max_frame_bytes, 64, 64LL << 20));
-  m.max_pending_events = u32("max_pending_events", m.max_pending_events, 1);
+  m.max_pending_events = static_cast<std::uint32_t>(
+      r.integer_or(l, "max_pending_events", p, m.max_pending_events, 1, 1000000));
   m.slow_client_grace_s = r.positive_or(l, "slow_client_grace_s", p, m.slow_client_grace_s);
+  if (m.slow_client_grace_s < 0.01 || m.slow_client_grace_s > 60.0)
+    r.fail(p + "slow_client_grace_s", "must be 0.01..60 s");
   m.accel_deg_s2 = r.number_or(l, "accel_deg_s2", p, m.accel_deg_s2);
-  if (m.accel_deg_s2 < 0.0)
-    r.fail(p + "accel_deg_s2", "must be 0 (the servos' own) or a positive number of deg/s^2");
+  if (m.accel_deg_s2 != 0.0 && !(m.accel_deg_s2 >= 1.0 && m.accel_deg_s2 <= 1e6))
+    r.fail(p + "accel_deg_s2", "must be 0 (the servos' own) or 1..1000000 deg/s^2");
   m.default_speed_fraction =
       r.positive_or(l, "default_speed_fraction", p, m.default_speed_fraction);
   if (m.default_speed_fraction < Planner::kMinSpeedFraction || m.default_speed_fraction > 1.0)
@@ -49,8 +48,11 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   m.max_planning_s = r.positive_or(l, "max_planning_s", p, m.max_planning_s);
   if (m.max_planning_s < 0.1 || m.max_planning_s > 60.0)
     r.fail(p + "max_planning_s", "must be 0.1..60 s");
-  m.max_trajectory_waypoints = u32("max_trajectory_waypoints", m.max_trajectory_waypoints, 0);
-  m.max_trajectory_samples = u32("max_trajectory_samples", m.max_trajectory_samples, 0);
+  // A trajectory needs one waypoint (a joint move alone) and two samples at the least.
+  m.max_trajectory_waypoints = static_cast<std::uint32_t>(
+      r.integer_or(l, "max_trajectory_waypoints", p, m.max_trajectory_waypoints, 1, 1000000));
+  m.max_trajectory_samples = static_cast<std::uint32_t>(
+      r.integer_or(l, "max_trajectory_samples", p, m.max_trajectory_samples, 2, 10000000));
   m.job_history =
       static_cast<std::uint32_t>(r.integer_or(l, "job_history", p, m.job_history, 0, 100000));
   m.job_history_bytes = static_cast<std::uint64_t>(

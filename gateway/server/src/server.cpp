@@ -210,10 +210,13 @@ void Server::serve_web(tcp::socket socket) {
     spdlog::warn("web connection refused: {} HTTP connections is the limit", cap);
     const std::string text = "the gateway serves at most " + std::to_string(cap) +
                              " HTTP connections (limits.max_connections): try again later\n";
-    const std::string response =
+    std::string response =
         "HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\n"
         "Connection: close\r\nContent-Length: " +
-        std::to_string(text.size()) + "\r\n\r\n" + text;
+        std::to_string(text.size()) + "\r\n";
+    for (const WebHeader& h : kWebSecurityHeaders)
+      response.append(h.name).append(": ").append(h.value).append("\r\n");
+    response += "\r\n" + text;
     boost::system::error_code ec;
     asio::write(socket, asio::buffer(response), ec);  // a few bytes into an empty socket buffer
     socket.shutdown(tcp::socket::shutdown_both, ec);
