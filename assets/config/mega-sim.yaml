@@ -32,3 +32,5 @@ limits:
   max_connections: 4096        # past it a new client is told OVERLOADED
   hello_timeout_s: 10          # a connection must send Hello within this
   frame_timeout_s: 10          # a wire frame begun must be complete within this
+  unread_timeout_s: 60         # a client that reads nothing this long while output waits is closed (1..3600)
+  max_total_pending_bytes: 268435456  # every client's unread output and half-read input together; past it the largest holders are shed

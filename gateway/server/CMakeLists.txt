@@ -6,6 +6,7 @@ braccio_room(server
     src/auth.cpp
     src/config.cpp
     src/hub.cpp
+    src/memory_budget.cpp
     src/outbound_queue.cpp
     src/tcp_session.cpp
     src/web_access.cpp

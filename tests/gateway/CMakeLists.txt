@@ -13,6 +13,7 @@ braccio_add_test(gateway_test
     config_test.cpp
     hub_test.cpp
     outbound_queue_test.cpp
+    memory_budget_test.cpp
     mega_backend_test.cpp
     sqlite_job_store_test.cpp
     journal_engine_test.cpp

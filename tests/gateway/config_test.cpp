@@ -158,6 +158,12 @@ TEST(Config, AnInvalidLimitNamesTheKeyAndTheRange) {
   expect_error("limits: {max_trajectory_samples: 0}", "limits.max_trajectory_samples", {"2.."});
   expect_error("limits: {max_trajectory_waypoints: 0}", "limits.max_trajectory_waypoints", {"1.."});
   expect_error("limits: {max_queue_depth: 4000000000}", "limits.max_queue_depth", {"1..10000"});
+  expect_error("limits: {unread_timeout_s: 0.5}", "limits.unread_timeout_s", {"1..3600"});
+  expect_error("limits: {max_total_pending_bytes: 1000}", "limits.max_total_pending_bytes",
+               {"1048576..", "got 1000"});
+  expect_error("limits: {max_frame_bytes: 4194304, max_pending_bytes: 16777216, "
+               "max_total_pending_bytes: 4194304}",
+               "limits.max_total_pending_bytes", {"twice limits.max_frame_bytes"});
   expect_error("limits: {slow_client_grace_s: soon}", "limits.slow_client_grace_s",
                {"number", "soon"});
   expect_error("limits: {accel_deg_s2: -1}", "limits.accel_deg_s2", {"0", "1..1000000"});

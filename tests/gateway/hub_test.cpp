@@ -277,13 +277,14 @@ class RecordingHandler final : public RequestHandler {
 
 struct Connection {
   explicit Connection(asio::io_context& io, RecordingHandler& handler, TcpSession::Limits limits,
-                      int client_receive_buffer = 0)
+                      int client_receive_buffer = 0,
+                      const std::shared_ptr<MemoryBudget>& budget = nullptr, std::uint64_t id = 17)
       : acceptor(io, tcp::endpoint(asio::ip::address_v4::loopback(), 0)), client(io) {
     client.open(tcp::v4());
     if (client_receive_buffer > 0)
       client.set_option(asio::socket_base::receive_buffer_size(client_receive_buffer));
     client.connect(acceptor.local_endpoint());
-    session = std::make_shared<TcpSession>(acceptor.accept(), handler, 17, limits);
+    session = std::make_shared<TcpSession>(acceptor.accept(), handler, id, limits, nullptr, budget);
     session->start();
   }
   tcp::acceptor acceptor;
@@ -327,6 +328,46 @@ TEST(TcpSession, AClientThatNeverReadsIsDisconnected) {
   c.session->close();
   run_for(io, 20ms);
   EXPECT_EQ(handler.closed_calls, 1);
+}
+
+// Under every count and byte bound, a client that reads nothing while output waits is closed
+// once a write has waited unread_timeout_s, its memory with it.
+TEST(TcpSession, AClientThatReadsNothingWhileOutputWaitsIsClosedAfterTheUnreadTimeout) {
+  asio::io_context io;
+  RecordingHandler handler;
+  TcpSession::Limits limits;
+  limits.max_pending_events = 1000;
+  limits.max_pending_bytes = 1u << 30;
+  limits.unread_timeout_s = 0.5;
+  Connection c(io, handler, limits, 64 * 1024);
+  for (int i = 0; i < 8; ++i) c.session->send(pong(static_cast<std::uint64_t>(i), 1 << 20));
+  const auto start = std::chrono::steady_clock::now();
+  EXPECT_TRUE(run_until(
+      io, [&] { return c.session->closed(); }, 3000ms));
+  const auto took = std::chrono::steady_clock::now() - start;
+  EXPECT_GE(took, 450ms);
+  EXPECT_EQ(handler.closed_calls, 1);
+}
+
+// A gateway-wide budget sheds the session that holds the most; one that holds less stays.
+TEST(TcpSession, TheMemoryBudgetShedsTheSessionHoldingTheMost) {
+  asio::io_context io;
+  RecordingHandler handler;
+  TcpSession::Limits limits;
+  limits.max_pending_events = 1000;
+  limits.max_pending_bytes = 1u << 30;
+  limits.slow_client_grace_s = 0.2;
+  const auto budget = MemoryBudget::make(6u << 20);
+  Connection hoarder(io, handler, limits, 64 * 1024, budget, 1);
+  Connection other(io, handler, limits, 64 * 1024, budget, 2);
+  for (int i = 0; i < 2; ++i) other.session->send(pong(static_cast<std::uint64_t>(i), 1 << 20));
+  for (int i = 0; i < 5; ++i) hoarder.session->send(pong(static_cast<std::uint64_t>(i), 1 << 20));
+  EXPECT_TRUE(run_until(
+      io, [&] { return hoarder.session->closed(); }, 3000ms))
+      << "the session holding 5 MB was not shed";
+  EXPECT_FALSE(other.session->closed()) << "the one holding 2 MB was shed too";
+  EXPECT_EQ(budget->peers_shed(), 1u);
+  EXPECT_LE(budget->total(), 6u << 20);
 }
 
 TEST(TcpSession, AClientThatReadsGetsEveryFrameInOrder) {

@@ -111,3 +111,16 @@ if(TARGET braccio-mega-sim)
   gtest_discover_tests(fault_injection_test DISCOVERY_TIMEOUT 60)
   braccio_label_discovered_tests(fault_injection_test LABELS integration slow SERIAL)
 endif()
+
+# The gateway's memory as a whole: 300 clients that never read, the gateway's RSS measured
+# (limits.max_total_pending_bytes). About 10 s, most of it 2 GB of Pings through loopback.
+add_executable(memory_bound_test memory_bound_test.cpp)
+target_link_libraries(memory_bound_test PRIVATE ${BRACCIO_INTEGRATION_LIBS} GTest::gtest
+                                                GTest::gtest_main)
+braccio_warnings(memory_bound_test)
+target_compile_definitions(memory_bound_test PRIVATE
+  BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
+  BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
+add_dependencies(memory_bound_test braccio-gateway)
+gtest_discover_tests(memory_bound_test DISCOVERY_TIMEOUT 60)
+braccio_label_discovered_tests(memory_bound_test LABELS integration slow SERIAL)

@@ -1,5 +1,7 @@
 #include "braccio/api/wire_frame.hpp"
 
+#include <algorithm>
+
 namespace braccio::gateway {
 
 std::string encode_length(std::uint32_t size) {
@@ -27,6 +29,10 @@ std::string encode_wire_frame(const google::protobuf::MessageLite& message) {
   return out;
 }
 
+void WireFrameDecoder::trim() {
+  if (!mid_frame() && body_.capacity() > kReservedBytes) std::string().swap(body_);
+}
+
 WireFrameDecoder::Status WireFrameDecoder::next(std::string_view& data) {
   if (failed_) return Status::kTooLarge;
   while (!data.empty()) {
@@ -49,7 +55,9 @@ WireFrameDecoder::Status WireFrameDecoder::next(std::string_view& data) {
       }
       in_body_ = true;
       body_.clear();
-      body_.reserve(static_cast<std::size_t>(length_));
+      // The buffer grows with the bytes that come: a prefix alone, announcing max_frame_bytes,
+      // holds 64 KiB at most.
+      body_.reserve(std::min(static_cast<std::size_t>(length_), kReservedBytes));
     }
     const std::size_t want = static_cast<std::size_t>(length_) - body_.size();
     const std::size_t take = want < data.size() ? want : data.size();

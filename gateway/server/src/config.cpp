@@ -24,7 +24,7 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
                "accel_deg_s2", "default_speed_fraction", "max_trajectory_waypoints",
                "max_trajectory_samples", "job_history", "max_job_duration_s", "max_pending_bytes",
                "max_connections", "hello_timeout_s", "frame_timeout_s", "max_planning_s",
-               "job_history_bytes"});
+               "job_history_bytes", "unread_timeout_s", "max_total_pending_bytes"});
   m.max_queue_depth = static_cast<std::uint32_t>(
       r.integer_or(l, "max_queue_depth", p, m.max_queue_depth, 1, 10000));
   // At most what braccio::Client reads (64 MiB).
@@ -71,6 +71,17 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   if (m.hello_timeout_s > 3600.0) r.fail(p + "hello_timeout_s", "must be at most 3600 s");
   m.frame_timeout_s = r.positive_or(l, "frame_timeout_s", p, m.frame_timeout_s);
   if (m.frame_timeout_s > 3600.0) r.fail(p + "frame_timeout_s", "must be at most 3600 s");
+  m.unread_timeout_s = r.positive_or(l, "unread_timeout_s", p, m.unread_timeout_s);
+  if (m.unread_timeout_s < 1.0 || m.unread_timeout_s > 3600.0)
+    r.fail(p + "unread_timeout_s", "must be 1..3600 s");
+  m.max_total_pending_bytes = static_cast<std::uint64_t>(
+      r.integer_or(l, "max_total_pending_bytes", p,
+                   static_cast<long long>(m.max_total_pending_bytes), 1LL << 20, 1LL << 40));
+  if (m.max_total_pending_bytes < 2ull * m.max_frame_bytes) {
+    r.fail(p + "max_total_pending_bytes", "must be at least twice limits.max_frame_bytes (" +
+                                              std::to_string(2ull * m.max_frame_bytes) +
+                                              "): one answer may be as large as a request");
+  }
 }
 
 void read_auth(const ConfigReader& r, const YAML::Node& auth, Config& c) {

@@ -11,24 +11,28 @@ bool OutboundQueue::push(WireFrame frame) {
     return false;
   event_bytes_ += frame->size();
   events_.push_back(std::move(frame));
+  report();
   return true;
 }
 
 void OutboundQueue::clear_events() {
   events_.clear();
   event_bytes_ = 0;
+  report();
 }
 
 void OutboundQueue::push_last(WireFrame frame) {
   event_bytes_ += frame->size();
   events_.push_back(std::move(frame));
   telemetry_.reset();
+  report();
 }
 
 WireFrame OutboundQueue::pop_event() {
   WireFrame next = std::move(events_.front());
   events_.pop_front();
   event_bytes_ -= next->size();
+  report();
   return next;
 }
 

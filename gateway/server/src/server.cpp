@@ -57,6 +57,7 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
                Backend& backend)
     : io_(io),
       config_(config),
+      budget_(MemoryBudget::make(config.limits.max_total_pending_bytes)),
       backend_(backend),
       planner_(model, planner_options(config.limits, backend.servo_frame_s())),
       store_(make_job_store(config)),
@@ -164,7 +165,8 @@ namespace {
 
 TcpSession::Limits session_limits(const LimitsConfig& l) {
   return TcpSession::Limits{l.max_frame_bytes,     l.max_pending_events, l.max_pending_bytes,
-                            l.slow_client_grace_s, l.hello_timeout_s,    l.frame_timeout_s};
+                            l.slow_client_grace_s, l.hello_timeout_s,    l.frame_timeout_s,
+                            l.unread_timeout_s};
 }
 
 }  // namespace
@@ -198,7 +200,7 @@ asio::awaitable<void> Server::accept_loop(tcp::acceptor& acceptor,
 
 void Server::serve_tcp(tcp::socket socket) {
   auto session = std::make_shared<TcpSession>(std::move(socket), dispatcher_, next_session_id_++,
-                                              session_limits(config_.limits), tls_.get());
+                                              session_limits(config_.limits), tls_.get(), budget_);
   spdlog::debug("session {} from {}", session->id(), session->address());
   session->start();
   admit(session);
@@ -251,7 +253,8 @@ void Server::serve_http(Stream stream, HttpSessionOptions options,
       [this, alive, counted](Stream upgraded, HttpRequest request) {
         if (!alive.lock() || shutting_down_) return;  // the connection is dropped
         auto peer = std::make_shared<BasicWebSocketPeer<Stream>>(
-            std::move(upgraded), dispatcher_, next_session_id_++, session_limits(config_.limits));
+            std::move(upgraded), dispatcher_, next_session_id_++, session_limits(config_.limits),
+            budget_);
         spdlog::debug("web session {} from {}", peer->id(), peer->address());
         peer->start(std::move(request));
         admit(peer);

@@ -15,7 +15,7 @@ namespace asio = boost::asio;
 using asio::ip::tcp;
 
 TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_t id, Limits limits,
-                       asio::ssl::context* tls)
+                       asio::ssl::context* tls, const std::shared_ptr<MemoryBudget>& budget)
     : socket_(std::move(socket)),
       handler_(handler),
       id_(id),
@@ -24,7 +24,10 @@ TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_
       grace_(socket_.get_executor()),
       deadline_(socket_.get_executor()),
       tls_watch_(socket_.get_executor()),
+      write_stall_(socket_.get_executor()),
+      account_(budget ? budget->open([this](const v1::Error& e) { shed(e); }) : nullptr),
       outbound_({limits.max_pending_events, limits.max_pending_bytes}) {
+  outbound_.set_account(account_.get());
   signal_.expires_at(std::chrono::steady_clock::time_point::max());
   boost::system::error_code ec;
   const auto ep = socket_.remote_endpoint(ec);
@@ -123,6 +126,19 @@ void TcpSession::send(WireFrame frame) {
   signal_.cancel_one();
 }
 
+void TcpSession::shed(const v1::Error& reason) {
+  if (closed_ || closing_) return;
+  spdlog::warn("session {} ({}): shed by the gateway's memory budget", id_, name_);
+  outbound_.clear_events();
+  // A write in flight to a client that reads nothing would hold the Goodbye, and the memory
+  // in flight, until the grace ends: its memory goes now.
+  if (writing_) {
+    close();
+    return;
+  }
+  goodbye(reason);
+}
+
 void TcpSession::push_telemetry(const WireFrame& frame) {
   if (closed_ || closing_) return;
   if (!tls_ && !writing_ && outbound_.empty() && !partial_) {
@@ -171,6 +187,7 @@ void TcpSession::close() {
   deadline_kind_ = Deadline::kNone;
   deadline_.cancel();
   tls_watch_.cancel();
+  write_stall_.cancel();
   handler_.closed(*this);
 }
 
@@ -247,6 +264,7 @@ asio::awaitable<void> TcpSession::reader() {
         const WireFrameDecoder::Status st = decoder.next(data);
         if (st == WireFrameDecoder::Status::kNeedMore) {
           update_deadline(decoder.mid_frame());
+          if (account_) account_->set_input(decoder.held_bytes());
           break;
         }
         if (st == WireFrameDecoder::Status::kFrame) {
@@ -279,6 +297,8 @@ asio::awaitable<void> TcpSession::reader() {
             co_return;
           }
           update_deadline(decoder.mid_frame());
+          decoder.trim();
+          if (account_) account_->set_input(decoder.held_bytes());
           continue;
         }
         const bool too_large = st == WireFrameDecoder::Status::kTooLarge;
@@ -338,14 +358,31 @@ asio::awaitable<void> TcpSession::writer() {
         batch_bytes += batch.back()->size();
       }
       if (outbound_.has_telemetry()) batch.push_back(outbound_.pop_telemetry());
-      for (std::size_t i = first; i < batch.size(); ++i)
+      std::size_t in_flight = 0;
+      for (std::size_t i = first; i < batch.size(); ++i) {
         buffers.emplace_back(asio::buffer(*batch[i]));
+        in_flight += batch[i]->size();
+      }
+      outbound_.set_in_flight(in_flight);
       writing_ = true;
+      write_stall_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+          std::chrono::duration<double>(limits_.unread_timeout_s)));
+      write_stall_.async_wait([self](boost::system::error_code ec) {
+        if (ec || self->closed_) return;
+        spdlog::info(
+            "session {} ({}): the client read nothing for {} s while output waited "
+            "(limits.unread_timeout_s), closing",
+            self->id_, self->name_, self->limits_.unread_timeout_s);
+        self->close();
+      });
       if (tls_)
         co_await asio::async_write(*tls_, buffers, asio::use_awaitable);
       else
         co_await asio::async_write(socket_, buffers, asio::use_awaitable);
+      write_stall_.cancel();
       writing_ = false;
+      batch.clear();
+      outbound_.set_in_flight(0);
     }
   } catch (const boost::system::system_error& e) {
     writing_ = false;

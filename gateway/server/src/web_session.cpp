@@ -113,7 +113,8 @@ StaticLookup lookup_static_file(const std::filesystem::path& root, std::string_v
 
 template <typename Stream>
 BasicWebSocketPeer<Stream>::BasicWebSocketPeer(Stream stream, RequestHandler& handler,
-                                               std::uint64_t id, Limits limits)
+                                               std::uint64_t id, Limits limits,
+                                               const std::shared_ptr<MemoryBudget>& budget)
     : ws_(std::move(stream)),
       handler_(handler),
       id_(id),
@@ -123,7 +124,10 @@ BasicWebSocketPeer<Stream>::BasicWebSocketPeer(Stream stream, RequestHandler& ha
       hello_deadline_(ws_.get_executor()),
       frame_deadline_(ws_.get_executor()),
       watch_(ws_.get_executor()),
+      write_stall_(ws_.get_executor()),
+      account_(budget ? budget->open([this](const v1::Error& e) { shed(e); }) : nullptr),
       outbound_({limits.max_pending_events, limits.max_pending_bytes}) {
+  outbound_.set_account(account_.get());
   signal_.expires_at(std::chrono::steady_clock::time_point::max());
   boost::system::error_code ec;
   tcp::socket& socket = beast::get_lowest_layer(ws_).socket();
@@ -186,6 +190,20 @@ void BasicWebSocketPeer<Stream>::send(WireFrame frame) {
 }
 
 template <typename Stream>
+void BasicWebSocketPeer<Stream>::shed(const v1::Error& reason) {
+  if (closed_ || closing_) return;
+  spdlog::warn("web session {} ({}): shed by the gateway's memory budget", id_, name_);
+  outbound_.clear_events();
+  // A write in flight to a client that reads nothing would hold the Goodbye, and the memory
+  // in flight, until the grace ends: its memory goes now.
+  if (writing_) {
+    close();
+    return;
+  }
+  goodbye(reason);
+}
+
+template <typename Stream>
 void BasicWebSocketPeer<Stream>::push_telemetry(const WireFrame& frame) {
   if (closed_ || closing_) return;
   // WebSocket framing allows no partial non-blocking write: the writer always writes it.
@@ -227,6 +245,7 @@ void BasicWebSocketPeer<Stream>::close() {
   hello_deadline_.cancel();
   frame_deadline_.cancel();
   watch_.cancel();
+  write_stall_.cancel();
   handler_.closed(*this);
 }
 
@@ -268,6 +287,7 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::reader() {
         co_await ws_.async_read_some(buffer, 0, asio::use_awaitable);
         heard_ = true;
         if (!ws_.is_message_done()) note_message_begun();
+        if (account_) account_->set_input(buffer.capacity());
       } while (!ws_.is_message_done() && !closed_);
       ++messages_read_;
       message_timed_ = false;
@@ -285,6 +305,12 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::reader() {
       }
       const auto data = buffer.cdata();
       on_message(std::string_view(static_cast<const char*>(data.data()), data.size()));
+      // An idle page keeps no large buffer.
+      if (buffer.capacity() > (64u << 10)) {
+        buffer.clear();
+        buffer.shrink_to_fit();
+      }
+      if (account_) account_->set_input(buffer.capacity());
     }
   } catch (const boost::system::system_error& e) {
     if (e.code() == websocket::error::message_too_big) {
@@ -405,7 +431,21 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::writer() {
         continue;
       }
       const WireFrame next = outbound_.pop();
+      outbound_.set_in_flight(next->size());
+      write_stall_.expires_after(seconds(limits_.unread_timeout_s));
+      write_stall_.async_wait([self](boost::system::error_code ec) {
+        if (ec || self->closed_) return;
+        spdlog::info(
+            "web session {} ({}): the page read nothing for {} s while output waited "
+            "(limits.unread_timeout_s), closing",
+            self->id_, self->name_, self->limits_.unread_timeout_s);
+        self->close();
+      });
+      writing_ = true;
       co_await ws_.async_write(message_of(*next), asio::use_awaitable);
+      writing_ = false;
+      write_stall_.cancel();
+      outbound_.set_in_flight(0);
     }
   } catch (const boost::system::system_error& e) {
     if (e.code() != asio::error::operation_aborted) {

@@ -46,8 +46,14 @@ class WireFrameDecoder {
   /// True between a frame's first byte and its last (a frame is half-received).
   bool mid_frame() const { return in_body_ || prefix_bytes_ > 0; }
   std::size_t max_frame_bytes() const { return max_; }
+  /// The bytes the decoder's buffer holds (its capacity), for the gateway's memory budget.
+  std::size_t held_bytes() const { return body_.capacity(); }
+  /// Frees a buffer grown past 64 KiB for a large frame, once no frame is half read (body()
+  /// is then empty): an idle connection keeps no large buffer.
+  void trim();
 
  private:
+  static constexpr std::size_t kReservedBytes = 64 << 10;
   std::size_t max_;
   bool in_body_ = false;
   bool failed_ = false;

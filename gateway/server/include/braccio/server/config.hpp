@@ -37,7 +37,11 @@ struct LimitsConfig {
   std::uint32_t max_connections = 4096;       // past it a new client is told OVERLOADED
   double hello_timeout_s = 10.0;              // to send Hello after connecting
   double frame_timeout_s = 10.0;              // to finish a wire frame once begun
-  double slow_client_grace_s = 1.0;           // to flush a Goodbye before the socket is closed
+  double unread_timeout_s = 60.0;  // a client reading nothing while output waits is closed
+  // Every client's unread output and half-read input together (memory_budget.hpp): past it
+  // the clients holding the most are shed. 256 MiB fits a small machine's gateway.
+  std::uint64_t max_total_pending_bytes = 256ull << 20;
+  double slow_client_grace_s = 1.0;  // to flush a Goodbye before the socket is closed
   double accel_deg_s2 = 0.0;  // the planner's acceleration limit; 0 = each servo's own (URDF)
   double default_speed_fraction = 0.6;  // of the rated speed, when a job gives 0; 0.01..1
   double max_job_duration_s = 600.0;    // no job's motion is planned longer (1..3600 s)

@@ -5,12 +5,15 @@
 //     past either is refused; the peer then drops what is pending (clear_events()) and says
 //     goodbye with slow_consumer_error(): the client fell too far behind to be served;
 //   - telemetry, conflated: one slot, the latest beat wins, so a slow reader costs nothing.
-// A Goodbye is appended past the bound: it is always the last message. Not thread-safe: the
+// A Goodbye is appended past the bound: it is always the last message. With an account of the
+// gateway's MemoryBudget (memory_budget.hpp) it reports its events' bytes there, as the last
+// thing each change does: the budget may shed the peer from within it. Not thread-safe: the
 // io thread's alone.
 
 #include <cstddef>
 #include <deque>
 
+#include "braccio/server/memory_budget.hpp"
 #include "braccio/server/peer.hpp"
 
 namespace braccio::gateway {
@@ -23,6 +26,14 @@ class OutboundQueue {
   };
 
   explicit OutboundQueue(Bounds bounds) : bounds_(bounds) {}
+  /// Where the events' bytes are reported (null: nowhere), with those popped and being
+  /// written (set_in_flight); it must outlive the queue's use.
+  void set_account(MemoryBudget::Account* account) { account_ = account; }
+  /// The bytes the peer's writer holds in a write not yet done (0 when none).
+  void set_in_flight(std::size_t bytes) {
+    in_flight_bytes_ = bytes;
+    report();
+  }
 
   /// Appends a response or an event; false (and `frame` is not kept) past a bound.
   [[nodiscard]] bool push(WireFrame frame);
@@ -50,9 +61,15 @@ class OutboundQueue {
   v1::Error slow_consumer_error() const;
 
  private:
+  void report() {
+    if (account_) account_->set_output(event_bytes_ + in_flight_bytes_);
+  }
+
   Bounds bounds_;
+  MemoryBudget::Account* account_ = nullptr;
   std::deque<WireFrame> events_;
   std::size_t event_bytes_ = 0;
+  std::size_t in_flight_bytes_ = 0;
   WireFrame telemetry_;
 };
 

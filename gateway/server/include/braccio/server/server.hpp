@@ -32,6 +32,7 @@
 #include "braccio/server/config.hpp"
 #include "braccio/server/dispatcher.hpp"
 #include "braccio/server/hub.hpp"
+#include "braccio/server/memory_budget.hpp"
 #include "braccio/server/web_session.hpp"
 
 namespace braccio::gateway {
@@ -58,6 +59,8 @@ class Server {
   void shutdown(const std::string& reason);
 
   std::size_t session_count() const { return hub_.peer_count(); }
+  /// What the clients hold now (memory_budget.hpp). On the io thread.
+  const MemoryBudget& memory() const { return *budget_; }
 
  private:
   /// Accepts on `acceptor`, giving each connection to `serve`.
@@ -78,6 +81,7 @@ class Server {
 
   boost::asio::io_context& io_;
   Config config_;
+  std::shared_ptr<MemoryBudget> budget_;  // limits.max_total_pending_bytes, over every peer
   Backend& backend_;
   Planner planner_;
   std::unique_ptr<JobStore> store_;  // the journal (config.journal), or in memory

@@ -8,7 +8,10 @@
 // client (the usual case for a client that keeps up) a beat is written at once with one
 // non-blocking send, with no wake-up of the writer.
 // A connection that sends no Hello within hello_timeout_s, or leaves a wire frame half-sent
-// for frame_timeout_s, is told why and closed.
+// for frame_timeout_s, is told why and closed; one whose client reads nothing while output
+// waits (a write not done within unread_timeout_s) is closed. With the gateway's MemoryBudget
+// its unread output and its half-read frame count toward limits.max_total_pending_bytes, and
+// the budget may shed it (SLOW_CONSUMER).
 //
 // With a TLS context (listen.tls) the session first completes a TLS handshake, within the
 // Hello's deadline, and every byte goes through it. A client that opens with anything but a
@@ -26,6 +29,7 @@
 #include <chrono>
 #include <memory>
 
+#include "braccio/server/memory_budget.hpp"
 #include "braccio/server/outbound_queue.hpp"
 #include "braccio/server/peer.hpp"
 
@@ -38,13 +42,15 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
     std::size_t max_pending_events = 1024;
     std::size_t max_pending_bytes = 8 << 20;  // responses and events not yet written
     double slow_client_grace_s = 1.0;
-    double hello_timeout_s = 10.0;  // no Hello by then: closed
-    double frame_timeout_s = 10.0;  // a frame begun and not finished by then: closed
+    double hello_timeout_s = 10.0;   // no Hello by then: closed
+    double frame_timeout_s = 10.0;   // a frame begun and not finished by then: closed
+    double unread_timeout_s = 60.0;  // a write (at most 256 KiB) not done by then: closed
   };
 
   /// `tls` null: plain TCP. Otherwise it must outlive the session.
   TcpSession(boost::asio::ip::tcp::socket socket, RequestHandler& handler, std::uint64_t id,
-             Limits limits, boost::asio::ssl::context* tls = nullptr);
+             Limits limits, boost::asio::ssl::context* tls = nullptr,
+             const std::shared_ptr<MemoryBudget>& budget = nullptr);
 
   /// Starts the reader and the writer.
   void start();
@@ -74,6 +80,8 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
   /// Over TLS, every frame_timeout_s / 4: a record begun arms the frame deadline.
   void watch_tls_record();
   void reply(const v1::ServerMessage& m) { send(wire_frame_of(m)); }
+  /// The memory budget's road: the pending output dropped, then a Goodbye saying why.
+  void shed(const v1::Error& reason);
 
   boost::asio::ip::tcp::socket socket_;
   std::unique_ptr<boost::asio::ssl::stream<boost::asio::ip::tcp::socket&>> tls_;
@@ -90,10 +98,12 @@ class TcpSession final : public Peer, public std::enable_shared_from_this<TcpSes
   boost::asio::steady_timer grace_;
   boost::asio::steady_timer deadline_;
   boost::asio::steady_timer tls_watch_;
-  bool mid_frame_ = false;   // the wire frame decoder holds part of a frame
+  boost::asio::steady_timer write_stall_;  // armed while a write is in flight
+  bool mid_frame_ = false;                 // the wire frame decoder holds part of a frame
   bool mid_record_ = false;  // OpenSSL holds part of a record (seen by watch_tls_record)
   enum class Deadline { kNone, kHello, kFrame } deadline_kind_ = Deadline::kNone;
   std::chrono::steady_clock::time_point hello_by_;
+  std::unique_ptr<MemoryBudget::Account> account_;  // before outbound_, which reports to it
   OutboundQueue outbound_;
   WireFrame partial_;  // a frame the socket took in part
   std::size_t partial_offset_ = 0;

@@ -27,6 +27,10 @@
 // payload). The peer pings itself: Beast's idle timer, firing as the close frame went out,
 // closed the socket under the Goodbye.
 //
+// A message not written within unread_timeout_s (the page reads nothing while output waits)
+// closes it. With the gateway's MemoryBudget, its unread output and a message half read count
+// toward limits.max_total_pending_bytes, and the budget may shed it (SLOW_CONSUMER).
+//
 // Both come plain (PlainWebStream) or over TLS (TlsWebStream: https and wss, the TCP port's
 // listen.tls certificate, the handshake within the HTTP request's timeout).
 
@@ -86,7 +90,8 @@ class BasicWebSocketPeer final : public Peer,
  public:
   using Limits = TcpSession::Limits;
 
-  BasicWebSocketPeer(Stream stream, RequestHandler& handler, std::uint64_t id, Limits limits);
+  BasicWebSocketPeer(Stream stream, RequestHandler& handler, std::uint64_t id, Limits limits,
+                     const std::shared_ptr<MemoryBudget>& budget = nullptr);
 
   /// Completes the upgrade `request` asked for, then starts the reader and the writer.
   void start(HttpRequest request);
@@ -115,6 +120,8 @@ class BasicWebSocketPeer final : public Peer,
   void note_message_begun();
   // Every frame_timeout_s / 4: a message begun without a byte read yet, and the keep-alive.
   void watch();
+  /// The memory budget's road: the pending output dropped, then a Goodbye saying why.
+  void shed(const v1::Error& reason);
 
   boost::beast::websocket::stream<Stream> ws_;
   RequestHandler& handler_;
@@ -132,11 +139,14 @@ class BasicWebSocketPeer final : public Peer,
   boost::asio::steady_timer hello_deadline_;
   boost::asio::steady_timer frame_deadline_;  // armed while a message is half read
   boost::asio::steady_timer watch_;
-  std::uint64_t messages_read_ = 0;  // messages completed; the one in progress is the next
-  bool message_timed_ = false;       // frame_deadline_ is armed for message messages_read_
-  bool heard_ = false;               // anything read (a frame, a pong) since the last watch
-  int silent_watches_ = 0;           // watches in a row between messages with nothing heard
-  bool pinging_ = false;             // a ping is being written
+  boost::asio::steady_timer write_stall_;  // armed while a message is written
+  std::uint64_t messages_read_ = 0;        // messages completed; the one in progress is the next
+  bool message_timed_ = false;             // frame_deadline_ is armed for message messages_read_
+  bool heard_ = false;                     // anything read (a frame, a pong) since the last watch
+  int silent_watches_ = 0;                 // watches in a row between messages with nothing heard
+  bool pinging_ = false;                   // a ping is being written
+  bool writing_ = false;                   // a message is being written
+  std::unique_ptr<MemoryBudget::Account> account_;  // before outbound_, which reports to it
   OutboundQueue outbound_;
 };
 
