@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace braccio::sim {
 namespace {
@@ -54,7 +56,7 @@ TEST(Scene, ParsesAMinimalScene) {
 TEST(Scene, ErrorsNameTheFileAndTheKey) {
   std::string yaml = kMinimal;
   yaml.replace(yaml.find("mass_kg: 0.03"), 13, "mass_kg: -1");
-  EXPECT_NE(error_of(yaml).find("test.yaml: objects[0].mass_kg: expected a positive number"),
+  EXPECT_NE(error_of(yaml).find("test.yaml: objects[0].mass_kg: expected 0.0001..10 kg, got -1"),
             std::string::npos)
       << error_of(yaml);
 
@@ -71,6 +73,32 @@ TEST(Scene, ErrorsNameTheFileAndTheKey) {
   EXPECT_NE(error_of(yaml).find("less than its half height"), std::string::npos);
 
   EXPECT_NE(error_of("physics: [").find("test.yaml"), std::string::npos);
+}
+
+// Every number has both ends: past them Bullet would step for ever, or blow up at the first step.
+TEST(Scene, EveryNumberIsBoundedAtBothEnds) {
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"diameter_m: 0.04", "diameter_m: 1e300"},
+      {"mass_kg: 0.03", "mass_kg: 1e300"},
+      {"     friction: 0.8}", "     friction: -0.5}"},
+      {"position_m: [0, 0.2, 0.02]", "position_m: [1e300, 0.2, 0.02]"},
+      {"step_s: 0.001", "step_s: 1e-300"},
+      {"servo_time_constant_s: 0.01", "servo_time_constant_s: 1e300"},
+      {"gravity_m_s2: [0, 0, -9.81]", "gravity_m_s2: [0, 0, -1e300]"},
+      {"size_m: [0.8, 0.8, 0.04]", "size_m: [1e300, 0.8, 0.04]"},
+      {"finger_friction: 1.0", "finger_friction: 1e300"},
+  };
+  for (const auto& [from, to] : cases) {
+    std::string yaml = kMinimal;
+    yaml.replace(yaml.find(from), from.size(), to);
+    const std::string e = error_of(yaml);
+    EXPECT_NE(e.find(".."), std::string::npos) << to << ": " << e;
+    EXPECT_EQ(e.rfind("test.yaml: ", 0), 0u) << e;
+  }
+  std::string yaml = kMinimal;
+  yaml.replace(yaml.find("     friction: 0.8}"), 19, "     friction: 0.8, yaw_deg: 1e308}");
+  EXPECT_NE(error_of(yaml).find("yaw_deg: expected -360..360 deg"), std::string::npos)
+      << error_of(yaml);
 }
 
 }  // namespace

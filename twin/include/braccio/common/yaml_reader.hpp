@@ -11,6 +11,7 @@
 #include <cmath>
 #include <initializer_list>
 #include <limits>
+#include <sstream>
 #include <string>
 
 namespace braccio {
@@ -121,6 +122,34 @@ class YamlReader {
     return at(node, key, path) ? positive(node, key, path) : fallback;
   }
 
+  /// A number in [low, high], `unit` naming its unit in the message ("m", "kg", "").
+  double number_in(const YAML::Node& node, const std::string& key, const std::string& path,
+                   double low, double high, const std::string& unit) const {
+    const double x = number(node, key, path);
+    if (!(x >= low && x <= high)) {
+      fail(path + key, "expected " + shortest(low) + ".." + shortest(high) +
+                           (unit.empty() ? "" : " " + unit) + ", got " + shortest(x));
+    }
+    return x;
+  }
+
+  double number_in_or(const YAML::Node& node, const std::string& key, const std::string& path,
+                      double low, double high, const std::string& unit, double fallback) const {
+    return at(node, key, path) ? number_in(node, key, path, low, high, unit) : fallback;
+  }
+
+  /// [x, y, z] with each in [low, high].
+  Eigen::Vector3d vector3_in(const YAML::Node& node, const std::string& key,
+                             const std::string& path, double low, double high,
+                             const std::string& unit) const {
+    const Eigen::Vector3d v = vector3(node, key, path);
+    if (!(v.minCoeff() >= low && v.maxCoeff() <= high)) {
+      fail(path + key, "expected each of x, y, z in " + shortest(low) + ".." + shortest(high) +
+                           (unit.empty() ? "" : " " + unit));
+    }
+    return v;
+  }
+
   /// A whole number in [low, high].
   long long integer_or(const YAML::Node& node, const std::string& key, const std::string& path,
                        long long fallback, long long low, long long high) const {
@@ -178,6 +207,12 @@ class YamlReader {
   }
 
  private:
+  static std::string shortest(double x) {
+    std::ostringstream out;
+    out << x;
+    return out.str();
+  }
+
   std::string source_;
 };
 
