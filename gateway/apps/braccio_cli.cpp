@@ -90,6 +90,29 @@ std::string link_summary(const v1::LinkHealth& l) {
   return text;
 }
 
+// The job journal's line of `braccio info`.
+std::string journal_summary(const v1::JournalHealth& j) {
+  if (!j.enabled()) return "journal: none (jobs in memory, lost at exit)";
+  char text[256];
+  std::snprintf(
+      text, sizeof text,
+      "journal: %s; %.1f MiB free (journal.min_free_bytes %.1f MiB), WAL %.0f KiB%s",
+      j.accepting() ? "accepting jobs" : "REFUSING JOBS",
+      static_cast<double>(j.free_bytes()) / 1048576.0,
+      static_cast<double>(j.min_free_bytes()) / 1048576.0,
+      static_cast<double>(j.wal_bytes()) / 1024.0,
+      j.unjournaled_jobs() > 0
+          ? (", " + std::to_string(j.unjournaled_jobs()) + " job(s) not on record").c_str()
+          : "");
+  std::string out = text;
+  if (!j.fault().empty()) {
+    char retry[64];
+    std::snprintf(retry, sizeof retry, " (retried every %.3g s)", j.retry_interval_s());
+    out += "\n  " + j.fault() + retry;
+  }
+  return out;
+}
+
 // Follows a job until it ends, drawing its phase and progress; returns the final job.
 v1::Job follow(Client& c, std::uint64_t id) {
   c.subscribe(20);
@@ -364,8 +387,11 @@ int main(int argc, char** argv) {
         std::printf("\n");
       }
       c->subscribe(50);  // the link's health is in the telemetry, not the Welcome
-      if (auto t = c->next_telemetry(1s); t && t->health().has_link())
+      const auto t = c->next_telemetry(1s);
+      if (t && t->health().has_link())
         std::printf("%s\n", link_summary(t->health().link()).c_str());
+      // The telemetry's is newer than the Welcome's.
+      std::printf("%s\n", journal_summary(t ? t->journal() : w.journal()).c_str());
       return 0;
     }
     if (*pp) {

@@ -2,6 +2,8 @@
 //
 //   braccio-gateway --config assets/config/twin.yaml [--port N] [--log-level LEVEL]
 //   braccio-gateway --hash-token < token-file   # prints the token's sha256 for auth.tokens
+//   braccio-gateway --check-journal [FILE] [--config C]  # reads a journal (FILE, or the
+//                                         # config's), starts nothing; 0 readable, 1 not
 //
 // Once it listens it prints one line to stdout, "listening on ADDRESS:PORT" (with the port the
 // OS chose for --port 0), so that a test or a script can start it and read where it is; with
@@ -25,6 +27,7 @@
 
 #include "braccio/api/protocol.hpp"
 #include "braccio/backends/backend_factory.hpp"
+#include "braccio/jobs/sqlite_job_store.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/server/auth.hpp"
 #include "braccio/server/config.hpp"
@@ -58,6 +61,7 @@ int main(int argc, char** argv) {
   int port = -1;
   std::string log_level;
   bool hash_token = false;
+  std::string check_journal;
   app.add_option("--config", config_path, "the gateway's YAML config (assets/config/twin.yaml)");
   // From stdin, never the command line: a command line is visible to every user in ps.
   app.add_flag("--hash-token", hash_token,
@@ -65,7 +69,33 @@ int main(int argc, char** argv) {
   app.add_option("--port", port, "listen on this port instead of the config's (0 = any free port)")
       ->check(CLI::Range(0, 65535));
   app.add_option("--log-level", log_level, "override the config's log.level");
+  auto* check = app.add_option("--check-journal", check_journal,
+                               "read a job journal (this file, or --config's) and say what it "
+                               "holds or why it cannot be read; starts nothing")
+                    ->expected(0, 1);
   CLI11_PARSE(app, argc, argv);
+  if (*check) {
+    try {
+      if (check_journal.empty()) {
+        if (config_path.empty()) {
+          std::fprintf(stderr, "--check-journal: give the journal's file, or --config\n");
+          return 1;
+        }
+        const gateway::Config config = gateway::load_config(config_path);
+        if (config.journal.state_dir.empty()) {
+          std::fprintf(stderr, "--check-journal: %s has no journal (jobs in memory)\n",
+                       config_path.c_str());
+          return 1;
+        }
+        check_journal = config.journal.file().string();
+      }
+      std::printf("%s\n", gateway::SqliteJobStore::check(check_journal).c_str());
+      return 0;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "braccio-gateway --check-journal: %s\n", e.what());
+      return 1;
+    }
+  }
   if (hash_token) {
     std::string token;
     std::getline(std::cin, token);

@@ -15,6 +15,7 @@
 #include "braccio/jobs/sqlite_job_store.hpp"
 #include "fake_backend.hpp"
 #include "job_engine_rig.hpp"
+#include "small_disk_vfs.hpp"
 #include "temp_dir.hpp"
 
 namespace braccio::gateway {
@@ -23,6 +24,7 @@ namespace {
 using test_support::FakeBackend;
 using test_support::home;
 using test_support::JobEngineRig;
+using test_support::SmallDisk;
 using test_support::TempDir;
 using Event = JobEngineRig::Event;
 
@@ -43,10 +45,27 @@ struct LifeParts {
 // One gateway's life on a journal file: the store, a fake backend (measuring nothing), the engine.
 class Life : public LifeParts, public JobEngineRig {
  public:
-  explicit Life(const std::filesystem::path& file)
-      : LifeParts{SqliteJobStore(file, {}), FakeBackend(BackendCapabilities{}, home())},
-        JobEngineRig(backend, store) {}
+  explicit Life(const std::filesystem::path& file, SqliteJobStore::Options store_options = {},
+                JobEngine::Options options = {})
+      : LifeParts{SqliteJobStore(file, std::move(store_options)),
+                  FakeBackend(BackendCapabilities{}, home())},
+        JobEngineRig(backend, store, options) {}
 };
+
+// A journal on a small disk (small_disk_vfs.hpp), retried at every frame.
+SqliteJobStore::Options on(const SmallDisk& disk) {
+  SqliteJobStore::Options o;
+  o.vfs = disk.name();
+  o.free_bytes = disk.free_fn();
+  return o;
+}
+JobEngine::Options reserving(std::uint64_t min_free_bytes) {
+  JobEngine::Options o;
+  o.min_free_bytes = min_free_bytes;
+  o.journal_retry_s = 0.0;
+  return o;
+}
+constexpr std::uint64_t kMiB = 1u << 20;
 
 TEST(JournalEngine, EveryChangeIsOnRecordBeforeItIsAnnouncedOrAnswered) {
   TempDir dir;
@@ -230,7 +249,7 @@ class WriteLock {
 TEST(JournalEngine, AJournalThatCannotBeWrittenHoldsTheArmEndsTheJobsAndRefusesNewOnes) {
   TempDir dir;
   const auto file = dir / "journal.sqlite3";
-  Life life(file);
+  Life life(file, {}, reserving(0));
   const v1::SubmitJobReply first = life.submit_reply(joint_move(60.0));
   const v1::SubmitJobReply second = life.submit_reply(joint_move(120.0));
   ASSERT_EQ(first.state(), v1::JOB_STATE_QUEUED) << first.error().message();
@@ -253,7 +272,7 @@ TEST(JournalEngine, AJournalThatCannotBeWrittenHoldsTheArmEndsTheJobsAndRefusesN
 
     const v1::SubmitJobReply refused = life.submit_reply(joint_move(90.0));
     EXPECT_EQ(refused.state(), v1::JOB_STATE_REJECTED);
-    EXPECT_EQ(refused.error().code(), v1::BACKEND_FAULT);
+    EXPECT_EQ(refused.error().code(), v1::JOURNAL_FAULT);
     EXPECT_NE(refused.error().message().find("journal"), std::string::npos)
         << refused.error().message();
   }
@@ -264,13 +283,110 @@ TEST(JournalEngine, AJournalThatCannotBeWrittenHoldsTheArmEndsTheJobsAndRefusesN
   EXPECT_TRUE(last->job.state() == v1::JOB_STATE_FAILED ||
               last->job.state() == v1::JOB_STATE_CANCELLED)
       << v1::JobState_Name(last->job.state());
-  EXPECT_EQ(last->job.error().code(), v1::BACKEND_FAULT);
+  EXPECT_EQ(last->job.error().code(), v1::JOURNAL_FAULT);
   EXPECT_NE(last->job.error().message().find("journal"), std::string::npos)
       << last->job.error().message();
-  // The lock gone, the engine still refuses until a restart: the journal lacks what it said.
-  const v1::SubmitJobReply still = life.submit_reply(joint_move(90.0));
-  EXPECT_EQ(still.state(), v1::JOB_STATE_REJECTED);
-  EXPECT_EQ(life.backend.pushed().size(), pushed_before);
+  EXPECT_TRUE(last->job.not_journaled());
+  // The lock gone, the next retry writes what the journal lacks and jobs are accepted again.
+  life.step();
+  EXPECT_TRUE(life.engine.journal_status().accepting) << life.engine.journal_status().fault;
+  EXPECT_EQ(life.store.get(second.job_id())->state(), last->job.state());
+  const v1::SubmitJobReply again = life.submit_reply(joint_move(90.0));
+  EXPECT_EQ(again.state(), v1::JOB_STATE_QUEUED) << again.error().message();
+}
+
+TEST(JournalEngine, OnAFullDiskTheAcknowledgedJobEndsFailedForItsClientAndTheJournalAgreesLater) {
+  TempDir dir;
+  const auto file = dir / "journal.sqlite3";
+  SmallDisk disk(64 * kMiB);
+  std::uint64_t id = 0;
+  v1::Job seen;  // the job's end as its client saw it
+  {
+    Life life(file, on(disk), reserving(kMiB));
+    // Eight phases: its next one's record finds the disk full mid-motion.
+    id = life.submit(test_support::ball_pick_place_spec());
+    life.step();
+    ASSERT_TRUE(life.engine.running());
+    disk.set_free_bytes(0);  // another program filled the disk
+    int frames = 0, failed_at = -1;
+    while (frames < 2000 && life.engine.running() != nullptr) {
+      life.step();
+      ++frames;
+      if (failed_at < 0 && disk.full_writes() > 0) failed_at = frames;
+    }
+    ASSERT_GE(failed_at, 0) << "no write found the disk full";
+    // Within a second of frames (50 x 20 ms) of the failed write the client has the job's end.
+    EXPECT_LE(frames - failed_at, 50);
+    ASSERT_FALSE(life.events.empty());
+    seen = life.events.back().job;
+    ASSERT_EQ(seen.job_id(), id);
+    EXPECT_EQ(seen.state(), v1::JOB_STATE_FAILED) << "after " << frames << " frames";
+    EXPECT_EQ(seen.error().code(), v1::JOURNAL_FAULT);
+    EXPECT_NE(seen.error().message().find("disk is full"), std::string::npos)
+        << seen.error().message();
+    EXPECT_TRUE(seen.not_journaled());
+    EXPECT_GT(life.backend.holds(), 0) << "the arm was not held";
+    // GetJob and ListJobs say what the event said, not the journal's older state.
+    EXPECT_EQ(life.job(id).state(), v1::JOB_STATE_FAILED);
+    EXPECT_TRUE(life.job(id).not_journaled());
+    EXPECT_NE(life.store.get(id)->state(), v1::JOB_STATE_FAILED);
+    v1::ListJobs failed;
+    failed.add_states(v1::JOB_STATE_FAILED);
+    ASSERT_EQ(life.engine.list(failed).jobs_size(), 1);
+    EXPECT_EQ(life.engine.list(failed).jobs(0).job_id(), id);
+    EXPECT_EQ(life.engine.list(v1::ListJobs()).jobs_size(), 0) << "listed as unfinished still";
+    // Refused, saying why and how often it is tried again.
+    const v1::SubmitJobReply refused = life.submit_reply(joint_move(90.0));
+    EXPECT_EQ(refused.error().code(), v1::JOURNAL_FAULT);
+    EXPECT_NE(refused.error().message().find("tries it every"), std::string::npos)
+        << refused.error().message();
+    EXPECT_FALSE(life.engine.journal_status().accepting);
+    EXPECT_EQ(life.engine.journal_status().unjournaled, 1u);
+
+    // Space is back: the next retry writes the end, and jobs are accepted, no restart.
+    disk.set_free_bytes(64 * kMiB);
+    life.step();
+    EXPECT_TRUE(life.engine.journal_status().accepting) << life.engine.journal_status().fault;
+    EXPECT_EQ(life.engine.journal_status().unjournaled, 0u);
+    EXPECT_EQ(life.store.get(id)->state(), v1::JOB_STATE_FAILED);
+    EXPECT_FALSE(life.job(id).not_journaled());
+    const std::uint64_t next = life.submit(joint_move(90.0));
+    life.run_until_idle();
+    EXPECT_EQ(life.state(next), v1::JOB_STATE_SUCCEEDED);
+  }
+  // After a restart, the journal says what the client saw.
+  Life after(file, on(disk), reserving(kMiB));
+  EXPECT_EQ(after.engine.recover_after_restart(), 0u);
+  const v1::Job j = after.job(id);
+  EXPECT_EQ(j.state(), seen.state());
+  EXPECT_EQ(j.error().code(), seen.error().code());
+  EXPECT_EQ(j.error().message(), seen.error().message());
+  EXPECT_FALSE(j.not_journaled());
+}
+
+TEST(JournalEngine, BelowMinFreeBytesNewJobsAreRefusedWhileTheRunningOneEndsOnRecord) {
+  TempDir dir;
+  SmallDisk disk(64 * kMiB);
+  Life life(dir / "journal.sqlite3", on(disk), reserving(kMiB));
+  EXPECT_TRUE(life.engine.journal_status().accepting);
+  const std::uint64_t running = life.submit(joint_move(60.0));
+  life.step();
+  disk.set_free_bytes(kMiB - 1);
+  const v1::SubmitJobReply refused = life.submit_reply(joint_move(120.0));
+  EXPECT_EQ(refused.state(), v1::JOB_STATE_REJECTED);
+  EXPECT_EQ(refused.error().code(), v1::JOURNAL_FAULT);
+  for (const char* part : {"1048575 bytes", "journal.min_free_bytes (1048576 bytes"})
+    EXPECT_NE(refused.error().message().find(part), std::string::npos)
+        << part << " in: " << refused.error().message();
+  EXPECT_FALSE(life.engine.journal_status().accepting);
+  life.run_until_idle();
+  EXPECT_EQ(life.store.get(running)->state(), v1::JOB_STATE_SUCCEEDED)
+      << "the running job's end was not written into the space kept";
+  EXPECT_FALSE(life.job(running).not_journaled());
+  disk.set_free_bytes(2 * kMiB);
+  life.step();
+  EXPECT_TRUE(life.engine.journal_status().accepting) << life.engine.journal_status().fault;
+  EXPECT_EQ(life.submit_reply(joint_move(120.0)).state(), v1::JOB_STATE_QUEUED);
 }
 
 }  // namespace

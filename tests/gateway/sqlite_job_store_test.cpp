@@ -226,6 +226,60 @@ TEST(SqliteJobStore, AFileThatIsNotAJournalIsRefusedNamingIt) {
   }
 }
 
+TEST(SqliteJobStore, ADamagedJournalIsRefusedSayingWhatToDoAndCheckSaysTheSame) {
+  TempDir dir;
+  const auto file = dir / "journal.sqlite3";
+  {
+    SqliteJobStore store(file, {});
+    for (std::uint64_t id = 1; id <= 20; ++id) store.put(record(id, v1::JOB_STATE_SUCCEEDED));
+  }
+  EXPECT_NE(SqliteJobStore::check(file).find("readable, schema 1, 20 job(s)"), std::string::npos)
+      << SqliteJobStore::check(file);
+  {
+    // Garbage over everything after the file's header: its pages, not its name.
+    std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(100);
+    const std::string garbage(8192, '\x5a');
+    f.write(garbage.data(), static_cast<std::streamsize>(garbage.size()));
+  }
+  for (const bool checking : {false, true}) {
+    try {
+      if (checking) {
+        SqliteJobStore::check(file);
+      } else {
+        SqliteJobStore store(file, {});
+      }
+      FAIL() << "a damaged journal was " << (checking ? "checked" : "opened");
+    } catch (const JournalError& e) {
+      const std::string m = e.what();
+      for (const std::string& part :
+           {file.string(), std::string("move it aside"), "sqlite3 " + file.string() + " .recover",
+            std::string("--check-journal")})
+        EXPECT_NE(m.find(part), std::string::npos) << part << " in: " << m;
+    }
+  }
+}
+
+TEST(SqliteJobStore, TheWalIsBoundedByItsCheckpointsAndTruncated) {
+  TempDir dir;
+  const auto file = dir / "journal.sqlite3";
+  SqliteJobStore::Options o;
+  o.synchronous = SqliteJobStore::Synchronous::kNormal;  // the same frames, fewer fsyncs
+  SqliteJobStore store(file, o);
+  std::uintmax_t largest = 0;
+  // Some 2400 WAL frames: past SQLite's default checkpoint (1000 pages, a 4 MiB WAL) too.
+  for (std::uint64_t id = 1; id <= 600; ++id) {
+    JobRecord r = record(id, v1::JOB_STATE_QUEUED);
+    store.put(r);
+    r.job.set_state(v1::JOB_STATE_SUCCEEDED);
+    store.put(r);
+    largest = std::max<std::uintmax_t>(largest, store.space()->wal_bytes);
+  }
+  // At most the checkpoint's pages and one commit's (4 KiB pages with their 24-byte headers).
+  EXPECT_LE(largest, (SqliteJobStore::kWalCheckpointPages + 8) * (4096 + 24) + 32u);
+  EXPECT_GT(largest, 0u);
+}
+
 TEST(SqliteJobStore, AReaderOpensTheJournalOfAWriterThatIsStillOpen) {
   TempDir dir;
   const auto file = dir / "j.sqlite3";

@@ -1,6 +1,6 @@
 // The job journal through real gateway processes: a kill -9 mid-job and the restart that
 // finds it, a client key that survives the restart, and `braccio replay` of recorded jobs on a
-// fresh twin gateway.
+// fresh twin gateway; the journal on a full disk (a small tmpfs) and a damaged journal.
 //
 // Each test writes its own config into a temp dir: the twin with `journal: {state_dir: state}`
 // (relative to the config, so the journal is TMP/state/journal.sqlite3).
@@ -9,9 +9,13 @@
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <sys/mount.h>
+#include <sys/statvfs.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <chrono>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -47,7 +51,7 @@ class TempDir {
 /// A twin config in `dir` with the journal under dir/state; `pacing` realtime keeps a job
 /// running long enough to be killed in the middle.
 std::string write_config(const std::filesystem::path& dir, const std::string& pacing,
-                         bool journal = true) {
+                         bool journal = true, const std::string& journal_keys = "") {
   const std::string assets = BRACCIO_ASSETS_DIR;
   const auto file = dir / (pacing + (journal ? "-journal" : "") + ".yaml");
   std::ofstream out(file);
@@ -55,7 +59,7 @@ std::string write_config(const std::filesystem::path& dir, const std::string& pa
       << "arm: {urdf: " << assets << "/braccio.urdf}\n"
       << "backend:\n  kind: twin\n  twin: {scene: " << assets
       << "/scenes/default.yaml, pacing: " << pacing << "}\n";
-  if (journal) out << "journal: {state_dir: state}\n";
+  if (journal) out << "journal: {state_dir: state" << journal_keys << "}\n";
   return file.string();
 }
 
@@ -161,6 +165,17 @@ TEST(Journal, AKillDashNineMidJobLeavesItInterruptedAfterTheRestartAndTheArmStil
   const v1::SubmitJobReply next = c->submit(home);
   ASSERT_EQ(next.state(), v1::JOB_STATE_QUEUED) << next.error().message();
   EXPECT_EQ(next.job_id(), queued_id + 1);
+}
+
+/// Polls GetJob until the job runs or ends (10 s at most); its state then.
+v1::JobState wait_until_running(Client& c, std::uint64_t id) {
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  v1::Job j = c.get_job(id);
+  while (std::chrono::steady_clock::now() < deadline && j.state() == v1::JOB_STATE_QUEUED) {
+    std::this_thread::sleep_for(10ms);
+    j = c.get_job(id);
+  }
+  return j.state();
 }
 
 /// Polls GetJob until the job has ended (10 s at most).
@@ -318,6 +333,190 @@ TEST(Journal, ReplayOfRecordedJobsOnAFreshTwinComparesTheirOutcomes) {
     const auto [status, out] = replay(twin.port(), journal + " --job 999");
     EXPECT_EQ(status, 1) << out;
     EXPECT_NE(out.find("job 999 is not in " + journal), std::string::npos) << out;
+  }
+}
+
+/// A tmpfs of 512 KiB at `dir` (made), unmounted at the end: a small disk to fill. Only root
+/// may mount one; mounted() says whether it is.
+class SmallTmpfs {
+ public:
+  explicit SmallTmpfs(const std::filesystem::path& dir) : dir_(dir) {
+    std::filesystem::create_directories(dir);
+    mounted_ = ::mount("tmpfs", dir.c_str(), "tmpfs", 0, "size=512k") == 0;
+    if (!mounted_) why_ = std::strerror(errno);
+  }
+  ~SmallTmpfs() {
+    if (mounted_) ::umount2(dir_.c_str(), MNT_DETACH);
+  }
+  bool mounted() const { return mounted_; }
+  const std::string& why() const { return why_; }
+  std::uint64_t free_bytes() const {
+    struct statvfs fs {};
+    ::statvfs(dir_.c_str(), &fs);
+    return static_cast<std::uint64_t>(fs.f_bavail) * fs.f_frsize;
+  }
+  /// Another program's file takes all but `leave` bytes (as near as 4 KiB pages allow).
+  void fill_leaving(std::uint64_t leave) {
+    std::ofstream f(dir_ / "filler", std::ios::binary | std::ios::app);
+    const std::string page(4096, 'x');
+    while (free_bytes() > leave + page.size() - 1) {
+      if (!f.write(page.data(), static_cast<std::streamsize>(page.size())).flush()) break;
+    }
+  }
+  void free_filler() { std::filesystem::remove(dir_ / "filler"); }
+
+ private:
+  std::filesystem::path dir_;
+  bool mounted_ = false;
+  std::string why_;
+};
+
+/// The command's output (stdout and stderr) and exit status.
+std::pair<int, std::string> run_command(const std::string& command) {
+  FILE* p = popen((command + " 2>&1").c_str(), "r");
+  if (!p) return {-1, "popen failed"};
+  std::string out;
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+  const int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+bool has(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
+TEST(Journal, OnAFullTmpfsTheJobEndsForItsClientJobsComeBackAndARestartAgrees) {
+  TempDir dir;
+  SmallTmpfs disk(dir.path() / "state");
+  if (!disk.mounted())
+    GTEST_SKIP() << "cannot mount a tmpfs here (" << disk.why()
+                 << "; needs root): JournalEngine's SmallDisk tests cover the engine";
+  constexpr std::uint64_t kMinFree = 200 << 10;
+  const std::string config =
+      write_config(dir.path(), "realtime", true, ", min_free_bytes: " + std::to_string(kMinFree));
+  std::uint64_t id = 0;
+  v1::Job seen;
+  {
+    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+    auto c = connect(gateway.port());
+    const v1::JournalHealth& hello = c->welcome().journal();
+    EXPECT_TRUE(hello.enabled());
+    EXPECT_TRUE(hello.accepting()) << hello.fault();
+    EXPECT_EQ(hello.min_free_bytes(), kMinFree);
+    EXPECT_GT(hello.free_bytes(), kMinFree);
+    EXPECT_EQ(hello.retry_interval_s(), 1.0);
+    c->subscribe(10);
+    const v1::SubmitJobReply r = c->submit(ball_to(-130, 130));
+    ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+    id = r.job_id();
+    ASSERT_EQ(wait_until_running(*c, id), v1::JOB_STATE_RUNNING);
+
+    // Short of min_free_bytes: new jobs refused, saying how much is free and which key.
+    disk.fill_leaving(150 << 10);
+    v1::JobSpec home;
+    home.mutable_home();
+    const v1::SubmitJobReply low = c->submit(home);
+    EXPECT_EQ(low.state(), v1::JOB_STATE_REJECTED);
+    EXPECT_EQ(low.error().code(), v1::JOURNAL_FAULT);
+    EXPECT_TRUE(has(low.error().message(), "journal.min_free_bytes (204800 bytes"))
+        << low.error().message();
+    EXPECT_TRUE(has(low.error().message(), " free, under ")) << low.error().message();
+
+    // Full: the job's next change cannot be written; its end reaches the client at once.
+    disk.fill_leaving(0);
+    std::optional<std::chrono::steady_clock::time_point> fault_at;
+    const auto deadline = std::chrono::steady_clock::now() + 30s;
+    while (std::chrono::steady_clock::now() < deadline) {
+      const std::optional<v1::JobEvent> e = c->next_job_event(1s);
+      if (!e || e->job().job_id() != id) continue;
+      if (e->job().not_journaled() && !fault_at) fault_at = std::chrono::steady_clock::now();
+      if (e->job().state() != v1::JOB_STATE_QUEUED && e->job().state() != v1::JOB_STATE_RUNNING) {
+        seen = e->job();
+        break;
+      }
+    }
+    ASSERT_TRUE(fault_at) << "no event said the journal lacks it";
+    const double after_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - *fault_at).count();
+    EXPECT_LT(after_s, 1.0) << "the end came " << after_s << " s after the failed write";
+    EXPECT_EQ(seen.state(), v1::JOB_STATE_FAILED) << v1::JobState_Name(seen.state());
+    EXPECT_EQ(seen.error().code(), v1::JOURNAL_FAULT);
+    EXPECT_TRUE(has(seen.error().message(), "disk is full")) << seen.error().message();
+    EXPECT_TRUE(seen.not_journaled());
+    const v1::Job got = c->get_job(id);
+    EXPECT_EQ(got.state(), v1::JOB_STATE_FAILED);
+    EXPECT_TRUE(got.not_journaled());
+    EXPECT_EQ(c->list_jobs(false).jobs_size(), 0) << "still listed as unfinished";
+    const v1::SubmitJobReply full = c->submit(home);
+    EXPECT_EQ(full.error().code(), v1::JOURNAL_FAULT);
+    EXPECT_TRUE(has(full.error().message(), "tries it every 1 s")) << full.error().message();
+    const auto [status, info] = run_command(std::string(BRACCIO_CLI_EXE) + " --port " +
+                                            std::to_string(gateway.port()) + " info");
+    EXPECT_EQ(status, 0) << info;
+    EXPECT_TRUE(has(info, "journal: REFUSING JOBS")) << info;
+    EXPECT_TRUE(has(info, "disk is full")) << info;
+
+    // Space back: within the retry (1 s) and a telemetry frame, jobs are accepted again.
+    disk.free_filler();
+    const auto freed = std::chrono::steady_clock::now();
+    bool accepting = false;
+    while (!accepting && std::chrono::steady_clock::now() - freed < 5s) {
+      const std::optional<v1::Telemetry> t = c->next_telemetry(1s);
+      accepting = t && t->journal().accepting();
+    }
+    ASSERT_TRUE(accepting) << "no recovery within 5 s of the space coming back";
+    const double recovered_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - freed).count();
+    EXPECT_LT(recovered_s, 2.5);
+    std::printf(
+        "full disk: end announced %.3f s after the failed write; accepting %.3f s after "
+        "the space came back\n",
+        after_s, recovered_s);
+    EXPECT_FALSE(c->get_job(id).not_journaled()) << "the journal still lacks the job's end";
+    const v1::SubmitJobReply back = c->submit(home);
+    ASSERT_EQ(back.state(), v1::JOB_STATE_QUEUED) << back.error().message();
+    EXPECT_EQ(wait_finished(*c, back.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+    EXPECT_EQ(gateway.stop(SIGTERM), 0);
+  }
+  // After a restart, the journal and what the client saw agree.
+  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+  auto c = connect(gateway.port());
+  const v1::Job after = c->get_job(id);
+  EXPECT_EQ(after.state(), seen.state());
+  EXPECT_EQ(after.error().code(), seen.error().code());
+  EXPECT_EQ(after.error().message(), seen.error().message());
+}
+
+TEST(Journal, ADamagedJournalStopsTheStartSayingWhatToDoAndCheckJournalReadsIt) {
+  TempDir dir;
+  const std::string config = write_config(dir.path(), "max");
+  {
+    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+    auto c = connect(gateway.port());
+    v1::JobSpec home;
+    home.mutable_home();
+    EXPECT_EQ(wait_finished(*c, c->submit(home).job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+    EXPECT_EQ(gateway.stop(SIGTERM), 0);
+  }
+  const std::string file = (dir.path() / "state" / "journal.sqlite3").string();
+  const std::string gateway = BRACCIO_GATEWAY_EXE;
+  const auto [ok_status, ok] = run_command(gateway + " --check-journal " + file);
+  EXPECT_EQ(ok_status, 0) << ok;
+  EXPECT_TRUE(has(ok, "readable, schema 1, 1 job(s)")) << ok;
+  {
+    std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(100);
+    const std::string garbage(8192, '\x5a');
+    f.write(garbage.data(), static_cast<std::streamsize>(garbage.size()));
+  }
+  for (const std::string& command :
+       {gateway + " --check-journal --config " + config, gateway + " --config " + config}) {
+    const auto [status, out] = run_command(command + " --port 0");
+    EXPECT_EQ(status, 1) << command << ": " << out;
+    for (const std::string& part :
+         {std::string("move it aside"), "sqlite3 " + file + " .recover", std::string("malformed")})
+      EXPECT_TRUE(has(out, part)) << part << " in: " << out;
   }
 }
 

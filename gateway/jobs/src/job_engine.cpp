@@ -127,31 +127,141 @@ JobEngine::JobEngine(const Planner& planner, Backend& backend, JobStore& store, 
       on_event_(std::move(on_event)),
       supervisor_(backend.capabilities()),
       latest_(backend.latest()),
-      worker_(planner, options.max_planning_s, std::move(post)) {}
+      worker_(planner, options.max_planning_s, std::move(post)) {
+  check_journal(/*now=*/true);  // the space, for the first Welcome
+}
 
 JobEngine::~JobEngine() { *alive_ = false; }
 
-void JobEngine::emit(const Active& a) {
-  // Announced even when the journal failed: the clients must learn of the fault it causes.
-  store_put(a.record);
+void JobEngine::emit(Active& a) {
+  // Announced even when the journal failed, marked: the clients must learn of the fault it
+  // causes, and that the journal lacks it.
+  a.record.job.set_not_journaled(false);
+  const bool on_record = store_put(a.record);
+  a.record.job.set_not_journaled(!on_record);
   if (on_event_) on_event_(a.record.job, a.session);
 }
 
 bool JobEngine::store_put(const JobRecord& record) {
+  const std::uint64_t id = record.job.job_id();
   try {
     store_.put(record);
+    unjournaled_.erase(id);
     return true;
   } catch (const JournalError& e) {
     journal_failed(e.what());
+    JobRecord& kept = unjournaled_[id] = record;
+    kept.job.set_not_journaled(true);
     return false;
   }
 }
 
+namespace {
+std::string every(double s) {
+  char text[48];
+  std::snprintf(text, sizeof text, "every %.3g s", s);
+  return text;
+}
+std::string kib(std::uint64_t bytes) {
+  char text[64];
+  std::snprintf(text, sizeof text, "%llu bytes (%.1f KiB)", static_cast<unsigned long long>(bytes),
+                static_cast<double>(bytes) / 1024.0);
+  return text;
+}
+}  // namespace
+
 void JobEngine::journal_failed(const std::string& why) {
   backend_.hold();
-  if (journal_fault_.empty())
-    spdlog::error("{}: the arm holds, the jobs end and no job is accepted until a restart", why);
+  if (journal_fault_.empty()) {
+    spdlog::error(
+        "{}: the arm holds, the jobs end and no job is accepted until it can be written again "
+        "(tried {})",
+        why, every(options_.journal_retry_s));
+    next_journal_check_ = std::chrono::steady_clock::now() +
+                          std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                              std::chrono::duration<double>(options_.journal_retry_s));
+  }
   journal_fault_ = why;
+}
+
+void JobEngine::check_journal(bool now) {
+  const auto t = std::chrono::steady_clock::now();
+  if (!now && t < next_journal_check_) return;
+  next_journal_check_ = t + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                std::chrono::duration<double>(options_.journal_retry_s));
+  try {
+    space_ = store_.space();
+  } catch (const std::exception& e) {
+    spdlog::debug("journal space: {}", e.what());
+  }
+  std::string short_now;
+  if (space_ && options_.min_free_bytes > 0 && space_->free_bytes < options_.min_free_bytes) {
+    short_now = "the job journal's filesystem has " + kib(space_->free_bytes) +
+                " free, under journal.min_free_bytes (" + kib(options_.min_free_bytes) +
+                "): free space there (or lower the key)";
+  }
+  if (short_now.empty() != space_short_.empty()) {
+    if (short_now.empty()) {
+      spdlog::info(
+          "the job journal's filesystem has {} free again (journal.min_free_bytes {}): "
+          "jobs are accepted again",
+          kib(space_->free_bytes), kib(options_.min_free_bytes));
+    } else {
+      spdlog::warn("{}; new jobs are refused meanwhile, the jobs accepted go on and end on record",
+                   short_now);
+    }
+  }
+  space_short_ = std::move(short_now);
+  if (journal_fault_.empty() && unjournaled_.empty()) return;
+  // What the clients were told and the journal lacks, oldest first, then a probe: a journal
+  // that takes both is written again.
+  std::size_t written = 0;
+  try {
+    while (!unjournaled_.empty()) {
+      JobRecord r = unjournaled_.begin()->second;
+      r.job.set_not_journaled(false);
+      store_.put(r);
+      unjournaled_.erase(unjournaled_.begin());
+      ++written;
+    }
+    store_.probe();
+  } catch (const JournalError& e) {
+    if (journal_fault_.empty()) journal_failed(e.what());
+    journal_fault_ = e.what();
+    return;
+  }
+  if (!journal_fault_.empty()) {
+    spdlog::info(
+        "the job journal can be written again ({} job change(s) it lacked now recorded): jobs are "
+        "accepted again",
+        written);
+    journal_fault_.clear();
+  }
+}
+
+std::optional<std::string> JobEngine::journal_refusal() {
+  if (!journal_fault_.empty()) {
+    return "the job journal cannot be written (" + journal_fault_ +
+           "): the arm holds and no job is accepted until it can be; the gateway tries it " +
+           every(options_.journal_retry_s);
+  }
+  check_journal(/*now=*/true);
+  if (!space_short_.empty()) return space_short_ + ": no new job is accepted until there is";
+  return std::nullopt;
+}
+
+JobEngine::JournalStatus JobEngine::journal_status() const {
+  JournalStatus s;
+  s.space = space_;
+  s.unjournaled = unjournaled_.size();
+  if (!journal_fault_.empty()) {
+    s.accepting = false;
+    s.fault = "the job journal cannot be written: " + journal_fault_;
+  } else if (!space_short_.empty()) {
+    s.accepting = false;
+    s.fault = space_short_;
+  }
+  return s;
 }
 
 v1::SubmitJobReply JobEngine::answer_retry(const JobRecord& original,
@@ -171,8 +281,11 @@ v1::SubmitJobReply JobEngine::answer_retry(const JobRecord& original,
     return reply;
   }
   auto it = active_.find(id);
+  auto kept = unjournaled_.find(id);
   reply.set_job_id(id);
-  reply.set_state(it != active_.end() ? it->second.record.job.state() : original.job.state());
+  reply.set_state(it != active_.end()          ? it->second.record.job.state()
+                  : kept != unjournaled_.end() ? kept->second.job.state()
+                                               : original.job.state());
   reply.set_duplicate(true);
   return reply;
 }
@@ -259,12 +372,6 @@ void JobEngine::submit(const v1::JobSpec& spec, const std::string& client, std::
       return done(reply);
     }
   }
-  if (!journal_fault_.empty()) {
-    return reject(make_error(v1::BACKEND_FAULT, "the job journal cannot be written (" +
-                                                    journal_fault_ +
-                                                    "): the arm holds and no job is accepted "
-                                                    "until the gateway is restarted"));
-  }
   if (shutting_down_) {
     return reject(make_error(v1::SHUTTING_DOWN, "the gateway is shutting down: no new jobs"));
   }
@@ -277,6 +384,8 @@ void JobEngine::submit(const v1::JobSpec& spec, const std::string& client, std::
                              "the backend reports a fault and holds the arm: " + latest_.fault +
                                  "; no job starts until it is healthy again"));
   }
+  if (const std::optional<std::string> why = journal_refusal())
+    return reject(make_error(v1::JOURNAL_FAULT, *why));
   if (queued() + submissions_.size() >= options_.max_queue_depth) {
     return reject(make_error(v1::QUEUE_FULL,
                              "the job queue is full (" + std::to_string(options_.max_queue_depth) +
@@ -323,6 +432,11 @@ void JobEngine::on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Res
     answer(sub, reply);
     return plan_next_submission();
   }
+  if (!journal_fault_.empty()) {  // it failed while the job was planned
+    *reply.mutable_error() = make_error(v1::JOURNAL_FAULT, *journal_refusal());
+    answer(sub, reply);
+    return plan_next_submission();
+  }
   if (!plan) {
     spdlog::info("job from {} rejected: {}", sub.client, plan.error().message);
     *reply.mutable_error() = to_error(plan.error());
@@ -354,9 +468,9 @@ void JobEngine::on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Res
   if (running_ || starting_ || !queue_.empty()) a.plan->frames = {};
   // On record before it is acknowledged: a journal that cannot take it refuses the job.
   if (!store_put(a.record)) {
-    *reply.mutable_error() = make_error(
-        v1::BACKEND_FAULT, "the job journal cannot be written (" + journal_fault_ +
-                               "): the job was not queued; none is until the gateway restarts");
+    unjournaled_.erase(id);  // refused: nobody was told of it
+    *reply.mutable_error() =
+        make_error(v1::JOURNAL_FAULT, "the job was not queued: " + *journal_refusal());
     answer(sub, reply);
     return plan_next_submission();
   }
@@ -502,12 +616,35 @@ Expected<v1::Job, v1::Error> JobEngine::cancel(std::uint64_t job_id, const std::
 Expected<v1::Job, v1::Error> JobEngine::get(std::uint64_t job_id) const {
   auto it = active_.find(job_id);
   if (it != active_.end()) return it->second.record.job;
+  if (auto kept = unjournaled_.find(job_id); kept != unjournaled_.end()) return kept->second.job;
   std::optional<v1::Job> job = store_.get(job_id);
   if (!job) return not_found(job_id);
   return *job;
 }
 
-v1::JobList JobEngine::list(const v1::ListJobs& request) const { return store_.list(request); }
+v1::JobList JobEngine::list(const v1::ListJobs& request) const {
+  v1::JobList out = store_.list(request);
+  if (unjournaled_.empty()) return out;
+  // What the store lacks: its older state out, the one the clients were told in, newest first.
+  std::map<std::uint64_t, v1::Job, std::greater<>> merged;
+  for (const v1::Job& j : out.jobs())
+    if (unjournaled_.count(j.job_id()) == 0) merged.emplace(j.job_id(), j);
+  const std::uint64_t next_page = out.next_before_job_id();  // older ones: a later page's
+  for (const auto& [id, r] : unjournaled_) {
+    if ((next_page == 0 || id >= next_page) && list_filter_matches(request, r.job))
+      merged.emplace(id, r.job);
+  }
+  const std::uint32_t max = page_size(request);
+  out.clear_jobs();
+  for (const auto& [id, j] : merged) {
+    if (out.jobs_size() == static_cast<int>(max)) {
+      out.set_next_before_job_id(out.jobs(out.jobs_size() - 1).job_id());
+      break;
+    }
+    *out.add_jobs() = j;
+  }
+  return out;
+}
 
 void JobEngine::end_all(v1::ErrorCode code, const std::string& why,
                         const std::string& not_started_prefix) {
@@ -596,6 +733,13 @@ void JobEngine::shutdown(const std::string& reason) {
   shutting_down_ = true;
   backend_.hold();
   end_all(v1::SHUTTING_DOWN, reason, "");
+  check_journal(/*now=*/true);  // a last try at what the journal lacks
+  for (const auto& [id, r] : unjournaled_) {
+    spdlog::warn(
+        "job {} ended {} ({}) but the journal could not record it: a restarted gateway finds it "
+        "as the journal last had it and ends it GATEWAY_RESTARTED",
+        id, to_string(r.job.state()), r.job.error().message());
+  }
   reject_submissions(make_error(
       v1::SHUTTING_DOWN, "the gateway is shutting down (" + reason + "): the job was not queued"));
 }
@@ -604,10 +748,11 @@ void JobEngine::on_state(const BackendState& s) {
   latest_ = s;
   if (!journal_fault_.empty() && (running_ || starting_ || !queue_.empty())) {
     // Here, not inside the failed write: finish() writes again.
-    end_all(v1::BACKEND_FAULT, "the job journal cannot be written: " + journal_fault_,
+    end_all(v1::JOURNAL_FAULT, "the job journal cannot be written: " + journal_fault_,
             "not started: ");
     return;
   }
+  check_journal();
   if (!s.healthy) {
     // One road: hold, end the running job and every queued one; nothing starts on a faulted arm.
     if (running_ || starting_ || !queue_.empty()) {

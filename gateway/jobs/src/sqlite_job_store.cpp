@@ -1,6 +1,7 @@
 #include "braccio/jobs/sqlite_job_store.hpp"
 
 #include <sqlite3.h>
+#include <sys/statvfs.h>
 
 #include <cstdio>
 #include <sstream>
@@ -12,6 +13,23 @@ namespace braccio::gateway {
 namespace {
 constexpr int kWriterBusyMs = 200;
 constexpr int kReaderBusyMs = 2000;
+
+// What to do with a file SQLite cannot read: the gateway will not start on it.
+std::string corrupt_advice(const std::filesystem::path& path) {
+  const std::string p = path.string();
+  return ". It is damaged or not a journal. To start with an empty journal, stop the gateway and "
+         "move it aside (mv " +
+         p + " " + p +
+         ".bad, with its -wal and -shm files); to keep its jobs, recover them "
+         "into a new file first (sqlite3 " +
+         p + " .recover | sqlite3 " + p + ".recovered, then move that to " + p +
+         "). braccio-gateway --check-journal " + p + " reads a journal without starting";
+}
+
+bool unreadable(int code) {
+  code &= 0xff;
+  return code == SQLITE_CORRUPT || code == SQLITE_NOTADB;
+}
 }  // namespace
 
 // One prepared statement, reset after each use.
@@ -125,7 +143,8 @@ SqliteJobStore::SqliteJobStore(const std::filesystem::path& path, Options option
   if (options_.keep_jobs == 0) options_.keep_jobs = 1;
   const int flags =
       options.read_only ? SQLITE_OPEN_READONLY : (SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
-  if (sqlite3_open_v2(path.c_str(), &db_, flags | SQLITE_OPEN_NOMUTEX, nullptr) != SQLITE_OK) {
+  if (sqlite3_open_v2(path.c_str(), &db_, flags | SQLITE_OPEN_NOMUTEX,
+                      options.vfs.empty() ? nullptr : options.vfs.c_str()) != SQLITE_OK) {
     const std::string why = db_ ? sqlite3_errmsg(db_) : "out of memory";
     sqlite3_close(db_);
     db_ = nullptr;
@@ -141,6 +160,8 @@ SqliteJobStore::SqliteJobStore(const std::filesystem::path& path, Options option
       exec("PRAGMA journal_mode = WAL");
       exec(options.synchronous == Synchronous::kFull ? "PRAGMA synchronous = FULL"
                                                      : "PRAGMA synchronous = NORMAL");
+      exec(("PRAGMA wal_autocheckpoint = " + std::to_string(kWalCheckpointPages)).c_str());
+      exec(("PRAGMA journal_size_limit = " + std::to_string(kWalLimitBytes)).c_str());
       exec(kSchema);
       exec("INSERT OR IGNORE INTO meta(key, value) VALUES('schema_version', 1)");
     }
@@ -156,12 +177,46 @@ SqliteJobStore::SqliteJobStore(const std::filesystem::path& path, Options option
     max_id.reset().step();
     next_id_ = static_cast<std::uint64_t>(max_id.integer(0)) + 1;
     max_id.reset();
+  } catch (const JournalError& e) {
+    const bool damaged = unreadable(sqlite3_extended_errcode(db_));
+    statements_.clear();
+    sqlite3_close(db_);
+    db_ = nullptr;
+    if (damaged) throw JournalError(e.what() + corrupt_advice(path));
+    throw;
   } catch (...) {
     statements_.clear();
     sqlite3_close(db_);
     db_ = nullptr;
     throw;
   }
+}
+
+std::string SqliteJobStore::check(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec))
+    throw JournalError("journal " + path.string() + ": no such file");
+  Options o;
+  o.read_only = true;
+  SqliteJobStore store(path, o);
+  Statement& integrity = store.prepared("PRAGMA integrity_check");
+  integrity.reset();
+  std::string problems;
+  while (integrity.step()) {
+    const std::string line = integrity.text(0);
+    if (line != "ok") problems += (problems.empty() ? "" : "; ") + line;
+  }
+  integrity.reset();
+  if (!problems.empty())
+    throw JournalError("journal " + path.string() + ": the integrity check failed: " + problems +
+                       corrupt_advice(path));
+  const std::size_t jobs = store.size();
+  const std::size_t unfinished = store.unfinished().size();
+  return "journal " + path.string() + ": readable, schema " + std::to_string(kSchemaVersion) +
+         ", " + std::to_string(jobs) + " job(s), " + std::to_string(unfinished) +
+         " unfinished (a start ends them GATEWAY_RESTARTED), " +
+         std::to_string(store.bytes_on_disk()) + " bytes with its WAL, next job id " +
+         std::to_string(store.next_id_);
 }
 
 SqliteJobStore::~SqliteJobStore() {
@@ -424,6 +479,33 @@ std::uintmax_t SqliteJobStore::bytes_on_disk() const {
     if (!ec) total += n;
   }
   return total;
+}
+
+std::optional<StoreSpace> SqliteJobStore::space() const {
+  StoreSpace s;
+  if (options_.free_bytes) {
+    s.free_bytes = options_.free_bytes();
+  } else {
+    struct statvfs fs {};
+    const std::filesystem::path dir =
+        path_.has_parent_path() ? path_.parent_path() : std::filesystem::path(".");
+    // Unprivileged bytes (f_bavail): what the gateway's user may still write.
+    if (::statvfs(dir.c_str(), &fs) == 0)
+      s.free_bytes = static_cast<std::uint64_t>(fs.f_bavail) * fs.f_frsize;
+  }
+  std::error_code ec;
+  const std::uintmax_t wal = std::filesystem::file_size(path_.string() + "-wal", ec);
+  if (!ec) s.wal_bytes = wal;
+  return s;
+}
+
+void SqliteJobStore::probe() {
+  // A real commit: it needs what a job's change needs (a WAL frame, a sync).
+  Statement& touch = prepared(
+      "INSERT OR REPLACE INTO meta(key, value) VALUES('last_probe_unix_s', "
+      "CAST(strftime('%s', 'now') AS INTEGER))");
+  touch.reset();
+  touch.run();
 }
 
 std::size_t SqliteJobStore::size() const {

@@ -177,7 +177,7 @@ void read_web(const ConfigReader& r, const YAML::Node& w, const std::filesystem:
 void read_journal(const ConfigReader& r, const YAML::Node& j, const std::filesystem::path& base_dir,
                   JournalConfig& journal) {
   const std::string p = "journal.";
-  r.only_keys(j, p, {"state_dir", "synchronous", "keep_jobs"});
+  r.only_keys(j, p, {"state_dir", "synchronous", "keep_jobs", "min_free_bytes"});
   const std::string dir = r.text(j, "state_dir", p);
   if (dir.empty())
     r.fail(p + "state_dir", "must name a directory (or leave journal: out: jobs in memory)");
@@ -189,6 +189,8 @@ void read_journal(const ConfigReader& r, const YAML::Node& j, const std::filesys
                                   "(survives a crash of the gateway)");
   journal.keep_jobs = static_cast<std::uint64_t>(
       r.integer_or(j, "keep_jobs", p, static_cast<long long>(journal.keep_jobs), 1, 100000000));
+  journal.min_free_bytes = static_cast<std::uint64_t>(r.integer_or(
+      j, "min_free_bytes", p, static_cast<long long>(journal.min_free_bytes), 0, 1LL << 40));
 }
 
 }  // namespace

@@ -193,6 +193,7 @@ void Dispatcher::hello(Peer& peer, const v1::Hello& h, v1::ServerMessage& out) {
   out.mutable_welcome()->set_session_id(peer.id());
   out.mutable_welcome()->set_role(to_wire(session.role));
   out.mutable_welcome()->set_identity(session.identity);
+  fill_journal_health(engine_, *out.mutable_welcome()->mutable_journal());
   spdlog::info("session {}: hello from {} ({}) as {}, {}", peer.id(), h.client_name(),
                peer.address(), session.identity, role_name(session.role));
   sessions_[peer.id()] = std::move(session);

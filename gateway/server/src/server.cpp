@@ -62,7 +62,8 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
       store_(make_job_store(config)),
       engine_(
           planner_, backend, *store_,
-          JobEngine::Options{config.limits.max_queue_depth, config.limits.max_planning_s},
+          JobEngine::Options{config.limits.max_queue_depth, config.limits.max_planning_s,
+                             config.journal.state_dir.empty() ? 0 : config.journal.min_free_bytes},
           [this](const v1::Job& job, std::uint64_t owner) {
             // After the request that caused it has been answered.
             asio::post(io_, [this, job, owner, alive = std::weak_ptr<bool>(alive_)] {
@@ -298,6 +299,7 @@ void Server::build_telemetry() {
     t->set_job_progress(j->progress());
   }
   t->set_queued_jobs(static_cast<std::uint32_t>(engine_.queued()));
+  fill_journal_health(engine_, *t->mutable_journal());
   state_dirty_ = false;
 }
 

@@ -105,6 +105,19 @@ void fill_telemetry(const BackendState& s, v1::Telemetry& t) {
   }
 }
 
+void fill_journal_health(const JobEngine& engine, v1::JournalHealth& out) {
+  const JobEngine::JournalStatus s = engine.journal_status();
+  out.set_enabled(s.space.has_value());
+  if (!s.space) return;  // in memory: nothing to fill
+  out.set_accepting(s.accepting);
+  out.set_fault(s.fault);
+  out.set_free_bytes(s.space->free_bytes);
+  out.set_wal_bytes(s.space->wal_bytes);
+  out.set_min_free_bytes(engine.options().min_free_bytes);
+  out.set_unjournaled_jobs(static_cast<std::uint32_t>(s.unjournaled));
+  out.set_retry_interval_s(engine.options().journal_retry_s);
+}
+
 v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
                          const MotionLimits& motion, const LimitsConfig& limits,
                          bool fault_injection) {

@@ -39,8 +39,19 @@
 // The store is written before anything is told: a job's record is put before its QUEUED reply
 // and before each of its events, an e-stop and a reset are recorded before they return (so
 // before the dispatcher acknowledges them). With the journal (SqliteJobStore) that makes
-// every acknowledged fact durable; a journal that cannot be written holds the arm, ends the
-// jobs and refuses new ones (BACKEND_FAULT naming the journal), the one road of every fault.
+// every acknowledged fact durable.
+//
+// A journal that cannot be written (a full disk, a lock held too long) is a fault like the
+// backend's, on the same road: the arm holds, the running job ends FAILED and the queued ones
+// CANCELLED, JOURNAL_FAULT naming the journal's error, and new jobs are refused. What the
+// journal could not take is still told: each such change goes to the clients (its event, GetJob,
+// ListJobs) marked Job.not_journaled, and is kept here until the journal takes it. Every
+// journal_retry_s the engine (from on_state) writes those again, then a probe; once both
+// succeed it accepts jobs again, with no restart. Both changes are logged.
+//
+// Space (min_free_bytes, the store's space()): below it new jobs are refused (JOURNAL_FAULT,
+// the free bytes and the key) while the jobs already accepted go on and their ends are written
+// into the space kept; checked at each submission and every journal_retry_s.
 // After a restart, recover_after_restart() ends what the journal says was unfinished without
 // moving the arm: the running job INTERRUPTED, the queued ones CANCELLED, both with
 // GATEWAY_RESTARTED; an e-stop engaged and not reset is engaged again.
@@ -52,6 +63,7 @@
 // Not thread-safe: it lives on the server's io thread; on_state() must be called there too, and
 // `post` must run what it is given on that thread (the plans' results come back through it).
 
+#include <chrono>
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -94,6 +106,18 @@ class JobEngine {
   struct Options {
     std::uint32_t max_queue_depth = 16;  // queued jobs, the running one not counted
     double max_planning_s = 5.0;         // a plan taking longer is refused (LIMIT_EXCEEDED)
+    // Below this many free bytes on the store's filesystem new jobs are refused (0: no check).
+    std::uint64_t min_free_bytes = 0;
+    // How often (wall seconds) a journal that failed is tried again and the space looked at.
+    double journal_retry_s = 1.0;
+  };
+
+  /// The journal as the engine sees it (Welcome, telemetry, braccio info).
+  struct JournalStatus {
+    bool accepting = true;            // false: new jobs refused, `fault` says why
+    std::string fault;                // a write's error, or the space short; empty while accepting
+    std::optional<StoreSpace> space;  // at the last look; none for a store in memory
+    std::size_t unjournaled = 0;      // jobs whose last change the journal lacks
   };
 
   /// The planner, backend and store must outlive the engine.
@@ -134,6 +158,9 @@ class JobEngine {
   /// True while a submission or a start is being planned.
   bool planning() const { return !submissions_.empty() || starting_.has_value(); }
 
+  JournalStatus journal_status() const;
+  const Options& options() const { return options_; }
+
  private:
   struct Active {
     JobRecord record;
@@ -160,10 +187,16 @@ class JobEngine {
     PlanWorker::Ticket ticket = 0;
   };
 
-  void emit(const Active& a);
-  /// Writes to the store; a journal that fails is a fault (held, reported), never a throw.
+  void emit(Active& a);
+  /// Writes to the store; a journal that fails is a fault (held, reported), never a throw, and
+  /// the record is kept in unjournaled_ until the store takes it.
   bool store_put(const JobRecord& record);
   void journal_failed(const std::string& why);
+  /// Every journal_retry_s: the space looked at; a failed journal written again (what it lacks,
+  /// then a probe) and, once it takes them, jobs accepted again.
+  void check_journal(bool now = false);
+  /// Why new jobs are refused for the journal's sake (fault or space); nothing if they are not.
+  std::optional<std::string> journal_refusal();
   /// An answer to a SubmitJob whose client key names `original`, or a refusal if the spec differs.
   v1::SubmitJobReply answer_retry(const JobRecord& original, const v1::JobSpec& spec) const;
   /// A plan's result, with its preflight's failure if it had one.
@@ -203,6 +236,12 @@ class JobEngine {
   bool shutting_down_ = false;
   bool in_start_next_ = false;
   std::string journal_fault_;  // why the store could not be written (empty: it can)
+  std::string space_short_;    // why the space is short of min_free_bytes (empty: it is not)
+  std::optional<StoreSpace> space_;
+  // The last record of each job the store could not take (marked not_journaled): what GetJob
+  // and ListJobs answer for it until the store takes it.
+  std::map<std::uint64_t, JobRecord> unjournaled_;
+  std::chrono::steady_clock::time_point next_journal_check_{};
   BackendState latest_;
   std::shared_ptr<bool> alive_ = std::make_shared<bool>(true);  // for the posted plan results
   PlanWorker worker_;  // last: joined before everything above goes

@@ -36,6 +36,12 @@ struct EStopEvent {
   double unix_s = 0.0;
 };
 
+/// Where a store grows: the free bytes of its filesystem and its write-ahead log's size.
+struct StoreSpace {
+  std::uint64_t free_bytes = 0;
+  std::uint64_t wal_bytes = 0;
+};
+
 class JobStore {
  public:
   virtual ~JobStore() = default;
@@ -59,6 +65,11 @@ class JobStore {
   virtual std::optional<EStopEvent> last_estop() const = 0;
   /// For the log: "in memory (lost at exit)", "journal PATH (...)".
   virtual std::string description() const = 0;
+  /// Where it grows; nothing for a store in memory (it has no disk to fill).
+  virtual std::optional<StoreSpace> space() const { return std::nullopt; }
+  /// One small write, to learn whether a store that threw JournalError can be written again;
+  /// throws JournalError if not.
+  virtual void probe() {}
 };
 
 /// The journal could not be opened, read or written; the message names the file and why.

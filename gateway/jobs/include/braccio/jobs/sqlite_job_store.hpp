@@ -17,8 +17,16 @@
 // time as columns for ListJobs, the v1.Job and v1.JobSpec as protobuf blobs, client key,
 // backend, start pose as text "M1,...,M6"), job_objects (where each object ended, per job),
 // estops (every e-stop and reset).
+//
+// The WAL is bounded: SQLite checkpoints it into the file once it holds kWalCheckpointPages
+// pages, and truncates it to kWalLimitBytes after each checkpoint (journal_size_limit) instead
+// of letting it keep its largest size; the WAL keeps those bytes, which the next commits reuse
+// without asking the filesystem for more. A file SQLite cannot read (damaged, not a database)
+// throws JournalError saying what to do with it (kCorruptAdvice); check() reads a journal
+// without opening it for writing (braccio-gateway --check-journal).
 
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 
@@ -35,7 +43,19 @@ class SqliteJobStore final : public JobStore {
     Synchronous synchronous = Synchronous::kFull;
     std::uint64_t keep_jobs = 100000;  // finished jobs kept, at least 1
     bool read_only = false;            // for readers beside a running gateway (replay)
+    // The SQLite VFS to open the file with (empty: the default). A seam: tests give one that
+    // fills up as a small disk would.
+    std::string vfs;
+    // The free bytes on the filesystem holding the file (empty: statvfs of its directory).
+    // A seam, with vfs, for a fake disk.
+    std::function<std::uint64_t()> free_bytes;
   };
+  static constexpr int kWalCheckpointPages = 256;          // 1 MiB of 4 KiB pages
+  static constexpr std::int64_t kWalLimitBytes = 1 << 20;  // the WAL kept after a checkpoint
+
+  /// What a gateway's journal at `path` holds, read-only (schema, jobs, integrity check), as a
+  /// line for a person; throws JournalError as the constructor does, with the advice.
+  static std::string check(const std::filesystem::path& path);
 
   /// Opens the journal at `path`, creating it (not its directory) unless read_only. Throws
   /// JournalError naming the file and why (not a journal, unreadable, a newer schema).
@@ -55,6 +75,8 @@ class SqliteJobStore final : public JobStore {
   void record_estop(const EStopEvent& event) override;
   std::optional<EStopEvent> last_estop() const override;
   std::string description() const override;
+  std::optional<StoreSpace> space() const override;
+  void probe() override;
 
   const std::filesystem::path& path() const { return path_; }
   /// The file's bytes with its WAL's (for the benchmark).

@@ -11,7 +11,8 @@
 //   limits: {...}             below
 //   web: {enabled, address, port, root, allowed_hosts, allowed_origins}   HTTP and the
 //                             WebSocket API (off by default; web_access.hpp: who may use it)
-//   journal: {state_dir, synchronous, keep_jobs}   the job journal (absent: jobs in memory)
+//   journal: {state_dir, synchronous, keep_jobs, min_free_bytes}   the job journal (absent:
+//            jobs in memory)
 //   faults: {injection}      InjectFault, for testing clients (off by default)
 
 #include <cstdint>
@@ -64,6 +65,12 @@ struct JournalConfig {
   // but may lose the last commits with the power.
   std::string synchronous = "full";
   std::uint64_t keep_jobs = 100000;  // finished jobs kept in the journal (1..100000000)
+  // Below this many free bytes on state_dir's filesystem new jobs are refused, so that the jobs
+  // accepted can still record their ends (0: no check). The default holds a job's whole life
+  // many times over: a WAL at its bound (1 MiB) checkpointed into the file (1 MiB more) and a
+  // largest trajectory spec (max_frame_bytes, 1 MiB) written twice (WAL and file), with room
+  // left: 8 MiB.
+  std::uint64_t min_free_bytes = 8u << 20;
 
   /// The journal's file under state_dir.
   std::filesystem::path file() const { return state_dir / "journal.sqlite3"; }

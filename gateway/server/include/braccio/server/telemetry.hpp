@@ -6,6 +6,7 @@
 
 #include "braccio/api.hpp"
 #include "braccio/backends/backend.hpp"
+#include "braccio/jobs/job_engine.hpp"
 #include "braccio/planning/motion_timing.hpp"
 #include "braccio/server/config.hpp"
 
@@ -20,6 +21,10 @@ v1::FaultKind to_proto(FaultInjection::Kind kind);
 
 /// The arm's part of a telemetry frame (the job, e-stop and queue fields are the server's).
 void fill_telemetry(const BackendState& state, v1::Telemetry& out);
+
+/// The journal's health as the engine sees it (Welcome.journal, Telemetry.journal); `enabled`
+/// false for jobs in memory.
+void fill_journal_health(const JobEngine& engine, v1::JournalHealth& out);
 
 /// What a client learns on Hello: the backend, its pacing and what it measures, the limits, the
 /// workspace, the scene's objects; with `fault_injection` (faults.injection), the faults the
