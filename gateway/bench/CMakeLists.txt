@@ -23,6 +23,8 @@ foreach(_bench rtt fanout cycle estop load journal)
 endforeach()
 # The cycle bench plans the same jobs locally to get the joint waypoints for the lab report's pacing.
 target_link_libraries(braccio-cycle-bench PRIVATE braccio::server)
+# The journal bench prints the WAL bound SqliteJobStore sets.
+target_link_libraries(braccio-journal-bench PRIVATE braccio::journal)
 
 if(BRACCIO_BUILD_TESTS)
   add_test(NAME gateway_load_test COMMAND braccio-load-bench --duration 60)

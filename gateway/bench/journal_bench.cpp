@@ -9,7 +9,8 @@
 // joint moves, each submitted once the one before has ended (so that no queue is in the
 // figure), and the journal's bytes on disk per job after a clean stop (the WAL checkpointed
 // into the file), for the joint moves and for M pick/places (10 records each: queued,
-// 8 phases, the end).
+// 8 phases, the end). And the WAL's largest size, sampled after each job, against its bound
+// (SqliteJobStore::kWalCheckpointPages pages checkpointed, truncated to kWalLimitBytes).
 
 #include <CLI/CLI.hpp>
 #include <chrono>
@@ -21,6 +22,7 @@
 
 #include "bench_support.hpp"
 #include "braccio/client/client.hpp"
+#include "braccio/jobs/sqlite_job_store.hpp"
 
 using namespace braccio;
 using namespace std::chrono_literals;
@@ -34,7 +36,14 @@ struct Figures {
   double max_us = 0.0;
   double bytes_per_joint_move = 0.0;
   double bytes_per_pick_place = 0.0;
+  std::uintmax_t wal_peak_bytes = 0;
 };
+
+std::uintmax_t wal_bytes(const std::filesystem::path& state_dir) {
+  std::error_code ec;
+  const auto n = std::filesystem::file_size(state_dir / "journal.sqlite3-wal", ec);
+  return ec ? 0 : n;
+}
 
 std::string write_config(const std::filesystem::path& dir, const std::string& name,
                          const std::string& synchronous) {
@@ -85,8 +94,11 @@ v1::JobSpec pick_place(int i) {
   return s;
 }
 
-/// Runs `specs` one after the other; the SubmitJob round trips in microseconds.
-std::vector<double> run(Client& c, int n, v1::JobSpec (*make)(int)) {
+/// Runs `specs` one after the other; the SubmitJob round trips in microseconds. With a
+/// `state_dir`, the WAL's size after each job raises `wal_peak`.
+std::vector<double> run(Client& c, int n, v1::JobSpec (*make)(int),
+                        const std::filesystem::path& state_dir = {},
+                        std::uintmax_t* wal_peak = nullptr) {
   std::vector<double> us;
   for (int i = 0; i < n; ++i) {
     const v1::JobSpec spec = make(i);
@@ -100,6 +112,7 @@ std::vector<double> run(Client& c, int n, v1::JobSpec (*make)(int)) {
     if (j.state() != v1::JOB_STATE_SUCCEEDED)
       throw std::runtime_error("job " + std::to_string(j.job_id()) + " " +
                                v1::JobState_Name(j.state()) + ": " + j.error().message());
+    if (wal_peak) *wal_peak = std::max(*wal_peak, wal_bytes(state_dir));
   }
   return us;
 }
@@ -118,7 +131,7 @@ Figures measure(const std::filesystem::path& dir, const std::string& name,
     o.client_name = "journal-bench";
     auto c = Client::connect(o);
     run(*c, 5, joint_move);  // warm up: the first plans and the first pages
-    us = run(*c, jobs, joint_move);
+    us = run(*c, jobs, joint_move, state_dir, &f.wal_peak_bytes);
     c->close();
     gateway.stop();
   }
@@ -129,7 +142,7 @@ Figures measure(const std::filesystem::path& dir, const std::string& name,
     o.port = gateway.port();
     o.client_name = "journal-bench";
     auto c = Client::connect(o);
-    run(*c, pick_places, pick_place);
+    run(*c, pick_places, pick_place, state_dir, &f.wal_peak_bytes);
     c->close();
     gateway.stop();
     const std::uintmax_t after_pick_places = journal_bytes(state_dir);
@@ -172,12 +185,19 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "journal bench: %s\n", e.what());
     return 1;
   }
-  std::printf("\n%-14s %14s %14s %14s %18s %18s\n", "store", "submit p50 us", "submit p99 us",
-              "submit max us", "bytes/joint move", "bytes/pick-place");
+  std::printf("\n%-14s %14s %14s %14s %18s %18s %14s\n", "store", "submit p50 us", "submit p99 us",
+              "submit max us", "bytes/joint move", "bytes/pick-place", "WAL peak KiB");
   for (const Figures& f : all) {
-    std::printf("%-14s %14.0f %14.0f %14.0f %18.0f %18.0f\n", f.name.c_str(), f.p50_us, f.p99_us,
-                f.max_us, f.bytes_per_joint_move, f.bytes_per_pick_place);
+    std::printf("%-14s %14.0f %14.0f %14.0f %18.0f %18.0f %14.1f\n", f.name.c_str(), f.p50_us,
+                f.p99_us, f.max_us, f.bytes_per_joint_move, f.bytes_per_pick_place,
+                static_cast<double>(f.wal_peak_bytes) / 1024.0);
   }
+  std::printf(
+      "WAL bound: a checkpoint every %d pages (%.0f KiB of 4 KiB frames), truncated to "
+      "%lld KiB after it\n",
+      gateway::SqliteJobStore::kWalCheckpointPages,
+      gateway::SqliteJobStore::kWalCheckpointPages * (4096.0 + 24.0) / 1024.0,
+      static_cast<long long>(gateway::SqliteJobStore::kWalLimitBytes / 1024));
   const Figures& memory = all[0];
   for (std::size_t i = 1; i < all.size(); ++i) {
     std::printf("%s adds %.0f us at p50, %.0f us at p99 to a submission\n", all[i].name.c_str(),

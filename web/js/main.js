@@ -129,6 +129,7 @@ function onTelemetry(t) {
   setText(
       'health', health.ok ? 'ok' : `fault: ${health.fault}`, health.ok ? 'pill ok' : 'pill bad');
   showLinkHealth(health);
+  showJournal(t.journal);
   setText(
       'running',
       t.job_id ? `#${t.job_id} ${t.job_phase} ${(100 * t.job_progress).toFixed(0)} %` : 'idle',
@@ -164,6 +165,21 @@ function showLinkHealth(health) {
           .join(', ') :
       String(value);
   setText('link', extra.map(([k, v]) => `${k}: ${flat(v)}`).join(' · '));
+}
+
+// The job journal (JournalHealth): hidden without one; a fault (a write failed, or free space
+// under journal.min_free_bytes) in red with the gateway's words.
+function showJournal(j) {
+  $('journal-item').hidden = !j || !j.enabled;
+  if (!j || !j.enabled) return;
+  const mib = (bytes) => (bytes / 1048576).toFixed(1);
+  const free = `${mib(j.free_bytes)} MiB free (min ${mib(j.min_free_bytes)})`;
+  const lacking = j.unjournaled_jobs > 0 ? `, ${j.unjournaled_jobs} job(s) not on record` : '';
+  setText(
+      'journal',
+      j.accepting ? `ok, ${free}` :
+                    `refusing jobs: ${j.fault} (retried every ${j.retry_interval_s} s)${lacking}`,
+      j.accepting ? 'pill ok' : 'pill bad');
 }
 
 // --- jobs
@@ -295,6 +311,8 @@ function jobBlockers() {
   if (t?.estop)
     return 'the e-stop is engaged: reset it first (new jobs are refused with ESTOP_ACTIVE)';
   if (t && !t.health.ok) return `the backend reports a fault: ${t.health.fault}`;
+  if (t?.journal?.enabled && !t.journal.accepting)
+    return `the job journal refuses new jobs (JOURNAL_FAULT): ${t.journal.fault}`;
   if (t && state.welcome && t.queued_jobs >= state.welcome.limits.max_queue_depth)
     return `the job queue is full (${
         state.welcome.limits.max_queue_depth} queued): wait for a job to finish or cancel one`;

@@ -202,10 +202,9 @@ void JobEngine::check_journal(bool now) {
   }
   if (short_now.empty() != space_short_.empty()) {
     if (short_now.empty()) {
-      spdlog::info(
-          "the job journal's filesystem has {} free again (journal.min_free_bytes {}): "
-          "jobs are accepted again",
-          kib(space_->free_bytes), kib(options_.min_free_bytes));
+      spdlog::info("the job journal's filesystem has {} free again (journal.min_free_bytes {}){}",
+                   kib(space_->free_bytes), kib(options_.min_free_bytes),
+                   journal_fault_.empty() ? ": jobs are accepted again" : "");
     } else {
       spdlog::warn("{}; new jobs are refused meanwhile, the jobs accepted go on and end on record",
                    short_now);
