@@ -607,6 +607,29 @@ void play_pick_place(Rig& rig, std::uint64_t id, std::size_t frames, GraspAt gra
   }
 }
 
+// The firmware in the loop's flake: a frame naming an older setpoint than the frame before
+// (the emulator's pulses matched to setpoints alike at a phase's end) announced 'approach'
+// again after 'descend'. What was played stays played: each phase is announced once, in order.
+TEST(JobEngine, AnOlderExecutedSeqThanReportedBeforeAnnouncesNoPhaseAgain) {
+  Rig rig(kAllCaps);
+  rig.backend.set_objects({ball(ObjectGrasp::kHeld)});
+  const std::uint64_t id = rig.submit(ball_pick_place_spec());
+  BackendState s;
+  for (int k = 0; k < 1000 && rig.job(id).phase() != "descend"; ++k) s = rig.step();
+  ASSERT_EQ(rig.job(id).phase(), "descend");
+  BackendState older = s;
+  older.executed_seq -= 3;  // back into the approach, which ended a frame ago
+  rig.engine.on_state(older);
+  EXPECT_EQ(rig.job(id).phase(), "descend");
+  rig.engine.on_state(s);
+  std::vector<std::string> phases;
+  for (const v1::Job& j : rig.events_of(id)) {
+    if (j.state() == v1::JOB_STATE_RUNNING && (phases.empty() || phases.back() != j.phase()))
+      phases.push_back(j.phase());
+  }
+  EXPECT_EQ(phases, (std::vector<std::string>{"approach", "descend"}));
+}
+
 TEST(JobEngine, ADropDuringTheTransferFailsObjectDroppedNamingTheObjectAndPhase) {
   Rig rig(kAllCaps);
   rig.backend.set_objects({ball(ObjectGrasp::kFree)});

@@ -449,7 +449,7 @@ void JobEngine::on_submission_planned(PlanWorker::Ticket ticket, PlanWorker::Res
     return plan_next_submission();
   }
   const std::uint64_t id = store_.next_id();
-  Active a{{}, std::move(sub.request), std::nullopt, {}, sub.session, 0, 0, {}};
+  Active a{{}, std::move(sub.request), std::nullopt, {}, sub.session, 0, 0, 0, {}};
   a.planned_from = sub.planned_from;
   v1::Job& job = a.record.job;
   a.record.spec = std::move(sub.spec);
@@ -763,9 +763,13 @@ void JobEngine::on_state(const BackendState& s) {
   if (!s.refusal.empty())
     return fail_running({v1::BACKEND_FAULT, "the backend refused a setpoint: " + s.refusal});
   Active& a = active_.at(*running_);
-  if (s.executed_seq < a.first_seq) return;
+  // A backend may name an older setpoint than it did a frame before (the emulator's pulses
+  // matched to the setpoints alike at a phase's end): what was played stays played, and a
+  // phase once announced is never announced again.
+  a.executed_seq = std::max(a.executed_seq, s.executed_seq);
+  if (a.executed_seq < a.first_seq) return;
   const Plan& plan = *a.plan;
-  const int idx = static_cast<int>(std::min(s.executed_seq, a.last_seq) - a.first_seq);
+  const int idx = static_cast<int>(std::min(a.executed_seq, a.last_seq) - a.first_seq);
   const int n = static_cast<int>(plan.frames.size());
   v1::Job& job = a.record.job;
   job.set_progress(static_cast<double>(idx + 1) / n);
@@ -779,7 +783,7 @@ void JobEngine::on_state(const BackendState& s) {
   if (auto failure = supervisor_.check_grasp(plan, idx, s, a.watch)) return fail_running(*failure);
   if (auto failure = supervisor_.check_tracking(s, a.watch)) return fail_running(*failure);
   if (new_phase) emit(a);
-  if (s.executed_seq >= a.last_seq && supervisor_.arrived(s, a.watch)) {
+  if (a.executed_seq >= a.last_seq && supervisor_.arrived(s, a.watch)) {
     finish(*running_, v1::JOB_STATE_SUCCEEDED, v1::ERROR_CODE_UNSPECIFIED, "");
     start_next();
   }

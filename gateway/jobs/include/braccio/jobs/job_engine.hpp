@@ -170,6 +170,7 @@ class JobEngine {
     std::uint64_t session = 0;
     std::uint64_t first_seq = 0;
     std::uint64_t last_seq = 0;
+    std::uint64_t executed_seq = 0;  // the newest setpoint reported played: never goes back
     Supervisor::Watch watch;
   };
   struct Submission {
