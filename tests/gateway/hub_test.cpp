@@ -330,14 +330,21 @@ TEST(TcpSession, AClientThatNeverReadsIsDisconnected) {
   EXPECT_EQ(handler.closed_calls, 1);
 }
 
+// A session whose own bounds (messages, bytes) are far past what the test sends: what ends it
+// is something else.
+TcpSession::Limits beyond_its_own_bounds() {
+  TcpSession::Limits limits;
+  limits.max_pending_events = 1000;
+  limits.max_pending_bytes = 1u << 30;
+  return limits;
+}
+
 // Under every count and byte bound, a client that reads nothing while output waits is closed
 // once a write has waited unread_timeout_s, its memory with it.
 TEST(TcpSession, AClientThatReadsNothingWhileOutputWaitsIsClosedAfterTheUnreadTimeout) {
   asio::io_context io;
   RecordingHandler handler;
-  TcpSession::Limits limits;
-  limits.max_pending_events = 1000;
-  limits.max_pending_bytes = 1u << 30;
+  TcpSession::Limits limits = beyond_its_own_bounds();
   limits.unread_timeout_s = 0.5;
   Connection c(io, handler, limits, 64 * 1024);
   for (int i = 0; i < 8; ++i) c.session->send(pong(static_cast<std::uint64_t>(i), 1 << 20));
@@ -353,9 +360,7 @@ TEST(TcpSession, AClientThatReadsNothingWhileOutputWaitsIsClosedAfterTheUnreadTi
 TEST(TcpSession, TheMemoryBudgetShedsTheSessionHoldingTheMost) {
   asio::io_context io;
   RecordingHandler handler;
-  TcpSession::Limits limits;
-  limits.max_pending_events = 1000;
-  limits.max_pending_bytes = 1u << 30;
+  TcpSession::Limits limits = beyond_its_own_bounds();
   limits.slow_client_grace_s = 0.2;
   const auto budget = MemoryBudget::make(6u << 20);
   Connection hoarder(io, handler, limits, 64 * 1024, budget, 1);
