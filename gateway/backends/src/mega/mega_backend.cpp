@@ -282,6 +282,7 @@ class MegaBackend::Link {
       fault_ = "refused the firmware on " + device_ + ": " + mismatch;
       phase_ = Phase::kRefused;
       retry_at_ = now + kRefusedRetryS;
+      emit(now, owner_.last_commanded());  // a job is refused for this, not as "connecting"
       report_first_outcome();
       return;
     }
@@ -576,12 +577,14 @@ class MegaBackend::Link {
       stamping_ = false;
       write(host_->send({{fw::kMsg_reset_hold}}, now));
     }
-    if (first) report_first_outcome();
     if (first || frame != last_emitted_frame_) {
       last_emitted_frame_ = frame;
       emit(now, pose);
       firmware_hold_.clear();
     }
+    // After the healthy state is posted: start() returns on this, the gateway listens, and a
+    // client's first job must not overtake that state and be refused as "connecting".
+    if (first) report_first_outcome();
   }
 
   void emit(double now, const model::ServoDegrees& commanded) {
