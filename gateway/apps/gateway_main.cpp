@@ -1,6 +1,10 @@
 // braccio-gateway: the gateway server.
 //
 //   braccio-gateway --config assets/config/twin.yaml [--port N] [--log-level LEVEL]
+//                   [--set KEY=VALUE ...] [--scene FILE]   # the file changed for this run
+//   braccio-gateway --config mega-sim ...                  # a shipped config, by name
+//   braccio-gateway --config C --describe   # what C runs (backend, real arm, journal, web) as
+//                                         # YAML on stdout; starts nothing (for test runners)
 //   braccio-gateway --hash-token < token-file   # prints the token's sha256 for auth.tokens
 //   braccio-gateway --check-journal [FILE] [--config C]  # reads a journal (FILE, or the
 //                                         # config's), starts nothing; 0 readable, 1 not
@@ -15,15 +19,19 @@
 #include <spdlog/spdlog.h>
 #include <sys/resource.h>
 
+#include <yaml-cpp/yaml.h>
+
 #include <CLI/CLI.hpp>
 #include <boost/asio.hpp>
 #include <csignal>
 #include <cstdio>
 #include <exception>
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <string>
 #include <utility>  // before Asio: 1.74's awaitable.hpp uses std::exchange without it
+#include <vector>
 
 #include "braccio/api/protocol.hpp"
 #include "braccio/backends/backend_factory.hpp"
@@ -53,6 +61,27 @@ void raise_open_file_limit() {
   spdlog::info("open files: soft limit {} (was {}, hard limit {})", r.rlim_cur, before, r.rlim_max);
 }
 
+/// --describe's YAML: what a test runner needs to know of a config before it starts it.
+std::string describe_config(const std::filesystem::path& path, const gateway::Config& config) {
+  const bool mega = config.backend.kind == gateway::BackendKind::kMega;
+  const auto& emulator = config.backend.mega.emulator;
+  YAML::Emitter out;
+  out << YAML::BeginMap;
+  out << YAML::Key << "config" << YAML::Value << path.lexically_normal().string();
+  out << YAML::Key << "backend" << YAML::Value << (mega ? "mega" : "twin");
+  out << YAML::Key << "real_arm" << YAML::Value << gateway::drives_real_arm(config);
+  out << YAML::Key << "emulator" << YAML::Value << (mega && emulator.has_value());
+  // What the backend measures of the cell: the twin, and an emulator with the twin behind it.
+  out << YAML::Key << "physics" << YAML::Value
+      << (!mega || (emulator.has_value() && !emulator->scene.empty()));
+  out << YAML::Key << "journal" << YAML::Value << !config.journal.state_dir.empty();
+  out << YAML::Key << "web" << YAML::Value << config.web.enabled;
+  out << YAML::Key << "tls" << YAML::Value << config.tls.enabled();
+  out << YAML::Key << "tokens" << YAML::Value << !config.tokens.empty();
+  out << YAML::EndMap;
+  return out.c_str();
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -69,6 +98,19 @@ int main(int argc, char** argv) {
   app.add_option("--port", port, "listen on this port instead of the config's (0 = any free port)")
       ->check(CLI::Range(0, 65535));
   app.add_option("--log-level", log_level, "override the config's log.level");
+  std::vector<std::string> set;
+  std::string scene;
+  bool describe = false;
+  app.add_option("--set", set,
+                 "KEY=VALUE: as if the config said so (web.enabled=false, "
+                 "backend.twin.pacing=max); VALUE in YAML, a relative path as in the file")
+      ->allow_extra_args(false);
+  app.add_option("--scene", scene,
+                 "the cell's scene file: the twin's, or on the Mega the preflight's, the shadow "
+                 "twin's and an emulator's physics'");
+  app.add_flag("--describe", describe,
+               "print what the config runs (YAML: config, backend, real_arm, emulator, physics, "
+               "journal, web, tls, tokens) and exit; starts nothing");
   auto* check = app.add_option("--check-journal", check_journal,
                                "read a job journal (this file, or --config's) and say what it "
                                "holds or why it cannot be read; starts nothing")
@@ -107,13 +149,31 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (config_path.empty()) {
-    std::fprintf(stderr, "--config is required (assets/config/twin.yaml, for example)\n");
+    std::fprintf(stderr,
+                 "--config is required (assets/config/twin.yaml, or a shipped config's "
+                 "name: twin, mega-sim, ...)\n");
     return 1;
+  }
+  gateway::LoadOptions load_options;
+  load_options.set = set;
+  if (!scene.empty()) load_options.scene = std::filesystem::absolute(scene).lexically_normal();
+  if (describe) {
+    try {
+      load_options.require_credentials = false;
+      const std::filesystem::path path = gateway::find_config(config_path);
+      const gateway::Config config = gateway::load_config(path, load_options);
+      std::printf("%s\n", describe_config(std::filesystem::absolute(path), config).c_str());
+      return 0;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "braccio-gateway --describe: %s\n", e.what());
+      return 1;
+    }
   }
 
   spdlog::set_default_logger(spdlog::stderr_color_mt("gateway"));
   try {
-    gateway::Config config = gateway::load_config(config_path);
+    config_path = gateway::find_config(config_path).string();
+    gateway::Config config = gateway::load_config(config_path, load_options);
     if (port >= 0) config.port = static_cast<std::uint16_t>(port);
     if (!log_level.empty()) {
       if (!gateway::is_log_level(log_level)) {

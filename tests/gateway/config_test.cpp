@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -161,9 +162,10 @@ TEST(Config, AnInvalidLimitNamesTheKeyAndTheRange) {
   expect_error("limits: {unread_timeout_s: 0.5}", "limits.unread_timeout_s", {"1..3600"});
   expect_error("limits: {max_total_pending_bytes: 1000}", "limits.max_total_pending_bytes",
                {"1048576..", "got 1000"});
-  expect_error("limits: {max_frame_bytes: 4194304, max_pending_bytes: 16777216, "
-               "max_total_pending_bytes: 4194304}",
-               "limits.max_total_pending_bytes", {"twice limits.max_frame_bytes"});
+  expect_error(
+      "limits: {max_frame_bytes: 4194304, max_pending_bytes: 16777216, "
+      "max_total_pending_bytes: 4194304}",
+      "limits.max_total_pending_bytes", {"twice limits.max_frame_bytes"});
   expect_error("limits: {slow_client_grace_s: soon}", "limits.slow_client_grace_s",
                {"number", "soon"});
   expect_error("limits: {accel_deg_s2: -1}", "limits.accel_deg_s2", {"0", "1..1000000"});
@@ -341,6 +343,104 @@ TEST(BackendFactory, KindMegaBuildsTheMegaBackendOnItsDevice) {
   EXPECT_EQ(backend->kind(), BackendKind::kMega);
   EXPECT_NE(backend->description().find("/dev/ttyUSB3"), std::string::npos);
   EXPECT_FALSE(backend->capabilities().measured_joints);
+}
+
+// --- The command line's changes (--set, --scene) and the shipped configs by name ------------
+
+Config parse_with(const std::string& yaml, LoadOptions options) {
+  return parse_config(yaml, kBase, "test.yaml", options);
+}
+
+LoadOptions setting(std::vector<std::string> set) {
+  LoadOptions o;
+  o.set = std::move(set);
+  return o;
+}
+
+LoadOptions with_scene(const std::filesystem::path& scene) {
+  LoadOptions o;
+  o.scene = scene;
+  return o;
+}
+
+std::string error_with(const std::string& yaml, LoadOptions options) {
+  try {
+    parse_with(yaml, std::move(options));
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return {};
+}
+
+TEST(ConfigSet, AValueIsWrittenAsIfTheFileSaidItAndSectionsAreMadeOnTheWay) {
+  const Config c = parse_with("web: {enabled: true, port: 0}\n",
+                              setting({"web.enabled=false", "journal.state_dir=/tmp/state",
+                                       "limits.max_queue_depth=3", "backend.twin.pacing=max"}));
+  EXPECT_FALSE(c.web.enabled);
+  EXPECT_EQ(c.web.port, 0);  // the rest of the section is kept
+  EXPECT_EQ(c.journal.state_dir, "/tmp/state");
+  EXPECT_EQ(c.limits.max_queue_depth, 3u);
+  EXPECT_EQ(c.backend.twin.pacing, 0.0);  // max
+  // On an empty file too; a relative path is relative to the file, as written in it.
+  EXPECT_EQ(parse_with("", setting({"journal.state_dir=state"})).journal.state_dir,
+            kBase / "state");
+}
+
+TEST(ConfigSet, AWrongValueIsTheFilesErrorAndABadAssignmentSaysTheForm) {
+  const std::string range = error_with("", setting({"limits.max_queue_depth=0"}));
+  EXPECT_EQ(range.rfind("test.yaml: limits.max_queue_depth: ", 0), 0u) << range;
+  const std::string typo = error_with("", setting({"web.enabeld=false"}));
+  EXPECT_NE(typo.find("web.enabeld"), std::string::npos) << typo;
+  for (const std::string bad : {"web.enabled", "=1", "web..port=1", ".web=1"}) {
+    const std::string m = error_with("", setting({bad}));
+    EXPECT_NE(m.find("give KEY=VALUE"), std::string::npos) << bad << ": " << m;
+  }
+  const std::string into_value = error_with("log: {level: warn}\n", setting({"log.level.x=1"}));
+  EXPECT_NE(into_value.find("log.level is a value in the file, not a section"), std::string::npos)
+      << into_value;
+  const std::string not_yaml = error_with("", setting({"web.allowed_hosts=[a"}));
+  EXPECT_NE(not_yaml.find("the value is not YAML"), std::string::npos) << not_yaml;
+}
+
+TEST(ConfigScene, TheSceneIsTheTwinsOrOnTheMegaTheCellAndAnEmulatorsPhysics) {
+  const std::filesystem::path scene =
+      std::filesystem::path(BRACCIO_DEFAULT_CONFIG_DIR).parent_path() / "scenes" / "default.yaml";
+  EXPECT_EQ(parse_with("", with_scene(scene)).backend.twin.scene, scene);
+  const Config sim = parse_with("backend: {kind: mega, mega: {emulator: {}}}\n", with_scene(scene));
+  EXPECT_EQ(sim.backend.mega.cell_scene, scene);
+  EXPECT_TRUE(sim.backend.mega.emulator->scene.empty()) << "no physics is made by a scene";
+  const Config physics =
+      parse_with("backend: {kind: mega, mega: {emulator: {scene: default}}}\n", with_scene(scene));
+  EXPECT_EQ(physics.backend.mega.cell_scene, scene);
+  EXPECT_EQ(physics.backend.mega.emulator->scene, scene);
+}
+
+TEST(ConfigShipped, AShippedConfigIsFoundByNameAndAnUnknownNameListsThem) {
+  const std::vector<std::string> names = shipped_config_names();
+  for (const char* expected : {"mega", "mega-physics", "mega-sim", "twin", "twin-max"}) {
+    EXPECT_NE(std::find(names.begin(), names.end(), expected), names.end()) << expected;
+  }
+  EXPECT_EQ(find_config("mega-sim"),
+            std::filesystem::path(BRACCIO_DEFAULT_CONFIG_DIR) / "mega-sim.yaml");
+  EXPECT_EQ(find_config("./gw.yaml"), "./gw.yaml") << "a path is left to load_config";
+  try {
+    find_config("megasim");
+    ADD_FAILURE() << "no error";
+  } catch (const ConfigError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("megasim: no such file, nor a shipped config (mega, mega-physics"),
+              std::string::npos)
+        << m;
+  }
+}
+
+TEST(ConfigShipped, ARealArmWithoutTokensIsDescribedButNotStarted) {
+  const std::filesystem::path mega = find_config("mega");
+  EXPECT_THROW(load_config(mega), ConfigError);
+  LoadOptions describing;
+  describing.require_credentials = false;
+  const Config c = load_config(mega, describing);
+  EXPECT_TRUE(drives_real_arm(c));
 }
 
 }  // namespace

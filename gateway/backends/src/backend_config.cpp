@@ -46,6 +46,19 @@ BackendConfig parse_backend_config(const ConfigReader& r, const YAML::Node& back
   return c;
 }
 
+void set_cell_scene(YAML::Node backend, const std::filesystem::path& scene) {
+  const YAML::Node kind = backend["kind"];
+  if (!kind || (kind.IsScalar() && kind.Scalar() == "twin")) {
+    backend["twin"]["scene"] = scene.string();
+    return;
+  }
+  YAML::Node mega = backend["mega"];
+  if (!mega.IsMap()) return;  // the reader then says what is missing
+  mega["cell_scene"] = scene.string();
+  YAML::Node emulator = mega["emulator"];
+  if (emulator.IsMap() && emulator["scene"]) emulator["scene"] = scene.string();
+}
+
 MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& mega,
                                     const std::filesystem::path& base_dir) {
   const std::string path = "backend.mega.";

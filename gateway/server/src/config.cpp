@@ -204,18 +204,58 @@ void read_journal(const ConfigReader& r, const YAML::Node& j, const std::filesys
       j, "min_free_bytes", p, static_cast<long long>(journal.min_free_bytes), 0, 1LL << 40));
 }
 
+// One --set KEY=VALUE written into the tree, creating the sections on the way.
+void apply_set(const ConfigReader& r, YAML::Node root, const std::string& assignment) {
+  const std::size_t equals = assignment.find('=');
+  const std::string key = assignment.substr(0, equals);
+  if (equals == std::string::npos || key.empty() || key.front() == '.' || key.back() == '.' ||
+      key.find("..") != std::string::npos)
+    r.fail("--set " + assignment,
+           "give KEY=VALUE, KEY a dotted path as in the file (backend.twin.pacing=max)");
+  YAML::Node value;
+  try {
+    value = YAML::Load(assignment.substr(equals + 1));
+  } catch (const YAML::Exception& e) {
+    r.fail("--set " + key, "the value is not YAML: " + e.msg);
+  }
+  YAML::Node node = root;
+  std::size_t begin = 0;
+  for (std::size_t dot; (dot = key.find('.', begin)) != std::string::npos; begin = dot + 1) {
+    const std::string section = key.substr(0, dot);
+    const std::string part = key.substr(begin, dot - begin);
+    YAML::Node child = node[part];
+    if (!child || child.IsNull()) {
+      node[part] = YAML::Node(YAML::NodeType::Map);
+    } else if (!child.IsMap()) {
+      r.fail("--set " + key, section + " is a value in the file, not a section");
+    }
+    node.reset(node[part]);  // reset: `node = ...` would overwrite what node refers to
+  }
+  node[key.substr(begin)] = value;
+}
+
 }  // namespace
 
 Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir,
-                    std::string_view source_name) {
+                    std::string_view source_name, const LoadOptions& options) {
   const ConfigReader r{std::string(source_name)};
   Config c;
   c.source = std::string(source_name);
   c.arm.urdf = BRACCIO_DEFAULT_URDF;
   c.web.root = BRACCIO_DEFAULT_WEB_ROOT;
-  const YAML::Node root = r.load(std::string(yaml));
+  YAML::Node root = r.load(std::string(yaml));
   if (root && !root.IsNull() && !root.IsMap())
     r.fail("(file)", "expected a mapping at the top level");
+  if (!options.set.empty() || !options.scene.empty()) {
+    if (!root || root.IsNull()) root = YAML::Node(YAML::NodeType::Map);
+    for (const std::string& assignment : options.set) apply_set(r, root, assignment);
+    if (!options.scene.empty()) {
+      YAML::Node backend = root["backend"];
+      if (!backend || backend.IsNull()) root["backend"] = YAML::Node(YAML::NodeType::Map);
+      if (!root["backend"].IsMap()) r.fail("backend", "expected a section (kind, twin, mega)");
+      set_cell_scene(root["backend"], options.scene);
+    }
+  }
   if (!root || root.IsNull()) {
     c.backend = parse_backend_config(r, YAML::Node(), base_dir);
     return c;
@@ -251,7 +291,7 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
     r.only_keys(f, "faults.", {"injection"});
     c.faults.injection = r.flag_or(f, "injection", "faults.", c.faults.injection);
   }
-  if (drives_real_arm(c) && c.tokens.empty() && !c.auth_open)
+  if (options.require_credentials && drives_real_arm(c) && c.tokens.empty() && !c.auth_open)
     r.fail("auth.tokens",
            "backend.mega.device drives a real arm and the config gives no token: every local "
            "user, process and web page could move it. Give auth.tokens ({name, role, sha256}; "
@@ -271,7 +311,7 @@ bool is_log_level(std::string_view level) {
   return false;
 }
 
-Config load_config(const std::filesystem::path& path) {
+Config load_config(const std::filesystem::path& path, const LoadOptions& options) {
   std::error_code ec;
   if (std::filesystem::is_directory(path, ec))
     throw ConfigError(path.string() + ": is a directory, not a config file");
@@ -285,7 +325,33 @@ Config load_config(const std::filesystem::path& path) {
     throw ConfigError(path.string() +
                       ": the config file is empty (assets/config/twin.yaml shows every key)");
   }
-  return parse_config(text, path.parent_path(), path.string());
+  return parse_config(text, path.parent_path(), path.string(), options);
+}
+
+std::vector<std::string> shipped_config_names() {
+  std::vector<std::string> names;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(BRACCIO_DEFAULT_CONFIG_DIR, ec)) {
+    if (entry.path().extension() == ".yaml") names.push_back(entry.path().stem().string());
+  }
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+std::filesystem::path find_config(const std::string& name_or_path) {
+  const std::filesystem::path given(name_or_path);
+  std::error_code ec;
+  // A directory of that name (the source tree's twin/) does not hide the shipped config.
+  if (std::filesystem::is_regular_file(given, ec) || name_or_path.find('/') != std::string::npos ||
+      given.has_extension())
+    return given;  // a path: load_config says what is wrong with it
+  const std::filesystem::path shipped =
+      std::filesystem::path(BRACCIO_DEFAULT_CONFIG_DIR) / (name_or_path + ".yaml");
+  if (std::filesystem::is_regular_file(shipped, ec)) return shipped;
+  std::string names;
+  for (const std::string& n : shipped_config_names()) names += (names.empty() ? "" : ", ") + n;
+  throw ConfigError(name_or_path + ": no such file, nor a shipped config (" + names +
+                    ", in " BRACCIO_DEFAULT_CONFIG_DIR ")");
 }
 
 }  // namespace braccio::gateway

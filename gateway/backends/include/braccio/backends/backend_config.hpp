@@ -30,6 +30,11 @@ struct BackendConfig {
 BackendConfig parse_backend_config(const ConfigReader& reader, const YAML::Node& backend,
                                    const std::filesystem::path& base_dir);
 
+/// Makes `scene` (absolute) the cell in a `backend:` tree before it is read: the twin's scene;
+/// on the Mega, cell_scene (the preflight's and the shadow twin's) and, where the emulator has
+/// physics behind it, the emulator's scene. `backend` must be a map (or null: the twin).
+void set_cell_scene(YAML::Node backend, const std::filesystem::path& scene);
+
 /// Reads `backend.mega:` (called by parse_backend_config): `device`, or `emulator` with its
 /// optional `program` and `elf`; exactly one of the two.
 MegaBackendConfig parse_mega_config(const ConfigReader& reader, const YAML::Node& mega,

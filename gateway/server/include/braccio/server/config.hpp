@@ -113,11 +113,29 @@ struct Config {
   FaultsConfig faults;
 };
 
+/// What the command line changes in a config before it is checked (braccio-gateway --set,
+/// --scene), each as if written in the file, so that an error names the key as it would there.
+struct LoadOptions {
+  // "key.path=VALUE", VALUE in YAML ("false", "max", "{}"); a relative path in VALUE is, as in
+  // the file, relative to the file's directory.
+  std::vector<std::string> set;
+  // The cell's scene wherever this config's backend has one (set_cell_scene); absolute.
+  std::filesystem::path scene;
+  // false: a real arm without tokens is not refused (--describe, which starts nothing).
+  bool require_credentials = true;
+};
+
 /// Refuses a missing, unreadable or empty file and a directory.
-Config load_config(const std::filesystem::path& path);
+Config load_config(const std::filesystem::path& path, const LoadOptions& options = {});
 /// An empty string gives the defaults.
 Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir,
-                    std::string_view source_name = "<string>");
+                    std::string_view source_name = "<string>", const LoadOptions& options = {});
+
+/// `name_or_path` if it is a file or looks like a path; else, a plain name, the shipped config of that name
+/// (twin, mega-sim, ...: assets/config/NAME.yaml). Throws ConfigError listing the shipped ones.
+std::filesystem::path find_config(const std::string& name_or_path);
+/// The shipped configs' names, sorted.
+std::vector<std::string> shipped_config_names();
 
 /// Whether the backend drives hardware (a serial device), so that a wrong move hurts.
 bool drives_real_arm(const Config& config);
