@@ -255,8 +255,10 @@ class MegaBackend::Link {
     fw::HostLink::Options link_options;
     link_options.learn_sequence = true;
     host_ = std::make_unique<fw::HostLink>(link_options);
-    // What the firmware sent before this open was for an earlier host.
-    tcflush(port_.native_handle(), TCIFLUSH);
+    // What a board sent before this open was for an earlier host. A fresh emulator's pty held
+    // only this boot's banner (sent before the open when it boots fast): flushed, the banner
+    // wait would run its whole 2 s.
+    if (!owner_.config_.emulator) tcflush(port_.native_handle(), TCIFLUSH);
     phase_ = Phase::kWaitBanner;
     opened_at_ = last_rx_at_ = now;
     fault_ = "connecting to " + device_name() + ": waiting for the firmware";
