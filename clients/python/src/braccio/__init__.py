@@ -7,12 +7,14 @@
         job = arm.run(jobs.pick_place((-130, -130, 20), (-130, 130, 20), "ball"))
 
 braccio.Client is blocking, braccio.AsyncClient the same for asyncio; braccio.jobs builds job
-specs; braccio.v1.api_pb2 holds the API's messages; braccio.errors what is raised. The pytest
-plugin (braccio.pytest) gives tests a gateway on the twin: the `braccio_client` fixture.
+specs; braccio.v1.api_pb2 holds the API's messages; braccio.errors what is raised; braccio.find_object
+an object in a telemetry frame, measured. The pytest plugin (braccio.pytest) gives tests a
+gateway on the twin or any other backend: the `braccio_client` fixture.
 """
 
 from . import jobs
 from .aio import AsyncClient
+from .cell import NotMeasured, find_object
 from .client import Client
 from .errors import (
     BraccioError,
@@ -35,6 +37,8 @@ __all__ = [
     "GatewayProcess",
     "JobFailed",
     "JobRejected",
+    "NotMeasured",
     "api_pb2",
+    "find_object",
     "jobs",
 ]
