@@ -124,3 +124,12 @@ target_compile_definitions(memory_bound_test PRIVATE
 add_dependencies(memory_bound_test braccio-gateway)
 gtest_discover_tests(memory_bound_test DISCOVERY_TIMEOUT 60)
 braccio_label_discovered_tests(memory_bound_test LABELS integration slow SERIAL)
+
+# The users' GoogleTest helper (braccio/client/testing.hpp) where it refuses or isolates.
+add_executable(client_testing_test client_testing_test.cpp)
+target_link_libraries(client_testing_test PRIVATE braccio::client GTest::gtest GTest::gtest_main)
+braccio_warnings(client_testing_test)
+target_compile_definitions(client_testing_test PRIVATE
+  BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>")
+add_dependencies(client_testing_test braccio-gateway)
+gtest_discover_tests(client_testing_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
