@@ -16,10 +16,24 @@ include(BraccioWarnings)
 # unless told otherwise.
 set(BRACCIO_ASSETS_DIR ${CMAKE_CURRENT_SOURCE_DIR}/assets)
 
+# The demo's machine has only what the gateway needs (scripts/install-deps gateway): without
+# GoogleTest or the IK benchmark's peer, the tests or the benchmarks are left out, not an error.
 if(BRACCIO_BUILD_TESTS)
-  enable_testing()
-  find_package(GTest REQUIRED)
-  include(GoogleTest)
+  find_package(GTest QUIET)
+  if(GTest_FOUND)
+    enable_testing()
+    include(GoogleTest)
+  else()
+    message(STATUS "GoogleTest not found: the tests are not built (scripts/install-deps installs it)")
+    set(BRACCIO_BUILD_TESTS OFF)
+  endif()
+endif()
+if(BRACCIO_BUILD_BENCHMARKS)
+  find_package(orocos_kdl QUIET)
+  if(NOT orocos_kdl_FOUND)
+    message(STATUS "orocos-kdl not found: the benchmarks are not built (scripts/install-deps installs it)")
+    set(BRACCIO_BUILD_BENCHMARKS OFF)
+  endif()
 endif()
 
 add_subdirectory(twin)

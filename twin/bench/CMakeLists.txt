@@ -1,4 +1,4 @@
-find_package(orocos_kdl REQUIRED)  # the IK benchmark's peer
+# orocos-kdl, the IK benchmark's peer, is found at the top (no benchmarks without it).
 
 add_executable(braccio-kinematics-bench kinematics_bench.cpp)
 target_link_libraries(braccio-kinematics-bench PRIVATE braccio::model ${orocos_kdl_LIBRARIES})
