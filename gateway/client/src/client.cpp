@@ -204,16 +204,10 @@ void Client::shut_down() {
 
 void Client::write(const v1::ClientMessage& m) {
   std::string frame = gateway::encode_wire_frame(m);
-  if (!impl_->tls) {
-    // Plain TCP: written on the caller's thread, as a blocking write beside the io thread's
-    // pending read (the kernel takes both at once), which saves a hop to the io thread per
-    // request. An SSL stream cannot be shared so: it goes through the io thread below.
-    std::lock_guard lock(write_mutex_);
-    boost::system::error_code ec;
-    asio::write(impl_->plain, asio::buffer(frame), ec);
-    if (ec) throw ClientError("the connection to the gateway is lost: " + ec.message());
-    return;
-  }
+  // Through the io thread, on plain TCP as over TLS: an Asio socket is not safe for shared use,
+  // and a blocking write on the caller's thread beside the io thread's pending read raced on
+  // the socket's own state (ThreadSanitizer, issue 29). A lost connection is then seen by the
+  // waiting call, as the write's error ends the connection below.
   asio::post(impl_->io, [this, frame = std::move(frame)]() mutable {
     if (impl_->shut) return;
     impl_->writes.push_back(std::move(frame));

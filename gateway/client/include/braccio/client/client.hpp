@@ -12,9 +12,9 @@
 // or later, the server's certificate verified against Options::ca_file (else the system's
 // default store) and its host name (or IP address) against Options::host, with SNI set. A
 // certificate that does not verify is a ClientError naming the host and OpenSSL's reason; there
-// is no fallback to plain TCP. Reading runs on the client's own io thread, and so does writing
-// over TLS (an SSL stream takes one thread at a time; plain TCP is written on the caller's
-// thread); callbacks run on the io thread and must not wait for answers.
+// is no fallback to plain TCP. Reading and writing run on the client's own io thread (an Asio
+// socket, like an SSL stream, takes one thread at a time); callbacks run on the io thread and
+// must not wait for answers.
 //
 // Credentials and TLS settings from the environment or a file: apply_credentials() below.
 
@@ -159,7 +159,6 @@ class Client {
   bool paused_ = false;
   bool closing_ = false;
   std::optional<v1::Error> goodbye_;
-  std::mutex write_mutex_;
 };
 
 /// True for SUCCEEDED, FAILED, CANCELLED, REJECTED.
