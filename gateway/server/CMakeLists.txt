@@ -11,6 +11,8 @@ braccio_room(server
     src/tcp_session.cpp
     src/web_access.cpp
     src/web_session.cpp
+    src/web_session_plain.cpp
+    src/web_session_tls.cpp
     src/dispatcher.cpp
     src/telemetry.cpp
     src/server.cpp

@@ -1,0 +1,531 @@
+#pragma once
+// The web port's templates (BasicWebSocketPeer, BasicHttpSession), each instantiated in a file of
+// its own, web_session_plain.cpp and web_session_tls.cpp: Beast's WebSocket and HTTP templates
+// over Asio's coroutines were one translation unit of 120 s, the build's longest by far; as two
+// they compile at once.
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <array>
+#include <optional>
+#include <type_traits>
+
+#include "braccio/api/error.hpp"
+#include "braccio/server/web_session.hpp"
+
+namespace braccio::gateway {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using asio::ip::tcp;
+
+namespace {
+
+std::chrono::steady_clock::duration seconds(double s) {
+  return std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(s));
+}
+
+// A WireFrame is a varint length, then the message: a WebSocket message carries the message
+// alone (its own framing says where it ends).
+asio::const_buffer message_of(const std::string& frame) {
+  std::size_t prefix = 0;
+  while (prefix < frame.size() && (static_cast<unsigned char>(frame[prefix]) & 0x80u) != 0)
+    ++prefix;
+  ++prefix;  // the varint's last byte
+  return asio::buffer(frame) + std::min(prefix, frame.size());
+}
+
+}  // namespace
+
+template <typename Stream>
+BasicWebSocketPeer<Stream>::BasicWebSocketPeer(Stream stream, RequestHandler& handler,
+                                               std::uint64_t id, Limits limits,
+                                               const std::shared_ptr<MemoryBudget>& budget)
+    : ws_(std::move(stream)),
+      handler_(handler),
+      id_(id),
+      limits_(limits),
+      signal_(ws_.get_executor()),
+      grace_(ws_.get_executor()),
+      hello_deadline_(ws_.get_executor()),
+      frame_deadline_(ws_.get_executor()),
+      watch_(ws_.get_executor()),
+      write_stall_(ws_.get_executor()),
+      account_(budget ? budget->open([this](const v1::Error& e) { shed(e); }) : nullptr),
+      outbound_({limits.max_pending_events, limits.max_pending_bytes}) {
+  outbound_.set_account(account_.get());
+  signal_.expires_at(std::chrono::steady_clock::time_point::max());
+  boost::system::error_code ec;
+  tcp::socket& socket = beast::get_lowest_layer(ws_).socket();
+  const auto ep = socket.remote_endpoint(ec);
+  address_ = ec ? std::string("?") : ep.address().to_string() + ":" + std::to_string(ep.port());
+  name_ = address_;
+  socket.set_option(tcp::no_delay(true), ec);
+  // The peer's own timers bound it; the HTTP request's expiry must not end it later.
+  beast::get_lowest_layer(ws_).expires_never();
+  // Beast's idle timeout stays off: watch() pings, and only between messages. (Beast's timer
+  // times out at once if it fires while the close frame is written, cutting the Goodbye off.)
+  websocket::stream_base::timeout timeouts =
+      websocket::stream_base::timeout::suggested(beast::role_type::server);
+  timeouts.idle_timeout = websocket::stream_base::none();
+  timeouts.keep_alive_pings = false;
+  ws_.set_option(timeouts);
+  // Called within the reader's read, which holds the peer.
+  ws_.control_callback([this](websocket::frame_type, beast::string_view) { heard_ = true; });
+  ws_.read_message_max(limits_.max_frame_bytes);
+  ws_.binary(true);
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::start(HttpRequest request) {
+  auto self = this->shared_from_this();
+  // The Hello is due from the connection's upgrade on, as a TCP client's from its connect.
+  hello_deadline_.expires_after(seconds(limits_.hello_timeout_s));
+  hello_deadline_.async_wait([self](boost::system::error_code ec) {
+    if (ec || self->welcomed_ || self->closed_ || self->closing_) return;
+    spdlog::info("web session {} ({}): no Hello in time, closing", self->id_, self->name_);
+    self->goodbye(make_error(v1::HELLO_REQUIRED,
+                             "no Hello within " + std::to_string(self->limits_.hello_timeout_s) +
+                                 " s of connecting (limits.hello_timeout_s): the connection is "
+                                 "closed"));
+  });
+  asio::co_spawn(
+      ws_.get_executor(),
+      [self, r = std::move(request)]() mutable { return self->run(std::move(r)); }, asio::detached);
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::set_welcomed(const std::string& client_name) {
+  welcomed_ = true;
+  name_ = client_name.empty() ? address_ : client_name;
+  hello_deadline_.cancel();
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::send(WireFrame frame) {
+  if (closed_ || closing_) return;
+  if (!outbound_.push(std::move(frame))) {
+    spdlog::warn(
+        "web session {} ({}): {} messages ({} bytes) unread, disconnecting (slow consumer)", id_,
+        name_, outbound_.event_count(), outbound_.event_bytes());
+    outbound_.clear_events();
+    goodbye(outbound_.slow_consumer_error());
+    return;
+  }
+  signal_.cancel_one();
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::shed(const v1::Error& reason) {
+  if (closed_ || closing_) return;
+  spdlog::warn("web session {} ({}): shed by the gateway's memory budget", id_, name_);
+  outbound_.clear_events();
+  // A write in flight to a client that reads nothing would hold the Goodbye, and the memory
+  // in flight, until the grace ends: its memory goes now.
+  if (writing_) {
+    close();
+    return;
+  }
+  goodbye(reason);
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::push_telemetry(const WireFrame& frame) {
+  if (closed_ || closing_) return;
+  // WebSocket framing allows no partial non-blocking write: the writer always writes it.
+  outbound_.set_telemetry(frame);
+  signal_.cancel_one();
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::goodbye(const v1::Error& reason) {
+  say_goodbye(reason, websocket::close_code::normal);
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::say_goodbye(const v1::Error& reason, websocket::close_code code) {
+  if (closed_ || closing_) return;
+  v1::ServerMessage m;
+  *m.mutable_goodbye()->mutable_reason() = reason;
+  outbound_.push_last(wire_frame_of(m));
+  closing_ = true;
+  close_code_ = code;
+  signal_.cancel_one();
+  auto self = this->shared_from_this();
+  grace_.expires_after(seconds(limits_.slow_client_grace_s));
+  grace_.async_wait([self](boost::system::error_code ec) {
+    if (!ec) self->close();
+  });
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::close() {
+  if (closed_) return;
+  closed_ = true;
+  boost::system::error_code ec;
+  tcp::socket& socket = beast::get_lowest_layer(ws_).socket();
+  socket.shutdown(tcp::socket::shutdown_both, ec);
+  socket.close(ec);
+  signal_.cancel();
+  grace_.cancel();
+  hello_deadline_.cancel();
+  frame_deadline_.cancel();
+  watch_.cancel();
+  write_stall_.cancel();
+  handler_.closed(*this);
+}
+
+// g++ 12 reports Asio's coroutine frame allocator (unsized new, sized delete) as mismatched
+// (GCC PR middle-end/109224), as in tcp_session.cpp.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
+
+template <typename Stream>
+asio::awaitable<void> BasicWebSocketPeer<Stream>::run(HttpRequest request) {
+  auto self = this->shared_from_this();
+  boost::system::error_code ec;
+  co_await ws_.async_accept(request, asio::redirect_error(asio::use_awaitable, ec));
+  if (ec) {
+    spdlog::debug("web session {} ({}): handshake: {}", id_, name_, ec.message());
+    close();
+    co_return;
+  }
+  open_ = true;
+  watch();
+  asio::co_spawn(
+      ws_.get_executor(), [self] { return self->writer(); }, asio::detached);
+  co_await reader();
+}
+
+template <typename Stream>
+asio::awaitable<void> BasicWebSocketPeer<Stream>::reader() {
+  auto self = this->shared_from_this();
+  beast::flat_buffer buffer;
+  try {
+    while (!closed_) {
+      buffer.clear();
+      // Piece by piece (a limit of 0 is none: each read ends with the payload bytes at hand),
+      // so that a message begun is bounded as a TCP wire frame is. A read ends with payload
+      // only: a header alone is seen by watch().
+      do {
+        co_await ws_.async_read_some(buffer, 0, asio::use_awaitable);
+        heard_ = true;
+        if (!ws_.is_message_done()) note_message_begun();
+        if (account_) account_->set_input(buffer.capacity());
+      } while (!ws_.is_message_done() && !closed_);
+      ++messages_read_;
+      message_timed_ = false;
+      frame_deadline_.cancel();
+      // After a Goodbye nothing more is handled; the reads go on to receive the close frame.
+      if (closing_ || closed_) continue;
+      if (ws_.got_text()) {
+        spdlog::info("web session {} ({}): a text message, closing", id_, name_);
+        say_goodbye(make_error(v1::MALFORMED_FRAME,
+                               "a text WebSocket message is not served: send each "
+                               "braccio.v1.ClientMessage as one binary message; the connection "
+                               "is closed"),
+                    websocket::close_code::unknown_data);
+        continue;
+      }
+      const auto data = buffer.cdata();
+      on_message(std::string_view(static_cast<const char*>(data.data()), data.size()));
+      // An idle page keeps no large buffer.
+      if (buffer.capacity() > (64u << 10)) {
+        buffer.clear();
+        buffer.shrink_to_fit();
+      }
+      if (account_) account_->set_input(buffer.capacity());
+    }
+  } catch (const boost::system::system_error& e) {
+    if (e.code() == websocket::error::message_too_big) {
+      spdlog::info("web session {} ({}): a message over {} bytes, closed (1009)", id_, name_,
+                   limits_.max_frame_bytes);
+    } else if (e.code() != asio::error::operation_aborted && e.code() != websocket::error::closed &&
+               e.code() != asio::error::eof) {
+      spdlog::debug("web session {} ({}): read: {}", id_, name_, e.code().message());
+    }
+  } catch (const std::exception& e) {
+    spdlog::error("web session {} ({}): closed: {}", id_, name_, e.what());
+  }
+  close();
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::note_message_begun() {
+  if (message_timed_ || closed_ || closing_) return;
+  message_timed_ = true;
+  auto self = this->shared_from_this();
+  const std::uint64_t message = messages_read_;
+  frame_deadline_.expires_after(seconds(limits_.frame_timeout_s));
+  frame_deadline_.async_wait([self, message](boost::system::error_code ec) {
+    if (!ec) self->on_frame_timeout(message);
+  });
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::watch() {
+  if (closed_ || closing_) return;
+  auto self = this->shared_from_this();
+  if (!ws_.is_message_done()) {
+    // Within a message: the frame deadline bounds it (Beast may hold its header alone).
+    note_message_begun();
+    silent_watches_ = 0;
+  } else if (heard_) {
+    silent_watches_ = 0;
+  } else if (++silent_watches_ >= 8) {
+    spdlog::info("web session {} ({}): silent for {} s, a ping unanswered: closing", id_, name_,
+                 2 * limits_.frame_timeout_s);
+    close();
+    return;
+  } else if (silent_watches_ >= 4 && !pinging_) {
+    // Silent for frame_timeout_s: a live client answers a ping.
+    pinging_ = true;
+    ws_.async_ping({}, [self](boost::system::error_code) { self->pinging_ = false; });
+  }
+  heard_ = false;
+  watch_.expires_after(seconds(limits_.frame_timeout_s / 4));
+  watch_.async_wait([self](boost::system::error_code ec) {
+    if (!ec) self->watch();
+  });
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::on_frame_timeout(std::uint64_t message) {
+  // A deadline that had fired as its message ended is not the next message's.
+  if (closed_ || closing_ || message != messages_read_) return;
+  spdlog::info("web session {} ({}): a message left half-sent, closing", id_, name_);
+  say_goodbye(make_error(v1::MALFORMED_FRAME, "a WebSocket message was left half-sent for " +
+                                                  std::to_string(limits_.frame_timeout_s) +
+                                                  " s (limits.frame_timeout_s): the connection "
+                                                  "is closed"),
+              websocket::close_code::policy_error);
+}
+
+template <typename Stream>
+void BasicWebSocketPeer<Stream>::on_message(std::string_view body) {
+  v1::ClientMessage m;
+  if (!m.ParseFromArray(body.data(), static_cast<int>(body.size()))) {
+    spdlog::info("web session {} ({}): malformed message of {} bytes", id_, name_, body.size());
+    v1::ServerMessage out;
+    *out.mutable_error() =
+        make_error(v1::MALFORMED_FRAME, "a message of " + std::to_string(body.size()) +
+                                            " bytes is not a braccio.v1.ClientMessage; it was "
+                                            "ignored");
+    reply(out);
+    return;
+  }
+  try {
+    handler_.handle(*this, m);
+  } catch (const std::exception& e) {
+    // A bug (or std::bad_alloc): say so, end this session alone, keep the gateway.
+    spdlog::error("web session {} ({}): request {} failed: {}", id_, name_, m.request_id(),
+                  e.what());
+    const v1::Error internal =
+        make_error(v1::INTERNAL, std::string("the gateway failed on this request (") + e.what() +
+                                     "): the session is closed; please report it");
+    v1::ServerMessage out;
+    out.set_request_id(m.request_id());
+    *out.mutable_error() = internal;
+    reply(out);
+    goodbye(internal);
+  }
+}
+
+template <typename Stream>
+asio::awaitable<void> BasicWebSocketPeer<Stream>::writer() {
+  auto self = this->shared_from_this();
+  try {
+    while (!closed_) {
+      if (outbound_.empty()) {
+        boost::system::error_code ec;
+        if (closing_) {
+          // The Goodbye is written: the close frame follows it, then the socket goes.
+          co_await ws_.async_close(close_code_, asio::redirect_error(asio::use_awaitable, ec));
+          if constexpr (std::is_same_v<Stream, TlsWebStream>) {
+            // The client ended its TLS (close_notify) with no close frame Beast could read (it
+            // went into a half-sent message's payload): end ours too, or it sees a truncation.
+            if (ec == asio::error::eof)
+              co_await ws_.next_layer().async_shutdown(
+                  asio::redirect_error(asio::use_awaitable, ec));
+          }
+          close();
+          break;
+        }
+        co_await signal_.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+        continue;
+      }
+      const WireFrame next = outbound_.pop();
+      outbound_.set_in_flight(next->size());
+      write_stall_.expires_after(seconds(limits_.unread_timeout_s));
+      write_stall_.async_wait([self](boost::system::error_code ec) {
+        if (ec || self->closed_) return;
+        spdlog::info(
+            "web session {} ({}): the page read nothing for {} s while output waited "
+            "(limits.unread_timeout_s), closing",
+            self->id_, self->name_, self->limits_.unread_timeout_s);
+        self->close();
+      });
+      writing_ = true;
+      co_await ws_.async_write(message_of(*next), asio::use_awaitable);
+      writing_ = false;
+      write_stall_.cancel();
+      outbound_.set_in_flight(0);
+    }
+  } catch (const boost::system::system_error& e) {
+    if (e.code() != asio::error::operation_aborted) {
+      spdlog::debug("web session {} ({}): write: {}", id_, name_, e.code().message());
+    }
+    close();
+  } catch (const std::exception& e) {
+    spdlog::error("web session {} ({}): closed: {}", id_, name_, e.what());
+    close();
+  }
+}
+
+// --- HttpSession
+
+template <typename Stream>
+BasicHttpSession<Stream>::BasicHttpSession(Stream stream, Options options, Upgrade upgrade)
+    : stream_(std::move(stream)), options_(std::move(options)), upgrade_(std::move(upgrade)) {
+  options_.access.tls = std::is_same_v<Stream, TlsWebStream>;
+}
+
+template <typename Stream>
+void BasicHttpSession<Stream>::start() {
+  auto self = this->shared_from_this();
+  asio::co_spawn(
+      stream_.get_executor(), [self] { return self->run(); }, asio::detached);
+}
+
+namespace {
+
+template <typename Body>
+void add_security_headers(http::response<Body>& res) {
+  for (const WebHeader& h : kWebSecurityHeaders)
+    res.set(beast::string_view(h.name.data(), h.name.size()),
+            beast::string_view(h.value.data(), h.value.size()));
+}
+
+std::string_view view_of(beast::string_view s) { return {s.data(), s.size()}; }
+
+http::response<http::string_body> text_response(const HttpRequest& request, http::status status,
+                                                std::string text) {
+  http::response<http::string_body> res(status, request.version());
+  add_security_headers(res);
+  res.set(http::field::content_type, "text/plain; charset=utf-8");
+  res.keep_alive(request.keep_alive());
+  res.body() = std::move(text) + "\n";
+  res.prepare_payload();
+  return res;
+}
+
+}  // namespace
+
+template <typename Stream>
+std::string BasicHttpSession<Stream>::peer_address() {
+  boost::system::error_code ec;
+  const auto ep = beast::get_lowest_layer(stream_).socket().remote_endpoint(ec);
+  return ec ? std::string("?") : ep.address().to_string() + ":" + std::to_string(ep.port());
+}
+
+template <typename Stream>
+asio::awaitable<void> BasicHttpSession<Stream>::run() {
+  auto self = this->shared_from_this();
+  beast::flat_buffer buffer;
+  try {
+    if constexpr (std::is_same_v<Stream, TlsWebStream>) {
+      beast::get_lowest_layer(stream_).expires_after(seconds(options_.request_timeout_s));
+      co_await stream_.async_handshake(asio::ssl::stream_base::server, asio::use_awaitable);
+    }
+    for (;;) {
+      beast::get_lowest_layer(stream_).expires_after(seconds(options_.request_timeout_s));
+      http::request_parser<http::string_body> parser;
+      parser.header_limit(16 << 10);
+      parser.body_limit(64 << 10);  // a GET has none; an upgrade neither
+      co_await http::async_read(stream_, buffer, parser, asio::use_awaitable);
+      HttpRequest request = parser.release();
+      const std::string_view target(request.target().data(), request.target().size());
+      const std::string_view path = target.substr(0, target.find_first_of("?#"));
+      const auto host_field = request.find(http::field::host);
+      const bool has_host = host_field != request.end();
+      const std::string_view host = has_host ? view_of(host_field->value()) : std::string_view();
+      std::optional<std::string> refused =
+          refuse_host(options_.access, host, has_host, request.version());
+      std::optional<http::response<http::string_body>> text;
+      std::optional<http::response<http::file_body>> file;
+      if (refused) {
+        spdlog::warn("web: refused {} {} from {}: {}", view_of(request.method_string()),
+                     std::string(path), peer_address(), *refused);
+        text = text_response(
+            request, has_host ? http::status::misdirected_request : http::status::bad_request,
+            *refused);
+      } else if (websocket::is_upgrade(request) && path == kWebSocketTarget) {
+        const auto origin = request.find(http::field::origin);
+        refused =
+            refuse_origin(options_.access, origin != request.end() ? view_of(origin->value()) : "",
+                          origin != request.end(), host);
+        if (!refused) {
+          upgrade_(std::move(stream_), std::move(request));
+          co_return;
+        }
+        spdlog::warn("web: refused the WebSocket API to {}: {}", peer_address(), *refused);
+        text = text_response(request, http::status::forbidden, *refused);
+      } else if (request.method() != http::verb::get) {
+        text = text_response(request, http::status::method_not_allowed,
+                             "only GET is served here (and a WebSocket upgrade of /api)");
+        text->set(http::field::allow, "GET");
+      } else if (path == kWebSocketTarget) {
+        text = text_response(request, http::status::upgrade_required,
+                             "/api is the WebSocket API: open it with a WebSocket client");
+      } else {
+        const StaticLookup found =
+            path == "/arm.urdf" ? lookup_static_file(options_.arm_urdf.parent_path(),
+                                                     "/" + options_.arm_urdf.filename().string())
+                                : lookup_static_file(options_.root, target);
+        beast::error_code ec;
+        http::file_body::value_type body;
+        if (found.status == http::status::ok)
+          body.open(found.file.c_str(), beast::file_mode::scan, ec);
+        if (found.status != http::status::ok) {
+          text = text_response(request, found.status, found.error);
+        } else if (ec) {
+          text = text_response(request, http::status::not_found,
+                               std::string(path) + ": cannot be read (" + ec.message() + ")");
+        } else {
+          file.emplace(std::piecewise_construct, std::make_tuple(std::move(body)),
+                       std::make_tuple(http::status::ok, request.version()));
+          file->set(http::field::content_type,
+                    beast::string_view(found.content_type.data(), found.content_type.size()));
+          file->keep_alive(request.keep_alive());
+          add_security_headers(*file);
+          file->prepare_payload();
+        }
+      }
+      const bool keep_alive = text ? text->keep_alive() : file->keep_alive();
+      if (text)
+        co_await http::async_write(stream_, *text, asio::use_awaitable);
+      else
+        co_await http::async_write(stream_, *file, asio::use_awaitable);
+      if (!keep_alive) break;
+    }
+  } catch (const boost::system::system_error& e) {
+    if (e.code() != http::error::end_of_stream && e.code() != asio::error::operation_aborted &&
+        e.code() != beast::error::timeout) {
+      spdlog::debug("http: {}", e.code().message());
+    }
+  }
+  beast::error_code ec;
+  beast::get_lowest_layer(stream_).socket().shutdown(tcp::socket::shutdown_send, ec);
+}
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+}  // namespace braccio::gateway
