@@ -52,13 +52,14 @@ foreach(config ${BRACCIO_INTEGRATION_CONFIGS})
                          TEST_FILTER "-*TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHolds*")
     braccio_label_discovered_tests(${name} LABELS integration slow SERIAL)
   elseif(config MATCHES "^mega")
-    # About 40 s alone (the twin's is slow for its physics): not labelled slow. The job-timing
-    # check is left out here too: a job's clock starts when its setpoints are streamed, and the
-    # start lead follows the measured round trip, so two identical jobs differ by a frame at times
-    # (22.7 ms vs 21 allowed, once in CI). To come back once started_s is the first played frame.
-    gtest_discover_tests(${name} PROPERTIES LABELS integration RUN_SERIAL TRUE
-                         DISCOVERY_TIMEOUT 60
+    # About 40 s alone, paced to the wall clock and run one at a time: slow, out of the inner
+    # loop (ctest --preset fast). The job-timing check is left out here too: a job's clock starts
+    # when its setpoints are streamed, and the start lead follows the measured round trip, so two
+    # identical jobs differ by a frame at times (22.7 ms vs 21 allowed, once in CI). To come back
+    # once started_s is the first played frame.
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
                          TEST_FILTER "-*TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHolds*")
+    braccio_label_discovered_tests(${name} LABELS integration slow SERIAL)
   else()
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
     braccio_label_discovered_tests(${name} LABELS integration slow)
@@ -80,8 +81,9 @@ if(TARGET braccio-mega-sim)
     BRACCIO_MEGA_SIM_CONFIG="${BRACCIO_ASSETS_DIR}/config/mega-sim.yaml"
     BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
   add_dependencies(mega_gateway_test braccio-gateway braccio-mega-sim braccio_firmware_avr)
-  gtest_discover_tests(mega_gateway_test PROPERTIES LABELS integration RUN_SERIAL TRUE
-                       DISCOVERY_TIMEOUT 60)
+  # The emulator on the wall clock, one test at a time: slow (about 40 s).
+  gtest_discover_tests(mega_gateway_test DISCOVERY_TIMEOUT 60)
+  braccio_label_discovered_tests(mega_gateway_test LABELS integration slow SERIAL)
 endif()
 
 # The job journal: kill -9 mid-job and the restart, client keys across it, braccio replay.
