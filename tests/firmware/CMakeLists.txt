@@ -7,6 +7,9 @@ braccio_add_test(firmware_logic_test
     controller_test.cpp
     host_link_test.cpp
   LIBS braccio::firmware_logic braccio::model)
+# The protocol's document is checked against the command tables (ProtocolDocument).
+target_compile_definitions(firmware_logic_test PRIVATE
+  BRACCIO_PROTOCOL_MD="${PROJECT_SOURCE_DIR}/firmware/PROTOCOL.md")
 
 if(TARGET braccio::mega_sim)
   braccio_add_test(firmware_sim_test

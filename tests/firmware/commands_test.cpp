@@ -2,7 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <map>
+#include <regex>
+#include <set>
+#include <sstream>
 #include <string>
+#include <vector>
 
 namespace braccio::fw {
 namespace {
@@ -57,6 +63,79 @@ TEST(Messages, UnknownAndTruncated) {
   pos = 0;
   EXPECT_EQ(decode_message(truncated, sizeof truncated, &pos, &m), DecodeResult::kTruncated);
   EXPECT_EQ(pos, 0) << "a truncated message consumes nothing";
+}
+
+// --- firmware/PROTOCOL.md's two tables against the X-macro tables ----------------------------
+
+struct DocRow {
+  std::string name;
+  std::string text;  // the row after the name: arguments, reply
+};
+
+// Rows "| ID | `name` | ... |" of PROTOCOL.md (the reasons' table has no `name`, and is left).
+std::map<int, DocRow> protocol_rows() {
+  std::ifstream in(BRACCIO_PROTOCOL_MD);
+  EXPECT_TRUE(in) << BRACCIO_PROTOCOL_MD;
+  const std::regex row(R"(^\| (\d+) \| `([a-z_]+)` \|(.*)$)");
+  std::map<int, DocRow> rows;
+  for (std::string line; std::getline(in, line);) {
+    std::smatch m;
+    if (std::regex_match(line, m, row)) rows[std::stoi(m[1])] = {m[2], m[3]};
+  }
+  return rows;
+}
+
+// The argument names a row gives: each `name`, and `m1_cdeg` .. `m6_cdeg` as the six.
+std::set<std::string> documented_arguments(const std::string& text) {
+  std::set<std::string> names;
+  const std::regex quoted("`([a-z0-9_]+)`");
+  for (std::sregex_iterator it(text.begin(), text.end(), quoted), end; it != end; ++it)
+    names.insert((*it)[1]);
+  const std::regex range(R"(`([a-z_]*)(\d+)([a-z_]*)` \.\. `\1(\d+)\3`)");
+  for (std::sregex_iterator it(text.begin(), text.end(), range), end; it != end; ++it) {
+    for (int i = std::stoi((*it)[2]); i <= std::stoi((*it)[4]); ++i)
+      names.insert((*it)[1].str() + std::to_string(i) + (*it)[3].str());
+  }
+  return names;
+}
+
+struct TableEntry {
+  int id;
+  std::string name;
+  std::string args;
+};
+
+TEST(ProtocolDocument, ItsTablesAreTheCommandTables) {
+  const std::vector<TableEntry> table = {
+#define BRACCIO_FW_ENTRY(id, name, argc, args) {id, #name, args},
+      BRACCIO_FW_COMMANDS(BRACCIO_FW_ENTRY) BRACCIO_FW_RESPONSES(BRACCIO_FW_ENTRY)
+#undef BRACCIO_FW_ENTRY
+  };
+  const std::map<int, DocRow> rows = protocol_rows();
+  std::map<std::string, const DocRow*> by_name;
+  for (const auto& [id, row] : rows) by_name[row.name] = &row;
+  for (const TableEntry& e : table) {
+    const auto it = rows.find(e.id);
+    ASSERT_NE(it, rows.end()) << "PROTOCOL.md has no row for " << e.id << " " << e.name;
+    EXPECT_EQ(it->second.name, e.name) << "PROTOCOL.md's row " << e.id;
+    // "as `identify_reply`": the row takes another's arguments.
+    std::set<std::string> documented = documented_arguments(it->second.text);
+    std::smatch as;
+    const std::string& text = it->second.text;
+    if (std::regex_search(text, as, std::regex("as `([a-z_]+)`")) && by_name.count(as[1]))
+      documented.merge(documented_arguments(by_name[as[1]]->text));
+    std::istringstream args(e.args);
+    for (std::string arg; args >> arg;) {
+      EXPECT_TRUE(documented.count(arg))
+          << "PROTOCOL.md's row " << e.id << " " << e.name << " does not name `" << arg << "`";
+    }
+  }
+  for (const auto& [id, row] : rows) {
+    bool in_table = false;
+    for (const TableEntry& e : table) in_table = in_table || (e.id == id && e.name == row.name);
+    EXPECT_TRUE(in_table) << "PROTOCOL.md documents " << id << " " << row.name
+                          << ", which the command table does not have";
+  }
 }
 
 }  // namespace
