@@ -32,9 +32,13 @@ Hub::~Hub() = default;
 void Hub::add(std::shared_ptr<Peer> peer) {
   const std::uint64_t id = peer->id();
   peers_[id] = Member{std::move(peer), 0, 0};
+  peer_count_.store(peers_.size(), std::memory_order_relaxed);
 }
 
-void Hub::remove(std::uint64_t peer_id) { peers_.erase(peer_id); }
+void Hub::remove(std::uint64_t peer_id) {
+  peers_.erase(peer_id);
+  peer_count_.store(peers_.size(), std::memory_order_relaxed);
+}
 
 std::shared_ptr<Peer> Hub::find(std::uint64_t peer_id) const {
   auto it = peers_.find(peer_id);

@@ -11,6 +11,7 @@
 // awaitable.hpp uses std::exchange without including it.
 #include <utility>
 
+#include <atomic>
 #include <boost/asio.hpp>
 #include <cstdint>
 #include <functional>
@@ -33,7 +34,8 @@ class Hub {
   void add(std::shared_ptr<Peer> peer);
   /// Forgets the peer (it leaves its rate group at the group's next beat).
   void remove(std::uint64_t peer_id);
-  std::size_t peer_count() const { return peers_.size(); }
+  /// Any thread may ask (a test's, a monitor's); the rest of the hub is the io thread's.
+  std::size_t peer_count() const { return peer_count_.load(std::memory_order_relaxed); }
   std::vector<std::shared_ptr<Peer>> peers() const;
   /// The peer, or null if it has gone.
   std::shared_ptr<Peer> find(std::uint64_t peer_id) const;
@@ -63,6 +65,7 @@ class Hub {
   boost::asio::io_context& io_;
   FrameSource telemetry_;
   std::map<std::uint64_t, Member> peers_;
+  std::atomic<std::size_t> peer_count_{0};  // peers_.size(), for other threads
   std::map<std::uint32_t, std::unique_ptr<RateGroup>> rate_groups_;
   std::uint64_t event_seq_ = 0;
   bool stopped_ = false;

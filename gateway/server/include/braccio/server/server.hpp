@@ -58,6 +58,7 @@ class Server {
   /// io_context once the goodbyes are flushed (at most 1 s). Call on the io thread.
   void shutdown(const std::string& reason);
 
+  /// The sessions open now; any thread may ask.
   std::size_t session_count() const { return hub_.peer_count(); }
   /// What the clients hold now (memory_budget.hpp). On the io thread.
   const MemoryBudget& memory() const { return *budget_; }
