@@ -66,72 +66,60 @@ foreach(config ${BRACCIO_INTEGRATION_CONFIGS})
   endif()
 endforeach()
 
-# The Mega backend's own checks through the gateway, on the firmware in simavr.
+# A suite of its own against real gateway processes: `name`.cpp linked with LIBS (default the
+# integration libraries), told where braccio-gateway is (BRACCIO_GATEWAY_EXE) and the DEFINES,
+# built after it and DEPENDS; labelled integration, and with SLOW slow and run one at a time.
+function(braccio_gateway_process_test name)
+  cmake_parse_arguments(ARG "SLOW" "" "LIBS;DEFINES;DEPENDS" ${ARGN})
+  if(NOT ARG_LIBS)
+    set(ARG_LIBS ${BRACCIO_INTEGRATION_LIBS})
+  endif()
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
+  braccio_warnings(${name})
+  target_compile_definitions(${name} PRIVATE
+    BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>" ${ARG_DEFINES})
+  add_dependencies(${name} braccio-gateway ${ARG_DEPENDS})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  if(ARG_SLOW)
+    braccio_label_discovered_tests(${name} LABELS integration slow SERIAL)
+  else()
+    braccio_label_discovered_tests(${name} LABELS integration)
+  endif()
+endfunction()
+
+# The Mega backend's own checks through the gateway, on the firmware in simavr; with the
+# gateway's config loader, planner and job mapping, to plan what the pulses must show. The
+# emulator on the wall clock, one test at a time: slow (about 40 s).
 if(TARGET braccio-mega-sim)
-  add_executable(mega_gateway_test mega_gateway_test.cpp)
-  # The gateway's config loader, planner and job mapping, to plan what the pulses must show.
-  target_link_libraries(mega_gateway_test PRIVATE ${BRACCIO_INTEGRATION_LIBS} braccio::server
-                                                  braccio::jobs braccio::firmware_link
-                                                  GTest::gtest GTest::gtest_main)
-  braccio_warnings(mega_gateway_test)
-  target_compile_definitions(mega_gateway_test PRIVATE
-    BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
-    BRACCIO_MEGA_SIM_EXE="$<TARGET_FILE:braccio-mega-sim>"
-    BRACCIO_FW_TEST_M1_120_ELF="${BRACCIO_FW_TEST_M1_120_ELF}"
-    BRACCIO_MEGA_SIM_CONFIG="${BRACCIO_ASSETS_DIR}/config/mega-sim.yaml"
-    BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
-  add_dependencies(mega_gateway_test braccio-gateway braccio-mega-sim braccio_firmware_avr)
-  # The emulator on the wall clock, one test at a time: slow (about 40 s).
-  gtest_discover_tests(mega_gateway_test DISCOVERY_TIMEOUT 60)
-  braccio_label_discovered_tests(mega_gateway_test LABELS integration slow SERIAL)
+  braccio_gateway_process_test(mega_gateway_test SLOW
+    LIBS ${BRACCIO_INTEGRATION_LIBS} braccio::server braccio::jobs braccio::firmware_link
+    DEFINES
+      BRACCIO_MEGA_SIM_EXE="$<TARGET_FILE:braccio-mega-sim>"
+      BRACCIO_FW_TEST_M1_120_ELF="${BRACCIO_FW_TEST_M1_120_ELF}"
+      BRACCIO_MEGA_SIM_CONFIG="${BRACCIO_ASSETS_DIR}/config/mega-sim.yaml"
+      BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}"
+    DEPENDS braccio-mega-sim braccio_firmware_avr)
 endif()
 
 # The job journal: kill -9 mid-job and the restart, client keys across it, braccio replay.
-add_executable(journal_test journal_test.cpp)
-target_link_libraries(journal_test PRIVATE ${BRACCIO_INTEGRATION_LIBS} GTest::gtest
-                                           GTest::gtest_main)
-braccio_warnings(journal_test)
-target_compile_definitions(journal_test PRIVATE
-  BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
-  BRACCIO_CLI_EXE="$<TARGET_FILE:braccio>"
-  BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
-add_dependencies(journal_test braccio-gateway braccio)
-gtest_discover_tests(journal_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+braccio_gateway_process_test(journal_test
+  DEFINES BRACCIO_CLI_EXE="$<TARGET_FILE:braccio>" BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}"
+  DEPENDS braccio)
 
 # Faults on demand (InjectFault): on the twin paced to the wall clock and on the firmware in
-# simavr, each gateway on a config the test writes. About 60 s alone; RUN_SERIAL for the
+# simavr, each gateway on a config the test writes. About 60 s alone; one at a time for the
 # emulator's pacing, as the other mega-sim suites.
 if(TARGET braccio-mega-sim)
-  add_executable(fault_injection_test fault_injection_test.cpp)
-  target_link_libraries(fault_injection_test PRIVATE ${BRACCIO_INTEGRATION_LIBS} GTest::gtest
-                                                     GTest::gtest_main)
-  braccio_warnings(fault_injection_test)
-  target_compile_definitions(fault_injection_test PRIVATE
-    BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
-    BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
-  add_dependencies(fault_injection_test braccio-gateway braccio-mega-sim)
-  gtest_discover_tests(fault_injection_test DISCOVERY_TIMEOUT 60)
-  braccio_label_discovered_tests(fault_injection_test LABELS integration slow SERIAL)
+  braccio_gateway_process_test(fault_injection_test SLOW
+    DEFINES BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}"
+    DEPENDS braccio-mega-sim)
 endif()
 
 # The gateway's memory as a whole: 300 clients that never read, the gateway's RSS measured
 # (limits.max_total_pending_bytes). About 10 s, most of it 2 GB of Pings through loopback.
-add_executable(memory_bound_test memory_bound_test.cpp)
-target_link_libraries(memory_bound_test PRIVATE ${BRACCIO_INTEGRATION_LIBS} GTest::gtest
-                                                GTest::gtest_main)
-braccio_warnings(memory_bound_test)
-target_compile_definitions(memory_bound_test PRIVATE
-  BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
-  BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
-add_dependencies(memory_bound_test braccio-gateway)
-gtest_discover_tests(memory_bound_test DISCOVERY_TIMEOUT 60)
-braccio_label_discovered_tests(memory_bound_test LABELS integration slow SERIAL)
+braccio_gateway_process_test(memory_bound_test SLOW
+  DEFINES BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}")
 
 # The users' GoogleTest helper (braccio/client/testing.hpp) where it refuses or isolates.
-add_executable(client_testing_test client_testing_test.cpp)
-target_link_libraries(client_testing_test PRIVATE braccio::client GTest::gtest GTest::gtest_main)
-braccio_warnings(client_testing_test)
-target_compile_definitions(client_testing_test PRIVATE
-  BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>")
-add_dependencies(client_testing_test braccio-gateway)
-gtest_discover_tests(client_testing_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+braccio_gateway_process_test(client_testing_test LIBS braccio::client)
