@@ -10,7 +10,7 @@ run the same tests on the emulator, the firmware in the loop and the real arm.
 Fixtures: `braccio_gateway`, a braccio-gateway process started for the test (on a free port,
 no web port, a journal of its own if the config keeps one; its log is braccio-gateway.log in
 the test's tmp_path) and stopped after it; `braccio_client`, a braccio.Client connected to it;
-`braccio_backend`, which backend this run of the test is on (.name, .config, .facts: what
+`braccio_backend`, which backend this run of the test is on (.name, .facts: what
 braccio-gateway --describe says of it). The plugin builds nothing.
 
 Markers:
@@ -65,11 +65,11 @@ _CAPABILITIES = [
 
 @dataclass(frozen=True)
 class Backend:
-    """One backend a test runs on: `name` as given (twin, mega-sim, or the path), `config` as
-    given to the gateway, `facts` what braccio-gateway --describe said of it."""
+    """One backend a test runs on: `name` as given, and as the gateway's --config takes it (a
+    shipped config's name, twin, mega-sim, or a path), `facts` what braccio-gateway --describe
+    said of it."""
 
     name: str
-    config: str
     facts: dict
 
     @property
@@ -159,7 +159,7 @@ def _describe_all(config, names: List[str]) -> List[Backend]:
                 f"--braccio-pacing is the twin's, but braccio backend {name!r} is the Mega, "
                 "which runs on the wall clock: leave it out, or run the twin alone"
             )
-        backends.append(Backend(name, name, facts))
+        backends.append(Backend(name, facts))
     return backends
 
 
@@ -230,7 +230,7 @@ def braccio_gateway(request, tmp_path, braccio_backend):
     config = request.config
     gateway = GatewayProcess(
         executable=_setting(config, "gateway"),
-        config=braccio_backend.config if braccio_backend else _setting(config, "config"),
+        config=braccio_backend.name if braccio_backend else _setting(config, "config"),
         scene=_setting(config, "scene"),
         pacing=_pacing(_setting(config, "pacing")),
         log=tmp_path / "braccio-gateway.log",
