@@ -22,6 +22,7 @@
 
 #include "braccio/api/wire_frame.hpp"
 #include "braccio/server/config.hpp"
+#include "braccio/server/dispatcher.hpp"
 #include "braccio/server/server.hpp"
 #include "fake_backend.hpp"
 
@@ -252,6 +253,56 @@ TEST(Auth, HostOfAnAddressDropsThePort) {
   EXPECT_EQ(host_of("::1:5000"), "::1");
 }
 
+// --- What each request needs: api.proto's needs_role, the one table of it.
+
+const google::protobuf::OneofDescriptor& request_oneof() {
+  return *v1::ClientMessage::descriptor()->FindOneofByName("body");
+}
+
+TEST(RequestRoles, EveryClientMessageBodyMemberSaysTheRoleItNeeds) {
+  const google::protobuf::OneofDescriptor& body = request_oneof();
+  ASSERT_GT(body.field_count(), 0);
+  for (int i = 0; i < body.field_count(); ++i) {
+    const google::protobuf::FieldDescriptor* field = body.field(i);
+    EXPECT_TRUE(field->options().HasExtension(v1::needs_role))
+        << "ClientMessage." << field->name()
+        << " has no [(needs_role) = ...]: say which role the request needs "
+           "(ROLE_UNSPECIFIED for none)";
+  }
+}
+
+TEST(RequestRoles, TheDispatchersTableIsTheOptionForEveryRequest) {
+  const google::protobuf::OneofDescriptor& body = request_oneof();
+  const RequestTable& table = request_table();
+  EXPECT_EQ(table.by_case.size(), static_cast<std::size_t>(body.field_count()));
+  std::string names;
+  for (int i = 0; i < body.field_count(); ++i) {
+    const google::protobuf::FieldDescriptor* field = body.field(i);
+    names += (i == 0 ? "" : ", ") + field->name();
+    const auto row = table.by_case.find(field->number());
+    ASSERT_NE(row, table.by_case.end()) << field->name();
+    EXPECT_EQ(row->second.name, field->name());
+    const v1::Role option = field->options().GetExtension(v1::needs_role);
+    EXPECT_EQ(row->second.needs, from_wire(option)) << field->name();
+    if (row->second.needs) {
+      EXPECT_EQ(to_wire(*row->second.needs), option) << field->name();
+    }
+  }
+  EXPECT_EQ(table.names, names);
+  // Only Hello, which makes the role, needs none.
+  EXPECT_FALSE(table.by_case.at(v1::ClientMessage::kHello).needs);
+}
+
+// The dashboard ranks roles by these numbers (web/js/main.js), as the gateway by Role's.
+TEST(RequestRoles, TheWireRolesNumbersRankTheRoles) {
+  EXPECT_LT(v1::ROLE_UNSPECIFIED, to_wire(Role::kObserver));
+  EXPECT_LT(to_wire(Role::kObserver), to_wire(Role::kOperator));
+  EXPECT_LT(to_wire(Role::kOperator), to_wire(Role::kAdmin));
+  for (Role r : {Role::kObserver, Role::kOperator, Role::kAdmin})
+    EXPECT_EQ(from_wire(to_wire(r)), r);
+  EXPECT_FALSE(from_wire(v1::ROLE_UNSPECIFIED));
+}
+
 // --- The config.
 
 TEST(AuthConfig, TokensAreReadWithTheirRolesAndHashes) {
@@ -329,6 +380,43 @@ TEST(AuthServer, AnObserverWatchesButMayNotMoveNorStopNorReset) {
   expect_denied(c.call(estop()), "estop needs the operator role");
   expect_denied(c.call(reset_estop()), "reset_estop needs the admin role");
   expect_denied(c.call(cancel(1)), "operator");
+}
+
+// Every request (each body member, empty) from a session of each role: refused, naming the
+// request and the role, exactly where the role is under the member's needs_role.
+TEST(AuthServer, EveryRequestIsRefusedWhereTheRoleIsUnderItsNeedsRoleAndOnlyThere) {
+  Gateway g(config_with_tokens());
+  struct Who {
+    const char* secret;
+    const char* identity;
+    Role role;
+  };
+  for (const Who who :
+       {Who{"look-only", "watcher", Role::kObserver}, Who{"alice-secret", "alice", Role::kOperator},
+        Who{"root-secret", "root", Role::kAdmin}}) {
+    Connection c(g.port());
+    ASSERT_TRUE(c.hello(who.secret).has_welcome()) << who.identity;
+    const google::protobuf::OneofDescriptor& body = request_oneof();
+    for (int i = 0; i < body.field_count(); ++i) {
+      const google::protobuf::FieldDescriptor* field = body.field(i);
+      const std::optional<Role> needs = from_wire(field->options().GetExtension(v1::needs_role));
+      if (!needs) continue;  // Hello: another one would start the session again
+      v1::ClientMessage m;
+      m.GetReflection()->MutableMessage(&m, field);
+      const v1::ServerMessage r = c.call(m);
+      if (who.role < *needs) {
+        ASSERT_TRUE(r.has_error()) << field->name() << " by " << who.identity;
+        EXPECT_EQ(r.error().code(), v1::PERMISSION_DENIED);
+        EXPECT_EQ(r.error().message(), field->name() + " needs the " +
+                                           std::string(role_name(*needs)) +
+                                           " role; this session is '" + who.identity + "', " +
+                                           std::string(role_name(who.role)));
+      } else {
+        EXPECT_FALSE(r.has_error() && r.error().code() == v1::PERMISSION_DENIED)
+            << field->name() << " by " << who.identity << ": " << r.DebugString();
+      }
+    }
+  }
 }
 
 TEST(AuthServer, TheRecordNamesTheTokenNotTheClientsOwnName) {

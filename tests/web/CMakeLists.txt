@@ -11,6 +11,7 @@ set(BRACCIO_WEB_TESTS
   test_dashboard.py::test_a_pick_and_place_clicked_on_the_table_moves_the_ball_and_draws_it_there
   test_dashboard.py::test_the_estop_button_stops_a_running_job_and_holds_the_arm
   test_dashboard.py::test_a_second_page_sees_the_first_pages_job_live
+  test_dashboard.py::test_each_role_finds_greyed_what_the_requests_needs_role_refuses_it
   test_security.py::test_another_sites_page_cannot_open_the_api_nor_make_a_job
   test_security.py::test_another_sites_page_cannot_frame_the_dashboard)
 

@@ -10,6 +10,7 @@ Environment (set by CTest, tests/web/CMakeLists.txt):
   BRACCIO_SCREENSHOT_DIR   where screenshots go (a CI artifact), default ./screenshots
 """
 
+import hashlib
 import http.server
 import os
 import signal
@@ -66,19 +67,28 @@ def screenshot_dir():
 
 
 def check_vendor():
-    """web/vendor/api.js: the API's static coders, made by scripts/web-deps from api.proto."""
-    api_js = WEB_ROOT / "vendor" / "api.js"
+    """web/vendor/api.js and api.json: the API's static coders and its JSON descriptor (the
+    options), made by scripts/web-deps from api.proto."""
     proto = REPO / "proto" / "braccio" / "v1" / "api.proto"
-    if not api_js.exists():
-        pytest.fail(f"{api_js} is missing: run scripts/web-deps (scripts/install-deps runs it)")
-    if api_js.stat().st_mtime < proto.stat().st_mtime:
-        pytest.fail(f"{api_js} is older than {proto}: run scripts/web-deps to remake it")
+    for made in (WEB_ROOT / "vendor" / "api.js", WEB_ROOT / "vendor" / "api.json"):
+        if not made.exists():
+            pytest.fail(f"{made} is missing: run scripts/web-deps (scripts/install-deps runs it)")
+        if made.stat().st_mtime < proto.stat().st_mtime:
+            pytest.fail(f"{made} is older than {proto}: run scripts/web-deps to remake it")
 
 
-def gateway_config(tmp_path, base):
-    """assets/config/<base>.yaml with its paths made absolute and the web port on, at port 0."""
+def gateway_config(tmp_path, base, tokens=None):
+    """assets/config/<base>.yaml with its paths made absolute and the web port on, at port 0;
+    tokens ({name: (role, secret)}) in place of its auth."""
     source = ASSETS / "config" / f"{base}.yaml"
     config = yaml.safe_load(source.read_text())
+    if tokens:
+        config["auth"] = {
+            "tokens": [
+                {"name": name, "role": role, "sha256": hashlib.sha256(secret.encode()).hexdigest()}
+                for name, (role, secret) in tokens.items()
+            ]
+        }
     config["arm"]["urdf"] = str((source.parent / config["arm"]["urdf"]).resolve())
     twin = config["backend"]["twin"]
     twin["scene"] = str((source.parent / twin["scene"]).resolve())
@@ -125,12 +135,13 @@ class Gateway:
 
 @pytest.fixture
 def start_gateway(tmp_path):
-    """start_gateway("twin-max" | "twin") -> a running gateway with .url, stopped after the test."""
+    """start_gateway("twin-max" | "twin", tokens=None) -> a running gateway with .url, stopped
+    after the test (tokens: see gateway_config)."""
     check_vendor()
     started = []
 
-    def start(base):
-        g = Gateway(gateway_config(tmp_path, base), tmp_path / f"gateway-{len(started)}.log")
+    def start(base, tokens=None):
+        g = Gateway(gateway_config(tmp_path, base, tokens), tmp_path / f"gateway-{len(started)}.log")
         started.append(g)
         return g
 

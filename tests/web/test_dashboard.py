@@ -1,7 +1,8 @@
 """The dashboard in a real browser against a real gateway on the twin: it draws the arm where
 the telemetry puts it, a pick and place clicked on the table succeeds and the ball is drawn at
-its place point, the E-STOP button stops a running job, and a second page sees the first
-page's job live. Each page is checked to run under the gateway's Content-Security-Policy with no
+its place point, the E-STOP button stops a running job, a second page sees the first
+page's job live, and each role finds greyed, with the reason, what its role may not do by each
+request's needs_role in api.proto. Each page is checked to run under the gateway's Content-Security-Policy with no
 violation (open_dashboard). Screenshots go to BRACCIO_SCREENSHOT_DIR."""
 
 import io
@@ -14,7 +15,7 @@ from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 
 from arm_geometry import Arm, any_pixel, colour_near, project
-from conftest import ASSETS, SECURITY_HEADERS, csp_directives, screenshot_dir
+from conftest import ASSETS, REPO, SECURITY_HEADERS, csp_directives, screenshot_dir
 
 ARM_COLOUR = 0xE8730C  # web/js/scene.js ARM_COLOUR
 ARM = Arm(ASSETS / "braccio.urdf")
@@ -332,3 +333,57 @@ def test_a_second_page_sees_the_first_pages_job_live(start_gateway, browser):
     assert wait_job_state(browser, job, ["JOB_STATE_SUCCEEDED", "JOB_STATE_FAILED"], 40) == "JOB_STATE_SUCCEEDED"
     row = job_row(browser, job)
     assert "web dashboard" in row["text"] and "web: ball to" in row["text"], row
+
+
+ROLE_TOKENS = {"watcher": ("observer", "look-only"), "alice": ("operator", "alice-secret")}
+
+
+def needs_role_in_the_proto():
+    """{request: role} as api.proto's ClientMessage.body says it, read from its text."""
+    text = (REPO / "proto" / "braccio" / "v1" / "api.proto").read_text()
+    body = re.search(r"^message ClientMessage \{.*?^  oneof body \{(.*?)^  \}", text, re.S | re.M).group(1)
+    members = re.findall(r"^\s*\w+ \w+ = \d+", body, re.M)
+    needs = dict(re.findall(r"^\s*\w+ (\w+) = \d+ \[\((?:braccio\.v1\.)?needs_role\) = (ROLE_\w+)\];", body, re.M))
+    assert len(needs) == len(members) > 0, (members, needs)
+    return needs
+
+
+def button_says(driver, button_id, enabled, starts):
+    element = driver.find_element(By.ID, button_id)
+    title = element.get_attribute("title")
+    assert element.is_enabled() == enabled and title.startswith(starts), (button_id, element.is_enabled(), title)
+
+
+def test_each_role_finds_greyed_what_the_requests_needs_role_refuses_it(start_gateway, browser):
+    gateway = start_gateway("twin", tokens=ROLE_TOKENS)  # paced: the job runs while it is looked at
+    open_dashboard(browser, gateway.url + "#token=look-only")
+    observer = browser.current_window_handle
+    assert browser.execute_script("return window.dashboard.roles.needs;") == needs_role_in_the_proto()
+    assert browser.find_element(By.ID, "role").text == "observer (watcher)"
+    button_says(browser, "estop", False, "the e-stop needs the operator role; this session is observer")
+    for button in ("submit-joint-move", "home"):
+        button_says(browser, button, False, "submitting a job needs the operator role; this session is observer")
+
+    browser.switch_to.new_window("window")
+    open_dashboard(browser, gateway.url + "#token=alice-secret")
+    operator = browser.current_window_handle
+    assert browser.find_element(By.ID, "role").text == "operator (alice)"
+    button_says(browser, "estop", True, "")
+    button_says(browser, "home", True, "")
+    job, _ = click_pick_place(browser, scene_object(browser, "ball"), (-130.0, 130.0))
+    cancel = f"document.querySelector(`#jobs tr[data-job-id='{job}'] button`)"
+    wait_js(browser, f"{cancel} && !{cancel}.disabled", "the operator's own job cancellable")
+
+    browser.switch_to.window(observer)
+    title = wait_js(browser, f"{cancel}?.disabled && {cancel}.title", "the observer's Cancel greyed")
+    assert title.startswith("cancelling another client's job needs the admin role; this session is observer"), title
+    screenshot(browser, "observer-greyed")
+
+    browser.switch_to.window(operator)
+    browser.find_element(By.ID, "estop").click()
+    wait_js(browser, "document.getElementById('estop-state').textContent === 'E-STOP ENGAGED'", "the e-stop shown")
+    # Engaged, so what greys Reset is the role: admin, above the operator's.
+    button_says(browser, "reset-estop", False, "resetting the e-stop needs the admin role; this session is operator")
+    browser.switch_to.window(observer)
+    wait_js(browser, "document.getElementById('estop-state').textContent === 'E-STOP ENGAGED'", "the e-stop shown")
+    button_says(browser, "reset-estop", False, "resetting the e-stop needs the admin role; this session is observer")

@@ -3,20 +3,47 @@
 // vendor/api.js, made by scripts/web-deps with protobufjs-cli's pbjs from
 // proto/braccio/v1/api.proto (the one source), on protobuf.js's minimal runtime: no eval, which
 // the page's Content-Security-Policy refuses (protobuf.js's reflection makes its coders with it).
+// What static code leaves out, the .proto's options, comes from vendor/api.json (pbjs's JSON
+// descriptor of the same file), read as plain data.
 
 const PROTOCOL_VERSION = 1;  // Hello.protocol_version: the version of api.proto this page speaks
 
 export async function loadApiTypes() {
   let api;
+  let descriptor;
   try {
     api = await import('../vendor/api.js');
   } catch (e) {
     throw new Error(`vendor/api.js: ${e.message} (run scripts/web-deps to make it)`);
   }
+  try {
+    const r = await fetch(new URL('../vendor/api.json', import.meta.url));
+    if (!r.ok) throw new Error(`HTTP ${r.status}`);
+    descriptor = await r.json();
+  } catch (e) {
+    throw new Error(`vendor/api.json: ${e.message} (run scripts/web-deps to make it)`);
+  }
   return {
     ClientMessage: api.braccio.v1.ClientMessage,
     ServerMessage: api.braccio.v1.ServerMessage,
+    roles: requestRoles(descriptor.nested.braccio.nested.v1.nested),
   };
+}
+
+// {needs: {submit_job: 'ROLE_OPERATOR', ...}, rank: {ROLE_OBSERVER: 1, ...}}: the role each
+// request (a member of ClientMessage.body) needs, its needs_role in api.proto, and the Role
+// enum's numbers, which rank the roles (api.proto says so; the gateway's tests hold it).
+function requestRoles(v1) {
+  const {fields, oneofs} = v1.ClientMessage;
+  const needs = {};
+  for (const request of oneofs.body.oneof) {
+    // pbjs keys an option as the .proto spells it: (needs_role) or (braccio.v1.needs_role).
+    const options = fields[request].options ?? {};
+    const key = Object.keys(options).find((k) => /^\((braccio\.v1\.)?needs_role\)$/.test(k));
+    if (!key) throw new Error(`api.proto: ClientMessage.${request} has no needs_role`);
+    needs[request] = options[key];
+  }
+  return {needs, rank: v1.Role.values};
 }
 
 // Plain objects: enums by name, 64-bit integers as numbers (ids and counters stay far below

@@ -25,6 +25,7 @@ const state = {
 let view;
 let plots;
 let connection;
+let roles;  // what each request needs, from api.proto (loadApiTypes)
 
 function setText(id, text, cls) {
   const el = $(id);
@@ -244,10 +245,11 @@ function renderJobs() {
         if (job.state === 'JOB_STATE_QUEUED' || job.state === 'JOB_STATE_RUNNING') {
           const cancel = document.createElement('button');
           cancel.textContent = 'Cancel';
-          // An operator cancels its own jobs, an admin anyone's.
+          // Its own job needs cancel_job's needs_role; another's ROLE_ADMIN (api.proto says so:
+          // the one rule the option cannot carry).
           const own = job.submitted_by === state.welcome?.identity;
           const reason = !connection.connected ? 'not connected to the gateway' :
-              own                              ? roleBlocker('ROLE_OPERATOR', 'cancelling a job') :
+              own ? roleBlocker(roles.needs.cancel_job, 'cancelling a job') :
                     roleBlocker('ROLE_ADMIN', 'cancelling another client\'s job');
           enable(cancel, reason);
           cancel.onclick = () =>
@@ -288,24 +290,19 @@ function tokenFromUrl() {
   return new URLSearchParams(location.hash.slice(1)).get('token') ?? '';
 }
 
-const ROLE_RANK = {
-  ROLE_OBSERVER: 1,
-  ROLE_OPERATOR: 2,
-  ROLE_ADMIN: 3
-};
-
-// Why this session's role (Welcome.role) may not do what needs `needed`, or '' if it may. A
-// gateway older than roles says ROLE_UNSPECIFIED: it refuses nothing by role.
+// Why this session's role (Welcome.role) may not do what needs `needed` (a request's
+// needs_role, roles.needs), or '' if it may: the Role enum's numbers rank the roles. A gateway
+// older than roles says ROLE_UNSPECIFIED (0): it refuses nothing by role.
 function roleBlocker(needed, what) {
   const role = state.welcome?.role ?? 'ROLE_UNSPECIFIED';
-  if (!(role in ROLE_RANK) || ROLE_RANK[role] >= ROLE_RANK[needed]) return '';
+  if (!roles.rank[role] || roles.rank[role] >= roles.rank[needed]) return '';
   return `${what} needs the ${short(needed)} role; this session is ${short(role)} ` +
       '(open the page as /#token=TOKEN with a token of that role)';
 }
 
 function jobBlockers() {
   if (!connection.connected) return 'not connected to the gateway';
-  const role = roleBlocker('ROLE_OPERATOR', 'submitting a job');
+  const role = roleBlocker(roles.needs.submit_job, 'submitting a job');
   if (role) return role;
   const t = state.telemetry;
   if (t?.estop)
@@ -344,10 +341,10 @@ function updateControls() {
       $('reset-estop'),
       !connection.connected ? 'not connected to the gateway' :
           !estop            ? 'the e-stop is not engaged' :
-                              roleBlocker('ROLE_ADMIN', 'resetting the e-stop'),
+                              roleBlocker(roles.needs.reset_estop, 'resetting the e-stop'),
   );
   // An observer cannot engage the e-stop: greyed with the reason rather than refused on click.
-  enable($('estop'), roleBlocker('ROLE_OPERATOR', 'the e-stop'));
+  enable($('estop'), roleBlocker(roles.needs.estop, 'the e-stop'));
 }
 
 // --- pick and place by clicking the table
@@ -512,6 +509,7 @@ async function start() {
       }),
     ]);
     const arm = parseUrdf(urdfText);
+    roles = types.roles;
     view = new ArmView($('view'), arm);
     plots = new JointPlots($('plots'));
     connection = new GatewayConnection(types, 'web dashboard');
@@ -526,6 +524,7 @@ async function start() {
     window.dashboard = {
       state,
       arm,
+      roles,
       projection: () => view.projection(),
       graspColours: GRASP_COLOURS,
       objectsDrawn: () => Object.fromEntries(

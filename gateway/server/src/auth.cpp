@@ -38,6 +38,19 @@ v1::Role to_wire(Role role) {
   return v1::ROLE_UNSPECIFIED;
 }
 
+std::optional<Role> from_wire(v1::Role role) {
+  switch (role) {
+    case v1::ROLE_OBSERVER:
+      return Role::kObserver;
+    case v1::ROLE_OPERATOR:
+      return Role::kOperator;
+    case v1::ROLE_ADMIN:
+      return Role::kAdmin;
+    default:
+      return std::nullopt;
+  }
+}
+
 TokenDigest sha256_of(std::string_view token) {
   TokenDigest digest{};
   unsigned int length = 0;

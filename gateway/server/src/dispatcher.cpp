@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <stdexcept>
 
 #include "braccio/api/error.hpp"
 #include "braccio/api/protocol.hpp"
@@ -13,46 +14,6 @@
 
 namespace braccio::gateway {
 namespace {
-
-// What each request needs; Hello and a message with no body need nothing.
-std::optional<Role> role_needed(v1::ClientMessage::BodyCase body) {
-  switch (body) {
-    case v1::ClientMessage::kSubmitJob:
-    case v1::ClientMessage::kCancelJob:  // its own jobs; anyone's needs admin (below)
-    case v1::ClientMessage::kEstop:
-      return Role::kOperator;
-    case v1::ClientMessage::kResetEstop:
-    case v1::ClientMessage::kInjectFault:
-      return Role::kAdmin;
-    case v1::ClientMessage::kGetJob:
-    case v1::ClientMessage::kListJobs:
-    case v1::ClientMessage::kSubscribe:
-    case v1::ClientMessage::kUnsubscribe:
-    case v1::ClientMessage::kPing:
-      return Role::kObserver;
-    case v1::ClientMessage::kHello:
-    case v1::ClientMessage::BODY_NOT_SET:
-      break;
-  }
-  return std::nullopt;
-}
-
-const char* request_name(v1::ClientMessage::BodyCase body) {
-  switch (body) {
-    case v1::ClientMessage::kSubmitJob:
-      return "submit_job";
-    case v1::ClientMessage::kCancelJob:
-      return "cancel_job";
-    case v1::ClientMessage::kEstop:
-      return "estop";
-    case v1::ClientMessage::kResetEstop:
-      return "reset_estop";
-    case v1::ClientMessage::kInjectFault:
-      return "inject_fault";
-    default:
-      return "this request";
-  }
-}
 
 std::optional<FaultInjection::Kind> fault_kind_of(v1::FaultKind kind) {
   switch (kind) {
@@ -98,6 +59,26 @@ constexpr std::size_t kMaxHeldMessages = 64;
 
 }  // namespace
 
+const RequestTable& request_table() {
+  static const RequestTable table = [] {
+    RequestTable t;
+    const google::protobuf::OneofDescriptor* body =
+        v1::ClientMessage::descriptor()->FindOneofByName("body");
+    for (int i = 0; i < body->field_count(); ++i) {
+      const google::protobuf::FieldDescriptor* field = body->field(i);
+      const google::protobuf::FieldOptions& options = field->options();
+      if (!options.HasExtension(v1::needs_role))
+        throw std::logic_error("api.proto: ClientMessage." + field->name() +
+                               " has no needs_role: say which role the request needs");
+      t.by_case[field->number()] =
+          RequestKind{field->name(), from_wire(options.GetExtension(v1::needs_role))};
+      t.names += (i == 0 ? "" : ", ") + field->name();
+    }
+    return t;
+  }();
+  return table;
+}
+
 Dispatcher::Dispatcher(boost::asio::io_context& io, const Config& config, JobEngine& engine,
                        Hub& hub, v1::Welcome welcome, std::function<void()> on_jobs_changed,
                        Backend* backend)
@@ -107,7 +88,9 @@ Dispatcher::Dispatcher(boost::asio::io_context& io, const Config& config, JobEng
       hub_(hub),
       welcome_(std::move(welcome)),
       on_jobs_changed_(std::move(on_jobs_changed)),
-      backend_(backend) {}
+      backend_(backend) {
+  request_table();  // read now: a request with no role stops the gateway at its start
+}
 
 void Dispatcher::closed(Peer& peer) {
   // Posted: a peer closes from inside the hub's loops.
@@ -200,14 +183,15 @@ void Dispatcher::hello(Peer& peer, const v1::Hello& h, v1::ServerMessage& out) {
 }
 
 bool Dispatcher::permitted(const Peer& peer, const v1::ClientMessage& m, v1::ServerMessage& out) {
-  const std::optional<Role> needed = role_needed(m.body_case());
+  const auto& by_case = request_table().by_case;
+  const auto request = by_case.find(m.body_case());
   const auto it = sessions_.find(peer.id());
-  if (!needed || it == sessions_.end()) return true;
+  if (request == by_case.end() || !request->second.needs || it == sessions_.end()) return true;
+  const RequestKind& kind = request->second;
   const Session& s = it->second;
   std::string why;
-  if (s.role < *needed) {
-    why = std::string(request_name(m.body_case())) + " needs the " +
-          std::string(role_name(*needed)) + " role";
+  if (s.role < *kind.needs) {
+    why = kind.name + " needs the " + std::string(role_name(*kind.needs)) + " role";
   } else if (m.body_case() == v1::ClientMessage::kCancelJob && s.role < Role::kAdmin) {
     // An operator cancels its own jobs only; an unknown id is the engine's to answer.
     auto job = engine_.get(m.cancel_job().job_id());
@@ -474,10 +458,8 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
     }
     case v1::ClientMessage::BODY_NOT_SET:
       error(v1::UNKNOWN_MESSAGE, "the message carries no request this server knows (protocol " +
-                                     std::to_string(kProtocolVersion) +
-                                     "): set one of hello, submit_job, cancel_job, get_job, "
-                                     "list_jobs, estop, reset_estop, "
-                                     "subscribe, unsubscribe, ping, inject_fault");
+                                     std::to_string(kProtocolVersion) + "): set one of " +
+                                     request_table().names);
       break;
   }
   send();

@@ -5,10 +5,9 @@
 // its SHA-256 (auth.tokens: [{name, role, sha256}]), so the config file is no key to the arm;
 // `braccio-gateway --hash-token` prints a token's hash. The token's name is the session's
 // identity in every record (Job.submitted_by, the e-stop's log), never the client's own name.
-// Roles, each allowed what the one before it is:
-//   observer: Subscribe, Unsubscribe, GetJob, ListJobs, Ping (watch the arm)
-//   operator: SubmitJob, CancelJob of the jobs it submitted, EStop
-//   admin:    CancelJob of anyone's job, ResetEStop
+// Roles, each allowed what the one before it is: observer < operator < admin. What each
+// request needs is api.proto's needs_role on it (the Dispatcher's request_table()); beyond
+// that, cancelling another's job needs admin.
 // A gateway with no token at all is open (every session admin, named by its Hello): allowed on
 // a loopback address only (the Server refuses to start otherwise).
 
@@ -32,6 +31,8 @@ enum class Role { kObserver = 1, kOperator = 2, kAdmin = 3 };
 std::string_view role_name(Role role);
 std::optional<Role> parse_role(std::string_view name);
 v1::Role to_wire(Role role);
+/// nullopt for ROLE_UNSPECIFIED (and any number that is no role).
+std::optional<Role> from_wire(v1::Role role);
 
 using TokenDigest = std::array<unsigned char, 32>;  // SHA-256
 

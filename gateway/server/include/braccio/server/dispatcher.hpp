@@ -18,6 +18,8 @@
 #include <deque>
 #include <functional>
 #include <memory>
+#include <optional>
+#include <string>
 #include <unordered_map>
 
 #include "braccio/jobs/job_engine.hpp"
@@ -27,6 +29,19 @@
 #include "braccio/server/peer.hpp"
 
 namespace braccio::gateway {
+
+/// One request of the API: a member of ClientMessage.body.
+struct RequestKind {
+  std::string name;           // the member's, as errors name the request: "submit_job"
+  std::optional<Role> needs;  // its needs_role in api.proto; none for Hello
+};
+struct RequestTable {
+  std::unordered_map<int, RequestKind> by_case;  // by field number, i.e. BodyCase
+  std::string names;  // "hello, submit_job, ...": every member, in the .proto's order
+};
+/// The requests, read once from api.proto's descriptor. Throws std::logic_error if a member
+/// of ClientMessage.body has no needs_role (a request added without saying its role).
+const RequestTable& request_table();
 
 class Dispatcher final : public RequestHandler {
  public:
