@@ -5,9 +5,12 @@
         async for frame in arm.telemetry(rate_hz=20):
             ...
 
-One reader task takes every wire frame: answers resolve the awaiting call, job events and
-telemetry are kept (bounded) for wait(), job_events() and telemetry(). Errors are those of the
-blocking Client (braccio.errors). Use it from one event loop.
+One reader task feeds what it reads to the session (braccio._session, shared with Client):
+answers resolve the awaiting call, job events and telemetry are kept (bounded) for wait(),
+job_events() and telemetry(), pushed errors in unsolicited_errors. Errors are those of the
+blocking Client (braccio.errors), made by the same session. This module holds only the I/O: the
+streams, the reader task, a future per request and an event for news. Use it from one event
+loop.
 """
 
 from __future__ import annotations
@@ -15,18 +18,13 @@ from __future__ import annotations
 import asyncio
 import socket
 import ssl
-from collections import OrderedDict
-from typing import AsyncIterator, Callable, Dict, List, Optional
+from typing import AsyncIterator, Callable, Dict, Iterable, List, Optional
 
 from . import _credentials
 from . import _protocol as proto
-from ._feed import Feed
-from .errors import ClientTimeout, Disconnected
-from .framing import FrameDecoder, FrameError, encode_frame
-from .jobs import is_final
+from ._session import Cursor, Session
+from .errors import Disconnected
 from .v1 import api_pb2
-
-_KEPT_JOBS = 1000
 
 
 class AsyncClient:
@@ -35,14 +33,9 @@ class AsyncClient:
         self.welcome: Optional["api_pb2.Welcome"] = None
         self._reader = reader
         self._writer = writer
-        self._next_id = 1
-        self._answers: Dict[int, asyncio.Future] = {}
-        self._jobs: "OrderedDict[int, List[api_pb2.JobEvent]]" = OrderedDict()
-        self._events: Feed = Feed(buffer)
-        self._telemetry: Feed = Feed(buffer)
-        self._goodbye: Optional["api_pb2.Error"] = None
-        self._why_closed = ""
-        self._connected = True
+        self._session = Session(buffer)
+        # One future per request in flight, resolved (to None) once the session settled it.
+        self._settled: Dict[int, asyncio.Future] = {}
         self._changed = asyncio.Event()  # replaced on every message: set() wakes the waiters
         self._read_task = asyncio.get_running_loop().create_task(self._read_loop())
 
@@ -93,26 +86,21 @@ class AsyncClient:
 
     async def request(self, message: "api_pb2.ClientMessage") -> "api_pb2.ServerMessage":
         """Sends `message` with a fresh request id and returns the answer as it came."""
-        if not self._connected:
-            raise self._disconnected()
-        request_id = self._next_id
-        self._next_id += 1
-        message.request_id = request_id
-        answer = asyncio.get_running_loop().create_future()
-        self._answers[request_id] = answer
+        request_id, frame = self._session.start(message)
+        settled = asyncio.get_running_loop().create_future()
+        self._settled[request_id] = settled
         try:
-            self._writer.write(encode_frame(message))
+            self._writer.write(frame)
             await self._writer.drain()
-            return await asyncio.wait_for(asyncio.shield(answer), self.timeout)
-        except asyncio.TimeoutError:
-            raise ClientTimeout(
-                f"the gateway did not answer request {request_id} "
-                f"({message.WhichOneof('body')}) within {self.timeout} s"
-            ) from None
+            await asyncio.wait_for(asyncio.shield(settled), self.timeout)
+            return self._session.finish(request_id)
+        except asyncio.TimeoutError:  # before OSError: it is one since Python 3.11
+            raise self._session.timed_out(request_id, self.timeout) from None
         except OSError as e:
-            raise self._disconnected(f"the connection to the gateway is lost: {e}") from None
+            raise self._session.send_failed(request_id, e) from None
         finally:
-            self._answers.pop(request_id, None)
+            self._settled.pop(request_id, None)
+            self._session.abandon(request_id)  # a cancelled call leaves nothing behind
 
     async def _call(self, message, expected: str):
         return proto.body_of(await self.request(message), expected)
@@ -129,32 +117,22 @@ class AsyncClient:
         """As Client.wait."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout
-        seen = 0
-        asked = False
+        follower = self._session.follow(job_id)
         while True:
-            events = self._jobs.get(job_id, [])
-            fresh, seen = events[seen:], len(events)
-            for event in fresh:
+            step = follower.step()
+            for event in step.events:
                 if on_event:
                     on_event(event)
-                if is_final(event.job.state):
-                    return event.job
-            if not self._connected:
-                raise self._disconnected(f"the connection closed before job {job_id} ended")
-            if not asked and seen == 0:
-                asked = True
-                job = await self.get_job(job_id)
-                if is_final(job.state):
-                    return job
+            if step.job is not None:
+                return step.job
+            if step.ask:
+                follower.looked_up(await self.get_job(job_id))
                 continue
             left = deadline - loop.time()
             if left <= 0:
-                raise ClientTimeout(f"job {job_id} did not end within {timeout} s")
-            changed = self._changed
-            try:
-                await asyncio.wait_for(changed.wait(), left)
-            except asyncio.TimeoutError:
-                pass
+                raise follower.timed_out(timeout)
+            if not follower.ready():
+                await self._news(left)
 
     async def run(self, spec, timeout: float = 120.0, on_event=None, check: bool = True):
         """submit() then wait(); with `check`, a job that does not succeed raises JobFailed."""
@@ -195,56 +173,55 @@ class AsyncClient:
         self, rate_hz: Optional[int] = None, timeout: float = 5.0
     ) -> AsyncIterator["api_pb2.Telemetry"]:
         """As Client.telemetry, as an async iterator."""
-        position = self._telemetry.count
+        cursor = self._session.follow_telemetry()
         if rate_hz is not None:
             await self.subscribe(rate_hz)
         while True:
-            frames, position = await self._next(self._telemetry, position, timeout, "telemetry")
-            for frame in frames:
+            for frame in await self._next(cursor, timeout):
                 yield frame
 
     async def job_events(
         self, timeout: Optional[float] = None
     ) -> AsyncIterator["api_pb2.JobEvent"]:
-        position = self._events.count
+        """As Client.job_events, as an async iterator."""
+        cursor = self._session.follow_job_events()
         while True:
-            events, position = await self._next(self._events, position, timeout, "job event")
-            for event in events:
+            for event in await self._next(cursor, timeout):
                 yield event
 
-    async def _next(self, feed: Feed, position: int, timeout: Optional[float], what: str):
+    async def _next(self, cursor: Cursor, timeout: Optional[float]) -> list:
         loop = asyncio.get_running_loop()
         deadline = None if timeout is None else loop.time() + timeout
-        while feed.count <= position:
-            if not self._connected:
-                raise self._disconnected()
+        while not cursor.ready():
             left = None if deadline is None else deadline - loop.time()
             if left is not None and left <= 0:
-                raise ClientTimeout(
-                    f"no {what} within {timeout} s (telemetry needs subscribe(rate_hz))"
-                )
-            try:
-                await asyncio.wait_for(self._changed.wait(), left)
-            except asyncio.TimeoutError:
-                pass
-        return feed.since(position)
+                raise cursor.timed_out(timeout)
+            await self._news(left)
+        return cursor.take()
 
     def latest_telemetry(self) -> Optional["api_pb2.Telemetry"]:
-        return self._telemetry.latest()
+        return self._session.telemetry.latest()
 
     @property
     def connected(self) -> bool:
-        return self._connected
+        """As Client.connected."""
+        return self._session.open
 
     @property
     def goodbye(self) -> Optional["api_pb2.Error"]:
-        return self._goodbye
+        """The gateway's Goodbye reason, once it has said one."""
+        return self._session.goodbye
+
+    @property
+    def unsolicited_errors(self) -> List["api_pb2.Error"]:
+        """Errors with request_id 0 (a frame the gateway could not read as a ClientMessage)."""
+        return list(self._session.unsolicited_errors)
 
     # --- the connection ----------------------------------------------------------------------
 
     async def close(self) -> None:
-        if self._connected:
-            self._why_closed = "this client closed the connection"
+        self._resolve(self._session.end("this client closed the connection"))
+        self._wake()
         self._writer.close()
         try:
             await self._writer.wait_closed()
@@ -262,59 +239,36 @@ class AsyncClient:
     async def __aexit__(self, *exc) -> None:
         await self.close()
 
-    def _disconnected(self, why: str = "") -> Disconnected:
-        return proto.disconnected(
-            self._goodbye, why or self._why_closed or "the connection to the gateway closed"
-        )
+    async def _news(self, timeout: Optional[float]) -> None:
+        """Returns at the session's next change (a message, the end) or after `timeout`."""
+        try:
+            await asyncio.wait_for(self._changed.wait(), timeout)
+        except asyncio.TimeoutError:
+            pass
 
     def _wake(self) -> None:
         changed, self._changed = self._changed, asyncio.Event()
         changed.set()
 
+    def _resolve(self, request_ids: Iterable[int]) -> None:
+        for request_id in request_ids:
+            settled = self._settled.get(request_id)
+            if settled is not None and not settled.done():
+                settled.set_result(None)
+
     async def _read_loop(self) -> None:
-        decoder = FrameDecoder()
         why = "the gateway closed the connection"
         try:
-            while True:
+            while self._session.open:  # until a Goodbye, or a stream that is not the gateway's
                 data = await self._reader.read(1 << 16)
                 if not data:
                     break
-                for body in decoder.feed(data):
-                    message = api_pb2.ServerMessage()
-                    message.ParseFromString(body)
-                    self._dispatch(message)
+                self._resolve(self._session.receive_data(data))
                 self._wake()
-        except FrameError as e:
-            why = str(e)
         except OSError as e:
             why = f"the connection to the gateway failed: {e}"
         except asyncio.CancelledError:
-            why = self._why_closed or "this client closed the connection"
-        except Exception as e:
-            why = f"the gateway sent an unreadable message: {e}"
+            why = "this client closed the connection"
         finally:
-            self._connected = False
-            if not self._why_closed:
-                self._why_closed = why
-            for answer in self._answers.values():
-                if not answer.done():
-                    answer.set_exception(self._disconnected())
+            self._resolve(self._session.end(why))
             self._wake()
-
-    def _dispatch(self, m: "api_pb2.ServerMessage") -> None:
-        kind = m.WhichOneof("body")
-        if m.request_id != 0:
-            answer = self._answers.get(m.request_id)
-            if answer is not None and not answer.done():
-                answer.set_result(m)
-        elif kind == "job_event":
-            self._events.append(m.job_event)
-            job_id = m.job_event.job.job_id
-            self._jobs.setdefault(job_id, []).append(m.job_event)
-            self._jobs.move_to_end(job_id)
-            while len(self._jobs) > _KEPT_JOBS:
-                self._jobs.popitem(last=False)
-        elif kind == "telemetry":
-            self._telemetry.append(m.telemetry)
-        elif kind == "goodbye":
-            self._goodbye = m.goodbye.reason

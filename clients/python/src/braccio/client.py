@@ -1,7 +1,9 @@
 """Client: the gateway's blocking Python client, over one TCP connection.
 
-A reader thread takes every wire frame as it arrives: answers go to the call waiting for them,
-pushed job events and telemetry are kept (bounded) for wait(), job_events() and telemetry().
+A reader thread takes the bytes as they arrive and feeds them to the session (braccio._session,
+shared with AsyncClient): answers go to the call waiting for them, pushed job events and
+telemetry are kept (bounded) for wait(), job_events() and telemetry(). This module holds only
+the I/O: the socket, the thread, and one condition variable that guards the session.
 Every call that fails raises a BraccioError (GatewayError for an Error answer, JobRejected,
 JobFailed, Disconnected, ClientTimeout), with the API's code, message and field. Calls may come
 from several threads.
@@ -14,21 +16,15 @@ import socket
 import ssl
 import threading
 import time
-from collections import OrderedDict
-from typing import Callable, Dict, Iterator, List, Optional
+from typing import Callable, Iterator, List, Optional
 
 from . import _credentials
 from . import _protocol as proto
-from ._feed import Feed
-from .errors import ClientTimeout, Disconnected
-from .framing import FrameDecoder, FrameError, encode_frame
-from .jobs import is_final
+from ._session import Cursor, Session
+from .errors import Disconnected
 from .v1 import api_pb2
 
 JobCallback = Callable[["api_pb2.JobEvent"], None]
-
-# Jobs whose events are kept for wait(); the oldest are forgotten past this.
-_KEPT_JOBS = 1000
 
 
 class _TlsChannel:
@@ -106,17 +102,10 @@ class Client:
         ca_file: Optional[str] = None,
     ):
         self.timeout = timeout  # for each request's answer, seconds
+        # Guards the session; notified whenever it changed (a message, the end).
         self._lock = threading.Condition()
-        self._write_lock = threading.Lock()
-        self._next_id = 1
-        self._answers: Dict[int, "api_pb2.ServerMessage"] = {}
-        self._jobs: "OrderedDict[int, List[api_pb2.JobEvent]]" = OrderedDict()
-        self._events: Feed = Feed(buffer)
-        self._telemetry: Feed = Feed(buffer)
-        self._unsolicited_errors: List["api_pb2.Error"] = []
-        self._goodbye: Optional["api_pb2.Error"] = None
-        self._why_closed = ""
-        self._connected = False
+        self._write_lock = threading.Lock()  # one frame at a time on the socket
+        self._session = Session(buffer)
         credentials = _credentials.resolve(token, token_file, tls, ca_file)
         context = _credentials.tls_context(credentials.ca_file) if credentials.tls else None
         try:
@@ -138,7 +127,6 @@ class Client:
         else:
             raw.settimeout(None)
             self._sock = raw
-        self._connected = True
         self._reader = threading.Thread(target=self._read_loop, name="braccio-reader", daemon=True)
         self._reader.start()
         try:
@@ -153,30 +141,24 @@ class Client:
         """Sends `message` with a fresh request id and returns the answer as it came (an Error
         answer is returned, not raised)."""
         with self._lock:
-            if not self._connected:
-                raise self._disconnected()
-            request_id = self._next_id
-            self._next_id += 1
-        message.request_id = request_id
-        frame = encode_frame(message)
-        with self._write_lock:
-            try:
+            request_id, frame = self._session.start(message)
+        try:
+            with self._write_lock:
                 self._sock.sendall(frame)
-            except OSError as e:
-                raise self._disconnected(f"the connection to the gateway is lost: {e}") from None
+        except OSError as e:
+            with self._lock:
+                raise self._session.send_failed(request_id, e) from None
         deadline = time.monotonic() + self.timeout
         with self._lock:
-            while request_id not in self._answers:
-                if not self._connected:
-                    raise self._disconnected()
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise ClientTimeout(
-                        f"the gateway did not answer request {request_id} "
-                        f"({message.WhichOneof('body')}) within {self.timeout} s"
-                    )
-                self._lock.wait(left)
-            return self._answers.pop(request_id)
+            try:
+                while not self._session.settled(request_id):
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        raise self._session.timed_out(request_id, self.timeout)
+                    self._lock.wait(left)
+                return self._session.finish(request_id)
+            finally:
+                self._session.abandon(request_id)  # an interrupted wait leaves nothing behind
 
     def _call(self, message, expected: str):
         return proto.body_of(self.request(message), expected)
@@ -193,32 +175,24 @@ class Client:
         `on_event` is called (on this thread) with each of its events, from the first this
         client received. Raises ClientTimeout, or Disconnected if the connection ends first."""
         deadline = time.monotonic() + timeout
-        seen = 0
-        asked = False
+        with self._lock:
+            follower = self._session.follow(job_id)
         while True:
             with self._lock:
-                events = self._jobs.get(job_id, [])
-                fresh = events[seen:]
-                seen = len(events)
-                connected = self._connected
-            for event in fresh:
+                step = follower.step()
+            for event in step.events:  # outside the lock: on_event may call this client
                 if on_event:
                     on_event(event)
-                if is_final(event.job.state):
-                    return event.job
-            if not connected:
-                raise self._disconnected(f"the connection closed before job {job_id} ended")
-            if not asked and seen == 0:
-                # No event of it yet (another client's job, or one ended long ago): ask once.
-                asked = True
-                job = self.get_job(job_id)
-                if is_final(job.state):
-                    return job
+            if step.job is not None:
+                return step.job
+            if step.ask:
+                follower.looked_up(self.get_job(job_id))
+                continue
             with self._lock:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise ClientTimeout(f"job {job_id} did not end within {timeout} s")
-                if len(self._jobs.get(job_id, [])) <= seen and self._connected:
+                    raise follower.timed_out(timeout)
+                if not follower.ready():
                     self._lock.wait(left)
 
     def run(
@@ -276,63 +250,58 @@ class Client:
         Disconnected when the connection ends. A reader that falls behind by more than the
         buffer skips the oldest (Telemetry.seq shows the gap)."""
         with self._lock:
-            position = self._telemetry.count
+            cursor = self._session.follow_telemetry()
         if rate_hz is not None:
             self.subscribe(rate_hz)
         while True:
-            frames, position = self._next(self._telemetry, position, timeout, "telemetry frame")
-            yield from frames
+            yield from self._next(cursor, timeout)
 
     def job_events(self, timeout: Optional[float] = None) -> Iterator["api_pb2.JobEvent"]:
         """Every job event received from now on (this client's jobs, or every job while
         subscribed); `timeout` (None: none) bounds the wait for each."""
         with self._lock:
-            position = self._events.count
+            cursor = self._session.follow_job_events()
         while True:
-            events, position = self._next(self._events, position, timeout, "job event")
-            yield from events
+            yield from self._next(cursor, timeout)
 
-    def _next(self, feed: Feed, position: int, timeout: Optional[float], what: str):
+    def _next(self, cursor: Cursor, timeout: Optional[float]) -> list:
         deadline = None if timeout is None else time.monotonic() + timeout
         with self._lock:
-            while feed.count <= position:
-                if not self._connected:
-                    raise self._disconnected()
+            while not cursor.ready():
                 left = None if deadline is None else deadline - time.monotonic()
                 if left is not None and left <= 0:
-                    raise ClientTimeout(
-                        f"no {what} within {timeout} s (telemetry needs subscribe(rate_hz))"
-                    )
+                    raise cursor.timed_out(timeout)
                 self._lock.wait(left)
-            return feed.since(position)
+            return cursor.take()
 
     def latest_telemetry(self) -> Optional["api_pb2.Telemetry"]:
         with self._lock:
-            return self._telemetry.latest()
+            return self._session.telemetry.latest()
 
     @property
     def connected(self) -> bool:
+        """True until the connection ends (or the gateway says Goodbye, its last message)."""
         with self._lock:
-            return self._connected
+            return self._session.open
 
     @property
     def goodbye(self) -> Optional["api_pb2.Error"]:
         """The gateway's Goodbye reason, once it has said one."""
         with self._lock:
-            return self._goodbye
+            return self._session.goodbye
 
     @property
     def unsolicited_errors(self) -> List["api_pb2.Error"]:
         """Errors with request_id 0 (a frame the gateway could not read as a ClientMessage)."""
         with self._lock:
-            return list(self._unsolicited_errors)
+            return list(self._session.unsolicited_errors)
 
     # --- the connection ----------------------------------------------------------------------
 
     def close(self) -> None:
         with self._lock:
-            if self._connected:
-                self._why_closed = "this client closed the connection"
+            self._session.end("this client closed the connection")
+            self._lock.notify_all()
         try:
             self._sock.shutdown(socket.SHUT_RDWR)
         except OSError:
@@ -347,51 +316,20 @@ class Client:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _disconnected(self, why: str = "") -> Disconnected:
-        return proto.disconnected(
-            self._goodbye, why or self._why_closed or "the connection to the gateway closed"
-        )
-
     def _read_loop(self) -> None:
-        decoder = FrameDecoder()
         why = "the gateway closed the connection"
         try:
             while True:
                 data = self._sock.recv(1 << 16)
                 if not data:
                     break
-                for body in decoder.feed(data):
-                    message = api_pb2.ServerMessage()
-                    message.ParseFromString(body)
-                    self._dispatch(message)
-        except FrameError as e:
-            why = str(e)
+                with self._lock:
+                    self._session.receive_data(data)
+                    self._lock.notify_all()
+                    if not self._session.open:
+                        break  # a Goodbye, or a stream that is not the gateway's
         except OSError as e:
             why = f"the connection to the gateway failed: {e}"
-        except Exception as e:  # a body protobuf cannot parse: the stream is not the gateway's
-            why = f"the gateway sent an unreadable message: {e}"
         with self._lock:
-            self._connected = False
-            if not self._why_closed:
-                self._why_closed = why
-            self._lock.notify_all()
-
-    def _dispatch(self, m: "api_pb2.ServerMessage") -> None:
-        with self._lock:
-            kind = m.WhichOneof("body")
-            if m.request_id != 0:
-                self._answers[m.request_id] = m
-            elif kind == "job_event":
-                self._events.append(m.job_event)
-                job_id = m.job_event.job.job_id
-                self._jobs.setdefault(job_id, []).append(m.job_event)
-                self._jobs.move_to_end(job_id)
-                while len(self._jobs) > _KEPT_JOBS:
-                    self._jobs.popitem(last=False)
-            elif kind == "telemetry":
-                self._telemetry.append(m.telemetry)
-            elif kind == "goodbye":
-                self._goodbye = m.goodbye.reason
-            elif kind == "error":
-                self._unsolicited_errors.append(m.error)
+            self._session.end(why)
             self._lock.notify_all()
