@@ -28,7 +28,10 @@ add_subdirectory(server)
 add_subdirectory(client)
 
 add_executable(braccio-gateway apps/gateway_main.cpp)
-target_link_libraries(braccio-gateway PRIVATE braccio::server braccio::backends CLI11::CLI11)
+# spdlog::spdlog for its compiled-library mode: without it this file would instantiate the
+# header-only registry, a second default logger beside the library's (seen with clang).
+target_link_libraries(braccio-gateway PRIVATE braccio::server braccio::backends CLI11::CLI11
+                                              spdlog::spdlog)
 braccio_warnings(braccio-gateway)
 
 add_executable(braccio apps/braccio_cli.cpp apps/journal_replay.cpp)

@@ -1,12 +1,12 @@
 # Fuzz targets (issue 8): fuzz_session (wire frames -> dispatcher, job engine, planner, fake
 # backend), fuzz_planner (JobSpec -> mapping -> planner), fuzz_config (text -> config and scene
-# loaders). With BRACCIO_FUZZ (the `fuzz` preset: clang, -fsanitize=fuzzer-no-link,address,
-# undefined on everything) each links libFuzzer's main and scripts/fuzz runs it; otherwise each
-# is a replay of its corpus and regressions (replay_main.cpp), a CTest test of the default suite.
-option(BRACCIO_FUZZ "Link the fuzz targets with libFuzzer (clang only; the `fuzz` preset)" OFF)
+# loaders). With BRACCIO_FUZZ (the `sanitize` preset: clang, -fsanitize=fuzzer-no-link,address,
+# undefined on everything) each links libFuzzer's main and scripts/fuzz runs it; otherwise it
+# links replay_main.cpp. Either way its corpus and regressions are replayed as a CTest test.
+option(BRACCIO_FUZZ "Link the fuzz targets with libFuzzer (clang only; the `sanitize` preset)" OFF)
 if(BRACCIO_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
   message(FATAL_ERROR "BRACCIO_FUZZ needs clang (libFuzzer), not ${CMAKE_CXX_COMPILER_ID}: "
-                      "use `cmake --preset fuzz`")
+                      "use `cmake --preset sanitize`")
 endif()
 
 find_package(spdlog REQUIRED)  # the session target turns the gateway's logging off
@@ -20,17 +20,19 @@ function(braccio_fuzz_target name)
   target_link_libraries(${name} PRIVATE ${ARG_LIBS})
   target_include_directories(${name} PRIVATE ${BRACCIO_FUZZ_DIR} ${BRACCIO_FUZZ_DIR}/../gateway)
   braccio_warnings(${name})
+  set(inputs ${BRACCIO_FUZZ_DIR}/corpus/${name})
+  if(EXISTS ${BRACCIO_FUZZ_DIR}/regressions/${name})
+    list(APPEND inputs ${BRACCIO_FUZZ_DIR}/regressions/${name})
+  endif()
   if(BRACCIO_FUZZ)
     target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+    # -runs=0: each input once, nothing new written to the corpus.
+    add_test(NAME ${name}_replay COMMAND ${name} -runs=0 ${inputs})
   else()
     target_sources(${name} PRIVATE replay_main.cpp)
-    set(inputs ${BRACCIO_FUZZ_DIR}/corpus/${name})
-    if(EXISTS ${BRACCIO_FUZZ_DIR}/regressions/${name})
-      list(APPEND inputs ${BRACCIO_FUZZ_DIR}/regressions/${name})
-    endif()
     add_test(NAME ${name}_replay COMMAND ${name} ${inputs})
-    set_tests_properties(${name}_replay PROPERTIES LABELS "fast;fuzz" TIMEOUT 300)
   endif()
+  set_tests_properties(${name}_replay PROPERTIES LABELS "fast;fuzz" TIMEOUT 300)
 endfunction()
 
 braccio_fuzz_target(fuzz_session
@@ -43,6 +45,6 @@ braccio_fuzz_target(fuzz_planner
 
 braccio_fuzz_target(fuzz_config
   SOURCES fuzz_config.cpp
-  LIBS braccio::server braccio::sim)
+  LIBS braccio::server braccio::sim spdlog::spdlog)
 target_compile_definitions(fuzz_config PRIVATE
   BRACCIO_ASSETS_CONFIG_DIR="${BRACCIO_ASSETS_DIR}/config")

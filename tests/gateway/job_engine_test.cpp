@@ -16,6 +16,7 @@
 #include "braccio/planning/planner.hpp"
 #include "fake_backend.hpp"
 #include "job_engine_rig.hpp"
+#include "time_scale.hpp"
 
 namespace braccio::gateway {
 namespace {
@@ -73,7 +74,8 @@ struct RigParts {
 class Rig : public RigParts, public JobEngineRig {
  public:
   explicit Rig(BackendCapabilities caps = kAllCaps, std::uint32_t max_queue_depth = 16,
-               std::size_t history = 100, double max_planning_s = 5.0)
+               std::size_t history = 100,
+               double max_planning_s = braccio::testing::scaled_seconds(5.0))
       : RigParts{FakeBackend(caps, home()), InMemoryJobStore(history)},
         JobEngineRig(backend, store, JobEngine::Options{max_queue_depth, max_planning_s}) {}
 };
@@ -532,7 +534,9 @@ TEST(JobEngine, CancellingAJobWhileItIsPlannedToStartNeverStartsIt) {
 }
 
 TEST(JobEngine, APlanPastMaxPlanningIsRejectedAsLimitExceededNamingTheKey) {
-  Rig rig(kAllCaps, 16, 100, /*max_planning_s=*/0.001);
+  // 1 ms: past the largest trajectory's planning, within a joint move's (a wall-clock limit, so
+  // a sanitizer build's is scaled).
+  Rig rig(kAllCaps, 16, 100, /*max_planning_s=*/braccio::testing::scaled_seconds(0.001));
   const v1::SubmitJobReply r = rig.submit_reply(largest_trajectory());
   EXPECT_EQ(r.state(), v1::JOB_STATE_REJECTED);
   EXPECT_EQ(r.error().code(), v1::LIMIT_EXCEEDED);

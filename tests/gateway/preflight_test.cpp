@@ -274,6 +274,11 @@ class ArmWithCell final : public Backend {
 };
 
 struct EngineRigParts {
+  explicit EngineRigParts(bool preflight)
+      : live({}, home(), BackendKind::kMega),
+        mega(arm(), board(preflight)),
+        backend(live, mega),
+        store(100) {}
   FakeBackend live;
   MegaBackend mega;
   ArmWithCell backend;
@@ -283,10 +288,7 @@ struct EngineRigParts {
 // The engine on the fake arm whose dry runs are the Mega's; a plan and its dry run within 30 s.
 struct EngineRig : EngineRigParts, JobEngineRig {
   explicit EngineRig(bool preflight)
-      : EngineRigParts{FakeBackend({}, home(), BackendKind::kMega),
-                       MegaBackend(arm(), board(preflight)), ArmWithCell(live, mega),
-                       InMemoryJobStore(100)},
-        JobEngineRig(live, backend, store) {
+      : EngineRigParts(preflight), JobEngineRig(live, backend, store) {
     plan_timeout = std::chrono::seconds(30);
   }
 };

@@ -30,6 +30,7 @@
 #include "braccio/server/config.hpp"
 #include "braccio/server/server.hpp"
 #include "test_certificates.hpp"
+#include "time_scale.hpp"
 
 namespace braccio::gateway {
 namespace {
@@ -312,9 +313,12 @@ TEST(WebSocketPeer, PastTheConnectionLimitAWebClientIsToldOverloaded) {
 
 // A client that sends and never reads: its unread answers are bounded as a TCP client's are.
 TEST(WebSocketPeer, AClientThatDoesNotReadIsToldSlowConsumer) {
+  // The grace outlasts the client's own sending (slower in a sanitizer build), after which a
+  // close would meet its next write as a reset.
   WebGateway gateway(std::string(kWebOn) +
                      "limits: {max_frame_bytes: 65536, max_pending_bytes: 131072, "
-                     "max_pending_events: 8}\n");
+                     "max_pending_events: 8, slow_client_grace_s: " +
+                     std::to_string(braccio::testing::scaled_seconds(1.0)) + "}\n");
   WsClient client(gateway.web_port());
   ASSERT_TRUE(client.hello().has_welcome());
   v1::ClientMessage ping;
@@ -794,7 +798,7 @@ TEST(WebAccess, EveryResponseCarriesTheSecurityHeaders) {
       EXPECT_EQ(r[std::string(h.name)], std::string(h.value)) << target << ": " << h.name;
     }
   }
-  const auto csp = get(port, "/")["Content-Security-Policy"];
+  const std::string csp(get(port, "/")["Content-Security-Policy"]);  // the response dies here
   EXPECT_NE(csp.find("frame-ancestors 'none'"), std::string::npos);
   EXPECT_NE(csp.find("connect-src 'self'"), std::string::npos);
   EXPECT_EQ(get_with_host(port, "/", "evil.example")["X-Frame-Options"], "DENY") << "a refusal too";

@@ -38,6 +38,7 @@ foreach(config ${BRACCIO_INTEGRATION_CONFIGS})
   endif()
   add_executable(${name} gateway_integration_test.cpp)
   target_link_libraries(${name} PRIVATE ${BRACCIO_INTEGRATION_LIBS} GTest::gtest GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${BRACCIO_TESTS_DIR})
   braccio_warnings(${name})
   target_compile_definitions(${name} PRIVATE
     BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
@@ -76,6 +77,7 @@ function(braccio_gateway_process_test name)
   endif()
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${BRACCIO_TESTS_DIR})
   braccio_warnings(${name})
   target_compile_definitions(${name} PRIVATE
     BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>" ${ARG_DEFINES})

@@ -516,13 +516,18 @@ TEST_P(Gateway, AWaypointFarBeyondTheWorkspaceIsRefusedAndTheGatewayLives) {
 // --- Refusals through the gateway ---------------------------------------------------------------
 
 TEST_P(Gateway, AFullQueueRefusesTheNextJobAsQueueFullUntilOneIsCancelled) {
+  // Slow moves at 1 % of the rated speed: the first runs 30 s of motion (M1 90 -> 0 at
+  // 3 deg/s), the others 60 s each (M1 0 <-> 180), so none ends while the queue fills: on the
+  // wall clock, as every backend but a twin at speed max runs (there the first would end in about
+  // 1 s), so the twin is paced to it here; and a queue of 4, so that filling it (a plan and, on
+  // the Mega, a dry run of 60 s of motion each) takes far less than 30 s in a sanitizer build too.
+  std::vector<std::string> extra{"--set", "limits.max_queue_depth=4"};
+  if (is_twin(GetParam())) extra.insert(extra.end(), {"--set", "backend.twin.pacing=realtime"});
+  gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, GetParam(), extra);
   auto c = connect("filler");
   const std::uint32_t depth = c->welcome().limits().max_queue_depth();
   ASSERT_GE(depth, 1u);
   ASSERT_LE(depth, 64u) << "too deep a queue to fill in a test";
-  // Slow moves at 1 % of the rated speed: the first runs 30 s of motion (M1 90 -> 0 at
-  // 3 deg/s), the others 60 s each (M1 0 <-> 180), so none ends while the queue fills (a few
-  // milliseconds; the twin at speed max runs about 30 times the wall clock: 1 s for the first).
   const std::array<double, 6> a{0, 90, 90, 90, 90, 73}, b{180, 90, 90, 90, 90, 73};
   std::vector<std::uint64_t> ids;
   for (std::uint32_t i = 0; i <= depth; ++i) {  // the running one, then `depth` queued
@@ -1188,8 +1193,9 @@ TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobod
 
 TEST_P(Gateway, WelcomeTellsThePacingFactorAndTheScenesObjectsWithTheirPickHeights) {
   if (!is_twin(GetParam())) GTEST_SKIP() << "only the twin has a pacing and a scene";
-  for (const auto& [pacing, factor] :
+  for (const auto& [pacing_name, factor] :
        {std::pair<std::string, double>{"max", 0.0}, {"realtime", 1.0}, {"2.5", 2.5}}) {
+    const std::string pacing = pacing_name;  // clang 14 cannot capture a structured binding
     const std::string config = edited_config(GetParam(), "pacing", [&](YAML::Node& root) {
       root["backend"]["twin"]["pacing"] = pacing;
     });

@@ -1,6 +1,8 @@
 #pragma once
 // A real braccio-gateway process for a test: started with a config and --port 0, its port read
-// from the "listening on ADDRESS:PORT" line it prints once ready, stopped with SIGTERM.
+// from the "listening on ADDRESS:PORT" line it prints once ready, stopped with SIGTERM. Its
+// exit is checked: a gateway that does not exit 0 on SIGTERM fails the test that ran it (in a
+// sanitizer build that is where a leak or a race reported at exit shows).
 
 #include <poll.h>
 #include <signal.h>
@@ -8,17 +10,29 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <gtest/gtest.h>
+
 #include <cerrno>
 #include <chrono>
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <vector>
+
+#include "time_scale.hpp"
 
 namespace braccio::testing {
 
 class GatewayProcess {
  public:
-  GatewayProcess(const std::string& executable, const std::string& config) {
+  /// `extra`: more arguments after the config and the port (`--set KEY=VALUE`, ...).
+  GatewayProcess(const std::string& executable, const std::string& config,
+                 const std::vector<std::string>& extra = {}) {
+    std::vector<std::string> args{executable, "--config", config, "--port", "0"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    std::vector<char*> argv;
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
     int out[2];
     if (pipe(out) != 0) throw std::runtime_error("pipe failed");
     pid_ = fork();
@@ -27,8 +41,7 @@ class GatewayProcess {
       dup2(out[1], STDOUT_FILENO);
       close(out[0]);
       close(out[1]);
-      execl(executable.c_str(), executable.c_str(), "--config", config.c_str(), "--port", "0",
-            static_cast<char*>(nullptr));
+      execv(executable.c_str(), argv.data());
       _exit(127);
     }
     close(out[1]);
@@ -36,7 +49,7 @@ class GatewayProcess {
     // Its first line, within a deadline: a gateway that hangs before it listens fails the test
     // here with what it printed, rather than leaving it to CTest's timeout.
     std::string s;
-    const auto deadline = std::chrono::steady_clock::now() + kStartTimeout;
+    const auto deadline = std::chrono::steady_clock::now() + scaled(kStartTimeout);
     while (s.empty() || s.back() != '\n') {
       const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
           deadline - std::chrono::steady_clock::now());
@@ -46,8 +59,8 @@ class GatewayProcess {
       if (ready <= 0) {
         kill_now();
         throw std::runtime_error("braccio-gateway printed no \"listening on\" line within " +
-                                 std::to_string(kStartTimeout.count()) + " ms (" + executable +
-                                 " --config " + config + "); it printed: " + s);
+                                 std::to_string(scaled(kStartTimeout).count()) + " ms (" +
+                                 executable + " --config " + config + "); it printed: " + s);
       }
       char c = 0;
       const ssize_t n = ::read(stdout_fd_, &c, 1);
@@ -67,6 +80,15 @@ class GatewayProcess {
     port_ = static_cast<std::uint16_t>(std::stoi(s.substr(colon + 1)));
   }
   ~GatewayProcess() {
+    if (pid_ > 0 && !exited_) {
+      const int status = stop(SIGTERM, kStopTimeout);
+      if (status != 0)
+        ADD_FAILURE() << "braccio-gateway (pid " << pid_ << ") "
+                      << (status < 0 ? "did not exit normally within " +
+                                           std::to_string(scaled(kStopTimeout).count()) + " ms"
+                                     : "exited with status " + std::to_string(status))
+                      << " on SIGTERM at the end of the test";
+    }
     kill_now();
     if (stdout_fd_ >= 0) ::close(stdout_fd_);
   }
@@ -80,7 +102,7 @@ class GatewayProcess {
   /// it did not exit normally in time.
   int stop(int signo, std::chrono::milliseconds timeout = std::chrono::milliseconds(5000)) {
     kill(pid_, signo);
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    const auto deadline = std::chrono::steady_clock::now() + scaled(timeout);
     while (std::chrono::steady_clock::now() < deadline) {
       int status = 0;
       if (waitpid(pid_, &status, WNOHANG) == pid_) {
@@ -94,6 +116,7 @@ class GatewayProcess {
   bool alive() const { return !exited_ && kill(pid_, 0) == 0; }
 
   static constexpr std::chrono::milliseconds kStartTimeout{20000};
+  static constexpr std::chrono::milliseconds kStopTimeout{10000};
 
  private:
   void kill_now() {
