@@ -8,6 +8,18 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(BRACCIO_BUILD_TESTS "Build the test suites" ON)
 option(BRACCIO_BUILD_BENCHMARKS "Build the benchmark executables" ON)
+option(BRACCIO_CCACHE "Compile through ccache where it is installed" ON)
+
+# ccache (Debian's, installed with the test packages): a rebuild of what did not change is a
+# cache hit, in any checkout, since paths are hashed relative to the source tree (CI's clean
+# checkout reuses what an earlier build of the same sources compiled).
+if(BRACCIO_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  find_program(BRACCIO_CCACHE_PROGRAM ccache)
+  if(BRACCIO_CCACHE_PROGRAM)
+    set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${PROJECT_SOURCE_DIR}
+                                    CCACHE_NOHASHDIR=true ${BRACCIO_CCACHE_PROGRAM})
+  endif()
+endif()
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(BraccioWarnings)
