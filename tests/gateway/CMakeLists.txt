@@ -1,25 +1,38 @@
 # The gateway's rooms, one suite per concept.
 find_package(SQLite3 REQUIRED)  # the journal's tests read its file directly too
 find_package(spdlog REQUIRED)  # auth_test reads what the gateway logs
-braccio_add_test(gateway_test
+# One executable per room, linked with that room and what it stands on, so that a change to
+# the planner relinks the planner's tests and not the server's.
+braccio_add_test(gateway_api_test
+  SOURCES wire_frame_test.cpp
+  LIBS braccio::api)
+
+braccio_add_test(gateway_planning_test
+  SOURCES planner_test.cpp planner_limits_test.cpp
+  LIBS braccio::planning)
+
+braccio_add_test(gateway_backends_test
+  SOURCES mega_backend_test.cpp
+  LIBS braccio::backends)
+
+braccio_add_test(gateway_jobs_test
   SOURCES
-    wire_frame_test.cpp
-    planner_test.cpp
-    planner_limits_test.cpp
     job_spec_mapping_test.cpp
-    server_test.cpp
     job_engine_test.cpp
     plan_worker_test.cpp
+    sqlite_job_store_test.cpp
+    journal_engine_test.cpp
+  LIBS SQLite::SQLite3 braccio::api braccio::planning braccio::backends braccio::jobs)
+
+braccio_add_test(gateway_server_test
+  SOURCES
+    server_test.cpp
     config_test.cpp
     hub_test.cpp
     outbound_queue_test.cpp
     memory_budget_test.cpp
-    mega_backend_test.cpp
-    sqlite_job_store_test.cpp
-    journal_engine_test.cpp
-  LIBS SQLite::SQLite3 braccio::api braccio::planning braccio::backends braccio::jobs braccio::server)
+  LIBS braccio::api braccio::backends braccio::jobs braccio::server)
 
-# The web port (HTTP and the WebSocket API) against a real server on the twin.
 braccio_add_test(web_session_test
   SOURCES web_session_test.cpp
   LIBS braccio::backends braccio::server)
