@@ -2,8 +2,10 @@
 # and what it may call); rooms link only downward, and scripts/check-layering says so in CI:
 #
 #   apps -> server -> jobs -> planning -> (braccio::model)
-#                  \      \-> backends -> (braccio::model, braccio::sim)
+#                  \      \-> backends -> (braccio::model, braccio::sim), harness -> (braccio::model)
 #                   \-> api (the wire)     client -> api
+#
+# harness (the emulator's side-channel records) is a leaf: braccio-mega-sim links it too.
 find_package(Boost 1.74 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(spdlog REQUIRED)
@@ -21,6 +23,7 @@ function(braccio_room room)
 endfunction()
 
 add_subdirectory(api)
+add_subdirectory(harness)
 add_subdirectory(planning)
 add_subdirectory(backends)
 add_subdirectory(jobs)

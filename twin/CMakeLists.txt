@@ -1,6 +1,14 @@
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(urdfdom REQUIRED)
 
+# braccio_cell_types: the words more than one room speaks (include/braccio/common/
+# cell_types.hpp: the grasp state, the fault kinds, the slip friction's range). Header-only and
+# dependency-free, so that the twin, the emulator's host (firmware/sim), the harness records and
+# the gateway can all stand on it.
+add_library(braccio_cell_types INTERFACE)
+add_library(braccio::cell_types ALIAS braccio_cell_types)
+target_include_directories(braccio_cell_types INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)
+
 # braccio_model: the arm from the URDF, kinematics, workspace and floor guard.
 add_library(braccio_model
   src/model/arm_model.cpp

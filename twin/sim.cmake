@@ -17,7 +17,7 @@ add_library(braccio_sim
 add_library(braccio::sim ALIAS braccio_sim)
 target_include_directories(braccio_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # Bullet stays private: no public header includes it.
-target_link_libraries(braccio_sim PUBLIC braccio::model PRIVATE PkgConfig::BULLET braccio::yaml)
+target_link_libraries(braccio_sim PUBLIC braccio::model braccio::cell_types PRIVATE PkgConfig::BULLET braccio::yaml)
 target_compile_definitions(braccio_sim PUBLIC
   BRACCIO_DEFAULT_SCENE="${BRACCIO_ASSETS_DIR}/scenes/default.yaml")
 braccio_warnings(braccio_sim)

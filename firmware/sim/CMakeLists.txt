@@ -15,7 +15,7 @@ braccio_warnings(braccio_mega_sim)
 add_library(braccio_mega_sim_physics physics_coupling.cpp harness_channel_server.cpp)
 add_library(braccio::mega_sim_physics ALIAS braccio_mega_sim_physics)
 target_link_libraries(braccio_mega_sim_physics PUBLIC braccio::mega_sim braccio::sim
-  braccio::harness_channel PRIVATE braccio::firmware_link)
+  braccio::harness_records PRIVATE braccio::firmware_link)
 braccio_warnings(braccio_mega_sim_physics)
 
 find_package(CLI11 REQUIRED)

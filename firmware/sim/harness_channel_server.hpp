@@ -9,7 +9,7 @@
 #include <stdexcept>
 #include <vector>
 
-#include "braccio/backends/mega/harness_channel.hpp"
+#include "braccio/harness/records.hpp"
 
 namespace braccio::mega_sim {
 

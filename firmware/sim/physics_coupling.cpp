@@ -15,22 +15,6 @@ constexpr std::uint64_t kAfterPulsesCycles = (fw::kPulseMaxUs + 300) * (kCpuHz /
 // A width this far outside its servo's range is not rounding: the twin refuses it.
 constexpr double kRangeSlackDeg = 0.5;
 
-gateway::ObjectGrasp grasp_of(sim::GraspState g) {
-  switch (g) {
-    case sim::GraspState::kFree:
-      return gateway::ObjectGrasp::kFree;
-    case sim::GraspState::kTouched:
-      return gateway::ObjectGrasp::kTouched;
-    case sim::GraspState::kHeld:
-      return gateway::ObjectGrasp::kHeld;
-    case sim::GraspState::kSlipping:
-      return gateway::ObjectGrasp::kSlipping;
-    case sim::GraspState::kDropped:
-      return gateway::ObjectGrasp::kDropped;
-  }
-  return gateway::ObjectGrasp::kUnknown;
-}
-
 }  // namespace
 
 double PhysicsCoupling::servo_deg_of_width(double width_us) {
@@ -148,7 +132,7 @@ void PhysicsCoupling::step_frame() {
   record_.twin_fault = state.health.fault;
   record_.objects.clear();
   for (const sim::ObjectState& o : state.objects)
-    record_.objects.push_back({o.name, o.X_WO, grasp_of(o.grasp)});
+    record_.objects.push_back({o.name, o.X_WO, o.grasp});
 
   frame_start_ = end;
   power_mark_cycle_ = now;

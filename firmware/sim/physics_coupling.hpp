@@ -23,7 +23,7 @@
 #include <optional>
 #include <string>
 
-#include "braccio/backends/mega/harness_channel.hpp"
+#include "braccio/harness/records.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/sim/scene.hpp"
 #include "braccio/sim/twin_world.hpp"

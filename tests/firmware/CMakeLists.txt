@@ -30,18 +30,20 @@ endif()
 
 if(TARGET braccio::mega_sim_physics)
   # The twin behind the emulator: a few seconds of AVR time with physics per test, 5 s in all.
+  # With the gateway's end of the side channel (HarnessChannel), read against the harness's.
   braccio_add_test(firmware_sim_physics_test
     SOURCES mega_sim_physics_test.cpp
-    LIBS braccio::mega_sim_physics braccio::firmware_logic)
+    LIBS braccio::mega_sim_physics braccio::firmware_logic braccio::backends)
   target_compile_definitions(firmware_sim_physics_test PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
   add_dependencies(firmware_sim_physics_test braccio_firmware_avr)
 endif()
 
 if(TARGET braccio::mega_sim_physics)
-  # The emulator's control records (faults on demand): codec, socket, run-time link faults.
+  # The emulator's control records (faults on demand): codec, socket (the gateway's sender,
+  # send_harness_control, to the harness's server), run-time link faults.
   braccio_add_test(firmware_harness_control_test
     SOURCES harness_control_test.cpp
-    LIBS braccio::mega_sim_physics braccio::firmware_logic)
+    LIBS braccio::mega_sim_physics braccio::firmware_logic braccio::backends)
   target_compile_definitions(firmware_harness_control_test PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
   add_dependencies(firmware_harness_control_test braccio_firmware_avr)
 endif()

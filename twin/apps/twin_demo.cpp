@@ -25,7 +25,7 @@ void print_objects(const sim::TwinState& s) {
   for (const sim::ObjectState& o : s.objects) {
     const Eigen::Vector3d p = o.X_WO.translation() * 1e3;
     std::printf("      %-5s (%7.2f, %7.2f, %6.2f) mm  %-8s pads %c%c  squeeze %.2f N\n",
-                o.name.c_str(), p.x(), p.y(), p.z(), sim::to_string(o.grasp),
+                o.name.c_str(), p.x(), p.y(), p.z(), to_string(o.grasp),
                 o.contacts.left_finger ? 'L' : '-', o.contacts.right_finger ? 'R' : '-',
                 o.contacts.finger_force_n);
   }
@@ -105,7 +105,7 @@ int main(int argc, char** argv) {
       std::printf(
           "  %-5s at (%7.2f, %7.2f, %6.2f) mm, yaw %6.1f deg, %s; target (%.0f, %.0f) mm,"
           " missed by %.2f mm; peak slip while held %.3f mm; peak penetration %.3f mm\n",
-          o.name.c_str(), p.x(), p.y(), p.z(), yaw, sim::to_string(o.grasp), targets[i].x() * 1e3,
+          o.name.c_str(), p.x(), p.y(), p.z(), yaw, to_string(o.grasp), targets[i].x() * 1e3,
           targets[i].y() * 1e3, miss, peak_slip[i] * 1e3, o.peak_penetration_m * 1e3);
     }
     return 0;

@@ -20,7 +20,7 @@ Unexpected<v1::Error> not_found(std::uint64_t job_id) {
 }
 
 // Where the backend saw each object, as the journal keeps it (the telemetry's mapping, which
-// lives in the server room).
+// lives in the server room; the grasp state's is one for both, job_spec_mapping.hpp).
 std::vector<v1::ObjectTelemetry> objects_of(const BackendState& s) {
   std::vector<v1::ObjectTelemetry> out;
   for (const ObjectReport& o : s.objects) {
@@ -36,10 +36,7 @@ std::vector<v1::ObjectTelemetry> objects_of(const BackendState& s) {
     pose->set_qx(q.x());
     pose->set_qy(q.y());
     pose->set_qz(q.z());
-    const v1::GraspState grasp[] = {v1::GRASP_STATE_UNSPECIFIED, v1::GRASP_STATE_FREE,
-                                    v1::GRASP_STATE_TOUCHED,     v1::GRASP_STATE_HELD,
-                                    v1::GRASP_STATE_SLIPPING,    v1::GRASP_STATE_DROPPED};
-    t.set_grasp(grasp[static_cast<int>(o.grasp)]);
+    t.set_grasp(to_proto(o.grasp));
     t.set_predicted(o.predicted);  // a shadow twin's, kept as what it is
   }
   return out;

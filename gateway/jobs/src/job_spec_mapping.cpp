@@ -106,6 +106,24 @@ ObjectKind to_object_kind(v1::ObjectKind kind) {
   return ObjectKind::kUnknown;
 }
 
+v1::GraspState to_proto(GraspState grasp) {
+  switch (grasp) {
+    case GraspState::kFree:
+      return v1::GRASP_STATE_FREE;
+    case GraspState::kTouched:
+      return v1::GRASP_STATE_TOUCHED;
+    case GraspState::kHeld:
+      return v1::GRASP_STATE_HELD;
+    case GraspState::kSlipping:
+      return v1::GRASP_STATE_SLIPPING;
+    case GraspState::kDropped:
+      return v1::GRASP_STATE_DROPPED;
+    case GraspState::kUnknown:
+      break;
+  }
+  return v1::GRASP_STATE_UNSPECIFIED;
+}
+
 Expected<MotionRequest, v1::Error> to_motion_request(const v1::JobSpec& spec) {
   if (spec.label().size() > kMaxLabelBytes) {
     return invalid("label is " + std::to_string(spec.label().size()) + " bytes: give at most " +

@@ -15,23 +15,6 @@
 namespace braccio::gateway {
 namespace {
 
-std::optional<FaultInjection::Kind> fault_kind_of(v1::FaultKind kind) {
-  switch (kind) {
-    case v1::FAULT_KIND_LINK_SILENCE:
-      return FaultInjection::Kind::kLinkSilence;
-    case v1::FAULT_KIND_LINK_NOISE:
-      return FaultInjection::Kind::kLinkNoise;
-    case v1::FAULT_KIND_SERVO_STALL:
-      return FaultInjection::Kind::kServoStall;
-    case v1::FAULT_KIND_OBJECT_SLIP:
-      return FaultInjection::Kind::kObjectSlip;
-    case v1::FAULT_KIND_CLEAR:
-      return FaultInjection::Kind::kClear;
-    default:
-      return std::nullopt;
-  }
-}
-
 // Who makes each fault, for the refusal on a backend that does not.
 const char* makers_of(FaultInjection::Kind kind) {
   switch (kind) {
@@ -299,7 +282,7 @@ void Dispatcher::inject_fault(const Peer& peer, const v1::InjectFault& f, v1::Se
                          (list.empty() ? std::string("(none here)") : list),
                      "inject_fault.object");
       }
-      if (!std::isfinite(f.friction()) || f.friction() < 0.0 || f.friction() > 1.0) {
+      if (!slip_friction_ok(f.friction())) {
         return error(v1::INVALID_ARGUMENT,
                      "inject_fault.friction = " + fixed(f.friction(), 3) +
                          " is outside 0..1 (the friction coefficient; the scene's is about 1)",

@@ -3,6 +3,7 @@
 #include <chrono>
 
 #include "braccio/api/protocol.hpp"
+#include "braccio/jobs/job_spec_mapping.hpp"
 #include "braccio/model/servo_calibration.hpp"
 
 namespace braccio::gateway {
@@ -28,24 +29,6 @@ std::uint64_t unix_time_ns() {
                                         .count());
 }
 
-v1::GraspState to_proto(ObjectGrasp g) {
-  switch (g) {
-    case ObjectGrasp::kFree:
-      return v1::GRASP_STATE_FREE;
-    case ObjectGrasp::kTouched:
-      return v1::GRASP_STATE_TOUCHED;
-    case ObjectGrasp::kHeld:
-      return v1::GRASP_STATE_HELD;
-    case ObjectGrasp::kSlipping:
-      return v1::GRASP_STATE_SLIPPING;
-    case ObjectGrasp::kDropped:
-      return v1::GRASP_STATE_DROPPED;
-    case ObjectGrasp::kUnknown:
-      break;
-  }
-  return v1::GRASP_STATE_UNSPECIFIED;
-}
-
 v1::BackendKind to_proto(BackendKind kind) {
   switch (kind) {
     case BackendKind::kTwin:
@@ -56,20 +39,37 @@ v1::BackendKind to_proto(BackendKind kind) {
   return v1::BACKEND_KIND_UNSPECIFIED;
 }
 
-v1::FaultKind to_proto(FaultInjection::Kind kind) {
+v1::FaultKind to_proto(FaultKind kind) {
   switch (kind) {
-    case FaultInjection::Kind::kLinkSilence:
+    case FaultKind::kLinkSilence:
       return v1::FAULT_KIND_LINK_SILENCE;
-    case FaultInjection::Kind::kLinkNoise:
+    case FaultKind::kLinkNoise:
       return v1::FAULT_KIND_LINK_NOISE;
-    case FaultInjection::Kind::kServoStall:
+    case FaultKind::kServoStall:
       return v1::FAULT_KIND_SERVO_STALL;
-    case FaultInjection::Kind::kObjectSlip:
+    case FaultKind::kObjectSlip:
       return v1::FAULT_KIND_OBJECT_SLIP;
-    case FaultInjection::Kind::kClear:
+    case FaultKind::kClear:
       return v1::FAULT_KIND_CLEAR;
   }
   return v1::FAULT_KIND_UNSPECIFIED;
+}
+
+std::optional<FaultKind> fault_kind_of(v1::FaultKind kind) {
+  switch (kind) {
+    case v1::FAULT_KIND_LINK_SILENCE:
+      return FaultKind::kLinkSilence;
+    case v1::FAULT_KIND_LINK_NOISE:
+      return FaultKind::kLinkNoise;
+    case v1::FAULT_KIND_SERVO_STALL:
+      return FaultKind::kServoStall;
+    case v1::FAULT_KIND_OBJECT_SLIP:
+      return FaultKind::kObjectSlip;
+    case v1::FAULT_KIND_CLEAR:
+      return FaultKind::kClear;
+    default:
+      return std::nullopt;
+  }
 }
 
 void fill_telemetry(const BackendState& s, v1::Telemetry& t) {

@@ -2,22 +2,6 @@
 
 namespace braccio::sim {
 
-const char* to_string(GraspState state) {
-  switch (state) {
-    case GraspState::kFree:
-      return "free";
-    case GraspState::kTouched:
-      return "touched";
-    case GraspState::kHeld:
-      return "held";
-    case GraspState::kSlipping:
-      return "slipping";
-    case GraspState::kDropped:
-      return "dropped";
-  }
-  return "unknown";
-}
-
 GraspState GraspMonitor::update(const Input& in) {
   const ContactSummary& c = in.contacts;
   const Eigen::Vector3d p_GO = in.X_WG.inverse() * in.X_WO.translation();

@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "arm_multibody.hpp"
+#include "braccio/common/cell_types.hpp"
 #include "braccio/model/floor_guard.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
@@ -649,7 +650,7 @@ Expected<double, CommandRefusal> TwinWorld::set_object_friction(std::string_view
                                                                 double friction) {
   using R = CommandRefusal::Reason;
   Impl& s = *impl_;
-  if (!std::isfinite(friction) || friction < 0.0 || friction > 1.0) {
+  if (!slip_friction_ok(friction)) {
     return unexpected(CommandRefusal{R::kOutOfRange,
                                      "friction " + std::to_string(friction) + " is outside 0..1"});
   }

@@ -281,7 +281,7 @@ std::vector<BackendState> CellTwin::dry_run(const DryRunRequest& request) const 
     s.gripper_opening_m = ts.gripper_opening_m;
     s.X_WG = ts.X_WG;
     for (const sim::ObjectState& o : ts.objects)
-      s.objects.push_back({o.name, o.X_WO, grasp_of(o.grasp), false});
+      s.objects.push_back({o.name, o.X_WO, o.grasp, false});
     s.healthy = ts.health.ok;
     s.fault = ts.health.fault;
     s.refusal = refusal;

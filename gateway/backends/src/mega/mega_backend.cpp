@@ -739,17 +739,14 @@ std::optional<std::string> MegaBackend::inject_fault(const FaultInjection& fault
   if (!config_.emulator)
     return std::string("a board's link is real: faults on demand need backend.mega.emulator");
   HarnessControl control;
+  control.kind = fault.kind;  // one enum: the control record carries it as it is
   switch (fault.kind) {
     case FaultInjection::Kind::kLinkSilence:
-      control.kind = HarnessControl::Kind::kLinkSilence;
+    case FaultInjection::Kind::kClear:
       break;
     case FaultInjection::Kind::kLinkNoise:
-      control.kind = HarnessControl::Kind::kLinkNoise;
       control.corrupt_rate = fault.corrupt_rate;
       control.drop_rate = fault.drop_rate;
-      break;
-    case FaultInjection::Kind::kClear:
-      control.kind = HarnessControl::Kind::kClear;
       break;
     case FaultInjection::Kind::kServoStall:
     case FaultInjection::Kind::kObjectSlip:
@@ -761,16 +758,14 @@ std::optional<std::string> MegaBackend::inject_fault(const FaultInjection& fault
       if (fault.kind == FaultInjection::Kind::kServoStall) {
         if (fault.servo_index < 0 || fault.servo_index >= model::kJointCount)
           return "servo index " + std::to_string(fault.servo_index) + " is not one: 0..5 (M1..M6)";
-        control.kind = HarnessControl::Kind::kServoStall;
         control.servo_index = fault.servo_index;
       } else {
         const bool known =
             std::any_of(scene_objects_.begin(), scene_objects_.end(),
                         [&](const SceneObject& o) { return o.name == fault.object; });
         if (!known) return "no object named '" + fault.object + "' in the emulator's scene";
-        if (!std::isfinite(fault.friction) || fault.friction < 0.0 || fault.friction > 1.0)
+        if (!slip_friction_ok(fault.friction))
           return "friction " + std::to_string(fault.friction) + " is outside 0..1";
-        control.kind = HarnessControl::Kind::kObjectSlip;
         control.object = fault.object;
         control.friction = fault.friction;
       }

@@ -102,7 +102,7 @@ void ShadowTwin::step(const Played& p) {
   for (std::uint32_t i = 0; i < frames; ++i) world_->advance_frame();
   std::vector<ObjectReport> now;
   for (const sim::ObjectState& o : world_->state().objects)
-    now.push_back({o.name, o.X_WO, grasp_of(o.grasp), true});
+    now.push_back({o.name, o.X_WO, o.grasp, true});
   std::lock_guard lock(mutex_);
   objects_ = std::move(now);
   frames_stepped_ += frames;

@@ -39,22 +39,6 @@ std::vector<std::string> TwinBackend::object_names() const {
   return names;
 }
 
-ObjectGrasp grasp_of(sim::GraspState g) {
-  switch (g) {
-    case sim::GraspState::kFree:
-      return ObjectGrasp::kFree;
-    case sim::GraspState::kTouched:
-      return ObjectGrasp::kTouched;
-    case sim::GraspState::kHeld:
-      return ObjectGrasp::kHeld;
-    case sim::GraspState::kSlipping:
-      return ObjectGrasp::kSlipping;
-    case sim::GraspState::kDropped:
-      return ObjectGrasp::kDropped;
-  }
-  return ObjectGrasp::kUnknown;
-}
-
 std::vector<SceneObject> scene_objects_of(const sim::Scene& scene) {
   // A box is grasped 5 mm above its centre (as the twin's own scripted pick and place does): where
   // the hand must tilt, the fingertips then clear the floor guard. A ball at its centre.
@@ -86,8 +70,7 @@ BackendState TwinBackend::convert() const {
   s.measured = model::joints_to_servo(model_, ts.measured);
   s.gripper_opening_m = ts.gripper_opening_m;
   s.X_WG = ts.X_WG;
-  for (const sim::ObjectState& o : ts.objects)
-    s.objects.push_back({o.name, o.X_WO, grasp_of(o.grasp)});
+  for (const sim::ObjectState& o : ts.objects) s.objects.push_back({o.name, o.X_WO, o.grasp});
   s.healthy = ts.health.ok;
   s.fault = ts.health.fault;
   return s;
@@ -153,7 +136,7 @@ std::optional<std::string> TwinBackend::inject_fault(const FaultInjection& fault
           std::any_of(scene_->objects.begin(), scene_->objects.end(),
                       [&](const sim::ObjectSpec& o) { return o.name == fault.object; });
       if (!known) return "no object named '" + fault.object + "' in the twin's scene";
-      if (!std::isfinite(fault.friction) || fault.friction < 0.0 || fault.friction > 1.0)
+      if (!slip_friction_ok(fault.friction))
         return "friction " + std::to_string(fault.friction) + " is outside 0..1";
       break;
     }

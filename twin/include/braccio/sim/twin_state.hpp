@@ -7,19 +7,10 @@
 #include <string>
 #include <vector>
 
+#include "braccio/common/cell_types.hpp"  // GraspState
 #include "braccio/model/arm_model.hpp"
 
 namespace braccio::sim {
-
-/// An object's grasp state, from its contacts and its motion relative to the hand.
-enum class GraspState {
-  kFree,      // no contact with the arm (and not dropped)
-  kTouched,   // touched by the arm, but not held (one finger, or still resting on the table)
-  kHeld,      // pinched by both fingers, off the table, not moving relative to the hand
-  kSlipping,  // was held, and moves relative to the hand or has lost one finger
-  kDropped,   // was held, lost the fingers without the gripper opening; sticky until touched
-};
-const char* to_string(GraspState state);
 
 /// The contacts of one object (touching points only: Bullet's speculative ones are not counted).
 struct ContactSummary {

@@ -4,7 +4,8 @@
 // Owns: the Backend contract (this file), the factory that builds the backend the config names
 // (backend_factory.hpp), and one folder per backend: twin/ (the Bullet twin), mega/ (the
 // Arduino Mega over its serial link). May call: the arm model (braccio::model), the twin
-// (braccio::sim), YAML reading, the firmware's link code (braccio::firmware_link).
+// (braccio::sim), YAML reading, the firmware's link code (braccio::firmware_link), the
+// emulator's side-channel records (braccio/harness), the cell's words (cell_types.hpp).
 // No protobuf: the server maps BackendState to telemetry.
 //
 // The contract, for every backend:
@@ -34,6 +35,7 @@
 #include <string>
 #include <vector>
 
+#include "braccio/common/cell_types.hpp"
 #include "braccio/model/arm_model.hpp"
 
 namespace braccio::gateway {
@@ -46,9 +48,9 @@ struct Setpoint {
   model::ServoDegrees servo_deg{};  // M1..M6
 };
 
-/// What a backend can say about an object in the gripper (kUnknown: it cannot tell).
-enum class ObjectGrasp { kUnknown, kFree, kTouched, kHeld, kSlipping, kDropped };
-const char* to_string(ObjectGrasp grasp);  // "unknown", "free", ...
+/// What a backend can say about an object in the gripper (kUnknown: it cannot tell): the cell's
+/// GraspState (braccio/common/cell_types.hpp), as the twin measures it.
+using ObjectGrasp = GraspState;
 
 struct ObjectReport {
   std::string name;
@@ -101,16 +103,15 @@ struct SceneObject {
 /// A fault put in place on demand (InjectFault), for testing clients; each backend makes the
 /// ones it can (injectable_faults()).
 struct FaultInjection {
-  enum class Kind { kLinkSilence, kLinkNoise, kServoStall, kObjectSlip, kClear };
+  using Kind = FaultKind;  // braccio/common/cell_types.hpp, as the emulator's control record
   Kind kind = Kind::kClear;
   double duration_s = 0.0;    // link silence; link noise (0: until cleared)
   double corrupt_rate = 0.0;  // link noise, fraction of bytes each way
   double drop_rate = 0.0;     // link noise
   int servo_index = 0;        // servo stall: 0..5 for M1..M6
   std::string object;         // object slip: a scene object's name
-  double friction = 0.0;      // object slip: its new friction coefficient
+  double friction = 0.0;      // object slip: its new friction coefficient, slip_friction_ok()
 };
-const char* to_string(FaultInjection::Kind kind);  // "link silence", ...
 
 struct BackendCapabilities {
   bool measured_joints = false;

@@ -1,8 +1,10 @@
 #pragma once
 // The backend's domain types as the API's messages: BackendState as Telemetry, the backend
-// and the arm as Welcome. Millimetres and degrees on the wire; every enum mapping once.
+// and the arm as Welcome. Millimetres and degrees on the wire; every enum mapping once (the grasp
+// state's in jobs/job_spec_mapping.hpp, which the journal shares).
 
 #include <cstdint>
+#include <optional>
 
 #include "braccio/api.hpp"
 #include "braccio/backends/backend.hpp"
@@ -15,9 +17,10 @@ namespace braccio::gateway {
 /// The wall clock, nanoseconds since the Unix epoch (telemetry and pongs are stamped with it).
 std::uint64_t unix_time_ns();
 
-v1::GraspState to_proto(ObjectGrasp grasp);
 v1::BackendKind to_proto(BackendKind kind);
-v1::FaultKind to_proto(FaultInjection::Kind kind);
+v1::FaultKind to_proto(FaultKind kind);
+/// The wire's fault kind as the cell's; nothing for UNSPECIFIED or a value this build lacks.
+std::optional<FaultKind> fault_kind_of(v1::FaultKind kind);
 
 /// The arm's part of a telemetry frame (the job, e-stop and queue fields are the server's).
 void fill_telemetry(const BackendState& state, v1::Telemetry& out);

@@ -3,7 +3,7 @@
 // the "pty /dev/pts/N" line it prints first, stopped with SIGTERM (SIGKILL if it lingers). The
 // child runs in its own process group (terminal signals go to the gateway, which stops it) and
 // gets SIGTERM if the thread that started it dies, so a killed gateway leaves no emulator behind.
-// It always listens on a control socket (control(), HarnessControl in harness_channel.hpp) for
+// It always listens on a control socket (control(), HarnessControl in harness/records.hpp) for
 // the faults on demand.
 
 #include <sys/types.h>

@@ -24,7 +24,6 @@
 namespace braccio::sim {
 class TwinWorld;
 struct Scene;
-enum class GraspState;
 }  // namespace braccio::sim
 
 namespace braccio::gateway {
@@ -32,8 +31,6 @@ namespace braccio::gateway {
 /// The objects a scene starts with, as a client needs them to pick them (a box grasped 5 mm
 /// above its centre, a ball at its centre): the twin's, and the Mega emulator's twin's.
 std::vector<SceneObject> scene_objects_of(const sim::Scene& scene);
-/// The twin's grasp state as a backend reports it (the twin's, the cell's, the shadow's).
-ObjectGrasp grasp_of(sim::GraspState grasp);
 
 class TwinBackend final : public Backend {
  public:
