@@ -46,20 +46,16 @@ foreach(config ${BRACCIO_INTEGRATION_CONFIGS})
   add_dependencies(${name} braccio-gateway)
   if(config STREQUAL "mega-physics")
     # The firmware in the loop: about 105 s alone, each test a gateway, an emulator and a twin.
-    # Left out for now: the job-timing check (two jobs' durations within one frame). A job ends
-    # when the measured arm arrives, and the status and the harness's frames meet in wall time,
-    # so on a loaded machine the arrival moves by a frame now and then (40 ms seen once in 3).
+    # Left out: the job-timing check (two jobs' durations within one frame). A job's clock starts
+    # at its first played frame, but it ends when the measured arm arrives, and the status and
+    # the harness's frames meet in wall time, so on a loaded machine the arrival moves by frames
+    # (63 ms seen under ASan; on mega-sim, where the arrival is the firmware's own, it holds).
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
                          TEST_FILTER "-*TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHolds*")
     braccio_label_discovered_tests(${name} LABELS integration slow SERIAL)
   elseif(config MATCHES "^mega")
-    # About 40 s alone, paced to the wall clock and run one at a time: slow, out of the inner
-    # loop (ctest --preset fast). The job-timing check is left out here too: a job's clock starts
-    # when its setpoints are streamed, and the start lead follows the measured round trip, so two
-    # identical jobs differ by a frame at times (22.7 ms vs 21 allowed, once in CI). To come back
-    # once started_s is the first played frame.
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-                         TEST_FILTER "-*TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHolds*")
+    # Paced to the wall clock, about 40 s alone, run one at a time: slow, out of the inner loop.
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
     braccio_label_discovered_tests(${name} LABELS integration slow SERIAL)
   else()
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)

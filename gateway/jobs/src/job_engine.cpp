@@ -545,7 +545,6 @@ void JobEngine::run(std::uint64_t id) {
   job.set_phase(a.plan->phases.front().name);
   job.set_phase_index(0);
   job.set_progress(0.0);
-  job.set_started_s(latest_.time_s);
   const model::ServoDegrees from = backend_.last_commanded();
   a.record.start_servo_deg.assign(from.begin(), from.end());
   spdlog::info("job {} running: {} servo frames, phases {}", id, setpoints.size(),
@@ -553,6 +552,7 @@ void JobEngine::run(std::uint64_t id) {
   emit(a);
   if (!journal_fault_.empty()) return;  // its start is not on record: it must not move
   if (setpoints.empty()) {
+    job.set_started_s(latest_.time_s);
     finish(id, v1::JOB_STATE_SUCCEEDED, v1::ERROR_CODE_UNSPECIFIED, "");
     return;
   }
@@ -769,6 +769,9 @@ void JobEngine::on_state(const BackendState& s) {
   const int idx = static_cast<int>(std::min(a.executed_seq, a.last_seq) - a.first_seq);
   const int n = static_cast<int>(plan.frames.size());
   v1::Job& job = a.record.job;
+  // Its clock starts at its first played frame, not when its setpoints were streamed: a link's
+  // lead before the first frame plays is the link's, not the job's.
+  if (job.started_s() == 0.0) job.set_started_s(s.time_s);
   job.set_progress(static_cast<double>(idx + 1) / n);
   // The phase first, so that a failure on this frame is recorded in the phase it happened in.
   const int phase = plan.phase_at(idx);
