@@ -74,9 +74,7 @@ class FaultGateway : public ::testing::Test {
     gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config_.string());
   }
   void TearDown() override {
-    if (gateway_ && gateway_->alive()) {
-      EXPECT_EQ(gateway_->stop(SIGTERM), 0) << "the gateway did not exit cleanly";
-    }
+    gateway_.reset();  // stopped with SIGTERM; GatewayProcess fails the test unless it exits 0
     std::error_code ignored;
     std::filesystem::remove(config_, ignored);
   }

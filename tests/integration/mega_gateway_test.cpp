@@ -97,9 +97,7 @@ class MegaGateway : public ::testing::Test {
     gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, BRACCIO_MEGA_SIM_CONFIG);
   }
   void TearDown() override {
-    if (gateway_ && gateway_->alive()) {
-      EXPECT_EQ(gateway_->stop(SIGTERM), 0) << "the gateway did not exit cleanly";
-    }
+    gateway_.reset();  // stopped with SIGTERM; GatewayProcess fails the test unless it exits 0
   }
   std::unique_ptr<Client> connect(const std::string& name) {
     return Client::connect("127.0.0.1", gateway_->port(), name);
