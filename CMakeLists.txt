@@ -52,6 +52,9 @@ add_subdirectory(twin)
 add_subdirectory(proto)
 add_subdirectory(gateway)
 add_subdirectory(firmware)
+# braccio::build_paths: where this build keeps its files and programs (after firmware/, whose
+# ELF it names).
+include(BraccioBuildPaths)
 if(BRACCIO_BUILD_TESTS)
   add_subdirectory(tests)
 endif()

@@ -4,7 +4,7 @@ set(BRACCIO_TESTS_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 function(braccio_add_test name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
-  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} braccio::build_paths GTest::gtest GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${BRACCIO_TESTS_DIR})  # time_scale.hpp
   braccio_warnings(${name})
   set(labels ${ARG_LABELS})

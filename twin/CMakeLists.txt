@@ -24,8 +24,6 @@ add_library(braccio::model ALIAS braccio_model)
 target_include_directories(braccio_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_include_directories(braccio_model SYSTEM PRIVATE ${urdfdom_INCLUDE_DIRS})
 target_link_libraries(braccio_model PUBLIC Eigen3::Eigen PRIVATE ${urdfdom_LIBRARIES} tinyxml)
-target_compile_definitions(braccio_model PUBLIC
-  BRACCIO_DEFAULT_URDF="${BRACCIO_ASSETS_DIR}/braccio.urdf")
 braccio_warnings(braccio_model)
 
 # braccio_yaml: YamlReader (include/braccio/common/yaml_reader.hpp), for every YAML file read.
@@ -36,7 +34,7 @@ target_include_directories(braccio_yaml INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/in
 target_link_libraries(braccio_yaml INTERFACE yaml-cpp Eigen3::Eigen)
 
 add_executable(braccio-kinematics-demo apps/kinematics_demo.cpp)
-target_link_libraries(braccio-kinematics-demo PRIVATE braccio::model)
+target_link_libraries(braccio-kinematics-demo PRIVATE braccio::model braccio::build_paths)
 braccio_warnings(braccio-kinematics-demo)
 
 if(BRACCIO_BUILD_BENCHMARKS)

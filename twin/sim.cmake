@@ -18,16 +18,14 @@ add_library(braccio::sim ALIAS braccio_sim)
 target_include_directories(braccio_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # Bullet stays private: no public header includes it.
 target_link_libraries(braccio_sim PUBLIC braccio::model braccio::cell_types PRIVATE PkgConfig::BULLET braccio::yaml)
-target_compile_definitions(braccio_sim PUBLIC
-  BRACCIO_DEFAULT_SCENE="${BRACCIO_ASSETS_DIR}/scenes/default.yaml")
 braccio_warnings(braccio_sim)
 
 add_executable(braccio-twin-demo apps/twin_demo.cpp)
-target_link_libraries(braccio-twin-demo PRIVATE braccio::sim)
+target_link_libraries(braccio-twin-demo PRIVATE braccio::sim braccio::build_paths)
 braccio_warnings(braccio-twin-demo)
 
 if(BRACCIO_BUILD_BENCHMARKS)
   add_executable(braccio-twin-bench bench/twin_bench.cpp)
-  target_link_libraries(braccio-twin-bench PRIVATE braccio::sim)
+  target_link_libraries(braccio-twin-bench PRIVATE braccio::sim braccio::build_paths)
   braccio_warnings(braccio-twin-bench)
 endif()

@@ -20,9 +20,8 @@ braccio_warnings(braccio_mega_sim_physics)
 
 find_package(CLI11 REQUIRED)
 add_executable(braccio-mega-sim main.cpp)
-target_link_libraries(braccio-mega-sim PRIVATE braccio::mega_sim braccio::mega_sim_physics
+target_link_libraries(braccio-mega-sim PRIVATE braccio::build_paths braccio::mega_sim braccio::mega_sim_physics
   CLI11::CLI11)
-target_compile_definitions(braccio-mega-sim PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
 add_dependencies(braccio-mega-sim braccio_firmware_avr)
 braccio_warnings(braccio-mega-sim)
 
@@ -35,11 +34,10 @@ endif()
 # The fidelity bench: the lab report's task on the twin and with the firmware in the loop.
 if(BRACCIO_BUILD_BENCHMARKS)
   add_executable(braccio-fidelity-bench fidelity_bench.cpp)
-  target_link_libraries(braccio-fidelity-bench PRIVATE braccio::mega_sim_physics braccio::planning
+  target_link_libraries(braccio-fidelity-bench PRIVATE braccio::build_paths braccio::mega_sim_physics braccio::planning
     braccio::firmware_link CLI11::CLI11)
   # SimHost: the host's end of the link on simulated time, shared with the firmware's tests.
   target_include_directories(braccio-fidelity-bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/firmware)
-  target_compile_definitions(braccio-fidelity-bench PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
   add_dependencies(braccio-fidelity-bench braccio_firmware_avr)
   braccio_warnings(braccio-fidelity-bench)
 endif()

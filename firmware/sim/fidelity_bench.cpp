@@ -21,6 +21,7 @@
 #include <cstdio>
 #include <iostream>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/planner.hpp"
 #include "braccio/sim/twin_world.hpp"
@@ -176,7 +177,8 @@ Trace run_with_firmware(const model::ArmModel& arm, const sim::Scene& scene,
 
 int main(int argc, char** argv) {
   CLI::App app{"The lab report's task on the twin and with the firmware in the loop, compared"};
-  std::string scene_path = BRACCIO_DEFAULT_SCENE, urdf_path = BRACCIO_DEFAULT_URDF;
+  std::string scene_path = braccio::build_paths::scene().string(),
+              urdf_path = braccio::build_paths::urdf().string();
   app.add_option("--scene", scene_path, "the scene")->check(CLI::ExistingFile);
   app.add_option("--urdf", urdf_path, "the arm")->check(CLI::ExistingFile);
   bool check_goals = false;
@@ -192,7 +194,8 @@ int main(int argc, char** argv) {
         setpoints.size(), static_cast<double>(setpoints.size()) * 0.02);
     const Trace twin = run_on_twin(arm, scene, setpoints);
     double speed = 0.0;
-    const Trace firmware = run_with_firmware(arm, scene, setpoints, BRACCIO_FW_ELF, &speed);
+    const Trace firmware = run_with_firmware(arm, scene, setpoints,
+                                             braccio::build_paths::firmware_elf().c_str(), &speed);
 
     std::printf(
         "\nper joint, largest |twin - firmware in the loop| over %zu frames (measured), and "

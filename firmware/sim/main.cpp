@@ -40,6 +40,7 @@
 #include <string>
 #include <thread>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/sim/scene.hpp"
 #include "harness_channel_server.hpp"
@@ -110,7 +111,7 @@ void write_pulses(std::ofstream& csv, MegaSim& sim) {
 int main(int argc, char** argv) {
   CLI::App app{"The Braccio firmware in simavr, its serial port on a pseudo-terminal"};
   MegaSim::Options options;
-  options.elf = BRACCIO_FW_ELF;
+  options.elf = braccio::build_paths::firmware_elf().string();
   std::string pacing = "realtime", link, record;
   double corrupt = 0.0, drop = 0.0, delay_ms = 0.0, duration = 0.0;
   app.add_option("--elf", options.elf, "the firmware ELF")->check(CLI::ExistingFile);
@@ -126,7 +127,7 @@ int main(int argc, char** argv) {
   app.add_option("--record", record, "write every pulse (time_s,pin,width_us) to this CSV");
   app.add_option("--duration", duration, "stop after this many simulated seconds (0: never)")
       ->check(CLI::Range(0.0, 1e9));
-  std::string scene_path, urdf_path = BRACCIO_DEFAULT_URDF, channel_path;
+  std::string scene_path, urdf_path = braccio::build_paths::urdf().string(), channel_path;
   bool fast_boot = false;
   app.add_option("--scene", scene_path, "run the twin's physics behind the firmware, in this scene")
       ->check(CLI::ExistingFile);

@@ -15,9 +15,5 @@ braccio_room(backends
     src/mega/harness_channel.cpp
   PUBLIC braccio::model braccio::cell_types braccio::yaml braccio::firmware_link
     braccio::harness_records Threads::Threads
-  PRIVATE braccio::sim braccio::firmware_logic spdlog::spdlog)
-# The emulator the mega backend starts for `emulator:` (assets/config/mega-sim.yaml): the
-# build's braccio-mega-sim, where this build has one (firmware/sim needs gcc-avr and simavr).
-target_compile_definitions(braccio_backends PRIVATE
-  BRACCIO_MEGA_SIM_EXE="$<$<TARGET_EXISTS:braccio-mega-sim>:$<TARGET_FILE:braccio-mega-sim>>")
+  PRIVATE braccio::sim braccio::firmware_logic braccio::build_paths spdlog::spdlog)
 

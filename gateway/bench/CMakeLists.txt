@@ -9,15 +9,11 @@
 #   braccio-journal-bench  the job journal's cost per job: SubmitJob round trip and bytes on disk,
 #                          in memory vs SQLite (synchronous NORMAL and FULL)
 #   braccio-preflight-bench the Mega's preflight (dry run + judging) against the job's motion time
-set(_bench_defs
-  BRACCIO_GATEWAY_EXE="$<TARGET_FILE:braccio-gateway>"
-  BRACCIO_BENCH_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin.yaml"
-  BRACCIO_BENCH_MAX_CONFIG="${BRACCIO_ASSETS_DIR}/config/twin-max.yaml")
-
+# Each finds the gateway and its configs (twin.yaml, twin-max.yaml) through braccio::build_paths.
 foreach(_bench rtt fanout cycle estop load journal)
   add_executable(braccio-${_bench}-bench ${_bench}_bench.cpp)
-  target_link_libraries(braccio-${_bench}-bench PRIVATE braccio::client braccio::api Threads::Threads CLI11::CLI11)
-  target_compile_definitions(braccio-${_bench}-bench PRIVATE ${_bench_defs})
+  target_link_libraries(braccio-${_bench}-bench PRIVATE braccio::client braccio::api braccio::build_paths
+                                                     Threads::Threads CLI11::CLI11)
   braccio_warnings(braccio-${_bench}-bench)
   add_dependencies(braccio-${_bench}-bench braccio-gateway)
 endforeach()
@@ -34,6 +30,6 @@ endif()
 # braccio-preflight-bench: the Mega's preflight (a dry run on a twin of the cell) against the
 # job's motion time, in process (no gateway).
 add_executable(braccio-preflight-bench preflight_bench.cpp)
-target_link_libraries(braccio-preflight-bench PRIVATE braccio::backends braccio::jobs
+target_link_libraries(braccio-preflight-bench PRIVATE braccio::backends braccio::jobs braccio::build_paths
                                                       braccio::planning braccio::sim CLI11::CLI11)
 braccio_warnings(braccio-preflight-bench)

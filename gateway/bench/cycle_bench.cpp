@@ -25,6 +25,7 @@
 #include "bench_support.hpp"
 #include "braccio/api.hpp"
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/jobs/job_spec_mapping.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/planning/planner.hpp"
@@ -89,8 +90,8 @@ const v1::ObjectTelemetry* find_object(const v1::Telemetry& t, const std::string
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string gateway_exe = BRACCIO_GATEWAY_EXE;
-  std::string config_path = BRACCIO_BENCH_MAX_CONFIG;
+  std::string gateway_exe = braccio::build_paths::gateway().string();
+  std::string config_path = (braccio::build_paths::config_dir() / "twin-max.yaml").string();
   double speed = 1.0;
   double box_x = -60.0, box_y = 150.0;
   CLI::App app{"the lab report's worked task through the gateway, against the lab report's pacing"};

@@ -19,6 +19,7 @@
 #include "bench_support.hpp"
 #include "braccio/api.hpp"
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 
 using namespace braccio;
 using namespace braccio::bench;
@@ -57,8 +58,8 @@ double estop_ms(Client& b) {
 int main(int argc, char** argv) {
   CLI::App app{"e-stop latency while the gateway plans the largest job, against an idle one"};
   int rounds = 20;
-  std::string gateway_exe = BRACCIO_GATEWAY_EXE;
-  std::string config = BRACCIO_BENCH_MAX_CONFIG;
+  std::string gateway_exe = braccio::build_paths::gateway().string();
+  std::string config = (braccio::build_paths::config_dir() / "twin-max.yaml").string();
   app.add_option("--rounds", rounds, "e-stops of each kind");
   app.add_option("--gateway", gateway_exe, "braccio-gateway executable");
   app.add_option("--config", config, "gateway config");

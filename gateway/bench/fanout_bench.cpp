@@ -50,6 +50,7 @@
 #include "braccio/api.hpp"
 #include "braccio/api/wire_frame.hpp"
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 
 using namespace braccio;
 using namespace braccio::bench;
@@ -496,8 +497,8 @@ void top_up_jobs(Client& c) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string gateway_exe = BRACCIO_GATEWAY_EXE;
-  std::string config = BRACCIO_BENCH_CONFIG;
+  std::string gateway_exe = braccio::build_paths::gateway().string();
+  std::string config = (braccio::build_paths::config_dir() / "twin.yaml").string();
   std::string mosquitto_exe = "/usr/sbin/mosquitto";
   std::vector<std::size_t> ns = {250, 500, 1000, 1500, 2000, 2500};
   double window_s = 4.0;

@@ -22,6 +22,7 @@
 
 #include "bench_support.hpp"
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/jobs/sqlite_job_store.hpp"
 
 using namespace braccio;
@@ -48,10 +49,10 @@ std::uintmax_t wal_bytes(const std::filesystem::path& state_dir) {
 std::string write_config(const std::filesystem::path& dir, const std::string& name,
                          const std::string& synchronous) {
   const auto file = dir / (name + ".yaml");
-  std::ifstream base(BRACCIO_BENCH_MAX_CONFIG);
+  std::ifstream base(braccio::build_paths::config_dir() / "twin-max.yaml");
   std::ofstream out(file);
   // twin-max.yaml's paths made absolute: the config now lives elsewhere.
-  const std::string assets = std::filesystem::path(BRACCIO_BENCH_MAX_CONFIG).parent_path();
+  const std::string assets = braccio::build_paths::config_dir().string();
   out << "log: {level: warn}\n"
       << "arm: {urdf: " << assets << "/../braccio.urdf}\n"
       << "backend:\n  kind: twin\n  twin: {scene: " << assets
@@ -125,7 +126,7 @@ Figures measure(const std::filesystem::path& dir, const std::string& name,
   const auto state_dir = dir / (name + "-state");
   std::vector<double> us;
   {
-    bench::GatewayChild gateway(BRACCIO_GATEWAY_EXE, config, -1);
+    bench::GatewayChild gateway(braccio::build_paths::gateway().string(), config, -1);
     Client::Options o;
     o.port = gateway.port();
     o.client_name = "journal-bench";
@@ -137,7 +138,7 @@ Figures measure(const std::filesystem::path& dir, const std::string& name,
   }
   const std::uintmax_t after_moves = journal_bytes(state_dir);
   if (!synchronous.empty()) {
-    bench::GatewayChild gateway(BRACCIO_GATEWAY_EXE, config, -1);
+    bench::GatewayChild gateway(braccio::build_paths::gateway().string(), config, -1);
     Client::Options o;
     o.port = gateway.port();
     o.client_name = "journal-bench";

@@ -37,6 +37,7 @@
 #include "braccio/api.hpp"
 #include "braccio/api/wire_frame.hpp"
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 
 using namespace braccio;
 using namespace braccio::bench;
@@ -165,8 +166,8 @@ int main(int argc, char** argv) {
   CLI::App app{"200 mixed clients against the gateway on the twin, checked and measured"};
   double duration_s = 60.0;
   int clients = 200;
-  std::string gateway_exe = BRACCIO_GATEWAY_EXE;
-  std::string config = BRACCIO_BENCH_CONFIG;
+  std::string gateway_exe = braccio::build_paths::gateway().string();
+  std::string config = (braccio::build_paths::config_dir() / "twin.yaml").string();
   app.add_option("--duration", duration_s, "seconds of load")->check(CLI::Range(1.0, 3600.0));
   app.add_option("--clients", clients, "clients in all")->check(CLI::Range(20, 2000));
   app.add_option("--gateway", gateway_exe, "braccio-gateway executable");

@@ -24,6 +24,7 @@
 #include <CLI/CLI.hpp>
 
 #include "braccio/backends/mega/mega_backend.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/jobs/job_engine.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/model/servo_calibration.hpp"
@@ -64,13 +65,13 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1000));
   CLI11_PARSE(app, argc, argv);
 
-  const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  const model::ArmModel arm = model::ArmModel::load(braccio::build_paths::urdf());
   const Planner planner(arm, Planner::Options{.servo_frame_s = MegaBackend::kServoFrameS});
   MegaBackendConfig config;
   config.device = "/dev/braccio-bench-no-port";  // never opened: dry_run needs no link
   const MegaBackend mega(arm, config);
   const model::ServoDegrees home = model::joints_to_servo(arm, arm.home());
-  const sim::Scene default_scene = sim::load_scene(BRACCIO_DEFAULT_SCENE);
+  const sim::Scene default_scene = sim::load_scene(braccio::build_paths::scene());
 
   PickPlaceRequest ball;
   ball.p_pick_m = {-0.130, -0.130, 0.020};

@@ -28,6 +28,7 @@
 #include "braccio/api.hpp"
 #include "braccio/api/wire_frame.hpp"
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 
 using namespace braccio;
 using namespace braccio::bench;
@@ -333,8 +334,8 @@ void tls_beside_plain(const std::string& gateway_exe, const std::string& config,
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string gateway_exe = BRACCIO_GATEWAY_EXE;
-  std::string config = BRACCIO_BENCH_MAX_CONFIG;
+  std::string gateway_exe = braccio::build_paths::gateway().string();
+  std::string config = (braccio::build_paths::config_dir() / "twin-max.yaml").string();
   std::size_t requests = 20000;
   std::size_t warmup = 2000;
   CLI::App app{"request round trip against a raw TCP echo of the same bytes"};

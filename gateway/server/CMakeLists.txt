@@ -18,9 +18,4 @@ braccio_room(server
     src/server.cpp
   PUBLIC braccio::jobs braccio::api braccio::backends Boost::headers Threads::Threads
          OpenSSL::SSL OpenSSL::Crypto
-  PRIVATE spdlog::spdlog)
-# The page's files, served by default from the source tree (web.root in the config overrides),
-# and the shipped configs, which --config finds by name (twin, mega-sim, ...).
-target_compile_definitions(braccio_server PUBLIC
-  BRACCIO_DEFAULT_WEB_ROOT="${PROJECT_SOURCE_DIR}/web"
-  BRACCIO_DEFAULT_CONFIG_DIR="${BRACCIO_ASSETS_DIR}/config")
+  PRIVATE braccio::build_paths spdlog::spdlog)

@@ -5,6 +5,7 @@
 
 #include <cmath>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio_fw/arm.h"
@@ -13,7 +14,7 @@ namespace braccio::fw {
 namespace {
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 

@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "braccio/backends/mega/harness_channel.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/sim/scene.hpp"
 #include "harness_channel_server.hpp"
@@ -211,8 +212,8 @@ TEST(HarnessControl, ARecordSentByTheGatewayReachesTheHarness) {
 // The twin's faults as the harness applies them between two slices of AVR time: a stalled
 // servo, an object's friction, both undone by clear; refusals the harness prints, with why.
 TEST(PhysicsCouplingFaults, StallAndSlipReachTheTwinAndClearUndoesThem) {
-  const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
-  const sim::Scene scene = sim::load_scene(BRACCIO_DEFAULT_SCENE);
+  const model::ArmModel arm = model::ArmModel::load(braccio::build_paths::urdf());
+  const sim::Scene scene = sim::load_scene(braccio::build_paths::scene());
   mega_sim::MegaSim::Options options;
   options.elf = BRACCIO_FW_ELF;
   mega_sim::MegaSim sim(options);

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "braccio/backends/mega/harness_channel.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/sim/twin_world.hpp"
 #include "braccio_fw/arm.h"
@@ -28,8 +29,8 @@ using gateway::HarnessRecord;
 constexpr std::uint64_t kFrameCycles = 320000;  // 20 ms at 16 MHz
 
 struct Cell {
-  model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
-  sim::Scene scene = sim::load_scene(BRACCIO_DEFAULT_SCENE);
+  model::ArmModel arm = model::ArmModel::load(braccio::build_paths::urdf());
+  sim::Scene scene = sim::load_scene(braccio::build_paths::scene());
 };
 
 MegaSim::Options options() {

@@ -4,6 +4,7 @@
 
 #include <random>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/model/floor_guard.hpp"
 #include "braccio/model/servo_calibration.hpp"
@@ -12,7 +13,7 @@ namespace braccio::fw {
 namespace {
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 

@@ -17,7 +17,7 @@ set(BRACCIO_FUZZ_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 function(braccio_fuzz_target name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
-  target_link_libraries(${name} PRIVATE ${ARG_LIBS})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} braccio::build_paths)
   target_include_directories(${name} PRIVATE ${BRACCIO_FUZZ_DIR} ${BRACCIO_FUZZ_DIR}/../gateway)
   braccio_warnings(${name})
   set(inputs ${BRACCIO_FUZZ_DIR}/corpus/${name})
@@ -46,5 +46,3 @@ braccio_fuzz_target(fuzz_planner
 braccio_fuzz_target(fuzz_config
   SOURCES fuzz_config.cpp
   LIBS braccio::server braccio::sim spdlog::spdlog)
-target_compile_definitions(fuzz_config PRIVATE
-  BRACCIO_ASSETS_CONFIG_DIR="${BRACCIO_ASSETS_DIR}/config")

@@ -10,6 +10,7 @@
 #include <string>
 #include <string_view>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/sim/scene.hpp"
 #include "fuzz_check.hpp"
@@ -29,7 +30,7 @@ void load_config(std::string_view text) {
     // Relative paths resolve against the assets' config folder, as for the real files; the
     // loader only names the files, it opens none of them.
     const braccio::gateway::Config c =
-        braccio::gateway::parse_config(text, BRACCIO_ASSETS_CONFIG_DIR, kSource);
+        braccio::gateway::parse_config(text, braccio::build_paths::config_dir(), kSource);
     const braccio::gateway::LimitsConfig& l = c.limits;
     FUZZ_CHECK(l.max_queue_depth >= 1, "limits.max_queue_depth accepted below 1");
     FUZZ_CHECK(

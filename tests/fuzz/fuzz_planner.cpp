@@ -11,6 +11,7 @@
 #include <string>
 
 #include "braccio/api.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/jobs/job_spec_mapping.hpp"
 #include "braccio/model/floor_guard.hpp"
 #include "braccio/model/servo_calibration.hpp"
@@ -30,7 +31,8 @@ constexpr double kServoFrameS = 0.02;  // the twin's and the Mega's
 constexpr double kTolerance = 1e-6;
 
 const braccio::model::ArmModel& arm() {
-  static const braccio::model::ArmModel m = braccio::model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const braccio::model::ArmModel m =
+      braccio::model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 

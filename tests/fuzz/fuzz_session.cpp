@@ -28,6 +28,7 @@
 #include "braccio/api.hpp"
 #include "braccio/api/job_states.hpp"
 #include "braccio/api/wire_frame.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/jobs/job_engine.hpp"
 #include "braccio/jobs/job_store.hpp"
 #include "braccio/model/servo_calibration.hpp"
@@ -52,7 +53,7 @@ constexpr int kMaxFramesAtEnd = 1500;
 constexpr std::chrono::seconds kMaxPlanningWait{10};
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 

@@ -46,7 +46,6 @@ braccio_add_test(auth_test
 braccio_add_test(tls_test
   SOURCES tls_test.cpp client_tls_test.cpp
   LIBS braccio::backends braccio::server braccio::client)
-target_compile_definitions(tls_test PRIVATE BRACCIO_CLI_EXE="$<TARGET_FILE:braccio>")
 add_dependencies(tls_test braccio)
 
 # Preflight: the Mega backend's dry run on a twin copy of the cell, and the engine refusing

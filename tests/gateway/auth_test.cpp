@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "braccio/api/wire_frame.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/dispatcher.hpp"
 #include "braccio/server/server.hpp"
@@ -34,7 +35,7 @@ using asio::ip::tcp;
 using namespace std::chrono_literals;
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 
@@ -573,8 +574,7 @@ TEST(AuthConfig, ARealArmWithoutTokensStartsOnlyWhenTheConfigSaysItIsOpen) {
   // Simulators stay open on loopback.
   EXPECT_NO_THROW(parse_config("backend: {kind: mega, mega: {emulator: {}}}\n", "."));
   EXPECT_NO_THROW(parse_config("", "."));
-  const std::filesystem::path shipped =
-      std::filesystem::path(BRACCIO_DEFAULT_URDF).parent_path() / "config";
+  const std::filesystem::path shipped = braccio::build_paths::urdf().parent_path() / "config";
   for (const char* name : {"twin.yaml", "twin-max.yaml", "mega-sim.yaml", "mega-physics.yaml"})
     EXPECT_NO_THROW(load_config(shipped / name)) << name;
   try {

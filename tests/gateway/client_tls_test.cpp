@@ -18,6 +18,7 @@
 
 #include "braccio/backends/backend_factory.hpp"
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/server/auth.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/server.hpp"
@@ -31,12 +32,11 @@ using test_support::Certificates;
 using namespace std::chrono_literals;
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 
-const std::filesystem::path kConfigDir =
-    std::filesystem::path(BRACCIO_DEFAULT_URDF).parent_path() / "config";
+const std::filesystem::path kConfigDir = braccio::build_paths::urdf().parent_path() / "config";
 
 constexpr const char* kOperatorToken = "operator-secret-1";
 
@@ -277,7 +277,7 @@ struct CliRun {
 
 CliRun run_cli(const std::string& environment, const std::string& arguments) {
   const std::string command =
-      "env " + environment + " " + BRACCIO_CLI_EXE + " " + arguments + " 2>&1";
+      "env " + environment + " " + braccio::build_paths::cli().string() + " " + arguments + " 2>&1";
   CliRun r;
   FILE* p = ::popen(command.c_str(), "r");
   if (p == nullptr) return r;

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "braccio/backends/backend_factory.hpp"
+#include "braccio/common/build_paths.hpp"
 
 namespace braccio::gateway {
 namespace {
@@ -47,11 +48,11 @@ TEST(Config, AnEmptyFileGivesTheDefaults) {
     EXPECT_EQ(c.port, 7447);
     EXPECT_EQ(c.token, "");
     EXPECT_EQ(c.log_level, "info");
-    EXPECT_EQ(c.arm.urdf, std::filesystem::path(BRACCIO_DEFAULT_URDF));
+    EXPECT_EQ(c.arm.urdf, braccio::build_paths::urdf());
     EXPECT_EQ(c.backend.kind, BackendKind::kTwin);
     // The build's default scene, next to the URDF in the assets.
     EXPECT_EQ(c.backend.twin.scene,
-              std::filesystem::path(BRACCIO_DEFAULT_URDF).parent_path() / "scenes/default.yaml");
+              braccio::build_paths::urdf().parent_path() / "scenes/default.yaml");
     EXPECT_DOUBLE_EQ(c.backend.twin.pacing, 1.0);
     const LimitsConfig d;
     EXPECT_EQ(c.limits.max_queue_depth, 16u);
@@ -335,7 +336,7 @@ TEST(Config, LogLevelsAreOneList) {
 }
 
 TEST(BackendFactory, KindMegaBuildsTheMegaBackendOnItsDevice) {
-  const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  const model::ArmModel arm = model::ArmModel::load(braccio::build_paths::urdf());
   BackendConfig config;
   config.kind = BackendKind::kMega;
   config.mega.device = "/dev/ttyUSB3";
@@ -404,7 +405,7 @@ TEST(ConfigSet, AWrongValueIsTheFilesErrorAndABadAssignmentSaysTheForm) {
 
 TEST(ConfigScene, TheSceneIsTheTwinsOrOnTheMegaTheCellAndAnEmulatorsPhysics) {
   const std::filesystem::path scene =
-      std::filesystem::path(BRACCIO_DEFAULT_CONFIG_DIR).parent_path() / "scenes" / "default.yaml";
+      braccio::build_paths::config_dir().parent_path() / "scenes" / "default.yaml";
   EXPECT_EQ(parse_with("", with_scene(scene)).backend.twin.scene, scene);
   const Config sim = parse_with("backend: {kind: mega, mega: {emulator: {}}}\n", with_scene(scene));
   EXPECT_EQ(sim.backend.mega.cell_scene, scene);
@@ -420,8 +421,7 @@ TEST(ConfigShipped, AShippedConfigIsFoundByNameAndAnUnknownNameListsThem) {
   for (const char* expected : {"mega", "mega-physics", "mega-sim", "twin", "twin-max"}) {
     EXPECT_NE(std::find(names.begin(), names.end(), expected), names.end()) << expected;
   }
-  EXPECT_EQ(find_config("mega-sim"),
-            std::filesystem::path(BRACCIO_DEFAULT_CONFIG_DIR) / "mega-sim.yaml");
+  EXPECT_EQ(find_config("mega-sim"), braccio::build_paths::config_dir() / "mega-sim.yaml");
   EXPECT_EQ(find_config("./gw.yaml"), "./gw.yaml") << "a path is left to load_config";
   try {
     find_config("megasim");

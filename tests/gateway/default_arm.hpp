@@ -4,6 +4,7 @@
 // the lab report's ball pick and place.
 // Loaded once per test binary, on first use.
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/planner.hpp"
@@ -13,7 +14,7 @@ namespace braccio::gateway::test_support {
 inline constexpr double kServoFrameS = 0.020;
 
 inline const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 

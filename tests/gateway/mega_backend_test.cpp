@@ -10,6 +10,7 @@
 
 #include "braccio/backends/backend_config.hpp"
 #include "braccio/backends/mega/firmware_identity.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 
 namespace braccio::gateway {
@@ -184,7 +185,7 @@ TEST(MegaConfig, PreflightAndShadowAreOnUnlessTurnedOffAndTheCellSceneIsAFileOrD
 }
 
 TEST(MegaBackend, AMissingDeviceIsAFaultNamingItAndNothingIsPlayed) {
-  const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  const model::ArmModel arm = model::ArmModel::load(braccio::build_paths::urdf());
   MegaBackendConfig config;
   config.device = "/dev/braccio-no-such-port";
   MegaBackend backend(arm, config);

@@ -10,6 +10,7 @@
 #include <mutex>
 #include <vector>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/planner.hpp"
 
@@ -17,7 +18,7 @@ namespace braccio::gateway {
 namespace {
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 

@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/planner.hpp"
 
@@ -61,7 +62,7 @@ std::string tag_in(const std::string& xml, const std::string& open, std::size_t 
 /// metres_per_degree for the gripper).
 const std::array<ServoLimit, 6>& urdf_limits() {
   static const std::array<ServoLimit, 6> limits = [] {
-    std::ifstream in(BRACCIO_DEFAULT_URDF);
+    std::ifstream in(braccio::build_paths::urdf());
     std::stringstream ss;
     ss << in.rdbuf();
     const std::string xml = ss.str();
@@ -99,7 +100,7 @@ const std::array<ServoLimit, 6>& urdf_limits() {
 constexpr double kFrameS = 0.02;
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 

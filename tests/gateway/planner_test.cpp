@@ -6,6 +6,7 @@
 #include <cmath>
 #include <vector>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/spline.hpp"
@@ -14,7 +15,7 @@ namespace braccio::gateway {
 namespace {
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 

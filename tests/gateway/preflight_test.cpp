@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "braccio/backends/mega/mega_backend.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/jobs/job_engine.hpp"
 #include "braccio/jobs/job_store.hpp"
 #include "braccio/model/floor_guard.hpp"
@@ -169,7 +170,7 @@ TEST(MegaPreflight, SetpointsIntoTheTableGiveAStateNamingTheLink) {
 // edited), nothing refuses the setpoints: the twin's table stops the arm, and the dry run says
 // which link is on it.
 TEST(MegaPreflight, ALinkPressedOnTheTableIsNamedWhenNoFloorGuardRefusesTheSetpoints) {
-  std::ifstream in(BRACCIO_DEFAULT_URDF);
+  std::ifstream in(braccio::build_paths::urdf());
   std::stringstream text;
   text << in.rdbuf();
   std::string urdf = text.str();

@@ -19,6 +19,7 @@
 #include <sys/time.h>
 
 #include "braccio/api/wire_frame.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/jobs/supervision.hpp"
 #include "braccio/server/auth.hpp"
 #include "fake_backend.hpp"
@@ -28,7 +29,7 @@ namespace braccio::gateway {
 namespace {
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 

@@ -18,6 +18,7 @@
 #include <thread>
 #include <vector>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/planning/planner.hpp"
 #include "braccio/sim/scene.hpp"
 #include "default_arm.hpp"
@@ -31,7 +32,7 @@ using test_support::home;
 using test_support::planner;
 using Clock = std::chrono::steady_clock;
 
-sim::Scene default_cell() { return sim::load_scene(BRACCIO_DEFAULT_SCENE); }
+sim::Scene default_cell() { return sim::load_scene(braccio::build_paths::scene()); }
 
 // The lab report's first task: the ball from (-130, -130) to (-130, 130) mm, from home.
 Plan ball_pick_place() {

@@ -17,6 +17,7 @@
 #include <thread>
 
 #include "braccio/api/wire_frame.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/server.hpp"
 #include "fake_backend.hpp"
@@ -31,7 +32,7 @@ namespace ssl = asio::ssl;
 using asio::ip::tcp;
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 

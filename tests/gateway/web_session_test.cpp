@@ -27,6 +27,7 @@
 
 #include "braccio/api/wire_frame.hpp"
 #include "braccio/backends/backend_factory.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/server.hpp"
 #include "test_certificates.hpp"
@@ -42,12 +43,11 @@ namespace websocket = beast::websocket;
 using asio::ip::tcp;
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 
-const std::filesystem::path kConfigDir =
-    std::filesystem::path(BRACCIO_DEFAULT_URDF).parent_path() / "config";
+const std::filesystem::path kConfigDir = braccio::build_paths::urdf().parent_path() / "config";
 
 // A blocked read fails the test instead of hanging it.
 void bound_reads(tcp::socket& socket) {
@@ -875,7 +875,7 @@ TEST(WebConfig, DefaultsAreOffOnLoopbackWithTheRepositorysPage) {
   EXPECT_FALSE(c.web.enabled);
   EXPECT_EQ(c.web.address, "127.0.0.1");
   EXPECT_EQ(c.web.port, 7448);
-  EXPECT_EQ(c.web.root, std::filesystem::path(BRACCIO_DEFAULT_WEB_ROOT));
+  EXPECT_EQ(c.web.root, braccio::build_paths::web_root());
 }
 
 TEST(WebConfig, KeysAreReadAndTheRootIsRelativeToTheFile) {

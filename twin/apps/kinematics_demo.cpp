@@ -6,6 +6,7 @@
 #include <exception>
 #include <string>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/inverse_kinematics.hpp"
@@ -51,7 +52,7 @@ void show(const ArmModel& model, const char* label, const Eigen::Vector3d& targe
 
 int main(int argc, char** argv) {
   try {
-    const std::string urdf = argc > 1 ? argv[1] : BRACCIO_DEFAULT_URDF;
+    const std::string urdf = argc > 1 ? argv[1] : braccio::build_paths::urdf();
     const ArmModel model = ArmModel::load(urdf);
     std::printf("Braccio model from %s: %zu links, %.0f g, reach %.0f mm\n", urdf.c_str(),
                 model.links().size(), model.total_mass() * 1e3,

@@ -11,6 +11,7 @@
 #include <exception>
 #include <string>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/model/units.hpp"
 #include "braccio/sim/scene.hpp"
@@ -34,8 +35,8 @@ void print_objects(const sim::TwinState& s) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string scene_path = BRACCIO_DEFAULT_SCENE;
-  std::string urdf_path = BRACCIO_DEFAULT_URDF;
+  std::string scene_path = braccio::build_paths::scene().string();
+  std::string urdf_path = braccio::build_paths::urdf().string();
   double pace = 0.0;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) {

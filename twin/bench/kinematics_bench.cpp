@@ -14,6 +14,7 @@
 #include <random>
 #include <vector>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/inverse_kinematics.hpp"
@@ -76,7 +77,7 @@ KDL::Chain kdl_chain(const ArmModel& model) {
 
 int main(int argc, char** argv) {
   const size_t count = argc > 1 ? static_cast<size_t>(std::atol(argv[1])) : 20000;
-  const ArmModel model = ArmModel::load(BRACCIO_DEFAULT_URDF);
+  const ArmModel model = ArmModel::load(braccio::build_paths::urdf());
 
   // Random reachable targets in the lab report's workspace (the same for every solver).
   std::mt19937_64 rng(1);

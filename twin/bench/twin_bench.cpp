@@ -17,6 +17,7 @@
 #include <exception>
 #include <string>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/sim/scene.hpp"
 #include "braccio/sim/scripted_pick_place.hpp"
@@ -26,7 +27,7 @@ using namespace braccio;
 using Clock = std::chrono::steady_clock;
 
 int main(int argc, char** argv) {
-  std::string scene_path = BRACCIO_DEFAULT_SCENE;
+  std::string scene_path = braccio::build_paths::scene().string();
   int repeat = 3;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) {
@@ -44,7 +45,7 @@ int main(int argc, char** argv) {
   CPU_SET(0, &one);
   const bool pinned = sched_setaffinity(0, sizeof one, &one) == 0;
   try {
-    const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+    const model::ArmModel arm = model::ArmModel::load(braccio::build_paths::urdf());
     const sim::Scene scene = sim::load_scene(scene_path);
     const auto script = sim::plan_pick_place(arm, sim::quarter_turn_tasks(scene), arm.home());
     if (!script) {

@@ -1,4 +1,5 @@
 #include "braccio/backends/backend_config.hpp"
+#include "braccio/common/build_paths.hpp"
 
 #include <cmath>
 #include <cstdlib>
@@ -21,7 +22,7 @@ bool flag_or(const ConfigReader& r, const YAML::Node& node, const std::string& k
 BackendConfig parse_backend_config(const ConfigReader& r, const YAML::Node& backend,
                                    const std::filesystem::path& base_dir) {
   BackendConfig c;
-  c.twin.scene = BRACCIO_DEFAULT_SCENE;
+  c.twin.scene = braccio::build_paths::scene();
   if (!backend || backend.IsNull()) return c;
   r.only_keys(backend, "backend.", {"kind", "twin", "mega"});
   const std::string kind = r.text_or(backend, "kind", "backend.", "twin");
@@ -68,7 +69,7 @@ MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& meg
   c.shadow = flag_or(r, mega, "shadow", path, true);
   if (r.at(mega, "cell_scene", path)) {
     const std::filesystem::path p(r.text(mega, "cell_scene", path));
-    c.cell_scene = p == "default"    ? std::filesystem::path(BRACCIO_DEFAULT_SCENE)
+    c.cell_scene = p == "default"    ? braccio::build_paths::scene()
                    : p.is_absolute() ? p
                                      : (base_dir / p).lexically_normal();
     if (!std::filesystem::is_regular_file(c.cell_scene)) {
@@ -96,15 +97,13 @@ MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& meg
     const std::filesystem::path p(r.text(e, key, epath));
     return p.is_absolute() ? p : (base_dir / p).lexically_normal();
   };
-  emu.program =
-      r.at(e, "program", epath) ? resolve("program") : std::filesystem::path(BRACCIO_MEGA_SIM_EXE);
+  emu.program = r.at(e, "program", epath) ? resolve("program") : braccio::build_paths::mega_sim();
   if (r.at(e, "elf", epath)) emu.elf = resolve("elf");
   if (r.at(e, "record", epath)) emu.record = resolve("record");
   if (r.at(e, "scene", epath)) {
     // `default`: the repository's default scene, as `program` defaults to the build's emulator.
-    emu.scene = r.text(e, "scene", epath) == "default"
-                    ? std::filesystem::path(BRACCIO_DEFAULT_SCENE)
-                    : resolve("scene");
+    emu.scene =
+        r.text(e, "scene", epath) == "default" ? braccio::build_paths::scene() : resolve("scene");
     if (!std::filesystem::is_regular_file(emu.scene)) {
       r.fail(epath + "scene",
              "expected a scene file (assets/scenes/*.yaml), " + emu.scene.string() + " is none");
@@ -130,7 +129,7 @@ MegaBackendConfig parse_mega_config(const ConfigReader& r, const YAML::Node& meg
 TwinBackendConfig parse_twin_config(const ConfigReader& r, const YAML::Node& twin,
                                     const std::filesystem::path& base_dir) {
   TwinBackendConfig c;
-  c.scene = BRACCIO_DEFAULT_SCENE;
+  c.scene = braccio::build_paths::scene();
   if (!twin || twin.IsNull()) return c;
   const std::string path = "backend.twin.";
   if (twin["urdf"]) {

@@ -6,6 +6,7 @@
 #include <limits>
 #include <sstream>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/planning/planner.hpp"
 #include "braccio/server/web_access.hpp"
 
@@ -241,8 +242,8 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
   const ConfigReader r{std::string(source_name)};
   Config c;
   c.source = std::string(source_name);
-  c.arm.urdf = BRACCIO_DEFAULT_URDF;
-  c.web.root = BRACCIO_DEFAULT_WEB_ROOT;
+  c.arm.urdf = braccio::build_paths::urdf();
+  c.web.root = braccio::build_paths::web_root();
   YAML::Node root = r.load(std::string(yaml));
   if (root && !root.IsNull() && !root.IsMap())
     r.fail("(file)", "expected a mapping at the top level");
@@ -331,7 +332,8 @@ Config load_config(const std::filesystem::path& path, const LoadOptions& options
 std::vector<std::string> shipped_config_names() {
   std::vector<std::string> names;
   std::error_code ec;
-  for (const auto& entry : std::filesystem::directory_iterator(BRACCIO_DEFAULT_CONFIG_DIR, ec)) {
+  for (const auto& entry :
+       std::filesystem::directory_iterator(braccio::build_paths::config_dir(), ec)) {
     if (entry.path().extension() == ".yaml") names.push_back(entry.path().stem().string());
   }
   std::sort(names.begin(), names.end());
@@ -346,12 +348,12 @@ std::filesystem::path find_config(const std::string& name_or_path) {
       given.has_extension())
     return given;  // a path: load_config says what is wrong with it
   const std::filesystem::path shipped =
-      std::filesystem::path(BRACCIO_DEFAULT_CONFIG_DIR) / (name_or_path + ".yaml");
+      braccio::build_paths::config_dir() / (name_or_path + ".yaml");
   if (std::filesystem::is_regular_file(shipped, ec)) return shipped;
   std::string names;
   for (const std::string& n : shipped_config_names()) names += (names.empty() ? "" : ", ") + n;
-  throw ConfigError(name_or_path + ": no such file, nor a shipped config (" + names +
-                    ", in " BRACCIO_DEFAULT_CONFIG_DIR ")");
+  throw ConfigError(name_or_path + ": no such file, nor a shipped config (" + names + ", in " +
+                    braccio::build_paths::config_dir().string() + ")");
 }
 
 }  // namespace braccio::gateway

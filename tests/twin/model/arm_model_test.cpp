@@ -6,6 +6,7 @@
 #include <regex>
 #include <sstream>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/model/units.hpp"
 #include "test_model.hpp"
@@ -16,7 +17,7 @@ namespace {
 using testing::braccio;
 
 std::string urdf_text() {
-  std::ifstream in(BRACCIO_DEFAULT_URDF);
+  std::ifstream in(braccio::build_paths::urdf());
   std::stringstream text;
   text << in.rdbuf();
   return text.str();

@@ -1,12 +1,13 @@
 #pragma once
 // The arm model every model test uses: assets/braccio.urdf, loaded once.
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/arm_model.hpp"
 
 namespace braccio::model::testing {
 
 inline const ArmModel& braccio() {
-  static const ArmModel model = ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const ArmModel model = ArmModel::load(braccio::build_paths::urdf());
   return model;
 }
 

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/sim/scripted_pick_place.hpp"
 #include "braccio/sim/twin_world.hpp"
 
@@ -18,7 +19,7 @@ namespace braccio::sim {
 namespace {
 
 std::string scene_file(const std::string& name) {
-  return (std::filesystem::path(BRACCIO_DEFAULT_SCENE).parent_path() / name).string();
+  return (braccio::build_paths::scene().parent_path() / name).string();
 }
 
 bool held(GraspState g) { return g == GraspState::kHeld || g == GraspState::kSlipping; }
@@ -36,7 +37,7 @@ struct LiftRecord {
 };
 
 LiftRecord run_pick(const std::string& scene_path) {
-  const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  const model::ArmModel arm = model::ArmModel::load(braccio::build_paths::urdf());
   const Scene scene = load_scene(scene_path);
   const ObjectSpec& spec = scene.object("ball");
   const auto script = plan_pick_place(arm, {task_for(spec, quarter_turn_target(spec))}, arm.home());
@@ -128,7 +129,7 @@ TEST(Drop, ABallTooHeavyForItsFrictionIsNeverHeld) {
 // The same script on the default scene's ball: held all through the lift, so what the tests
 // above see is the ball's doing, not the script's.
 TEST(Drop, TheDefaultBallIsHeldThroughTheSameLift) {
-  const LiftRecord r = run_pick(BRACCIO_DEFAULT_SCENE);
+  const LiftRecord r = run_pick(braccio::build_paths::scene());
   ASSERT_FALSE(r.lift.empty());
   for (std::size_t k = 0; k < r.lift.size(); ++k)
     EXPECT_NE(r.lift[k], GraspState::kDropped) << "frame " << k << ":" << states(r.lift);

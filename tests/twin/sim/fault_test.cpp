@@ -9,6 +9,7 @@
 #include <optional>
 #include <string>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/units.hpp"
 #include "braccio/sim/scripted_pick_place.hpp"
 #include "braccio/sim/twin_world.hpp"
@@ -19,11 +20,11 @@ namespace {
 using model::deg_to_rad;
 
 const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
+  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
   return m;
 }
 const Scene& scene() {
-  static const Scene s = load_scene(BRACCIO_DEFAULT_SCENE);
+  static const Scene s = load_scene(braccio::build_paths::scene());
   return s;
 }
 

@@ -7,6 +7,7 @@
 #include <ostream>
 #include <string>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/units.hpp"
 #include "braccio/sim/scripted_pick_place.hpp"
 #include "braccio/sim/twin_world.hpp"
@@ -28,8 +29,8 @@ class PickPlaceTest : public ::testing::TestWithParam<PickPlaceCase> {};
 
 TEST_P(PickPlaceTest, GraspedLiftedCarriedThroughAQuarterTurnAndPutDown) {
   const PickPlaceCase& c = GetParam();
-  const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
-  const Scene scene = load_scene(BRACCIO_DEFAULT_SCENE);
+  const model::ArmModel arm = model::ArmModel::load(braccio::build_paths::urdf());
+  const Scene scene = load_scene(braccio::build_paths::scene());
   const ObjectSpec& spec = scene.object(c.object);
   const Eigen::Vector3d start = spec.X_WO.translation();
   const Eigen::Vector2d target(-c.turn_sign * start.y(), c.turn_sign * start.x());
@@ -92,8 +93,8 @@ INSTANTIATE_TEST_SUITE_P(DefaultScene, PickPlaceTest,
                          [](const auto& test_case) { return test_case.param.object; });
 
 TEST(ObjectsAtRest, DriftUnderATenthOfAMicrometrePerSecond) {
-  const model::ArmModel arm = model::ArmModel::load(BRACCIO_DEFAULT_URDF);
-  const Scene scene = load_scene(BRACCIO_DEFAULT_SCENE);
+  const model::ArmModel arm = model::ArmModel::load(braccio::build_paths::urdf());
+  const Scene scene = load_scene(braccio::build_paths::scene());
   TwinWorld world(arm, scene);
   world.run_for(0.2);  // settle the first contact
   std::vector<Eigen::Vector3d> before;

@@ -1,4 +1,5 @@
 #include "braccio/sim/scene.hpp"
+#include "braccio/common/build_paths.hpp"
 
 #include <gtest/gtest.h>
 
@@ -10,7 +11,7 @@ namespace braccio::sim {
 namespace {
 
 TEST(Scene, DefaultSceneHasTheBallAndTheBoxUnderTheLabReportsPickPoints) {
-  const Scene scene = load_scene(BRACCIO_DEFAULT_SCENE);
+  const Scene scene = load_scene(braccio::build_paths::scene());
   const ObjectSpec& ball = scene.object("ball");
   EXPECT_EQ(ball.shape, ObjectSpec::Shape::kSphere);
   EXPECT_DOUBLE_EQ(ball.diameter_m, 0.040);

@@ -12,6 +12,7 @@
 #include <limits>
 #include <vector>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/floor_guard.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/units.hpp"
@@ -26,8 +27,8 @@ using model::JointPositions;
 class TwinWorldTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    model_ = new model::ArmModel(model::ArmModel::load(BRACCIO_DEFAULT_URDF));
-    scene_ = new Scene(load_scene(BRACCIO_DEFAULT_SCENE));
+    model_ = new model::ArmModel(model::ArmModel::load(braccio::build_paths::urdf()));
+    scene_ = new Scene(load_scene(braccio::build_paths::scene()));
   }
   static void TearDownTestSuite() {
     delete model_;

@@ -18,6 +18,7 @@
 #include "braccio/backends/mega/harness_channel.hpp"
 #include "braccio/backends/mega/shadow_twin.hpp"
 #include "braccio/backends/twin/twin_backend.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/sim/scene.hpp"
@@ -705,14 +706,13 @@ MegaBackend::MegaBackend(const model::ArmModel& model, const MegaBackendConfig& 
         model_,
         cell_scene_of(config_.cell_scene,
                       config_.emulator ? config_.emulator->scene : std::filesystem::path(),
-                      BRACCIO_DEFAULT_SCENE),
-        sim::load_scene(BRACCIO_DEFAULT_SCENE));
+                      braccio::build_paths::scene()),
+        sim::load_scene(braccio::build_paths::scene()));
   }
   if (config_.shadow && !has_twin()) {
     shadow_ = std::make_unique<ShadowTwin>(
-        model_,
-        sim::load_scene(config_.cell_scene.empty() ? std::filesystem::path(BRACCIO_DEFAULT_SCENE)
-                                                   : config_.cell_scene));
+        model_, sim::load_scene(config_.cell_scene.empty() ? braccio::build_paths::scene()
+                                                           : config_.cell_scene));
     scene_objects_ = scene_objects_of(shadow_->cell());
   }
 }

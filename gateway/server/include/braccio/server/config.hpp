@@ -27,7 +27,7 @@
 namespace braccio::gateway {
 
 struct ArmConfig {
-  std::filesystem::path urdf;  // default: the build's BRACCIO_DEFAULT_URDF
+  std::filesystem::path urdf;  // default: the build's braccio::build_paths::urdf()
 };
 
 struct LimitsConfig {
@@ -57,7 +57,7 @@ struct WebConfig {
   bool enabled = false;
   std::string address = "127.0.0.1";  // loopback: the dashboard is not on the network unasked
   std::uint16_t port = 7448;          // 0 = any free port
-  std::filesystem::path root;         // static files; default the build's BRACCIO_DEFAULT_WEB_ROOT
+  std::filesystem::path root;  // static files; default the build's braccio::build_paths::web_root()
   // Beyond the loopback names and IP literals at the web port (web_access.hpp), lower case.
   std::vector<std::string> allowed_hosts;    // Host names: "name" (any port) or "name:port"
   std::vector<std::string> allowed_origins;  // pages elsewhere: "https://name[:port]"
@@ -131,8 +131,9 @@ Config load_config(const std::filesystem::path& path, const LoadOptions& options
 Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir,
                     std::string_view source_name = "<string>", const LoadOptions& options = {});
 
-/// `name_or_path` if it is a file or looks like a path; else, a plain name, the shipped config of that name
-/// (twin, mega-sim, ...: assets/config/NAME.yaml). Throws ConfigError listing the shipped ones.
+/// `name_or_path` if it is a file or looks like a path; else, a plain name, the shipped config of
+/// that name (twin, mega-sim, ...: assets/config/NAME.yaml). Throws ConfigError listing the shipped
+/// ones.
 std::filesystem::path find_config(const std::string& name_or_path);
 /// The shipped configs' names, sorted.
 std::vector<std::string> shipped_config_names();
