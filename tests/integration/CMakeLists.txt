@@ -3,8 +3,10 @@
 # The suite runs once per config in BRACCIO_INTEGRATION_CONFIGS (assets/config/NAME.yaml), each
 # config its own executable built from the same source with that config as BRACCIO_TEST_CONFIG
 # (the test names end with the config's name); what a backend cannot measure is skipped because
-# its Welcome says so. mega-sim is the firmware ELF in simavr, paced to the wall clock: its tests
-# run one at a time (RUN_SERIAL), so that no other load slows the emulator below real time.
+# its Welcome says so. mega-sim is the firmware ELF in simavr, paced to the wall clock. The
+# emulator's suites wait on the wall clock more than they compute (measured alone: mega-sim 10 s
+# of CPU in 39 s, mega-physics 18 s in 54 s, MegaGateway and FaultGateway 8 s in 48 s), so they
+# run beside other tests, each gateway on its own port and pty.
 set(BRACCIO_INTEGRATION_CONFIGS twin-max)
 if(TARGET braccio-mega-sim)
   list(APPEND BRACCIO_INTEGRATION_CONFIGS mega-sim)
@@ -52,11 +54,11 @@ foreach(config ${BRACCIO_INTEGRATION_CONFIGS})
     # (63 ms seen under ASan; on mega-sim, where the arrival is the firmware's own, it holds).
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
                          TEST_FILTER "-*TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHolds*")
-    braccio_label_discovered_tests(${name} LABELS integration slow SERIAL)
+    braccio_label_discovered_tests(${name} LABELS integration slow)
   elseif(config MATCHES "^mega")
-    # Paced to the wall clock, about 40 s alone, run one at a time: slow, out of the inner loop.
+    # Paced to the wall clock, about 40 s alone: slow, out of the inner loop.
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
-    braccio_label_discovered_tests(${name} LABELS integration slow SERIAL)
+    braccio_label_discovered_tests(${name} LABELS integration slow)
   else()
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
     braccio_label_discovered_tests(${name} LABELS integration slow)
@@ -65,9 +67,10 @@ endforeach()
 
 # A suite of its own against real gateway processes: `name`.cpp linked with LIBS (default the
 # integration libraries), told where braccio-gateway is (BRACCIO_GATEWAY_EXE) and the DEFINES,
-# built after it and DEPENDS; labelled integration, and with SLOW slow and run one at a time.
+# built after it and DEPENDS; labelled integration, with SLOW or PACED slow too, and with SLOW run
+# one at a time (a suite that loads the machine); PACED waits on the wall clock beside others.
 function(braccio_gateway_process_test name)
-  cmake_parse_arguments(ARG "SLOW" "" "LIBS;DEFINES;DEPENDS" ${ARGN})
+  cmake_parse_arguments(ARG "SLOW;PACED" "" "LIBS;DEFINES;DEPENDS" ${ARGN})
   if(NOT ARG_LIBS)
     set(ARG_LIBS ${BRACCIO_INTEGRATION_LIBS})
   endif()
@@ -81,6 +84,8 @@ function(braccio_gateway_process_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
   if(ARG_SLOW)
     braccio_label_discovered_tests(${name} LABELS integration slow SERIAL)
+  elseif(ARG_PACED)
+    braccio_label_discovered_tests(${name} LABELS integration slow)
   else()
     braccio_label_discovered_tests(${name} LABELS integration)
   endif()
@@ -88,9 +93,9 @@ endfunction()
 
 # The Mega backend's own checks through the gateway, on the firmware in simavr; with the
 # gateway's config loader, planner and job mapping, to plan what the pulses must show. The
-# emulator on the wall clock, one test at a time: slow (about 40 s).
+# emulator on the wall clock: slow (about 40 s).
 if(TARGET braccio-mega-sim)
-  braccio_gateway_process_test(mega_gateway_test SLOW
+  braccio_gateway_process_test(mega_gateway_test PACED
     LIBS ${BRACCIO_INTEGRATION_LIBS} braccio::server braccio::jobs braccio::firmware_link
     DEFINES
       BRACCIO_MEGA_SIM_EXE="$<TARGET_FILE:braccio-mega-sim>"
@@ -106,10 +111,9 @@ braccio_gateway_process_test(journal_test
   DEPENDS braccio)
 
 # Faults on demand (InjectFault): on the twin paced to the wall clock and on the firmware in
-# simavr, each gateway on a config the test writes. About 60 s alone; one at a time for the
-# emulator's pacing, as the other mega-sim suites.
+# simavr, each gateway on a config the test writes. About 60 s alone, paced to the wall clock.
 if(TARGET braccio-mega-sim)
-  braccio_gateway_process_test(fault_injection_test SLOW
+  braccio_gateway_process_test(fault_injection_test PACED
     DEFINES BRACCIO_ASSETS_DIR="${BRACCIO_ASSETS_DIR}"
     DEPENDS braccio-mega-sim)
 endif()

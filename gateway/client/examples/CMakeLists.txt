@@ -16,14 +16,13 @@ set_tests_properties(client_example_pick_place_twin PROPERTIES
 
 # braccio-mega-sim is made in firmware/, which the top level reads after gateway/: so the
 # emulator's run is registered once the top level is read, when it is known whether it exists.
-# Paced to the wall clock, it runs alone (RUN_SERIAL) as the other mega-sim suites do.
+# Paced to the wall clock, it waits more than it computes, as the other mega-sim suites do.
 function(braccio_client_example_mega_sim)
   if(TARGET braccio-mega-sim)
     add_test(NAME client_example_pick_place_emulator COMMAND client_example_pick_place_test)
     set_tests_properties(client_example_pick_place_emulator PROPERTIES
       ENVIRONMENT "BRACCIO_GATEWAY=$<TARGET_FILE:braccio-gateway>;BRACCIO_BACKENDS=mega-sim,mega-physics"
       LABELS "integration;slow"
-      RUN_SERIAL TRUE
       TIMEOUT 600)
   endif()
 endfunction()
