@@ -34,6 +34,7 @@ braccio_add_test(model_sweep_test
   LIBS braccio::model
   LABELS slow)
 
+add_subdirectory(support)
 add_subdirectory(gateway)
 add_subdirectory(integration)
 add_subdirectory(firmware)

@@ -22,7 +22,7 @@ endif()
 if(TARGET braccio-mega-sim)
   braccio_add_test(firmware_sim_process_test
     SOURCES mega_sim_pty_test.cpp
-    LIBS braccio::firmware_link)
+    LIBS braccio::firmware_link braccio::test_support)
   target_compile_definitions(firmware_sim_process_test PRIVATE
     BRACCIO_MEGA_SIM="$<TARGET_FILE:braccio-mega-sim>")
   add_dependencies(firmware_sim_process_test braccio-mega-sim)

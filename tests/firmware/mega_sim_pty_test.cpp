@@ -2,51 +2,25 @@
 // firmware answering on that pty as a serial device.
 
 #include <fcntl.h>
-#include <signal.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <gtest/gtest.h>
 
 #include <chrono>
 #include <cstdio>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "braccio_fw/commands.h"
 #include "braccio_fw/link.h"
+#include "support/child_process.hpp"
+#include "time_scale.hpp"
 
 namespace braccio::fw {
 namespace {
 
-struct SimProcess {
-  pid_t pid = -1;
-  FILE* out = nullptr;
-  explicit SimProcess(const std::vector<std::string>& args) {
-    int pipe_fds[2];
-    if (pipe(pipe_fds) != 0) return;
-    pid = fork();
-    if (pid == 0) {
-      dup2(pipe_fds[1], STDOUT_FILENO);
-      close(pipe_fds[0]);
-      std::vector<char*> argv;
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-    close(pipe_fds[1]);
-    out = fdopen(pipe_fds[0], "r");
-  }
-  ~SimProcess() {
-    if (pid > 0) {
-      kill(pid, SIGTERM);
-      int status = 0;
-      waitpid(pid, &status, 0);
-    }
-    if (out) fclose(out);
-  }
-};
+using braccio::testing::ChildProcess;
 
 // Reads blocks from fd until one carries message `id` or `timeout_s` passes.
 bool read_message(int fd, uint8_t id, double timeout_s, Message* found) {
@@ -78,11 +52,11 @@ bool read_message(int fd, uint8_t id, double timeout_s, Message* found) {
 }
 
 TEST(MegaSimProcess, AnswersIdentifyOnItsPseudoTerminal) {
-  SimProcess sim({BRACCIO_MEGA_SIM, "--pacing", "realtime"});
-  ASSERT_NE(sim.out, nullptr);
-  char line[256] = {};
-  ASSERT_NE(fgets(line, sizeof line, sim.out), nullptr) << "no first line";
-  const std::string first = line;
+  ChildProcess sim({BRACCIO_MEGA_SIM, "--pacing", "realtime"});
+  const std::optional<std::string> line =
+      sim.read_line(braccio::testing::scaled(std::chrono::seconds(10)));
+  ASSERT_TRUE(line) << "no first line";
+  const std::string first = *line;
   ASSERT_EQ(first.rfind("pty /dev/", 0), 0u) << first;
   const std::string path = first.substr(4, first.find_last_not_of("\r\n") - 3);
   const int fd = open(path.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK);

@@ -13,7 +13,8 @@ if(TARGET braccio-mega-sim)
   # The firmware in the loop: the same emulator with the twin's physics behind it.
   list(APPEND BRACCIO_INTEGRATION_CONFIGS mega-physics)
 endif()
-set(BRACCIO_INTEGRATION_LIBS braccio::client braccio::api braccio::planning yaml-cpp)
+set(BRACCIO_INTEGRATION_LIBS
+    braccio::client braccio::api braccio::planning yaml-cpp braccio::test_support)
 
 # gtest_discover_tests flattens a list given in PROPERTIES: LABELS "integration;slow" became
 # LABELS integration and a property named slow, and the RUN_SERIAL after it was lost. So the

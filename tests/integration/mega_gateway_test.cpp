@@ -487,36 +487,14 @@ TEST(MegaGatewayWithoutShadow, NoObjectsAreReportedOrPredicted) {
 // between the gateways that open its pty, as a board without reset-on-open does.
 class StandaloneEmulator {
  public:
-  StandaloneEmulator() {
-    int out[2];
-    if (pipe(out) != 0) throw std::runtime_error("pipe failed");
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(out[1], STDOUT_FILENO);
-      close(out[0]);
-      close(out[1]);
-      execl(BRACCIO_MEGA_SIM_EXE, BRACCIO_MEGA_SIM_EXE, "--pacing", "realtime",
-            static_cast<char*>(nullptr));
-      _exit(127);
-    }
-    close(out[1]);
-    std::string line;
-    for (char ch = 0; line.empty() || line.back() != '\n';) {
-      pollfd p{out[0], POLLIN, 0};
-      if (::poll(&p, 1, 10000) <= 0 || ::read(out[0], &ch, 1) != 1) break;
-      line.push_back(ch);
-    }
-    close(out[0]);
-    if (line.rfind("pty ", 0) == 0) pty_ = line.substr(4, line.size() - 5);
-  }
-  ~StandaloneEmulator() {
-    kill(pid_, SIGTERM);
-    waitpid(pid_, nullptr, 0);
+  StandaloneEmulator() : process_({BRACCIO_MEGA_SIM_EXE, "--pacing", "realtime"}) {
+    const std::optional<std::string> line = process_.read_line(scaled(10s));
+    if (line && line->rfind("pty ", 0) == 0) pty_ = line->substr(4);
   }
   const std::string& pty() const { return pty_; }
 
  private:
-  pid_t pid_ = -1;
+  ChildProcess process_;
   std::string pty_;
 };
 
