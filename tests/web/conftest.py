@@ -12,11 +12,9 @@ Environment (set by CTest, tests/web/CMakeLists.txt):
 
 import hashlib
 import http.server
+import importlib.util
 import os
-import signal
-import subprocess
 import threading
-import time
 import urllib.parse
 from pathlib import Path
 
@@ -99,38 +97,30 @@ def gateway_config(tmp_path, base, tokens=None):
     return path
 
 
-class Gateway:
+def load_gateway_launcher():
+    """The Python package's GatewayProcess (clients/python/src/braccio/gateway.py), loaded from
+    its file: the tests' one launcher, with no install of the package (and its generated
+    messages) into Debian's python3."""
+    path = REPO / "clients" / "python" / "src" / "braccio" / "gateway.py"
+    spec = importlib.util.spec_from_file_location("braccio_gateway_launcher", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+GATEWAY_LAUNCHER = load_gateway_launcher()
+
+
+class Gateway(GATEWAY_LAUNCHER.GatewayProcess):
+    """A gateway on `config` with its web port (its address: .url), at the config's own pacing
+    (twin: the wall clock), logging to log_path."""
+
     def __init__(self, config, log_path):
         exe = os.environ.get("BRACCIO_GATEWAY")
         if not exe or not Path(exe).is_file():
             pytest.fail("BRACCIO_GATEWAY must name the braccio-gateway executable")
-        self.log = open(log_path, "wb")
-        self.process = subprocess.Popen(
-            [exe, "--config", str(config), "--port", "0"],
-            stdout=subprocess.PIPE,
-            stderr=self.log,
-        )
-        self.url = None
-        deadline = time.monotonic() + 20
-        lines = []
-        while self.url is None:
-            line = self.process.stdout.readline().decode()
-            if not line or time.monotonic() > deadline:
-                self.stop()
-                pytest.fail(f"braccio-gateway did not print its web address; it printed {lines}")
-            lines.append(line)
-            if line.startswith("web listening on "):
-                self.url = "http://" + line.split()[-1] + "/"
-
-    def stop(self):
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGTERM)
-            try:
-                self.process.wait(10)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-        self.log.close()
+        super().__init__(executable=exe, config=config, pacing=None, log=log_path, web=True)
+        self.url = f"http://{self.web_host}:{self.web_port}/"
 
 
 @pytest.fixture

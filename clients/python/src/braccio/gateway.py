@@ -3,7 +3,10 @@ executable it is given on a config (a shipped one by name, or a file, used where
 this run's changes on the command line (the twin at full speed unless told otherwise, no web
 port, a journal of its own), on a port the OS chooses (--port 0), reads the port from the
 "listening on ADDRESS:PORT" line the gateway prints once it listens, and stops it with
-SIGTERM."""
+SIGTERM.
+
+It imports nothing else of the package (the standard library and yaml only), so that a test
+outside it (tests/web/conftest.py) loads this file alone, without the generated messages."""
 
 from __future__ import annotations
 
@@ -86,8 +89,8 @@ def _pacing_settings(facts: dict, pacing) -> list:
 
 
 class GatewayProcess:
-    """Starts the gateway at once; port is where it listens (web_port the web port's, when
-    asked for). Use as a context manager, or call stop().
+    """Starts the gateway at once; host and port are where it listens (web_host and web_port
+    the web port's, when asked for). Use as a context manager, or call stop().
 
     config: a shipped config's name (twin, mega-sim, mega-physics, ...) or a path, used where
     it is (its relative paths stay its own); None is the twin. This run's changes go on the
@@ -134,6 +137,7 @@ class GatewayProcess:
         for setting in settings:
             args += ["--set", setting]
         self.args = args
+        self.web_host: Optional[str] = None
         self.web_port: Optional[int] = None
         self._log = open(log, "a+b") if log else tempfile.TemporaryFile()
         self.process = subprocess.Popen(
@@ -142,7 +146,7 @@ class GatewayProcess:
         try:
             self.host, self.port = self._read_listening_line("listening on ")
             if web:
-                _, self.web_port = self._read_listening_line("web listening on ")
+                self.web_host, self.web_port = self._read_listening_line("web listening on ")
         except BaseException:
             self.stop(signal.SIGKILL)
             raise
