@@ -8,6 +8,7 @@ braccio_room(server
     src/hub.cpp
     src/memory_budget.cpp
     src/outbound_queue.cpp
+    src/session_peer.cpp
     src/tcp_session.cpp
     src/web_access.cpp
     src/web_session.cpp

@@ -16,24 +16,11 @@ using asio::ip::tcp;
 
 TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_t id, Limits limits,
                        asio::ssl::context* tls, const std::shared_ptr<MemoryBudget>& budget)
-    : socket_(std::move(socket)),
-      handler_(handler),
-      id_(id),
-      limits_(limits),
-      signal_(socket_.get_executor()),
-      grace_(socket_.get_executor()),
+    : SessionPeer(socket, handler, id, limits, budget, "session"),
+      socket_(std::move(socket)),
       deadline_(socket_.get_executor()),
-      tls_watch_(socket_.get_executor()),
-      write_stall_(socket_.get_executor()),
-      account_(budget ? budget->open([this](const v1::Error& e) { shed(e); }) : nullptr),
-      outbound_({limits.max_pending_events, limits.max_pending_bytes}) {
-  outbound_.set_account(account_.get());
-  signal_.expires_at(std::chrono::steady_clock::time_point::max());
+      tls_watch_(socket_.get_executor()) {
   boost::system::error_code ec;
-  const auto ep = socket_.remote_endpoint(ec);
-  address_ = ec ? std::string("?") : ep.address().to_string() + ":" + std::to_string(ep.port());
-  name_ = address_;
-  socket_.set_option(tcp::no_delay(true), ec);
   // Synchronous writes (telemetry from the rate tick) must never block the io thread; the
   // asynchronous reads and writes are not affected by this.
   socket_.non_blocking(true, ec);
@@ -41,9 +28,7 @@ TcpSession::TcpSession(tcp::socket socket, RequestHandler& handler, std::uint64_
 }
 
 void TcpSession::start() {
-  hello_by_ = std::chrono::steady_clock::now() +
-              std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                  std::chrono::duration<double>(limits_.hello_timeout_s));
+  hello_by_ = std::chrono::steady_clock::now() + steady_seconds(limits_.hello_timeout_s);
   update_deadline(false);
   auto self = shared_from_this();
   asio::co_spawn(
@@ -53,11 +38,6 @@ void TcpSession::start() {
     asio::co_spawn(
         socket_.get_executor(), [self] { return self->writer(); }, asio::detached);
   }
-}
-
-void TcpSession::set_welcomed(const std::string& client_name) {
-  welcomed_ = true;
-  name_ = client_name.empty() ? address_ : client_name;
 }
 
 void TcpSession::update_deadline(bool mid_frame) {
@@ -74,9 +54,7 @@ void TcpSession::update_deadline(bool mid_frame) {
   }
   deadline_.expires_at(want == Deadline::kHello
                            ? hello_by_
-                           : clock::now() +
-                                 std::chrono::duration_cast<clock::duration>(
-                                     std::chrono::duration<double>(limits_.frame_timeout_s)));
+                           : clock::now() + steady_seconds(limits_.frame_timeout_s));
   auto self = shared_from_this();
   deadline_.async_wait([self, want](boost::system::error_code ec) {
     if (!ec && self->deadline_kind_ == want) self->on_deadline();
@@ -90,8 +68,7 @@ void TcpSession::watch_tls_record() {
     update_deadline(mid_frame_);
   }
   auto self = shared_from_this();
-  tls_watch_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-      std::chrono::duration<double>(limits_.frame_timeout_s / 4)));
+  tls_watch_.expires_after(steady_seconds(limits_.frame_timeout_s / 4));
   tls_watch_.async_wait([self](boost::system::error_code ec) {
     if (!ec) self->watch_tls_record();
   });
@@ -114,31 +91,6 @@ void TcpSession::on_deadline() {
                                  " s (limits.frame_timeout_s): the connection is closed"));
 }
 
-void TcpSession::send(WireFrame frame) {
-  if (closed_ || closing_) return;
-  if (!outbound_.push(std::move(frame))) {
-    spdlog::warn("session {} ({}): {} messages ({} bytes) unread, disconnecting (slow consumer)",
-                 id_, name_, outbound_.event_count(), outbound_.event_bytes());
-    outbound_.clear_events();
-    goodbye(outbound_.slow_consumer_error());
-    return;
-  }
-  signal_.cancel_one();
-}
-
-void TcpSession::shed(const v1::Error& reason) {
-  if (closed_ || closing_) return;
-  spdlog::warn("session {} ({}): shed by the gateway's memory budget", id_, name_);
-  outbound_.clear_events();
-  // A write in flight to a client that reads nothing would hold the Goodbye, and the memory
-  // in flight, until the grace ends: its memory goes now.
-  if (writing_) {
-    close();
-    return;
-  }
-  goodbye(reason);
-}
-
 void TcpSession::push_telemetry(const WireFrame& frame) {
   if (closed_ || closing_) return;
   if (!tls_ && !writing_ && outbound_.empty() && !partial_) {
@@ -157,38 +109,16 @@ void TcpSession::push_telemetry(const WireFrame& frame) {
       return;
     }
   }
-  outbound_.set_telemetry(frame);
-  signal_.cancel_one();
+  queue_telemetry(frame);
 }
 
-void TcpSession::goodbye(const v1::Error& reason) {
-  if (closed_ || closing_) return;
-  v1::ServerMessage m;
-  *m.mutable_goodbye()->mutable_reason() = reason;
-  outbound_.push_last(wire_frame_of(m));
-  closing_ = true;
-  signal_.cancel_one();
-  auto self = shared_from_this();
-  grace_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-      std::chrono::duration<double>(limits_.slow_client_grace_s)));
-  grace_.async_wait([self](boost::system::error_code ec) {
-    if (!ec) self->close();
-  });
-}
-
-void TcpSession::close() {
-  if (closed_) return;
-  closed_ = true;
+void TcpSession::close_connection() {
   boost::system::error_code ec;
   socket_.shutdown(tcp::socket::shutdown_both, ec);
   socket_.close(ec);
-  signal_.cancel();
-  grace_.cancel();
   deadline_kind_ = Deadline::kNone;
   deadline_.cancel();
   tls_watch_.cancel();
-  write_stall_.cancel();
-  handler_.closed(*this);
 }
 
 // g++ 12 reports Asio's coroutine frame allocator (unsized new, sized delete) as mismatched
@@ -219,8 +149,7 @@ asio::awaitable<bool> TcpSession::handshake() {
     // the grace, at most 64 KiB) before closing.
     socket_.shutdown(tcp::socket::shutdown_send, ec);
     auto self = shared_from_this();
-    grace_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-        std::chrono::duration<double>(limits_.slow_client_grace_s)));
+    grace_.expires_after(steady_seconds(limits_.slow_client_grace_s));
     grace_.async_wait([self](boost::system::error_code wait_ec) {
       if (!wait_ec) self->close();
     });
@@ -280,22 +209,7 @@ asio::awaitable<void> TcpSession::reader() {
             reply(out);
             continue;
           }
-          try {
-            handler_.handle(*this, m);
-          } catch (const std::exception& e) {
-            // A bug (or std::bad_alloc): say so, end this session alone, keep the gateway.
-            spdlog::error("session {} ({}): request {} failed: {}", id_, name_, m.request_id(),
-                          e.what());
-            const v1::Error internal = make_error(
-                v1::INTERNAL, std::string("the gateway failed on this request (") + e.what() +
-                                  "): the session is closed; please report it");
-            v1::ServerMessage out;
-            out.set_request_id(m.request_id());
-            *out.mutable_error() = internal;
-            reply(out);
-            goodbye(internal);
-            co_return;
-          }
+          if (!handle_request(m)) co_return;
           update_deadline(decoder.mid_frame());
           decoder.trim();
           if (account_) account_->set_input(decoder.held_bytes());
@@ -363,26 +277,13 @@ asio::awaitable<void> TcpSession::writer() {
         buffers.emplace_back(asio::buffer(*batch[i]));
         in_flight += batch[i]->size();
       }
-      outbound_.set_in_flight(in_flight);
-      writing_ = true;
-      write_stall_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-          std::chrono::duration<double>(limits_.unread_timeout_s)));
-      write_stall_.async_wait([self](boost::system::error_code ec) {
-        if (ec || self->closed_) return;
-        spdlog::info(
-            "session {} ({}): the client read nothing for {} s while output waited "
-            "(limits.unread_timeout_s), closing",
-            self->id_, self->name_, self->limits_.unread_timeout_s);
-        self->close();
-      });
+      begin_write(in_flight, "client");
       if (tls_)
         co_await asio::async_write(*tls_, buffers, asio::use_awaitable);
       else
         co_await asio::async_write(socket_, buffers, asio::use_awaitable);
-      write_stall_.cancel();
-      writing_ = false;
       batch.clear();
-      outbound_.set_in_flight(0);
+      end_write();
     }
   } catch (const boost::system::system_error& e) {
     writing_ = false;

@@ -24,11 +24,6 @@ using asio::ip::tcp;
 
 namespace {
 
-std::chrono::steady_clock::duration seconds(double s) {
-  return std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-      std::chrono::duration<double>(s));
-}
-
 // A WireFrame is a varint length, then the message: a WebSocket message carries the message
 // alone (its own framing says where it ends).
 asio::const_buffer message_of(const std::string& frame) {
@@ -45,26 +40,12 @@ template <typename Stream>
 BasicWebSocketPeer<Stream>::BasicWebSocketPeer(Stream stream, RequestHandler& handler,
                                                std::uint64_t id, Limits limits,
                                                const std::shared_ptr<MemoryBudget>& budget)
-    : ws_(std::move(stream)),
-      handler_(handler),
-      id_(id),
-      limits_(limits),
-      signal_(ws_.get_executor()),
-      grace_(ws_.get_executor()),
+    : SessionPeer(beast::get_lowest_layer(stream).socket(), handler, id, limits, budget,
+                  "web session"),
+      ws_(std::move(stream)),
       hello_deadline_(ws_.get_executor()),
       frame_deadline_(ws_.get_executor()),
-      watch_(ws_.get_executor()),
-      write_stall_(ws_.get_executor()),
-      account_(budget ? budget->open([this](const v1::Error& e) { shed(e); }) : nullptr),
-      outbound_({limits.max_pending_events, limits.max_pending_bytes}) {
-  outbound_.set_account(account_.get());
-  signal_.expires_at(std::chrono::steady_clock::time_point::max());
-  boost::system::error_code ec;
-  tcp::socket& socket = beast::get_lowest_layer(ws_).socket();
-  const auto ep = socket.remote_endpoint(ec);
-  address_ = ec ? std::string("?") : ep.address().to_string() + ":" + std::to_string(ep.port());
-  name_ = address_;
-  socket.set_option(tcp::no_delay(true), ec);
+      watch_(ws_.get_executor()) {
   // The peer's own timers bound it; the HTTP request's expiry must not end it later.
   beast::get_lowest_layer(ws_).expires_never();
   // Beast's idle timeout stays off: watch() pings, and only between messages. (Beast's timer
@@ -84,7 +65,7 @@ template <typename Stream>
 void BasicWebSocketPeer<Stream>::start(HttpRequest request) {
   auto self = this->shared_from_this();
   // The Hello is due from the connection's upgrade on, as a TCP client's from its connect.
-  hello_deadline_.expires_after(seconds(limits_.hello_timeout_s));
+  hello_deadline_.expires_after(steady_seconds(limits_.hello_timeout_s));
   hello_deadline_.async_wait([self](boost::system::error_code ec) {
     if (ec || self->welcomed_ || self->closed_ || self->closing_) return;
     spdlog::info("web session {} ({}): no Hello in time, closing", self->id_, self->name_);
@@ -100,45 +81,15 @@ void BasicWebSocketPeer<Stream>::start(HttpRequest request) {
 
 template <typename Stream>
 void BasicWebSocketPeer<Stream>::set_welcomed(const std::string& client_name) {
-  welcomed_ = true;
-  name_ = client_name.empty() ? address_ : client_name;
+  SessionPeer::set_welcomed(client_name);
   hello_deadline_.cancel();
-}
-
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::send(WireFrame frame) {
-  if (closed_ || closing_) return;
-  if (!outbound_.push(std::move(frame))) {
-    spdlog::warn(
-        "web session {} ({}): {} messages ({} bytes) unread, disconnecting (slow consumer)", id_,
-        name_, outbound_.event_count(), outbound_.event_bytes());
-    outbound_.clear_events();
-    goodbye(outbound_.slow_consumer_error());
-    return;
-  }
-  signal_.cancel_one();
-}
-
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::shed(const v1::Error& reason) {
-  if (closed_ || closing_) return;
-  spdlog::warn("web session {} ({}): shed by the gateway's memory budget", id_, name_);
-  outbound_.clear_events();
-  // A write in flight to a client that reads nothing would hold the Goodbye, and the memory
-  // in flight, until the grace ends: its memory goes now.
-  if (writing_) {
-    close();
-    return;
-  }
-  goodbye(reason);
 }
 
 template <typename Stream>
 void BasicWebSocketPeer<Stream>::push_telemetry(const WireFrame& frame) {
   if (closed_ || closing_) return;
   // WebSocket framing allows no partial non-blocking write: the writer always writes it.
-  outbound_.set_telemetry(frame);
-  signal_.cancel_one();
+  queue_telemetry(frame);
 }
 
 template <typename Stream>
@@ -149,34 +100,19 @@ void BasicWebSocketPeer<Stream>::goodbye(const v1::Error& reason) {
 template <typename Stream>
 void BasicWebSocketPeer<Stream>::say_goodbye(const v1::Error& reason, websocket::close_code code) {
   if (closed_ || closing_) return;
-  v1::ServerMessage m;
-  *m.mutable_goodbye()->mutable_reason() = reason;
-  outbound_.push_last(wire_frame_of(m));
-  closing_ = true;
   close_code_ = code;
-  signal_.cancel_one();
-  auto self = this->shared_from_this();
-  grace_.expires_after(seconds(limits_.slow_client_grace_s));
-  grace_.async_wait([self](boost::system::error_code ec) {
-    if (!ec) self->close();
-  });
+  queue_goodbye(reason);
 }
 
 template <typename Stream>
-void BasicWebSocketPeer<Stream>::close() {
-  if (closed_) return;
-  closed_ = true;
+void BasicWebSocketPeer<Stream>::close_connection() {
   boost::system::error_code ec;
   tcp::socket& socket = beast::get_lowest_layer(ws_).socket();
   socket.shutdown(tcp::socket::shutdown_both, ec);
   socket.close(ec);
-  signal_.cancel();
-  grace_.cancel();
   hello_deadline_.cancel();
   frame_deadline_.cancel();
   watch_.cancel();
-  write_stall_.cancel();
-  handler_.closed(*this);
 }
 
 // g++ 12 reports Asio's coroutine frame allocator (unsized new, sized delete) as mismatched
@@ -262,7 +198,7 @@ void BasicWebSocketPeer<Stream>::note_message_begun() {
   message_timed_ = true;
   auto self = this->shared_from_this();
   const std::uint64_t message = messages_read_;
-  frame_deadline_.expires_after(seconds(limits_.frame_timeout_s));
+  frame_deadline_.expires_after(steady_seconds(limits_.frame_timeout_s));
   frame_deadline_.async_wait([self, message](boost::system::error_code ec) {
     if (!ec) self->on_frame_timeout(message);
   });
@@ -289,7 +225,7 @@ void BasicWebSocketPeer<Stream>::watch() {
     ws_.async_ping({}, [self](boost::system::error_code) { self->pinging_ = false; });
   }
   heard_ = false;
-  watch_.expires_after(seconds(limits_.frame_timeout_s / 4));
+  watch_.expires_after(steady_seconds(limits_.frame_timeout_s / 4));
   watch_.async_wait([self](boost::system::error_code ec) {
     if (!ec) self->watch();
   });
@@ -320,21 +256,7 @@ void BasicWebSocketPeer<Stream>::on_message(std::string_view body) {
     reply(out);
     return;
   }
-  try {
-    handler_.handle(*this, m);
-  } catch (const std::exception& e) {
-    // A bug (or std::bad_alloc): say so, end this session alone, keep the gateway.
-    spdlog::error("web session {} ({}): request {} failed: {}", id_, name_, m.request_id(),
-                  e.what());
-    const v1::Error internal =
-        make_error(v1::INTERNAL, std::string("the gateway failed on this request (") + e.what() +
-                                     "): the session is closed; please report it");
-    v1::ServerMessage out;
-    out.set_request_id(m.request_id());
-    *out.mutable_error() = internal;
-    reply(out);
-    goodbye(internal);
-  }
+  handle_request(m);
 }
 
 template <typename Stream>
@@ -361,21 +283,9 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::writer() {
         continue;
       }
       const WireFrame next = outbound_.pop();
-      outbound_.set_in_flight(next->size());
-      write_stall_.expires_after(seconds(limits_.unread_timeout_s));
-      write_stall_.async_wait([self](boost::system::error_code ec) {
-        if (ec || self->closed_) return;
-        spdlog::info(
-            "web session {} ({}): the page read nothing for {} s while output waited "
-            "(limits.unread_timeout_s), closing",
-            self->id_, self->name_, self->limits_.unread_timeout_s);
-        self->close();
-      });
-      writing_ = true;
+      begin_write(next->size(), "page");
       co_await ws_.async_write(message_of(*next), asio::use_awaitable);
-      writing_ = false;
-      write_stall_.cancel();
-      outbound_.set_in_flight(0);
+      end_write();
     }
   } catch (const boost::system::system_error& e) {
     if (e.code() != asio::error::operation_aborted) {
@@ -440,11 +350,11 @@ asio::awaitable<void> BasicHttpSession<Stream>::run() {
   beast::flat_buffer buffer;
   try {
     if constexpr (std::is_same_v<Stream, TlsWebStream>) {
-      beast::get_lowest_layer(stream_).expires_after(seconds(options_.request_timeout_s));
+      beast::get_lowest_layer(stream_).expires_after(steady_seconds(options_.request_timeout_s));
       co_await stream_.async_handshake(asio::ssl::stream_base::server, asio::use_awaitable);
     }
     for (;;) {
-      beast::get_lowest_layer(stream_).expires_after(seconds(options_.request_timeout_s));
+      beast::get_lowest_layer(stream_).expires_after(steady_seconds(options_.request_timeout_s));
       http::request_parser<http::string_body> parser;
       parser.header_limit(16 << 10);
       parser.body_limit(64 << 10);  // a GET has none; an upgrade neither

@@ -9,11 +9,12 @@
 // request's Host must be this gateway's (else 421) and an upgrade's Origin the page's own
 // (else 403), as web_access.hpp says; every response carries kWebSecurityHeaders.
 //
-// WebSocketPeer: a Peer with the semantics of a TcpSession (tcp_session.hpp): the same
-// OutboundQueue (responses and job events kept in order up to max_pending_events and
-// max_pending_bytes, telemetry conflated), a Hello due within hello_timeout_s, a Goodbye as the
-// last message, then a close frame. A message over max_frame_bytes is refused by Beast itself
-// (close code 1009), a text message with a Goodbye MALFORMED_FRAME and close code 1003.
+// WebSocketPeer: a Peer with the semantics of a TcpSession (tcp_session.hpp), the same
+// SessionPeer (session_peer.hpp): the same OutboundQueue (responses and job events kept in order up
+// to max_pending_events and max_pending_bytes, telemetry conflated), a Hello due within
+// hello_timeout_s, a Goodbye as the last message, then a close frame. A message over
+// max_frame_bytes is refused by Beast itself (close code 1009), a text message with a Goodbye
+// MALFORMED_FRAME and close code 1003.
 //
 // A message begun must end within frame_timeout_s, as a TCP client's wire frame must, else a
 // Goodbye MALFORMED_FRAME naming the key and close code 1008. Begun is Beast's
@@ -53,9 +54,7 @@
 #include <string>
 #include <string_view>
 
-#include "braccio/server/outbound_queue.hpp"
-#include "braccio/server/peer.hpp"
-#include "braccio/server/tcp_session.hpp"
+#include "braccio/server/session_peer.hpp"
 #include "braccio/server/web_access.hpp"
 
 namespace braccio::gateway {
@@ -85,30 +84,22 @@ struct StaticLookup {
 StaticLookup lookup_static_file(const std::filesystem::path& root, std::string_view target);
 
 template <typename Stream>
-class BasicWebSocketPeer final : public Peer,
+class BasicWebSocketPeer final : public SessionPeer,
                                  public std::enable_shared_from_this<BasicWebSocketPeer<Stream>> {
  public:
-  using Limits = TcpSession::Limits;
-
   BasicWebSocketPeer(Stream stream, RequestHandler& handler, std::uint64_t id, Limits limits,
                      const std::shared_ptr<MemoryBudget>& budget = nullptr);
 
   /// Completes the upgrade `request` asked for, then starts the reader and the writer.
   void start(HttpRequest request);
 
-  std::uint64_t id() const override { return id_; }
-  const std::string& name() const override { return name_; }
-  const std::string& address() const override { return address_; }
-  bool welcomed() const override { return welcomed_; }
   void set_welcomed(const std::string& client_name) override;
-  bool closed() const override { return closed_; }
-  void send(WireFrame frame) override;
   void push_telemetry(const WireFrame& frame) override;
-  void drop_telemetry() override { outbound_.drop_telemetry(); }
   void goodbye(const v1::Error& reason) override;
-  void close() override;
 
  private:
+  std::shared_ptr<SessionPeer> shared_peer() override { return this->shared_from_this(); }
+  void close_connection() override;
   boost::asio::awaitable<void> run(HttpRequest request);
   boost::asio::awaitable<void> reader();
   boost::asio::awaitable<void> writer();
@@ -120,34 +111,18 @@ class BasicWebSocketPeer final : public Peer,
   void note_message_begun();
   // Every frame_timeout_s / 4: a message begun without a byte read yet, and the keep-alive.
   void watch();
-  /// The memory budget's road: the pending output dropped, then a Goodbye saying why.
-  void shed(const v1::Error& reason);
 
   boost::beast::websocket::stream<Stream> ws_;
-  RequestHandler& handler_;
-  std::uint64_t id_;
-  Limits limits_;
-  std::string address_;
-  std::string name_;
-  bool welcomed_ = false;
   bool open_ = false;  // the handshake is done: messages may be written
-  bool closed_ = false;
-  bool closing_ = false;
   boost::beast::websocket::close_code close_code_ = boost::beast::websocket::close_code::normal;
-  boost::asio::steady_timer signal_;
-  boost::asio::steady_timer grace_;
   boost::asio::steady_timer hello_deadline_;
   boost::asio::steady_timer frame_deadline_;  // armed while a message is half read
   boost::asio::steady_timer watch_;
-  boost::asio::steady_timer write_stall_;  // armed while a message is written
-  std::uint64_t messages_read_ = 0;        // messages completed; the one in progress is the next
-  bool message_timed_ = false;             // frame_deadline_ is armed for message messages_read_
-  bool heard_ = false;                     // anything read (a frame, a pong) since the last watch
-  int silent_watches_ = 0;                 // watches in a row between messages with nothing heard
-  bool pinging_ = false;                   // a ping is being written
-  bool writing_ = false;                   // a message is being written
-  std::unique_ptr<MemoryBudget::Account> account_;  // before outbound_, which reports to it
-  OutboundQueue outbound_;
+  std::uint64_t messages_read_ = 0;  // messages completed; the one in progress is the next
+  bool message_timed_ = false;       // frame_deadline_ is armed for message messages_read_
+  bool heard_ = false;               // anything read (a frame, a pong) since the last watch
+  int silent_watches_ = 0;           // watches in a row between messages with nothing heard
+  bool pinging_ = false;             // a ping is being written
 };
 
 using WebSocketPeer = BasicWebSocketPeer<PlainWebStream>;
