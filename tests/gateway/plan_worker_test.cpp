@@ -10,24 +10,16 @@
 #include <mutex>
 #include <vector>
 
-#include "braccio/common/build_paths.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/planner.hpp"
+#include "default_arm.hpp"
 
 namespace braccio::gateway {
 namespace {
 
-const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
-  return m;
-}
-
-const Planner& planner() {
-  static const Planner p(arm(), Planner::Options{.servo_frame_s = 0.02});
-  return p;
-}
-
-model::ServoDegrees home() { return model::joints_to_servo(arm(), arm().home()); }
+using test_support::arm;
+using test_support::home;
+using test_support::planner;
 
 // The largest trajectory the default limits allow: 2000 waypoints on five turns of a circle,
 // sampled every 0.1 mm (about 18 850 IK samples; some 100 ms of planning on this machine).

@@ -6,25 +6,17 @@
 #include <cmath>
 #include <vector>
 
-#include "braccio/common/build_paths.hpp"
 #include "braccio/model/forward_kinematics.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/spline.hpp"
+#include "default_arm.hpp"
 
 namespace braccio::gateway {
 namespace {
 
-const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
-  return m;
-}
-
-const Planner& planner() {
-  static const Planner p(arm(), Planner::Options{.servo_frame_s = 0.02});
-  return p;
-}
-
-model::ServoDegrees home() { return model::joints_to_servo(arm(), arm().home()); }
+using test_support::arm;
+using test_support::home;
+using test_support::planner;
 
 void expect_within_limits(const Plan& plan, const model::ServoDegrees& start) {
   const MotionLimits& l = planner().limits();

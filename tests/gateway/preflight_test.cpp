@@ -28,13 +28,8 @@
 namespace braccio::gateway {
 namespace {
 
-using test_support::arm;
-using test_support::ball_pick_place_spec;
-using test_support::ball_pick_request;
-using test_support::FakeBackend;
-using test_support::home;
-using test_support::JobEngineRig;
-using test_support::planner;
+// The arm and its planner (default_arm.hpp), the rig and the fake backend.
+using namespace test_support;
 
 static_assert(MegaBackend::kServoFrameS == test_support::kServoFrameS,
               "the planner plans for the Mega's frame");

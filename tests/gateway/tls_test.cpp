@@ -17,9 +17,9 @@
 #include <thread>
 
 #include "braccio/api/wire_frame.hpp"
-#include "braccio/common/build_paths.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/server.hpp"
+#include "default_arm.hpp"
 #include "fake_backend.hpp"
 #include "read_until_closed.hpp"
 #include "test_certificates.hpp"
@@ -31,10 +31,7 @@ namespace asio = boost::asio;
 namespace ssl = asio::ssl;
 using asio::ip::tcp;
 
-const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
-  return m;
-}
+using test_support::arm;
 
 using test_support::Certificates;
 

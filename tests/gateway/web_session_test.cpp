@@ -30,6 +30,7 @@
 #include "braccio/common/build_paths.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/server.hpp"
+#include "default_arm.hpp"
 #include "test_certificates.hpp"
 #include "time_scale.hpp"
 
@@ -42,10 +43,7 @@ namespace http = beast::http;
 namespace websocket = beast::websocket;
 using asio::ip::tcp;
 
-const model::ArmModel& arm() {
-  static const model::ArmModel m = model::ArmModel::load(braccio::build_paths::urdf());
-  return m;
-}
+using test_support::arm;
 
 const std::filesystem::path kConfigDir = braccio::build_paths::urdf().parent_path() / "config";
 
