@@ -5,9 +5,9 @@ namespace fw {
 
 int8_t message_arg_count(uint8_t id) {
   switch (id) {
-#define BRACCIO_FW_CASE(id, name, argc, args) \
-  case id:                                    \
-    return argc;
+#define BRACCIO_FW_CASE(id, name, args) \
+  case id:                              \
+    return name##_args::kCount;
     BRACCIO_FW_COMMANDS(BRACCIO_FW_CASE)
     BRACCIO_FW_RESPONSES(BRACCIO_FW_CASE)
 #undef BRACCIO_FW_CASE

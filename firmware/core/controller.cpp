@@ -29,12 +29,37 @@ void Controller::send(uint8_t id, const int32_t* args, uint8_t argc) {
   send_block();
 }
 
+namespace {
+// identify_reply's arguments are constants: built at compile time into one array (static
+// storage), so sending it copies nothing.
+struct IdentityArgs {
+  int32_t values[identify_reply_args::kCount] = {};
+};
+constexpr IdentityArgs identity_args() {
+  using A = identify_reply_args;
+  IdentityArgs a;
+  a.values[A::version_major] = kVersionMajor;
+  a.values[A::version_minor] = kVersionMinor;
+  a.values[A::version_patch] = kVersionPatch;
+  a.values[A::command_hash] = static_cast<int32_t>(kCommandTableHash);
+  a.values[A::queue_capacity] = kQueueCapacity;
+  a.values[A::frame_period_us] = static_cast<int32_t>(kFramePeriodUs);
+  a.values[A::receive_window_bytes] = kReceiveWindowBytes;
+  return a;
+}
+constexpr IdentityArgs kIdentityArgs = identity_args();
+}  // namespace
+
 void Controller::send_identity(uint8_t id) {
-  const int32_t args[] = {kVersionMajor,      kVersionMinor,
-                          kVersionPatch,      static_cast<int32_t>(kCommandTableHash),
-                          kQueueCapacity,     static_cast<int32_t>(kFramePeriodUs),
-                          kReceiveWindowBytes};
-  send(id, args, sizeof args / sizeof args[0]);
+  send(id, kIdentityArgs.values, identify_reply_args::kCount);
+}
+
+void Controller::send_command_error(uint8_t code, uint8_t command_id) {
+  using A = command_error_args;
+  int32_t args[A::kCount];
+  args[A::code] = code;
+  args[A::command_id] = command_id;
+  send(kMsg_command_error, args, A::kCount);
 }
 
 void Controller::send_banner() { send_identity(kMsg_banner); }
@@ -67,9 +92,8 @@ void Controller::dispatch(const uint8_t* payload, uint8_t length) {
     if (r == DecodeResult::kEnd) return;
     if (r != DecodeResult::kMessage) {
       ++command_errors_;
-      const int32_t args[] = {r == DecodeResult::kUnknown ? kErrorUnknownCommand : kErrorTruncated,
-                              message.id};
-      send(kMsg_command_error, args, 2);
+      send_command_error(r == DecodeResult::kUnknown ? kErrorUnknownCommand : kErrorTruncated,
+                         message.id);
       return;  // the rest of the payload cannot be parsed
     }
     handle(message);
@@ -82,23 +106,29 @@ void Controller::handle(const Message& message) {
       send_identity(kMsg_identify_reply);
       return;
     case kMsg_get_status: {
-      int32_t args[11] = {static_cast<int32_t>(frame_), queue_.size(),
-                          static_cast<int32_t>(last_played_frame_), flags(),
-                          static_cast<int32_t>(frame_ * (kFramePeriodUs / 1000))};
-      for (uint8_t i = 0; i < kServoCount; ++i) args[5 + i] = commanded_[i];
-      send(kMsg_status, args, 11);
+      using A = status_args;
+      int32_t args[A::kCount];
+      args[A::frame] = static_cast<int32_t>(frame_);
+      args[A::queue_depth] = queue_.size();
+      args[A::last_played_frame] = static_cast<int32_t>(last_played_frame_);
+      args[A::flags] = flags();
+      args[A::uptime_ms] = static_cast<int32_t>(frame_ * (kFramePeriodUs / 1000));
+      for (uint8_t i = 0; i < kServoCount; ++i) args[A::m1_cdeg + i] = commanded_[i];
+      send(kMsg_status, args, A::kCount);
       return;
     }
     case kMsg_get_counters: {
-      const int32_t args[] = {static_cast<int32_t>(receiver_.bad_blocks()),
-                              static_cast<int32_t>(receiver_.out_of_sequence()),
-                              static_cast<int32_t>(receiver_.naks_sent()),
-                              static_cast<int32_t>(refused_),
-                              static_cast<int32_t>(late_frames_),
-                              static_cast<int32_t>(watchdog_trips_),
-                              static_cast<int32_t>(rx_overflows_),
-                              static_cast<int32_t>(command_errors_)};
-      send(kMsg_counters, args, 8);
+      using A = counters_args;
+      int32_t args[A::kCount];
+      args[A::bad_blocks] = static_cast<int32_t>(receiver_.bad_blocks());
+      args[A::out_of_sequence] = static_cast<int32_t>(receiver_.out_of_sequence());
+      args[A::naks_sent] = static_cast<int32_t>(receiver_.naks_sent());
+      args[A::refused_setpoints] = static_cast<int32_t>(refused_);
+      args[A::late_frames] = static_cast<int32_t>(late_frames_);
+      args[A::watchdog_trips] = static_cast<int32_t>(watchdog_trips_);
+      args[A::rx_overflows] = static_cast<int32_t>(rx_overflows_);
+      args[A::command_errors] = static_cast<int32_t>(command_errors_);
+      send(kMsg_counters, args, A::kCount);
       return;
     }
     case kMsg_queue_setpoint:
@@ -115,8 +145,7 @@ void Controller::handle(const Message& message) {
       return;
     default: {  // a response id sent to the firmware
       ++command_errors_;
-      const int32_t args[] = {kErrorUnknownCommand, message.id};
-      send(kMsg_command_error, args, 2);
+      send_command_error(kErrorUnknownCommand, message.id);
       return;
     }
   }
@@ -124,18 +153,24 @@ void Controller::handle(const Message& message) {
 
 void Controller::refuse(uint32_t frame, const Refusal& refusal) {
   ++refused_;
-  const int32_t args[] = {static_cast<int32_t>(frame), refusal.reason, refusal.channel,
-                          refusal.value, refusal.limit};
-  send(kMsg_setpoint_refused, args, 5);
+  using A = setpoint_refused_args;
+  int32_t args[A::kCount];
+  args[A::frame] = static_cast<int32_t>(frame);
+  args[A::reason] = refusal.reason;
+  args[A::channel] = refusal.channel;
+  args[A::value] = refusal.value;
+  args[A::limit] = refusal.limit;
+  send(kMsg_setpoint_refused, args, A::kCount);
 }
 
 void Controller::queue_setpoint(const Message& message) {
   Setpoint setpoint;
-  setpoint.frame = static_cast<uint32_t>(message.args[0]);
+  using A = queue_setpoint_args;
+  setpoint.frame = static_cast<uint32_t>(message.args[A::frame]);
   Refusal refusal;
   // Out-of-range values are refused as joint limits, before they are narrowed to 16 bits.
   for (uint8_t i = 0; i < kServoCount; ++i) {
-    const int32_t value = message.args[1 + i];
+    const int32_t value = message.args[A::m1_cdeg + i];
     if (value < kServoLowCdeg[i] || value > kServoHighCdeg[i]) {
       refusal.reason = kRefusedJointLimit;
       refusal.channel = static_cast<uint8_t>(i + 1);
@@ -182,8 +217,11 @@ void Controller::queue_setpoint(const Message& message) {
 void Controller::hold(uint8_t reason, uint8_t flag) {
   queue_.clear();  // the arm stays at commanded_: nothing further plays, nothing goes limp
   hold_flags_ = static_cast<uint8_t>(hold_flags_ | flag);
-  const int32_t args[] = {reason, static_cast<int32_t>(frame_)};
-  send(kMsg_hold_event, args, 2);
+  using A = hold_event_args;
+  int32_t args[A::kCount];
+  args[A::reason] = reason;
+  args[A::frame] = static_cast<int32_t>(frame_);
+  send(kMsg_hold_event, args, A::kCount);
 }
 
 void Controller::on_frame() {

@@ -1,8 +1,20 @@
 #include "braccio_fw/host_link.h"
 
 #include <algorithm>
+#include <cmath>
 
 namespace braccio::fw {
+
+std::vector<std::int32_t> queue_setpoint_message(std::uint32_t frame,
+                                                 std::span<const double, 6> servo_deg) {
+  using A = queue_setpoint_args;
+  std::vector<std::int32_t> message(1 + A::kCount);
+  message[0] = kMsg_queue_setpoint;
+  message[1 + A::frame] = static_cast<std::int32_t>(frame);
+  for (std::size_t i = 0; i < servo_deg.size(); ++i)
+    message[1 + A::m1_cdeg + i] = static_cast<std::int32_t>(std::lround(servo_deg[i] * 100.0));
+  return message;
+}
 
 HostLink::HostLink() : HostLink(Options{}) {}
 HostLink::HostLink(const Options& options)

@@ -103,7 +103,7 @@ Trace run_with_firmware(const model::ArmModel& arm, const sim::Scene& scene,
   fw::Message status;
   host.send({{fw::kMsg_get_status}});
   if (!host.wait_for(fw::kMsg_status, 0.1, &status)) throw std::runtime_error("no status");
-  const auto frame0 = static_cast<std::uint32_t>(status.args[0]);
+  const auto frame0 = static_cast<std::uint32_t>(status.args[fw::status_args::frame]);
   const double t0 = sim.time_s();
   const std::uint32_t first_stamp = frame0 + 10;
   std::size_t next = 0;
@@ -111,10 +111,8 @@ Trace run_with_firmware(const model::ArmModel& arm, const sim::Scene& scene,
     const auto frame_now = frame0 + static_cast<std::uint32_t>((sim.time_s() - t0) / 0.02);
     std::vector<std::vector<std::int32_t>> block;
     while (block.size() < 2 && next < setpoints.size() && first_stamp + next < frame_now + 24) {
-      std::vector<std::int32_t> m = {fw::kMsg_queue_setpoint,
-                                     static_cast<std::int32_t>(first_stamp + next)};
-      for (double d : setpoints[next]) m.push_back(static_cast<std::int32_t>(std::lround(d * 100)));
-      block.push_back(std::move(m));
+      block.push_back(fw::queue_setpoint_message(first_stamp + static_cast<std::uint32_t>(next),
+                                                 setpoints[next]));
       ++next;
     }
     if (!block.empty()) host.send(block);
@@ -130,9 +128,10 @@ Trace run_with_firmware(const model::ArmModel& arm, const sim::Scene& scene,
   }
   for (const fw::Message& m : host.inbox()) {
     if (m.id == fw::kMsg_setpoint_refused) {
-      throw std::runtime_error("the firmware refused the setpoint for frame " +
-                               std::to_string(static_cast<std::uint32_t>(m.args[0])) + ", reason " +
-                               std::to_string(m.args[1]));
+      throw std::runtime_error(
+          "the firmware refused the setpoint for frame " +
+          std::to_string(static_cast<std::uint32_t>(m.args[fw::setpoint_refused_args::frame])) +
+          ", reason " + std::to_string(m.args[fw::setpoint_refused_args::reason]));
     }
   }
 

@@ -6,7 +6,6 @@
 #include <map>
 #include <regex>
 #include <set>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -102,12 +101,12 @@ std::set<std::string> documented_arguments(const std::string& text) {
 struct TableEntry {
   int id;
   std::string name;
-  std::string args;
+  std::string args;  // "(frame, reason)"
 };
 
 TEST(ProtocolDocument, ItsTablesAreTheCommandTables) {
   const std::vector<TableEntry> table = {
-#define BRACCIO_FW_ENTRY(id, name, argc, args) {id, #name, args},
+#define BRACCIO_FW_ENTRY(id, name, args) {id, #name, BRACCIO_FW_ARG_TEXT(args)},
       BRACCIO_FW_COMMANDS(BRACCIO_FW_ENTRY) BRACCIO_FW_RESPONSES(BRACCIO_FW_ENTRY)
 #undef BRACCIO_FW_ENTRY
   };
@@ -124,8 +123,9 @@ TEST(ProtocolDocument, ItsTablesAreTheCommandTables) {
     const std::string& text = it->second.text;
     if (std::regex_search(text, as, std::regex("as `([a-z_]+)`")) && by_name.count(as[1]))
       documented.merge(documented_arguments(by_name[as[1]]->text));
-    std::istringstream args(e.args);
-    for (std::string arg; args >> arg;) {
+    const std::regex name("[a-z0-9_]+");
+    for (std::sregex_iterator a(e.args.begin(), e.args.end(), name), end; a != end; ++a) {
+      const std::string arg = a->str();
       EXPECT_TRUE(documented.count(arg))
           << "PROTOCOL.md's row " << e.id << " " << e.name << " does not name `" << arg << "`";
     }

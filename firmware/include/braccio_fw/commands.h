@@ -12,40 +12,78 @@
 namespace braccio {
 namespace fw {
 
-// X(id, name, arg count, "argument names")
-#define BRACCIO_FW_COMMANDS(X)                                                     \
-  X(0, identify, 0, "")                                                            \
-  X(1, get_status, 0, "")                                                          \
-  X(2, get_counters, 0, "")                                                        \
-  X(3, queue_setpoint, 7, "frame m1_cdeg m2_cdeg m3_cdeg m4_cdeg m5_cdeg m6_cdeg") \
-  X(4, flush_queue, 0, "")                                                         \
-  X(5, emergency_stop, 0, "")                                                      \
-  X(6, reset_hold, 0, "")
+// X(id, name, (argument names)). Each message gets name##_args, an enum of its argument
+// indices (status_args::queue_depth) and their count (status_args::kCount), so both ends read
+// a message's layout by name from this one line.
+#define BRACCIO_FW_COMMANDS(X)                                                        \
+  X(0, identify, ())                                                                  \
+  X(1, get_status, ())                                                                \
+  X(2, get_counters, ())                                                              \
+  X(3, queue_setpoint, (frame, m1_cdeg, m2_cdeg, m3_cdeg, m4_cdeg, m5_cdeg, m6_cdeg)) \
+  X(4, flush_queue, ())                                                               \
+  X(5, emergency_stop, ())                                                            \
+  X(6, reset_hold, ())
 
-#define BRACCIO_FW_RESPONSES(X)                                                              \
-  X(32, banner, 7,                                                                           \
-    "version_major version_minor version_patch command_hash queue_capacity frame_period_us " \
-    "receive_window_bytes")                                                                  \
-  X(33, identify_reply, 7,                                                                   \
-    "version_major version_minor version_patch command_hash queue_capacity frame_period_us " \
-    "receive_window_bytes")                                                                  \
-  X(34, status, 11,                                                                          \
-    "frame queue_depth last_played_frame flags uptime_ms m1_cdeg m2_cdeg m3_cdeg m4_cdeg "   \
-    "m5_cdeg m6_cdeg")                                                                       \
-  X(35, counters, 8,                                                                         \
-    "bad_blocks out_of_sequence naks_sent refused_setpoints late_frames watchdog_trips "     \
-    "rx_overflows command_errors")                                                           \
-  X(36, setpoint_refused, 5, "frame reason channel value limit")                             \
-  X(37, hold_event, 2, "reason frame")                                                       \
-  X(38, command_error, 2, "code command_id")
+// The boot banner is an identify_reply sent unasked.
+#define BRACCIO_FW_IDENTITY_ARGS                                                               \
+  (version_major, version_minor, version_patch, command_hash, queue_capacity, frame_period_us, \
+   receive_window_bytes)
+
+#define BRACCIO_FW_RESPONSES(X)                                                                   \
+  X(32, banner, BRACCIO_FW_IDENTITY_ARGS)                                                         \
+  X(33, identify_reply, BRACCIO_FW_IDENTITY_ARGS)                                                 \
+  X(34, status,                                                                                   \
+    (frame, queue_depth, last_played_frame, flags, uptime_ms, m1_cdeg, m2_cdeg, m3_cdeg, m4_cdeg, \
+     m5_cdeg, m6_cdeg))                                                                           \
+  X(35, counters,                                                                                 \
+    (bad_blocks, out_of_sequence, naks_sent, refused_setpoints, late_frames, watchdog_trips,      \
+     rx_overflows, command_errors))                                                               \
+  X(36, setpoint_refused, (frame, reason, channel, value, limit))                                 \
+  X(37, hold_event, (reason, frame))                                                              \
+  X(38, command_error, (code, command_id))
+
+// A table line's arguments as text, after the line's macros are expanded:
+// "(frame, m1_cdeg)".
+#define BRACCIO_FW_ARG_TEXT(args) BRACCIO_FW_ARG_TEXT_(args)
+#define BRACCIO_FW_ARG_TEXT_(args) #args
+#define BRACCIO_FW_UNPAREN(...) __VA_ARGS__
 
 enum MessageId : uint8_t {
-#define BRACCIO_FW_ID(id, name, argc, args) kMsg_##name = id,
+#define BRACCIO_FW_ID(id, name, args) kMsg_##name = id,
   BRACCIO_FW_COMMANDS(BRACCIO_FW_ID) BRACCIO_FW_RESPONSES(BRACCIO_FW_ID)
 #undef BRACCIO_FW_ID
 };
 
+namespace detail {
+/// The names in "(a, b, c)": 3; "()": 0.
+constexpr uint8_t count_args(const char* text) {
+  uint8_t names = 0;
+  bool in_name = false;
+  for (; *text != 0; ++text) {
+    const bool separator = *text == '(' || *text == ')' || *text == ',' || *text == ' ';
+    if (!separator && !in_name) ++names;
+    in_name = !separator;
+  }
+  return names;
+}
+}  // namespace detail
+
+// kBeforeFirst: the names start at 0, and a message without arguments is no empty enum.
+#define BRACCIO_FW_ARG_ENUM(id, name, args)                                    \
+  struct name##_args {                                                         \
+    enum : int8_t { kBeforeFirst = -1, BRACCIO_FW_UNPAREN args };              \
+    enum : uint8_t { kCount = detail::count_args(BRACCIO_FW_ARG_TEXT(args)) }; \
+  };
+BRACCIO_FW_COMMANDS(BRACCIO_FW_ARG_ENUM)
+BRACCIO_FW_RESPONSES(BRACCIO_FW_ARG_ENUM)
+#undef BRACCIO_FW_ARG_ENUM
+
 constexpr uint8_t kMaxArgs = 11;
+#define BRACCIO_FW_CHECK(id, name, args) \
+  static_assert(name##_args::kCount <= kMaxArgs, #name ": more arguments than Message holds");
+BRACCIO_FW_COMMANDS(BRACCIO_FW_CHECK)
+BRACCIO_FW_RESPONSES(BRACCIO_FW_CHECK)
+#undef BRACCIO_FW_CHECK
 
 /// Why a setpoint was refused (setpoint_refused.reason). channel is 1..6 for M1..M6 where a
 /// servo is at fault; value and limit are in the reason's unit.
@@ -100,31 +138,30 @@ constexpr uint32_t fnv1a(const char* text) {
   for (; *text != 0; ++text) hash = (hash ^ static_cast<uint8_t>(*text)) * 16777619u;
   return hash;
 }
-constexpr uint8_t count_words(const char* text) {
-  uint8_t words = 0;
-  bool in_word = false;
-  for (; *text != 0; ++text) {
-    const bool space = *text == ' ';
-    if (!space && !in_word) ++words;
-    in_word = !space;
-  }
-  return words;
-}
-#define BRACCIO_FW_TEXT(id, name, argc, args) #id " " #name "(" args ");"
-constexpr char kCommandTableText[] =
+// The table's text lists arguments space-separated, "3 queue_setpoint(frame m1_cdeg);", as it
+// did before the names were tokens, so the hash (and a flashed firmware) stays the same.
+constexpr char kRawTableText[] =
+#define BRACCIO_FW_TEXT(id, name, args) #id " " #name BRACCIO_FW_ARG_TEXT(args) ";"
     BRACCIO_FW_COMMANDS(BRACCIO_FW_TEXT) BRACCIO_FW_RESPONSES(BRACCIO_FW_TEXT);
 #undef BRACCIO_FW_TEXT
-// Each line's arg count must match its argument names.
-#define BRACCIO_FW_CHECK(id, name, argc, args) \
-  static_assert(count_words(args) == argc, #name ": arg count and names disagree");
-BRACCIO_FW_COMMANDS(BRACCIO_FW_CHECK)
-BRACCIO_FW_RESPONSES(BRACCIO_FW_CHECK)
-#undef BRACCIO_FW_CHECK
+struct TableText {
+  char text[sizeof kRawTableText] = {};
+};
+constexpr TableText without_commas(const char* raw) {
+  TableText out;
+  uint16_t n = 0;
+  for (; *raw != 0; ++raw) {
+    const bool spare_space = *raw == ' ' && ((n > 0 && out.text[n - 1] == '(') || raw[1] == ')');
+    if (*raw != ',' && !spare_space) out.text[n++] = *raw;
+  }
+  return out;
+}
+constexpr TableText kTableText = without_commas(kRawTableText);
 }  // namespace detail
 
 /// The table's text ("0 identify();1 get_status();...") and its hash.
-constexpr const char* kCommandTableText = detail::kCommandTableText;
-constexpr uint32_t kCommandTableHash = detail::fnv1a(detail::kCommandTableText);
+constexpr const char* kCommandTableText = detail::kTableText.text;
+constexpr uint32_t kCommandTableHash = detail::fnv1a(detail::kTableText.text);
 
 }  // namespace fw
 }  // namespace braccio

@@ -59,6 +59,7 @@ class Controller {
   void send_block();
   void send(uint8_t id, const int32_t* args, uint8_t argc);
   void send_identity(uint8_t id);
+  void send_command_error(uint8_t code, uint8_t command_id);
   void refuse(uint32_t frame, const Refusal& refusal);
 
   BlockSink sink_;

@@ -9,12 +9,18 @@
 #include <cstddef>
 #include <cstdint>
 #include <deque>
+#include <span>
 #include <vector>
 
 #include "braccio_fw/commands.h"
 #include "braccio_fw/link.h"
 
 namespace braccio::fw {
+
+/// A queue_setpoint message ({id, args...}, as HostLink::send takes it): the setpoint for
+/// `frame`, M1..M6 given in servo degrees and sent in centidegrees, rounded.
+std::vector<std::int32_t> queue_setpoint_message(std::uint32_t frame,
+                                                 std::span<const double, 6> servo_deg);
 
 class HostLink {
  public:

@@ -9,15 +9,16 @@
 namespace braccio::gateway {
 
 FirmwareIdentity identity_from(const fw::Message& m) {
+  using A = fw::identify_reply_args;  // the banner's arguments too
   FirmwareIdentity id;
-  if (m.argc < 7) return id;
-  id.version_major = m.args[0];
-  id.version_minor = m.args[1];
-  id.version_patch = m.args[2];
-  id.command_hash = static_cast<std::uint32_t>(m.args[3]);
-  id.queue_capacity = m.args[4];
-  id.frame_period_us = m.args[5];
-  id.receive_window_bytes = m.args[6];
+  if (m.argc < A::kCount) return id;
+  id.version_major = m.args[A::version_major];
+  id.version_minor = m.args[A::version_minor];
+  id.version_patch = m.args[A::version_patch];
+  id.command_hash = static_cast<std::uint32_t>(m.args[A::command_hash]);
+  id.queue_capacity = m.args[A::queue_capacity];
+  id.frame_period_us = m.args[A::frame_period_us];
+  id.receive_window_bytes = m.args[A::receive_window_bytes];
   return id;
 }
 

@@ -55,18 +55,17 @@ std::size_t payload_bytes(const std::vector<std::vector<std::int32_t>>& messages
   return n;
 }
 
-std::int32_t to_cdeg(double deg) { return static_cast<std::int32_t>(std::lround(deg * 100.0)); }
-
 const char* channel_name(int channel) {
   static const char* names[] = {"", "M1", "M2", "M3", "M4", "M5", "M6"};
   return channel >= 1 && channel <= 6 ? names[channel] : "";
 }
 
 std::string refusal_text(const fw::Message& m, std::uint64_t seq) {
-  const int reason = m.args[1];
-  const int channel = m.args[2];
-  const double value = m.args[3];
-  const double limit = m.args[4];
+  using A = fw::setpoint_refused_args;
+  const int reason = m.args[A::reason];
+  const int channel = m.args[A::channel];
+  const double value = m.args[A::value];
+  const double limit = m.args[A::limit];
   char text[200];
   switch (reason) {
     case fw::kRefusedJointLimit:
@@ -100,7 +99,7 @@ std::string refusal_text(const fw::Message& m, std::uint64_t seq) {
       std::snprintf(text, sizeof text, "reason %d", reason);
   }
   return "the firmware refused setpoint " + std::to_string(seq) + " (frame " +
-         std::to_string(static_cast<std::uint32_t>(m.args[0])) + "): " + text;
+         std::to_string(static_cast<std::uint32_t>(m.args[A::frame])) + "): " + text;
 }
 
 }  // namespace
@@ -397,12 +396,13 @@ class MegaBackend::Link {
         if (phase_ == Phase::kRunning) on_status(m, now);
         return;
       case fw::kMsg_counters:
-        firmware_bad_blocks_ = static_cast<std::uint32_t>(m.args[0]);
-        firmware_refused_ = static_cast<std::uint32_t>(m.args[3]);
-        firmware_late_ = static_cast<std::uint32_t>(m.args[4]);
+        using A = fw::counters_args;
+        firmware_bad_blocks_ = static_cast<std::uint32_t>(m.args[A::bad_blocks]);
+        firmware_refused_ = static_cast<std::uint32_t>(m.args[A::refused_setpoints]);
+        firmware_late_ = static_cast<std::uint32_t>(m.args[A::late_frames]);
         return;
       case fw::kMsg_setpoint_refused: {
-        const auto frame = static_cast<std::uint32_t>(m.args[0]);
+        const auto frame = static_cast<std::uint32_t>(m.args[fw::setpoint_refused_args::frame]);
         auto it = stamped_.find(frame);
         if (it == stamped_.end()) return;  // one dropped by a hold meanwhile
         // The first refused since the last state is the one the job fails on.
@@ -413,13 +413,15 @@ class MegaBackend::Link {
         return;
       }
       case fw::kMsg_hold_event:
-        spdlog::warn("mega: the firmware holds the arm ({}) at frame {}",
-                     m.args[0] == fw::kHoldEstop ? "e-stop" : "its link watchdog",
-                     static_cast<std::uint32_t>(m.args[1]));
+        spdlog::warn(
+            "mega: the firmware holds the arm ({}) at frame {}",
+            m.args[fw::hold_event_args::reason] == fw::kHoldEstop ? "e-stop" : "its link watchdog",
+            static_cast<std::uint32_t>(m.args[fw::hold_event_args::frame]));
         return;
       case fw::kMsg_command_error:
-        spdlog::error("mega: the firmware reports command error {} for command {}", m.args[0],
-                      m.args[1]);
+        spdlog::error("mega: the firmware reports command error {} for command {}",
+                      m.args[fw::command_error_args::code],
+                      m.args[fw::command_error_args::command_id]);
         return;
       default:
         return;
@@ -473,10 +475,7 @@ class MegaBackend::Link {
           const std::uint32_t stamp = next_stamp_ + static_cast<std::uint32_t>(stamps.size());
           if (static_cast<double>(stamp) > frame + kMaxLeadFrames) break;
           const Setpoint& sp = owner_.pending_[stamps.size()];
-          std::vector<std::int32_t> message = {fw::kMsg_queue_setpoint,
-                                               static_cast<std::int32_t>(stamp)};
-          for (double d : sp.servo_deg) message.push_back(to_cdeg(d));
-          block.push_back(message);
+          block.push_back(fw::queue_setpoint_message(stamp, sp.servo_deg));
           if (!host_->can_send(payload_bytes(block))) {
             block.pop_back();
             break;
@@ -513,16 +512,18 @@ class MegaBackend::Link {
   }
 
   void on_status(const fw::Message& m, double now) {
-    const auto frame = static_cast<std::uint32_t>(m.args[0]);
-    const auto last_played = static_cast<std::uint32_t>(m.args[2]);
-    const int flags = m.args[3];
-    setpoints_ahead_ = static_cast<std::uint32_t>(std::max(m.args[1], 0));
-    if (m.args[1] > 0) {  // how far ahead the stream is, in setpoints queued on the firmware
-      depth_max_ = std::max(depth_max_, m.args[1]);
-      depth_min_ = std::min(depth_min_, m.args[1]);
+    using A = fw::status_args;
+    const auto frame = static_cast<std::uint32_t>(m.args[A::frame]);
+    const auto last_played = static_cast<std::uint32_t>(m.args[A::last_played_frame]);
+    const int flags = m.args[A::flags];
+    const std::int32_t depth = m.args[A::queue_depth];
+    setpoints_ahead_ = static_cast<std::uint32_t>(std::max(depth, 0));
+    if (depth > 0) {  // how far ahead the stream is, in setpoints queued on the firmware
+      depth_max_ = std::max(depth_max_, depth);
+      depth_min_ = std::min(depth_min_, depth);
     }
     model::ServoDegrees pose{};
-    for (int i = 0; i < model::kJointCount; ++i) pose[i] = m.args[5 + i] / 100.0;
+    for (int i = 0; i < model::kJointCount; ++i) pose[i] = m.args[A::m1_cdeg + i] / 100.0;
     // The frame began within the last 20 ms; the reply took about half a round trip.
     status_frame_ = frame;
     status_at_s_ = now - host_->health().last_rtt_s / 2;
