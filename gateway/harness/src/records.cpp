@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <cstring>
 
+#include "braccio/harness/record_layout.hpp"
+
 namespace braccio::gateway {
 namespace {
 
@@ -13,10 +15,10 @@ static_assert(std::endian::native == std::endian::little,
 static_assert(sizeof(double) == 8);
 
 constexpr std::size_t kMaxNameBytes = 63;
-// magic, version, object count, cycle, frame, flags, power, pulsed[6], measured[6], opening,
-// X_WG (7), fault length.
-constexpr std::size_t kFixedBytes = 4 + 2 + 2 + 8 + 4 + 1 + 8 + 6 * 8 + 6 * 8 + 8 + 7 * 8 + 2;
-constexpr std::size_t kObjectFixedBytes = 1 + 7 * 8 + 1;  // name length, pose, grasp
+// The sizes are the layout tables'; the fields below are written and read in their order.
+constexpr std::size_t kFixedBytes = harness_layout::fixed_bytes(harness_layout::kRecordFields);
+constexpr std::size_t kObjectFixedBytes =
+    harness_layout::fixed_bytes(harness_layout::kObjectFields);
 constexpr std::uint8_t kFlagPulsed = 1;
 constexpr std::uint8_t kFlagTwinOk = 2;
 
@@ -188,14 +190,15 @@ std::optional<HarnessRecord> decode_harness_record(const std::uint8_t* bytes, st
 }
 
 namespace {
-// Every control record: magic, version, kind.
-constexpr std::size_t kControlHeaderBytes = 4 + 2 + 1;
-// The link kinds and clear: the header, duration, corrupt rate, drop rate.
-constexpr std::size_t kLinkControlBytes = kControlHeaderBytes + 3 * 8;
-// A servo stall: the header, the servo's index.
-constexpr std::size_t kStallControlBytes = kControlHeaderBytes + 1;
-// An object slip: the header, friction, the name's length; then the name.
-constexpr std::size_t kSlipControlFixedBytes = kControlHeaderBytes + 8 + 1;
+using harness_layout::fixed_bytes;
+constexpr std::size_t kControlHeaderBytes = fixed_bytes(harness_layout::kControlHeaderFields);
+constexpr std::size_t kLinkControlBytes =
+    kControlHeaderBytes + fixed_bytes(harness_layout::kLinkControlFields);
+constexpr std::size_t kStallControlBytes =
+    kControlHeaderBytes + fixed_bytes(harness_layout::kStallControlFields);
+// Then the object's name.
+constexpr std::size_t kSlipControlFixedBytes =
+    kControlHeaderBytes + fixed_bytes(harness_layout::kSlipControlFields);
 }  // namespace
 
 std::vector<std::uint8_t> encode_harness_control(const HarnessControl& c) {

@@ -9,7 +9,8 @@
 // arm model's types (braccio::model) and the cell's words (braccio/common/cell_types.hpp).
 // Nothing of the backends: the emulator links this without the gateway.
 //
-// The records are a fixed little-endian layout, one per SOCK_SEQPACKET packet; never on the
+// The records are a fixed little-endian layout (record_layout.hpp: its tables, which the
+// document's are checked against), one per SOCK_SEQPACKET packet; never on the
 // serial link: a real board shares that line and has no twin.
 
 #include <Eigen/Geometry>
