@@ -7,6 +7,11 @@ braccio_room(backends
     src/backend_factory.cpp
     src/twin/twin_backend.cpp
     src/mega/mega_backend.cpp
+    src/mega/mega_link.cpp
+    src/mega/mega_link_running.cpp
+    src/mega/serial_transport.cpp
+    src/mega/setpoint_streamer.cpp
+    src/mega/link_report.cpp
     src/mega/cell_twin.cpp
     src/mega/shadow_twin.cpp
     src/mega/emulator_process.cpp

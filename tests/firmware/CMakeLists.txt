@@ -11,6 +11,12 @@ braccio_add_test(firmware_logic_test
 target_compile_definitions(firmware_logic_test PRIVATE
   BRACCIO_PROTOCOL_MD="${PROJECT_SOURCE_DIR}/firmware/PROTOCOL.md")
 
+# The Mega backend's setpoint streamer against the firmware's own controller, as HostLink is
+# tested (here, not in tests/gateway: it includes the firmware's controller).
+braccio_add_test(firmware_mega_streamer_test
+  SOURCES mega_streamer_test.cpp
+  LIBS braccio::backends braccio::firmware_logic)
+
 if(TARGET braccio::mega_sim)
   braccio_add_test(firmware_sim_test
     SOURCES mega_sim_test.cpp

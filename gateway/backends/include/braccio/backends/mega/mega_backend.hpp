@@ -2,17 +2,18 @@
 // MegaBackend: the Backend on the Braccio's Arduino Mega, over its serial link
 // (firmware/PROTOCOL.md), or on the same firmware in simavr (braccio-mega-sim as a child).
 //
-// Its own io thread runs a Boost.Asio serial_port (8N1, 250000 baud) and one state machine:
-// open the port; wait for the boot banner (a real Mega resets on open and its bootloader takes
-// any byte of its first second: nothing is sent before the banner, or 2 s); identify, refusing a
-// firmware whose version or command table differs from this build's; then stream setpoints to
-// the firmware's queue, stamped with its frame counter: a run's first setpoint 4..20 frames
-// ahead, as the measured round trip and retransmissions ask (6, 120 ms, on a clean line), the
-// rest streamed on up to 25 frames (500 ms) ahead as the window of HostLink allows; and ask
-// for status once a frame. Each status with a new frame is
-// one BackendState: the firmware's commanded pose, the seq of the setpoint it last played (the
-// host keeps which seq it stamped for which frame), refusals from the firmware's reports, and
-// the link's health. The arm cannot be measured: no joints, no grasp, no objects.
+// Its own io thread (mega_link.hpp) runs the serial link (serial_transport.hpp: 8N1, 250000
+// baud) and one state machine: open the port; wait for the boot banner (a real Mega resets on
+// open and its bootloader takes any byte of its first second: nothing is sent before the
+// banner, or 2 s); identify, refusing a firmware whose version or command table differs from
+// this build's; then stream setpoints to the firmware's queue, stamped with its frame counter
+// (setpoint_streamer.hpp: a run's first setpoint 4..20 frames ahead, as the measured round
+// trip and retransmissions ask, 6, 120 ms, on a clean line; the rest streamed on up to 25
+// frames, 500 ms, ahead as the window of HostLink allows); and ask for status once a frame.
+// Each status with a new frame is one BackendState: the firmware's commanded pose, the seq of
+// the setpoint it last played (the streamer keeps which seq it stamped for which frame),
+// refusals from the firmware's reports, and the link's health (link_report.hpp). The arm
+// cannot be measured: no joints, no grasp, no objects.
 //
 // Faults: no answer for 500 ms is a lost link: the state turns unhealthy with the reason (the
 // job engine fails the running job; the firmware's own watchdog holds the arm), and the backend
@@ -29,19 +30,18 @@
 // old); capabilities() then say predicted_object_poses and predicted_grasp_state, never the
 // measured ones, and scene_objects() are the shadow's cell.
 
-#include <atomic>
-#include <deque>
-#include <map>
 #include <memory>
-#include <mutex>
 #include <thread>
 
 #include "braccio/backends/backend.hpp"
 #include "braccio/backends/mega/mega_config.hpp"
+#include "braccio/backends/mega/setpoint_streamer.hpp"
 
 namespace braccio::gateway {
 
 class CellTwin;
+class MegaLink;
+struct LinkShared;
 class ShadowTwin;
 
 class MegaBackend final : public Backend {
@@ -78,32 +78,18 @@ class MegaBackend final : public Backend {
   std::vector<FaultInjection::Kind> injectable_faults() const override;
   std::optional<std::string> inject_fault(const FaultInjection& fault) override;
 
-  static constexpr double kServoFrameS = 0.020;  // the firmware's frame (identify checks it)
+  static constexpr double kServoFrameS = SetpointStreamer::kFrameS;
 
  private:
-  class Link;  // the io thread's state machine (mega_backend.cpp)
-  friend class Link;
-
   bool has_twin() const;
-  /// The running emulator's control socket, from the io thread when it starts one.
-  void set_emulator_control(std::string path);
 
   const model::ArmModel& model_;
   MegaBackendConfig config_;
   std::vector<SceneObject> scene_objects_;  // the emulator's scene, if it has one
   std::unique_ptr<const CellTwin> cell_;    // the preflight's cell, when it is on
   std::unique_ptr<ShadowTwin> shadow_;      // when on and no physics is behind the firmware
-  StateCallback on_state_;
-
-  mutable std::mutex mutex_;
-  std::deque<Setpoint> pending_;  // pushed, not yet sent to the firmware
-  std::size_t in_firmware_ = 0;   // sent and not yet played
-  bool hold_requested_ = false;
-  std::string emulator_control_;  // the running emulator's control socket
-  model::ServoDegrees last_commanded_{};
-  BackendState latest_;
-
-  std::unique_ptr<Link> link_;
+  std::unique_ptr<LinkShared> shared_;      // pending setpoints, the latest state: both threads'
+  std::unique_ptr<MegaLink> link_;          // the io thread's
   std::thread thread_;
 };
 
