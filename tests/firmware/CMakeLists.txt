@@ -7,9 +7,7 @@ braccio_add_test(firmware_logic_test
     controller_test.cpp
     host_link_test.cpp
   LIBS braccio::firmware_logic braccio::model)
-# The protocol's document is checked against the command tables (ProtocolDocument).
-target_compile_definitions(firmware_logic_test PRIVATE
-  BRACCIO_PROTOCOL_MD="${PROJECT_SOURCE_DIR}/firmware/PROTOCOL.md")
+# commands_test checks firmware/PROTOCOL.md against the command tables (ProtocolDocument).
 
 # The Mega backend's setpoint streamer against the firmware's own controller, as HostLink is
 # tested (here, not in tests/gateway: it includes the firmware's controller).
@@ -21,7 +19,6 @@ if(TARGET braccio::mega_sim)
   braccio_add_test(firmware_sim_test
     SOURCES mega_sim_test.cpp
     LIBS braccio::mega_sim braccio::firmware_logic)
-  target_compile_definitions(firmware_sim_test PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
   add_dependencies(firmware_sim_test braccio_firmware_avr)
 endif()
 
@@ -29,8 +26,6 @@ if(TARGET braccio-mega-sim)
   braccio_add_test(firmware_sim_process_test
     SOURCES mega_sim_pty_test.cpp
     LIBS braccio::firmware_link braccio::test_support)
-  target_compile_definitions(firmware_sim_process_test PRIVATE
-    BRACCIO_MEGA_SIM="$<TARGET_FILE:braccio-mega-sim>")
   add_dependencies(firmware_sim_process_test braccio-mega-sim)
 endif()
 
@@ -40,7 +35,6 @@ if(TARGET braccio::mega_sim_physics)
   braccio_add_test(firmware_sim_physics_test
     SOURCES mega_sim_physics_test.cpp
     LIBS braccio::mega_sim_physics braccio::firmware_logic braccio::backends)
-  target_compile_definitions(firmware_sim_physics_test PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
   add_dependencies(firmware_sim_physics_test braccio_firmware_avr)
 endif()
 
@@ -50,6 +44,5 @@ if(TARGET braccio::mega_sim_physics)
   braccio_add_test(firmware_harness_control_test
     SOURCES harness_control_test.cpp
     LIBS braccio::mega_sim_physics braccio::firmware_logic braccio::backends)
-  target_compile_definitions(firmware_harness_control_test PRIVATE BRACCIO_FW_ELF="${BRACCIO_FW_ELF}")
   add_dependencies(firmware_harness_control_test braccio_firmware_avr)
 endif()

@@ -1,4 +1,5 @@
 #include "braccio_fw/commands.h"
+#include "braccio/common/build_paths.hpp"
 
 #include <gtest/gtest.h>
 
@@ -73,8 +74,10 @@ struct DocRow {
 
 // Rows "| ID | `name` | ... |" of PROTOCOL.md (the reasons' table has no `name`, and is left).
 std::map<int, DocRow> protocol_rows() {
-  std::ifstream in(BRACCIO_PROTOCOL_MD);
-  EXPECT_TRUE(in) << BRACCIO_PROTOCOL_MD;
+  const std::filesystem::path document =
+      braccio::build_paths::source_dir() / "firmware/PROTOCOL.md";
+  std::ifstream in(document);
+  EXPECT_TRUE(in) << document;
   const std::regex row(R"(^\| (\d+) \| `([a-z_]+)` \|(.*)$)");
   std::map<int, DocRow> rows;
   for (std::string line; std::getline(in, line);) {

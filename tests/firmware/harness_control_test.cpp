@@ -215,7 +215,7 @@ TEST(PhysicsCouplingFaults, StallAndSlipReachTheTwinAndClearUndoesThem) {
   const model::ArmModel arm = model::ArmModel::load(braccio::build_paths::urdf());
   const sim::Scene scene = sim::load_scene(braccio::build_paths::scene());
   mega_sim::MegaSim::Options options;
-  options.elf = BRACCIO_FW_ELF;
+  options.elf = braccio::build_paths::firmware_elf().string();
   mega_sim::MegaSim sim(options);
   mega_sim::PhysicsCoupling physics(sim, arm, scene);
   sim.run_for_s(0.2);
@@ -242,7 +242,7 @@ TEST(PhysicsCouplingFaults, StallAndSlipReachTheTwinAndClearUndoesThem) {
 // answered, then not while every byte is dropped, then again once they are set back.
 TEST(MegaSimLinkFaults, ChangedAtRunTimeTheyApplyToTheBytesFromThenOn) {
   mega_sim::MegaSim::Options options;
-  options.elf = BRACCIO_FW_ELF;
+  options.elf = braccio::build_paths::firmware_elf().string();
   mega_sim::MegaSim sim(options);
   fw::testing::SimHost host(sim);
   ASSERT_TRUE(host.wait_for(fw::kMsg_banner, 2.0)) << "no banner";

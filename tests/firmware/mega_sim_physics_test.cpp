@@ -35,7 +35,7 @@ struct Cell {
 
 MegaSim::Options options() {
   MegaSim::Options o;
-  o.elf = BRACCIO_FW_ELF;
+  o.elf = braccio::build_paths::firmware_elf().string();
   return o;
 }
 

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio_fw/commands.h"
 #include "braccio_fw/link.h"
 #include "support/child_process.hpp"
@@ -52,7 +53,7 @@ bool read_message(int fd, uint8_t id, double timeout_s, Message* found) {
 }
 
 TEST(MegaSimProcess, AnswersIdentifyOnItsPseudoTerminal) {
-  ChildProcess sim({BRACCIO_MEGA_SIM, "--pacing", "realtime"});
+  ChildProcess sim({braccio::build_paths::mega_sim().string(), "--pacing", "realtime"});
   const std::optional<std::string> line =
       sim.read_line(braccio::testing::scaled(std::chrono::seconds(10)));
   ASSERT_TRUE(line) << "no first line";

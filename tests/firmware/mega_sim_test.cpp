@@ -9,6 +9,7 @@
 #include <iterator>
 #include <map>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio_fw/arm.h"
 #include "braccio_fw/pulse_width.h"
 #include "mega_sim.hpp"
@@ -24,7 +25,7 @@ constexpr uint64_t kFrameCycles = 320000;  // 20 ms at 16 MHz
 
 MegaSim::Options options() {
   MegaSim::Options o;
-  o.elf = BRACCIO_FW_ELF;
+  o.elf = braccio::build_paths::firmware_elf().string();
   return o;
 }
 

@@ -15,8 +15,6 @@ braccio_add_test(gateway_planning_test
 braccio_add_test(gateway_harness_test
   SOURCES harness_records_test.cpp
   LIBS braccio::harness_records)
-target_compile_definitions(gateway_harness_test PRIVATE
-  BRACCIO_HARNESS_CHANNEL_MD="${PROJECT_SOURCE_DIR}/firmware/sim/HARNESS_CHANNEL.md")
 
 braccio_add_test(gateway_backends_test
   SOURCES mega_backend_test.cpp

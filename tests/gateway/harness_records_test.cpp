@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "braccio/common/build_paths.hpp"
 #include "braccio/harness/records.hpp"
 
 namespace braccio::gateway {
@@ -25,8 +26,10 @@ struct DocRow {
 
 // Every table under a "| bytes | type | field |" header, in the document's order.
 std::vector<std::vector<DocRow>> document_tables() {
-  std::ifstream in(BRACCIO_HARNESS_CHANNEL_MD);
-  EXPECT_TRUE(in) << BRACCIO_HARNESS_CHANNEL_MD;
+  const std::filesystem::path document =
+      braccio::build_paths::source_dir() / "firmware/sim/HARNESS_CHANNEL.md";
+  std::ifstream in(document);
+  EXPECT_TRUE(in) << document;
   const std::regex row(R"(^\| ([^|]*?) \| ([^|]*?) \| (.*) \|$)");
   std::vector<std::vector<DocRow>> tables;
   bool in_table = false;

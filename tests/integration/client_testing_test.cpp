@@ -4,6 +4,7 @@
 // client's example (gateway/client/examples), run in CTest on the twin and the emulator.
 
 #include "braccio/client/testing.hpp"
+#include "braccio/common/build_paths.hpp"
 
 #include <gtest/gtest.h>
 #include <stdlib.h>
@@ -21,7 +22,7 @@ using braccio::testing::Gateway;
 Gateway::Options on(const std::string& config) {
   Gateway::Options o;
   o.config = config;
-  o.executable = BRACCIO_GATEWAY_EXE;
+  o.executable = braccio::build_paths::gateway().string();
   return o;
 }
 

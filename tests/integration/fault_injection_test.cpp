@@ -23,6 +23,7 @@
 #include <thread>
 
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "gateway_process.hpp"
 #include "test_support.hpp"
 
@@ -32,7 +33,7 @@ using namespace std::chrono_literals;
 
 namespace {
 
-const std::string kAssets = BRACCIO_ASSETS_DIR;
+const std::string kAssets = build_paths::assets().string();
 
 std::string twin_config() {
   return "arm: {urdf: " + kAssets + "/braccio.urdf}\n" +
@@ -71,7 +72,7 @@ class FaultGateway : public ::testing::Test {
     config_ = std::filesystem::temp_directory_path() /
               ("braccio-faults-" + std::to_string(getpid()) + "-" + info->name() + ".yaml");
     std::ofstream(config_) << yaml;
-    gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config_.string());
+    gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), config_.string());
   }
   void TearDown() override {
     gateway_.reset();  // stopped with SIGTERM; GatewayProcess fails the test unless it exits 0

@@ -29,6 +29,7 @@
 #include <thread>
 
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/planning/spline.hpp"
 #include "gateway_process.hpp"
 #include "test_support.hpp"
@@ -39,13 +40,17 @@ using namespace std::chrono_literals;
 
 namespace {
 
+/// The configs the suite runs on: BRACCIO_INTEGRATION_CONFIGS if set, else those this build can
+/// run (BRACCIO_TEST_CONFIGS, from CMake); each a path, or the name of a shipped config.
 std::vector<std::string> configs() {
   const char* env = std::getenv("BRACCIO_INTEGRATION_CONFIGS");
-  std::string list = env && *env ? env : BRACCIO_TEST_CONFIG;
+  std::string list = env && *env ? env : BRACCIO_TEST_CONFIGS;
   std::vector<std::string> out;
   std::stringstream ss(list);
   for (std::string item; std::getline(ss, item, ':');) {
-    if (!item.empty()) out.push_back(item);
+    if (item.empty()) continue;
+    const bool a_path = item.find('/') != std::string::npos || item.ends_with(".yaml");
+    out.push_back(a_path ? item : (build_paths::config_dir() / (item + ".yaml")).string());
   }
   return out;
 }
@@ -86,10 +91,8 @@ bool eventually(const std::function<bool()>& done, Duration timeout = std::chron
   return true;
 }
 
-/// The directory of the project's assets (the suite's config is assets/config/...).
-std::filesystem::path assets_dir() {
-  return std::filesystem::absolute(BRACCIO_TEST_CONFIG).parent_path().parent_path();
-}
+/// The directory of the project's assets.
+const std::filesystem::path& assets_dir() { return build_paths::assets(); }
 
 bool is_twin(const std::string& config) {
   const YAML::Node root = YAML::LoadFile(config);
@@ -121,7 +124,7 @@ std::string edited_config(const std::string& path, const std::string& tag,
 class Gateway : public ::testing::TestWithParam<std::string> {
  protected:
   void SetUp() override {
-    gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, GetParam());
+    gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), GetParam());
   }
   void TearDown() override {
     gateway_.reset();  // stopped with SIGTERM; GatewayProcess fails the test unless it exits 0
@@ -521,7 +524,7 @@ TEST_P(Gateway, AFullQueueRefusesTheNextJobAsQueueFullUntilOneIsCancelled) {
   // the Mega, a dry run of 60 s of motion each) takes far less than 30 s in a sanitizer build too.
   std::vector<std::string> extra{"--set", "limits.max_queue_depth=4"};
   if (is_twin(GetParam())) extra.insert(extra.end(), {"--set", "backend.twin.pacing=realtime"});
-  gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, GetParam(), extra);
+  gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), GetParam(), extra);
   auto c = connect("filler");
   const std::uint32_t depth = c->welcome().limits().max_queue_depth();
   ASSERT_GE(depth, 1u);
@@ -562,7 +565,7 @@ TEST_P(Gateway, AFullQueueRefusesTheNextJobAsQueueFullUntilOneIsCancelled) {
 TEST_P(Gateway, AHelloWithoutTheConfiguredTokenIsRefusedAsUnauthenticated) {
   const std::string config = edited_config(
       GetParam(), "token", [](YAML::Node& root) { root["auth"]["token"] = "s3cret"; });
-  gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
+  gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), config);
   std::filesystem::remove(config);
   Client::Options o;
   o.port = gateway_->port();
@@ -943,7 +946,7 @@ TEST_P(Gateway, AfterSigtermEndsTheJobTheCommandedPoseNoLongerChanges) {
 // start, the settle on arrival and a loaded machine's scheduling).
 TEST_P(Gateway, OnTheRealtimeConfigAJobTakesItsPlannedDurationInWallTime) {
   if (is_twin(GetParam())) {
-    gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE,
+    gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(),
                                                 (assets_dir() / "config/twin.yaml").string());
   }  // any other backend is a real arm: wall time is its nature
   // When each job event arrives (the reader thread calls back as it reads).
@@ -1006,7 +1009,7 @@ TEST_P(Gateway, APickOfABallTheGripperCannotHoldFailsSayingWhereItWasLost) {
     else
       root["backend"]["twin"]["scene"] = scene;
   });
-  gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
+  gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), config);
   std::filesystem::remove(config);
   auto c = connect("slippery");
   ASSERT_TRUE(c->welcome().capabilities().grasp_state());
@@ -1070,7 +1073,7 @@ std::string config_with_small_event_bound(const std::string& path) {
 
 TEST_P(Gateway, ASubscriberThatStopsReadingIsDisconnectedAsASlowConsumerAndNobodyElseNotices) {
   const std::string config = config_with_small_event_bound(GetParam());
-  gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
+  gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), config);
   std::filesystem::remove(config);
 
   // The stalled client: a tiny receive buffer (no autotuning), subscribed, then it asks for
@@ -1197,7 +1200,7 @@ TEST_P(Gateway, WelcomeTellsThePacingFactorAndTheScenesObjectsWithTheirPickHeigh
     const std::string config = edited_config(GetParam(), "pacing", [&](YAML::Node& root) {
       root["backend"]["twin"]["pacing"] = pacing;
     });
-    gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
+    gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), config);
     std::filesystem::remove(config);
     auto c = connect("welcome");
     EXPECT_DOUBLE_EQ(c->welcome().pacing_factor(), factor) << "pacing " << pacing;
@@ -1265,7 +1268,7 @@ TEST_P(Gateway, AHalfSentFrameIsTimedOutAfterTheFrameTimeoutAndOnlyThatSessionEn
   const std::string config = edited_config(GetParam(), "frame-timeout", [](YAML::Node& root) {
     root["limits"]["frame_timeout_s"] = 0.5;
   });
-  gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config);
+  gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), config);
   std::filesystem::remove(config);
   auto bystander = connect("bystander");
   RawConnection raw(gateway_->port());

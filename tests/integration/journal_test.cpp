@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "gateway_process.hpp"
 #include "test_support.hpp"
 
@@ -52,7 +53,7 @@ class TempDir {
 /// running long enough to be killed in the middle.
 std::string write_config(const std::filesystem::path& dir, const std::string& pacing,
                          bool journal = true, const std::string& journal_keys = "") {
-  const std::string assets = BRACCIO_ASSETS_DIR;
+  const std::string assets = build_paths::assets().string();
   const auto file = dir / (pacing + (journal ? "-journal" : "") + ".yaml");
   std::ofstream out(file);
   out << "log: {level: info}\n"
@@ -92,7 +93,7 @@ TEST(Journal, AKillDashNineMidJobLeavesItInterruptedAfterTheRestartAndTheArmStil
   std::uint64_t running_id = 0, queued_id = 0;
   const v1::JobSpec spec = ball_to(-130, 130);
   {
-    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+    GatewayProcess gateway(build_paths::gateway(), config);
     auto c = connect(gateway.port());
     const v1::SubmitJobReply first = submit_with_key(*c, spec, "kill-test-first");
     ASSERT_EQ(first.state(), v1::JOB_STATE_QUEUED) << first.error().message();
@@ -116,7 +117,7 @@ TEST(Journal, AKillDashNineMidJobLeavesItInterruptedAfterTheRestartAndTheArmStil
   }
   ASSERT_TRUE(std::filesystem::exists(dir.path() / "state" / "journal.sqlite3"));
 
-  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+  GatewayProcess gateway(build_paths::gateway(), config);
   auto c = connect(gateway.port());
   c->subscribe(50);
   const v1::Job interrupted = c->get_job(running_id);
@@ -211,7 +212,7 @@ TEST(Journal, ListJobsPagesTheHistoryAfterARestartByStateAndTime) {
   double between_s = 0;  // a wall-clock time after the third job's submission, before the fourth's
   std::uint64_t cancelled_id = 0;
   {
-    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+    GatewayProcess gateway(build_paths::gateway(), config);
     auto c = connect(gateway.port());
     for (int k = 0; k < 6; ++k) {
       const v1::SubmitJobReply r = c->submit(gripper(k % 2 == 0 ? 20.0 : 40.0));
@@ -238,7 +239,7 @@ TEST(Journal, ListJobsPagesTheHistoryAfterARestartByStateAndTime) {
   }
 
   // Another gateway process on the same journal: the history is read from the file.
-  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+  GatewayProcess gateway(build_paths::gateway(), config);
   auto c = connect(gateway.port());
   std::vector<std::uint64_t> seen;
   std::uint64_t before = 0;
@@ -280,8 +281,8 @@ TEST(Journal, ListJobsPagesTheHistoryAfterARestartByStateAndTime) {
 
 /// `braccio replay` with these arguments; its output and exit status.
 std::pair<int, std::string> replay(std::uint16_t port, const std::string& args) {
-  const std::string command = std::string(BRACCIO_CLI_EXE) + " --port " + std::to_string(port) +
-                              " replay " + args + " 2>&1";
+  const std::string command =
+      build_paths::cli().string() + " --port " + std::to_string(port) + " replay " + args + " 2>&1";
   FILE* p = popen(command.c_str(), "r");
   if (!p) return {-1, "popen failed"};
   std::string out;
@@ -296,7 +297,7 @@ TEST(Journal, ReplayOfRecordedJobsOnAFreshTwinComparesTheirOutcomes) {
   const std::string journal = (dir.path() / "state" / "journal.sqlite3").string();
   std::uint64_t there = 0, back = 0;
   {
-    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, write_config(dir.path(), "max"));
+    GatewayProcess gateway(build_paths::gateway(), write_config(dir.path(), "max"));
     auto c = connect(gateway.port());
     // The ball over, then back from there: the second depends on the first.
     const v1::SubmitJobReply a = c->submit(ball_to(-130, 130));
@@ -312,7 +313,7 @@ TEST(Journal, ReplayOfRecordedJobsOnAFreshTwinComparesTheirOutcomes) {
   const std::string plain = write_config(dir.path(), "max", false);
   {
     // Both, in order, on a fresh twin: as recorded.
-    GatewayProcess twin(BRACCIO_GATEWAY_EXE, plain);
+    GatewayProcess twin(build_paths::gateway(), plain);
     const auto [status, out] = replay(twin.port(), journal + " --since 1");
     EXPECT_EQ(status, 0) << out;
     EXPECT_NE(out.find("2 job(s) replayed: 2 as recorded, 0 differ"), std::string::npos) << out;
@@ -320,7 +321,7 @@ TEST(Journal, ReplayOfRecordedJobsOnAFreshTwinComparesTheirOutcomes) {
   }
   {
     // The second alone: the ball is not where it expects it, and replay says so.
-    GatewayProcess twin(BRACCIO_GATEWAY_EXE, plain);
+    GatewayProcess twin(build_paths::gateway(), plain);
     const auto [status, out] = replay(twin.port(), journal + " --job " + std::to_string(back));
     EXPECT_EQ(status, 2) << out;
     EXPECT_NE(out.find("differs: state SUCCEEDED -> FAILED; error ERROR_CODE_UNSPECIFIED -> "
@@ -329,7 +330,7 @@ TEST(Journal, ReplayOfRecordedJobsOnAFreshTwinComparesTheirOutcomes) {
         << out;
   }
   {
-    GatewayProcess twin(BRACCIO_GATEWAY_EXE, plain);
+    GatewayProcess twin(build_paths::gateway(), plain);
     const auto [status, out] = replay(twin.port(), journal + " --job 999");
     EXPECT_EQ(status, 1) << out;
     EXPECT_NE(out.find("job 999 is not in " + journal), std::string::npos) << out;
@@ -398,7 +399,7 @@ TEST(Journal, OnAFullTmpfsTheJobEndsForItsClientJobsComeBackAndARestartAgrees) {
   std::uint64_t id = 0;
   v1::Job seen;
   {
-    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+    GatewayProcess gateway(build_paths::gateway(), config);
     auto c = connect(gateway.port());
     const v1::JournalHealth& hello = c->welcome().journal();
     EXPECT_TRUE(hello.enabled());
@@ -451,7 +452,7 @@ TEST(Journal, OnAFullTmpfsTheJobEndsForItsClientJobsComeBackAndARestartAgrees) {
     const v1::SubmitJobReply full = c->submit(home);
     EXPECT_EQ(full.error().code(), v1::JOURNAL_FAULT);
     EXPECT_TRUE(has(full.error().message(), "tries it every 1 s")) << full.error().message();
-    const auto [status, info] = run_command(std::string(BRACCIO_CLI_EXE) + " --port " +
+    const auto [status, info] = run_command(build_paths::cli().string() + " --port " +
                                             std::to_string(gateway.port()) + " info");
     EXPECT_EQ(status, 0) << info;
     EXPECT_TRUE(has(info, "journal: REFUSING JOBS")) << info;
@@ -480,7 +481,7 @@ TEST(Journal, OnAFullTmpfsTheJobEndsForItsClientJobsComeBackAndARestartAgrees) {
     EXPECT_EQ(gateway.stop(SIGTERM), 0);
   }
   // After a restart, the journal and what the client saw agree.
-  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+  GatewayProcess gateway(build_paths::gateway(), config);
   auto c = connect(gateway.port());
   const v1::Job after = c->get_job(id);
   EXPECT_EQ(after.state(), seen.state());
@@ -492,7 +493,7 @@ TEST(Journal, ADamagedJournalStopsTheStartSayingWhatToDoAndCheckJournalReadsIt) 
   TempDir dir;
   const std::string config = write_config(dir.path(), "max");
   {
-    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config);
+    GatewayProcess gateway(build_paths::gateway(), config);
     auto c = connect(gateway.port());
     v1::JobSpec home;
     home.mutable_home();
@@ -500,7 +501,7 @@ TEST(Journal, ADamagedJournalStopsTheStartSayingWhatToDoAndCheckJournalReadsIt) 
     EXPECT_EQ(gateway.stop(SIGTERM), 0);
   }
   const std::string file = (dir.path() / "state" / "journal.sqlite3").string();
-  const std::string gateway = BRACCIO_GATEWAY_EXE;
+  const std::string gateway = build_paths::gateway().string();
   const auto [ok_status, ok] = run_command(gateway + " --check-journal " + file);
   EXPECT_EQ(ok_status, 0) << ok;
   EXPECT_TRUE(has(ok, "readable, schema 1, 1 job(s)")) << ok;

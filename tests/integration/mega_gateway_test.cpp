@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "braccio/client/client.hpp"
+#include "braccio/common/build_paths.hpp"
 #include "braccio/jobs/job_spec_mapping.hpp"
 #include "braccio/model/servo_calibration.hpp"
 #include "braccio/planning/planner.hpp"
@@ -65,7 +66,7 @@ class MegaConfig {
       : path_((std::filesystem::temp_directory_path() /
                ("braccio-mega-" + tag + "-" + std::to_string(getpid()) + ".yaml"))
                   .string()) {
-    std::ofstream(path_) << "arm: {urdf: " << BRACCIO_ASSETS_DIR << "/braccio.urdf}\n"
+    std::ofstream(path_) << "arm: {urdf: " << build_paths::assets().string() << "/braccio.urdf}\n"
                          << "log: {level: warn}\n"
                          << "backend: {kind: mega, mega: {" << mega << "}}\n";
     // A device is a real arm to the gateway, which then starts open only when told so: here
@@ -88,13 +89,14 @@ class MegaConfig {
 // A gateway started on a MegaConfig (its file gone once the gateway has read it).
 GatewayProcess mega_gateway(const std::string& tag, const std::string& mega) {
   const MegaConfig config(tag, mega);
-  return GatewayProcess(BRACCIO_GATEWAY_EXE, config.path());
+  return GatewayProcess(build_paths::gateway(), config.path());
 }
 
 class MegaGateway : public ::testing::Test {
  protected:
   void SetUp() override {
-    gateway_ = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, BRACCIO_MEGA_SIM_CONFIG);
+    gateway_ = std::make_unique<GatewayProcess>(
+        build_paths::gateway(), (build_paths::config_dir() / "mega-sim.yaml").string());
   }
   void TearDown() override {
     gateway_.reset();  // stopped with SIGTERM; GatewayProcess fails the test unless it exits 0
@@ -399,8 +401,8 @@ TEST(MegaGatewayWithoutPreflight, APickOfTheBall30MillimetresTooHighIsAccepted) 
 }
 
 TEST(MegaGatewayPreflight, TheTwinHasNoPreflightItIsTheTwin) {
-  GatewayProcess gateway(BRACCIO_GATEWAY_EXE,
-                         std::string(BRACCIO_ASSETS_DIR) + "/config/twin-max.yaml");
+  GatewayProcess gateway(build_paths::gateway(),
+                         (build_paths::config_dir() / "twin-max.yaml").string());
   auto c = Client::connect("127.0.0.1", gateway.port(), "twin");
   EXPECT_EQ(c->welcome().backend(), v1::BACKEND_KIND_TWIN);
   EXPECT_FALSE(c->welcome().capabilities().preflight());
@@ -487,7 +489,7 @@ TEST(MegaGatewayWithoutShadow, NoObjectsAreReportedOrPredicted) {
 // between the gateways that open its pty, as a board without reset-on-open does.
 class StandaloneEmulator {
  public:
-  StandaloneEmulator() : process_({BRACCIO_MEGA_SIM_EXE, "--pacing", "realtime"}) {
+  StandaloneEmulator() : process_({build_paths::mega_sim().string(), "--pacing", "realtime"}) {
     const std::optional<std::string> line = process_.read_line(scaled(10s));
     if (line && line->rfind("pty ", 0) == 0) pty_ = line->substr(4);
   }
@@ -516,7 +518,7 @@ TEST(MegaGatewayOnABoardWithoutReset, ASecondGatewayPicksUpTheFirmwaresSequence)
       {60, 110, 70, 100, 120, 30}, {120, 80, 100, 80, 60, 60}, {90, 100, 80, 90, 90, 73}};
   std::array<double, 6> left_at{90, 90, 90, 90, 90, 73};  // the firmware's boot pose
   for (std::size_t g = 0; g < targets.size(); ++g) {
-    GatewayProcess gateway(BRACCIO_GATEWAY_EXE, config.path());
+    GatewayProcess gateway(build_paths::gateway(), config.path());
     auto c = Client::connect("127.0.0.1", gateway.port(), "gateway " + std::to_string(g));
     c->subscribe(50);
     auto t = c->next_telemetry(2s);
@@ -545,8 +547,8 @@ TEST(MegaGatewayOnABoardWithoutReset, ASecondGatewayPicksUpTheFirmwaresSequence)
 // its channel, value and limit; the arm holds where it was last played; the link's health
 // counts the refusal, and the next job, within both limits, runs from the pose held.
 TEST(MegaGatewayOnANarrowerFirmware, ARefusedSetpointFailsTheJobAndTheArmHolds) {
-  GatewayProcess gateway =
-      mega_gateway("narrow", std::string("emulator: {elf: ") + BRACCIO_FW_TEST_M1_120_ELF + "}");
+  GatewayProcess gateway = mega_gateway(
+      "narrow", "emulator: {elf: " + build_paths::firmware_elf_m1_120().string() + "}");
   auto c = Client::connect("127.0.0.1", gateway.port(), "narrow");
   c->subscribe(50);
   auto t = c->next_telemetry(2s);
@@ -697,7 +699,8 @@ TEST(MegaGatewayPulses, TheRecordedPulsesAreThePlannedSetpointsFrameByFrame) {
   const gateway::Config config = gateway::load_config(config_file.path());
   const model::ArmModel arm = model::ArmModel::load(config.arm.urdf);
 
-  auto gateway_process = std::make_unique<GatewayProcess>(BRACCIO_GATEWAY_EXE, config_file.path());
+  auto gateway_process =
+      std::make_unique<GatewayProcess>(build_paths::gateway(), config_file.path());
   auto c = Client::connect("127.0.0.1", gateway_process->port(), "pulses");
   const gateway::Planner planner(
       arm, gateway::planner_options(config.limits, c->welcome().limits().servo_frame_s()));

@@ -16,6 +16,7 @@
 #include <thread>
 #include <vector>
 
+#include "braccio/common/build_paths.hpp"
 #include "gateway_process.hpp"
 #include "test_support.hpp"
 
@@ -74,7 +75,7 @@ class Hoarder {
 };
 
 std::string write_config(const std::filesystem::path& dir) {
-  const std::string assets = BRACCIO_ASSETS_DIR;
+  const std::string assets = build_paths::assets().string();
   const auto file = dir / "memory-bound.yaml";
   std::ofstream(file) << "log: {level: error}\n"
                       << "arm: {urdf: " << assets << "/braccio.urdf}\n"
@@ -88,7 +89,7 @@ TEST(MemoryBound, HoardingClientsAreShedAtTheGatewayWideBoundAndAReaderIsServedT
   const auto dir =
       std::filesystem::temp_directory_path() / ("braccio-memory-bound-" + std::to_string(getpid()));
   std::filesystem::create_directories(dir);
-  GatewayProcess gateway(BRACCIO_GATEWAY_EXE, write_config(dir));
+  GatewayProcess gateway(build_paths::gateway(), write_config(dir));
   RawConnection reader(gateway.port());
   reader.hello("reader");
   const std::optional<v1::ServerMessage> welcome = reader.receive();
