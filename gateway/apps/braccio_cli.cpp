@@ -390,6 +390,7 @@ int main(int argc, char** argv) {
       const auto t = c->next_telemetry(1s);
       if (t && t->health().has_link())
         std::printf("%s\n", link_summary(t->health().link()).c_str());
+      if (t && !t->health().ok()) std::printf("  %s\n", t->health().fault().c_str());
       // The telemetry's is newer than the Welcome's.
       std::printf("%s\n", journal_summary(t ? t->journal() : w.journal()).c_str());
       return 0;

@@ -10,6 +10,8 @@ braccio_room(backends
     src/mega/mega_link.cpp
     src/mega/mega_link_running.cpp
     src/mega/serial_transport.cpp
+    src/mega/device_open_diagnosis.cpp
+    src/mega/system_device_facts.cpp
     src/mega/setpoint_streamer.cpp
     src/mega/link_report.cpp
     src/mega/cell_twin.cpp

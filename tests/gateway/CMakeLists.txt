@@ -17,7 +17,7 @@ braccio_add_test(gateway_harness_test
   LIBS braccio::harness_records)
 
 braccio_add_test(gateway_backends_test
-  SOURCES mega_backend_test.cpp
+  SOURCES mega_backend_test.cpp device_open_diagnosis_test.cpp
   LIBS braccio::backends)
 
 braccio_add_test(gateway_jobs_test

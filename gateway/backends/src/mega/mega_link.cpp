@@ -3,6 +3,8 @@
 #include <spdlog/spdlog.h>
 
 #include <boost/asio/post.hpp>
+#include <cmath>
+#include <optional>
 
 #include "braccio/backends/mega/emulator_process.hpp"
 #include "braccio/backends/mega/harness_channel.hpp"
@@ -16,7 +18,7 @@ constexpr double kTickS = 0.005;      // the state machine's period
 constexpr double kBannerWaitS = 2.0;  // a Mega's bootloader, then the banner
 constexpr double kIdentifyTimeoutS = 1.0;
 constexpr double kLinkLostS = 0.5;      // no answer this long: the link is lost
-constexpr double kRetryS = 1.0;         // between attempts to open the device
+constexpr double kRetryS = 1.0;         // between attempts to start the emulator
 constexpr double kRefusedRetryS = 5.0;  // a mismatched firmware may be reflashed
 
 }  // namespace
@@ -157,15 +159,13 @@ void MegaLink::open_link(double now) {
   } catch (const std::exception& e) {
     close_port();
     emulator_.reset();
-    const std::string what =
-        device_.empty() ? std::string(e.what()) : "cannot open " + device_name() + ": " + e.what();
-    if (what != fault_) spdlog::error("mega: {}; trying again every {:.0f} s", what, kRetryS);
-    fault_ = what + "; trying again every 1 s";
-    phase_ = Phase::kClosed;
-    retry_at_ = now + kRetryS;
-    emit(now, last_commanded());  // latest() says why once start() returns
-    report_first_outcome();
+    open_failed(now, e);
     return;
+  }
+  if (const std::optional<OpenRetryPacer::Recovery> recovery = open_pacer_.opened(now)) {
+    // At warn, as the failures were: a config at log level warn sees them end.
+    spdlog::warn("mega: {} opened after {} failed attempts over {:.0f} s (the last: {})",
+                 device_name(), recovery->attempts, recovery->failing_for_s, recovery->last_reason);
   }
   spdlog::info("mega: {} open at {} baud 8N1; waiting for the banner", device_name(),
                SerialTransport::kBaud);
@@ -179,6 +179,40 @@ void MegaLink::open_link(double now) {
   fault_ = "connecting to " + device_name() + ": waiting for the firmware";
   clock_known_ = false;
   streamer_.restart();
+}
+
+void MegaLink::open_failed(double now, const std::exception& e) {
+  OpenDiagnosis diagnosis;
+  if (config_.emulator) {  // the emulator's own errors say what they are
+    diagnosis.reason =
+        device_.empty() ? std::string(e.what()) : "cannot open " + device_name() + ": " + e.what();
+    diagnosis.explanation = diagnosis.reason;
+  } else {
+    const auto* open_error = dynamic_cast<const DeviceOpenError*>(&e);
+    diagnosis = diagnose_open_failure(device_, open_error ? open_error->error : 0, e.what(),
+                                      "backend.mega.device", system_device_facts());
+  }
+  const OpenRetryPacer::Step step = open_pacer_.failed(diagnosis.reason, now);
+  const double retry_in_s = config_.emulator ? kRetryS : step.retry_in_s;
+  if (step.log == OpenRetryPacer::Log::kFull) {
+    using P = OpenRetryPacer;
+    const std::string pace =
+        config_.emulator
+            ? fmt::format("Trying again every {:.0f} s.", kRetryS)
+            : fmt::format(
+                  "Trying again in {:.0f} s, then after {:.0f} and {:.0f} s and every {:.0f} s; "
+                  "a short line every {:.0f} s while the reason stays.",
+                  P::kDelaysS[0], P::kDelaysS[1], P::kDelaysS[2], P::kDelaysS[3], P::kStillEveryS);
+    spdlog::error("mega: {}\n  {}", diagnosis.explanation, pace);
+  } else if (step.log == OpenRetryPacer::Log::kStill) {
+    spdlog::warn("mega: still {}: {} attempts over {:.0f} s; trying again every {:.0f} s",
+                 diagnosis.reason, step.attempts, step.failing_for_s, retry_in_s);
+  }
+  fault_ = diagnosis.reason + "; trying again in " + std::to_string(std::lround(retry_in_s)) + " s";
+  phase_ = Phase::kClosed;
+  retry_at_ = now + retry_in_s;
+  emit(now, last_commanded());  // latest() says why once start() returns
+  report_first_outcome();
 }
 
 void MegaLink::send_identify(double now) {

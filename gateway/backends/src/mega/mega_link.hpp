@@ -12,11 +12,13 @@
 #include <chrono>
 #include <condition_variable>
 #include <deque>
+#include <exception>
 #include <memory>
 #include <mutex>
 #include <string>
 
 #include "braccio/backends/backend.hpp"
+#include "braccio/backends/mega/device_open_diagnosis.hpp"
 #include "braccio/backends/mega/firmware_identity.hpp"
 #include "braccio/backends/mega/mega_config.hpp"
 #include "braccio/backends/mega/setpoint_streamer.hpp"
@@ -68,6 +70,8 @@ class MegaLink {
 
   void on_tick();
   void open_link(double now);
+  /// The open (or the emulator's start) threw `e`: says why, at the pace of open_pacer_.
+  void open_failed(double now, const std::exception& e);
   void send_identify(double now);
   void on_identity(const fw::Message& m, double now);
   void lose(double now, const std::string& why);
@@ -101,6 +105,7 @@ class MegaLink {
   std::string firmware_hold_;  // a hold the firmware took by itself, reported once
   FirmwareIdentity identity_;
   double retry_at_ = 0.0;
+  OpenRetryPacer open_pacer_;
   double opened_at_ = 0.0;
   double identify_sent_at_ = 0.0;
   double last_rx_at_ = 0.0;

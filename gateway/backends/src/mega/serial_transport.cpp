@@ -2,6 +2,7 @@
 
 #include <boost/asio/read.hpp>
 #include <boost/asio/write.hpp>
+#include <boost/system/system_error.hpp>
 #include <stdexcept>
 
 #include <termios.h>
@@ -18,7 +19,13 @@ SerialTransport::SerialTransport(asio::io_context& io, OnBytes on_bytes, OnError
 void SerialTransport::open(const std::string& device, bool discard_earlier_input) {
   ++generation_;
   try {
-    port_.open(device);
+    try {
+      port_.open(device);
+    } catch (const boost::system::system_error& e) {
+      const bool has_errno = e.code().category() == boost::system::system_category() ||
+                             e.code().category() == boost::system::generic_category();
+      throw DeviceOpenError(has_errno ? e.code().value() : 0, e.code().message());
+    }
     using base = asio::serial_port_base;
     port_.set_option(base::character_size(8));
     port_.set_option(base::parity(base::parity::none));

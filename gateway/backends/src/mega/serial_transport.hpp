@@ -10,10 +10,18 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 namespace braccio::gateway {
+
+/// The device could not be opened at all (before any setting): `error` is the open's errno.
+struct DeviceOpenError : std::runtime_error {
+  DeviceOpenError(int error_number, const std::string& what)
+      : std::runtime_error(what), error(error_number) {}
+  int error;
+};
 
 class SerialTransport {
  public:
@@ -26,8 +34,8 @@ class SerialTransport {
   SerialTransport(boost::asio::io_context& io, OnBytes on_bytes, OnError on_error);
 
   /// Opens `device` and starts reading; with `discard_earlier_input`, what the device received
-  /// before the open is dropped (a board's bytes for an earlier host). Throws std::exception
-  /// saying why it cannot.
+  /// before the open is dropped (a board's bytes for an earlier host). Throws DeviceOpenError
+  /// when the device cannot be opened, std::exception when it cannot be set up.
   void open(const std::string& device, bool discard_earlier_input);
   void close();
   bool is_open() const { return port_.is_open(); }
