@@ -55,6 +55,8 @@ add_subdirectory(firmware)
 # braccio::build_paths: where this build keeps its files and programs (after firmware/, whose
 # ELF it names).
 include(BraccioBuildPaths)
+# braccio::version: the version and commit every binary reports.
+include(BraccioVersion)
 if(BRACCIO_BUILD_TESTS)
   add_subdirectory(tests)
 endif()

@@ -33,12 +33,12 @@ add_subdirectory(client)
 add_executable(braccio-gateway apps/gateway_main.cpp)
 # spdlog::spdlog for its compiled-library mode: without it this file would instantiate the
 # header-only registry, a second default logger beside the library's (seen with clang).
-target_link_libraries(braccio-gateway PRIVATE braccio::server braccio::backends CLI11::CLI11
+target_link_libraries(braccio-gateway PRIVATE braccio::server braccio::backends braccio::version CLI11::CLI11
                                               spdlog::spdlog)
 braccio_warnings(braccio-gateway)
 
 add_executable(braccio apps/braccio_cli.cpp apps/journal_replay.cpp)
-target_link_libraries(braccio PRIVATE braccio::client braccio::journal CLI11::CLI11)
+target_link_libraries(braccio PRIVATE braccio::client braccio::journal braccio::version CLI11::CLI11)
 braccio_warnings(braccio)
 
 if(BRACCIO_BUILD_BENCHMARKS)

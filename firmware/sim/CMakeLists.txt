@@ -20,7 +20,7 @@ braccio_warnings(braccio_mega_sim_physics)
 
 find_package(CLI11 REQUIRED)
 add_executable(braccio-mega-sim main.cpp)
-target_link_libraries(braccio-mega-sim PRIVATE braccio::build_paths braccio::mega_sim braccio::mega_sim_physics
+target_link_libraries(braccio-mega-sim PRIVATE braccio::build_paths braccio::version braccio::mega_sim braccio::mega_sim_physics
   CLI11::CLI11)
 add_dependencies(braccio-mega-sim braccio_firmware_avr)
 braccio_warnings(braccio-mega-sim)

@@ -41,6 +41,7 @@
 #include <thread>
 
 #include "braccio/common/build_paths.hpp"
+#include "braccio/common/version.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/sim/scene.hpp"
 #include "harness_channel_server.hpp"
@@ -110,6 +111,7 @@ void write_pulses(std::ofstream& csv, MegaSim& sim) {
 
 int main(int argc, char** argv) {
   CLI::App app{"The Braccio firmware in simavr, its serial port on a pseudo-terminal"};
+  app.set_version_flag("--version", braccio::version::line("braccio-mega-sim"));
   MegaSim::Options options;
   options.elf = braccio::build_paths::firmware_elf().string();
   std::string pacing = "realtime", link, record;

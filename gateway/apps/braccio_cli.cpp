@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "braccio/client/client.hpp"
+#include "braccio/common/version.hpp"
 #include "journal_replay.hpp"
 
 using namespace braccio;
@@ -218,6 +219,7 @@ v1::JobSpec trajectory_from_csv(const std::string& path, double speed, double ma
 
 int main(int argc, char** argv) {
   CLI::App app{"braccio: drive the Braccio (or its twin) through braccio-gateway"};
+  app.set_version_flag("--version", braccio::version::line("braccio"));
   app.require_subcommand(1);
   Client::Options options;
   options.client_name = "braccio-cli";

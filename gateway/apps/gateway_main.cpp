@@ -35,6 +35,7 @@
 
 #include "braccio/api/protocol.hpp"
 #include "braccio/backends/backend_factory.hpp"
+#include "braccio/common/version.hpp"
 #include "braccio/jobs/sqlite_job_store.hpp"
 #include "braccio/model/arm_model.hpp"
 #include "braccio/server/auth.hpp"
@@ -86,6 +87,7 @@ std::string describe_config(const std::filesystem::path& path, const gateway::Co
 
 int main(int argc, char** argv) {
   CLI::App app{"braccio-gateway: one protobuf-over-TCP API for the Braccio and its twin"};
+  app.set_version_flag("--version", braccio::version::line("braccio-gateway"));
   std::string config_path;
   int port = -1;
   std::string log_level;
@@ -212,7 +214,7 @@ int main(int argc, char** argv) {
                                         : "SIGTERM received");
     });
     server.start();
-    spdlog::info("{} on {} ({}), listening on {}:{}", gateway::kServerVersion,
+    spdlog::info("{} on {} ({}), listening on {}:{}", braccio::version::line("braccio-gateway"),
                  backend->description(), config_path, config.listen_address, server.port());
     std::printf("listening on %s:%u\n", config.listen_address.c_str(),
                 static_cast<unsigned>(server.port()));

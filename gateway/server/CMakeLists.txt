@@ -19,4 +19,4 @@ braccio_room(server
     src/server.cpp
   PUBLIC braccio::jobs braccio::api braccio::backends Boost::headers Threads::Threads
          OpenSSL::SSL OpenSSL::Crypto
-  PRIVATE braccio::build_paths spdlog::spdlog)
+  PRIVATE braccio::build_paths braccio::version spdlog::spdlog)

@@ -101,3 +101,7 @@ braccio_gateway_process_test(memory_bound_test SLOW)
 
 # The users' GoogleTest helper (braccio/client/testing.hpp) where it refuses or isolates.
 braccio_gateway_process_test(client_testing_test LIBS braccio::client)
+
+# Every binary's --version, and the Welcome's server_version, against braccio::version.
+braccio_gateway_process_test(version_test
+  LIBS ${BRACCIO_INTEGRATION_LIBS} braccio::version DEPENDS braccio)

@@ -281,15 +281,8 @@ TEST(Journal, ListJobsPagesTheHistoryAfterARestartByStateAndTime) {
 
 /// `braccio replay` with these arguments; its output and exit status.
 std::pair<int, std::string> replay(std::uint16_t port, const std::string& args) {
-  const std::string command =
-      build_paths::cli().string() + " --port " + std::to_string(port) + " replay " + args + " 2>&1";
-  FILE* p = popen(command.c_str(), "r");
-  if (!p) return {-1, "popen failed"};
-  std::string out;
-  char buf[4096];
-  while (std::size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
-  const int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+  return run_command(build_paths::cli().string() + " --port " + std::to_string(port) + " replay " +
+                     args);
 }
 
 TEST(Journal, ReplayOfRecordedJobsOnAFreshTwinComparesTheirOutcomes) {
@@ -371,17 +364,6 @@ class SmallTmpfs {
   bool mounted_ = false;
   std::string why_;
 };
-
-/// The command's output (stdout and stderr) and exit status.
-std::pair<int, std::string> run_command(const std::string& command) {
-  FILE* p = popen((command + " 2>&1").c_str(), "r");
-  if (!p) return {-1, "popen failed"};
-  std::string out;
-  char buf[4096];
-  while (std::size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
-  const int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
 
 bool has(const std::string& text, const std::string& part) {
   return text.find(part) != std::string::npos;

@@ -8,7 +8,9 @@
 #include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <poll.h>
+#include <stdio.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <array>
@@ -195,6 +197,17 @@ inline v1::JobSpec gripper(double opening_mm, double speed_fraction = 0.0) {
   s.mutable_gripper()->set_opening_mm(opening_mm);
   s.mutable_gripper()->set_speed_fraction(speed_fraction);
   return s;
+}
+
+/// A shell command's output (stdout and stderr) and exit status (-1 if it did not exit).
+inline std::pair<int, std::string> run_command(const std::string& command) {
+  FILE* p = popen((command + " 2>&1").c_str(), "r");
+  if (!p) return {-1, "popen failed"};
+  std::string out;
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+  const int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
 }
 
 }  // namespace braccio::testing

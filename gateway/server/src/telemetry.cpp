@@ -3,6 +3,7 @@
 #include <chrono>
 
 #include "braccio/api/protocol.hpp"
+#include "braccio/common/version.hpp"
 #include "braccio/jobs/job_spec_mapping.hpp"
 #include "braccio/model/servo_calibration.hpp"
 
@@ -122,7 +123,7 @@ v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
                          const MotionLimits& motion, const LimitsConfig& limits,
                          bool fault_injection) {
   v1::Welcome w;
-  w.set_server_version(kServerVersion);
+  w.set_server_version(version::line("braccio-gateway"));
   w.set_protocol_version(kProtocolVersion);
   w.set_backend(to_proto(backend.kind()));
   w.set_backend_description(backend.description());

@@ -13,7 +13,6 @@
 namespace braccio::gateway {
 
 inline constexpr std::uint32_t kProtocolVersion = 1;
-inline constexpr const char* kServerVersion = "braccio-gateway 0.1.0";
 
 /// Telemetry subscriptions: Subscribe.rate_hz must lie in this range.
 inline constexpr std::uint32_t kMinTelemetryRateHz = 1;
