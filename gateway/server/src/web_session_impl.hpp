@@ -132,7 +132,6 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::run(HttpRequest request) {
     close();
     co_return;
   }
-  open_ = true;
   watch();
   asio::co_spawn(
       ws_.get_executor(), [self] { return self->writer(); }, asio::detached);

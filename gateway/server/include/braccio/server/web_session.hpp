@@ -113,7 +113,6 @@ class BasicWebSocketPeer final : public SessionPeer,
   void watch();
 
   boost::beast::websocket::stream<Stream> ws_;
-  bool open_ = false;  // the handshake is done: messages may be written
   boost::beast::websocket::close_code close_code_ = boost::beast::websocket::close_code::normal;
   boost::asio::steady_timer hello_deadline_;
   boost::asio::steady_timer frame_deadline_;  // armed while a message is half read
