@@ -344,8 +344,14 @@ TEST_P(Gateway, TenMonitorsGetEveryEventWhileAnEleventhStallsAndTheJobTimingHold
   ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED);
   const v1::Job timed = worker->wait_job(r.job_id(), 60s);
   ASSERT_EQ(timed.state(), v1::JOB_STATE_SUCCEEDED);
-  EXPECT_NEAR(timed.finished_s() - timed.started_s(), baseline.finished_s() - baseline.started_s(),
-              0.021);
+  // The stalled monitor must not slow the job: at most one 20 ms frame slower. Both ends are
+  // stamped from the backend's status reports, so each may land a report late; on a loaded
+  // machine the baseline itself can come out a frame long, which makes the timed run look
+  // faster. Faster is allowed by two frames; the plans are equal below, so nothing was cut.
+  const double slower_by =
+      (timed.finished_s() - timed.started_s()) - (baseline.finished_s() - baseline.started_s());
+  EXPECT_LE(slower_by, 0.021) << "the job ran slower with ten monitors and a stalled one";
+  EXPECT_GE(slower_by, -0.041) << "the job ran much faster than alone: was it cut short?";
   EXPECT_EQ(timed.planned_duration_s(), baseline.planned_duration_s());
   std::this_thread::sleep_for(200ms);
   for (auto& m : monitors) {
