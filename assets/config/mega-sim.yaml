@@ -28,6 +28,7 @@ limits:
   max_trajectory_samples: 20000
   max_job_duration_s: 600      # no job's motion is planned longer (1..3600)
   max_planning_s: 5            # no job takes longer to plan (0.1..60); past it LIMIT_EXCEEDED
+  place_tolerance_mm: 5        # a pick/place's object ending farther off warns (0.1..100)
   max_pending_bytes: 8388608   # per client, unread responses and events in bytes (>= 2 x max_frame_bytes)
   max_connections: 4096        # past it a new client is told OVERLOADED
   hello_timeout_s: 10          # a connection must send Hello within this

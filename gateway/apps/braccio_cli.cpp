@@ -69,10 +69,11 @@ std::string bar(double progress, int width = 30) {
          std::string(static_cast<std::size_t>(width - n), '.') + "]";
 }
 
-void print_objects(const v1::Telemetry& t) {
-  for (const auto& o : t.objects()) {
-    std::printf("  %-6s at (%7.1f, %7.1f, %6.1f) mm  %s\n", o.name().c_str(), o.pose().x_mm(),
-                o.pose().y_mm(), o.pose().z_mm(), v1::GraspState_Name(o.grasp()).c_str() + 12);
+void print_objects(const google::protobuf::RepeatedPtrField<v1::ObjectTelemetry>& objects) {
+  for (const auto& o : objects) {
+    std::printf("  %-6s at (%7.1f, %7.1f, %6.1f) mm  %s%s\n", o.name().c_str(), o.pose().x_mm(),
+                o.pose().y_mm(), o.pose().z_mm(), v1::GraspState_Name(o.grasp()).c_str() + 12,
+                o.predicted() ? " (predicted)" : "");
   }
 }
 
@@ -164,13 +165,12 @@ int run_job(Client& c, const v1::JobSpec& spec, bool wait, bool show_objects) {
   }
   std::printf("  %.2f s of motion (%.2f s on the arm's clock)\n", j.planned_duration_s(),
               j.finished_s() - j.started_s());
+  if (j.has_place_error_mm())
+    std::printf("  placed %.1f mm from the place point\n", j.place_error_mm());
   for (const std::string& warning : j.warnings()) std::printf("  warning: %s\n", warning.c_str());
-  if (show_objects && c.welcome().capabilities().object_poses()) {
-    std::this_thread::sleep_for(100ms);
-    if (auto t = c.next_telemetry(1s)) {
-      std::printf("objects:\n");
-      print_objects(*t);
-    }
+  if (show_objects && j.final_objects_size() > 0) {
+    std::printf("objects at the end:\n");
+    print_objects(j.final_objects());
   }
   return 0;
 }

@@ -132,9 +132,10 @@ int replay_journal(const ReplayOptions& o, const Client::Options& gateway_option
                             v1::ErrorCode_Name(now.error().code()));
     }
     for (const v1::ObjectTelemetry& o_now : objects_now(*c)) {
-      const auto it = std::find_if(r.final_objects.begin(), r.final_objects.end(),
+      const auto& recorded = r.job.final_objects();
+      const auto it = std::find_if(recorded.begin(), recorded.end(),
                                    [&](const auto& x) { return x.name() == o_now.name(); });
-      if (it == r.final_objects.end()) {
+      if (it == recorded.end()) {
         std::printf("  %-6s the twin says it ends at %s (the recording has no pose of it)\n",
                     o_now.name().c_str(), where(o_now).c_str());
         continue;

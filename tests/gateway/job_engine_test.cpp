@@ -724,6 +724,81 @@ TEST(JobEngine, APickPlaceOnABackendWithoutGraspStateIsNotChecked) {
   EXPECT_EQ(j.phase_count(), 8u);
 }
 
+// --- Placement ------------------------------------------------------------------------------
+
+// A pick/place played on the fake with the ball held from the close to the release, the scene's
+// objects (their ends) as given: the job at its end.
+v1::Job placed_job(BackendCapabilities caps, std::vector<ObjectReport> objects) {
+  Rig rig(caps);
+  rig.backend.set_objects(std::move(objects));
+  const Plan plan = pick_place_plan(home());
+  const int close = plan.phases[2].first_frame;
+  const int open = plan.grasp->held_until;
+  const std::uint64_t id = rig.submit(ball_pick_place_spec());  // placed at (-130, 130, 20) mm
+  play_pick_place(rig, id, plan.frames.size(), [&](int k) {
+    return k >= close && k < open + 2 ? ObjectGrasp::kHeld : ObjectGrasp::kFree;
+  });
+  return rig.job(id);
+}
+
+ObjectReport object_at(const std::string& name, double x_mm, double y_mm, bool predicted = false) {
+  ObjectReport o;
+  o.name = name;
+  o.X_WO.translation() = Eigen::Vector3d(x_mm, y_mm, 20.0) * 1e-3;
+  o.grasp = predicted ? ObjectGrasp::kUnknown : ObjectGrasp::kFree;
+  o.predicted = predicted;
+  return o;
+}
+
+TEST(JobEngine, APlacementPastTheToleranceSucceedsWithAWarningSayingWhereTheObjectEnded) {
+  // The ball held since the lift is the one judged, not the box that is nearer the place point.
+  const v1::Job j =
+      placed_job(kAllCaps, {object_at("ball", -121.0, 130.0), object_at("box", -131, 127)});
+  ASSERT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << j.error().message();
+  ASSERT_TRUE(j.has_place_error_mm());
+  EXPECT_NEAR(j.place_error_mm(), 9.0, 1e-9);
+  ASSERT_EQ(j.warnings_size(), 1);
+  EXPECT_EQ(j.warnings(0),
+            "the ball ended 9.0 mm from the place point (-130.0, 130.0) mm, at (-121.0, 130.0, "
+            "20.0) mm: past limits.place_tolerance_mm (5.0)");
+  ASSERT_EQ(j.final_objects_size(), 2);
+  EXPECT_EQ(j.final_objects(0).name(), "ball");
+  EXPECT_NEAR(j.final_objects(0).pose().x_mm(), -121.0, 1e-9);
+  EXPECT_EQ(j.final_objects(0).grasp(), v1::GRASP_STATE_FREE);
+}
+
+TEST(JobEngine, APlacementWithinTheToleranceHasItsErrorAndNoWarning) {
+  const v1::Job j = placed_job(kAllCaps, {object_at("ball", -128.0, 131.5)});
+  ASSERT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << j.error().message();
+  EXPECT_NEAR(j.place_error_mm(), std::hypot(2.0, 1.5), 1e-9);
+  EXPECT_EQ(j.warnings_size(), 0);
+}
+
+TEST(JobEngine, APredictedPlacementIsJudgedOnTheNearestObjectAndSaysItIsPredicted) {
+  // A Mega's shadow twin: no grasp seen, so the object nearest the place point is the placed one.
+  const v1::Job j =
+      placed_job(BackendCapabilities{.predicted_object_poses = true},
+                 {object_at("box", 100.0, 0.0, true), object_at("ball", -130.0, 137.0, true)});
+  ASSERT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << j.error().message();
+  EXPECT_NEAR(j.place_error_mm(), 7.0, 1e-9);
+  ASSERT_EQ(j.warnings_size(), 1);
+  EXPECT_NE(j.warnings(0).find("the ball ended 7.0 mm"), std::string::npos) << j.warnings(0);
+  EXPECT_NE(j.warnings(0).find("as the shadow twin predicts it"), std::string::npos)
+      << j.warnings(0);
+  EXPECT_TRUE(j.final_objects(1).predicted());
+}
+
+TEST(JobEngine, WithoutObjectPosesAPickPlaceHasNoPlacementAndOtherJobsNever) {
+  EXPECT_FALSE(placed_job(kNoCaps, {object_at("ball", -121.0, 130.0)}).has_place_error_mm());
+  Rig rig(kAllCaps);
+  rig.backend.set_objects({object_at("ball", -121.0, 130.0)});
+  const std::uint64_t id = rig.submit(joint_move(kTargetA));
+  for (int k = 0; k < 2000 && rig.state(id) != v1::JOB_STATE_SUCCEEDED; ++k) rig.step();
+  ASSERT_EQ(rig.state(id), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_FALSE(rig.job(id).has_place_error_mm());
+  EXPECT_EQ(rig.job(id).final_objects_size(), 1) << "every job says where the objects ended";
+}
+
 // --- Arrival --------------------------------------------------------------------------------
 
 TEST(JobEngine, WithMeasuredJointsAJobEndsOnceTheArmHasArrived) {

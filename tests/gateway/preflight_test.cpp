@@ -341,8 +341,8 @@ TEST(JobEnginePreflight, APredictedObjectIsJournalledAsPredicted) {
   const auto record = rig.store.record(r.job_id());
   ASSERT_TRUE(record);
   ASSERT_EQ(record->job.state(), v1::JOB_STATE_SUCCEEDED);
-  ASSERT_EQ(record->final_objects.size(), 1u);
-  EXPECT_TRUE(record->final_objects[0].predicted());
+  ASSERT_EQ(record->job.final_objects_size(), 1);
+  EXPECT_TRUE(record->job.final_objects(0).predicted());
 }
 
 }  // namespace

@@ -65,11 +65,12 @@ TEST(SqliteJobStore, ARecordAndItsIdsSurviveReopening) {
     r.spec.mutable_home()->set_speed_fraction(0.9);  // and its spec
     store.put(r);
     r.job.set_state(v1::JOB_STATE_SUCCEEDED);
-    v1::ObjectTelemetry& ball = r.final_objects.emplace_back();
+    v1::ObjectTelemetry& ball = *r.job.add_final_objects();
     ball.set_name("ball");
     ball.mutable_pose()->set_x_mm(-130.25);
     ball.mutable_pose()->set_qw(1.0);
     ball.set_grasp(v1::GRASP_STATE_FREE);
+    ball.set_predicted(true);
     store.put(r);
   }
   EXPECT_EQ(pragma(file, "journal_mode"), "wal");
@@ -83,13 +84,43 @@ TEST(SqliteJobStore, ARecordAndItsIdsSurviveReopening) {
   EXPECT_DOUBLE_EQ(r->spec.home().speed_fraction(), 0.5);
   EXPECT_EQ(r->backend, "twin: test");
   EXPECT_EQ(r->start_servo_deg, (std::vector<double>{90.0, 120.5, 60.0, 90.0, 90.0, 73.0}));
-  ASSERT_EQ(r->final_objects.size(), 1u);
-  EXPECT_EQ(r->final_objects[0].name(), "ball");
-  EXPECT_DOUBLE_EQ(r->final_objects[0].pose().x_mm(), -130.25);
-  EXPECT_EQ(r->final_objects[0].grasp(), v1::GRASP_STATE_FREE);
+  ASSERT_EQ(r->job.final_objects_size(), 1);
+  EXPECT_EQ(r->job.final_objects(0).name(), "ball");
+  EXPECT_DOUBLE_EQ(r->job.final_objects(0).pose().x_mm(), -130.25);
+  EXPECT_EQ(r->job.final_objects(0).grasp(), v1::GRASP_STATE_FREE);
+  EXPECT_TRUE(r->job.final_objects(0).predicted()) << "a shadow twin's pose stays marked";
   EXPECT_EQ(store.get(2)->state(), v1::JOB_STATE_SUCCEEDED);
   EXPECT_FALSE(store.get(1));
   EXPECT_FALSE(store.record(3));
+}
+
+TEST(SqliteJobStore, AJobJournaledBeforeJobFinalObjectsGetsThemFromItsTable) {
+  TempDir dir;
+  const auto file = dir / "journal.sqlite3";
+  JobRecord r = record(1, v1::JOB_STATE_SUCCEEDED);
+  v1::ObjectTelemetry& box = *r.job.add_final_objects();
+  box.set_name("box");
+  box.mutable_pose()->set_y_mm(150.5);
+  box.set_grasp(v1::GRASP_STATE_FREE);
+  { SqliteJobStore(file, {}).put(r); }
+  // What an older gateway wrote: the blob without them, the table with them.
+  v1::Job older = r.job;
+  older.clear_final_objects();
+  const std::string blob = older.SerializeAsString();
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(file.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "UPDATE jobs SET job = ?1 WHERE job_id = 1", -1, &stmt, nullptr),
+            SQLITE_OK);
+  sqlite3_bind_blob(stmt, 1, blob.data(), static_cast<int>(blob.size()), SQLITE_TRANSIENT);
+  EXPECT_EQ(sqlite3_step(stmt), SQLITE_DONE);
+  sqlite3_finalize(stmt);
+  sqlite3_close(db);
+  const std::optional<JobRecord> read = SqliteJobStore(file, {}).record(1);
+  ASSERT_TRUE(read);
+  ASSERT_EQ(read->job.final_objects_size(), 1);
+  EXPECT_EQ(read->job.final_objects(0).name(), "box");
+  EXPECT_DOUBLE_EQ(read->job.final_objects(0).pose().y_mm(), 150.5);
 }
 
 TEST(SqliteJobStore, FindsAJobByItsClientsKeyOnly) {

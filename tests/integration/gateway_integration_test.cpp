@@ -14,9 +14,11 @@
 #include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <array>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -168,8 +170,17 @@ TEST_P(Gateway, PickPlaceOfTheBallAndTheBoxEndWherePlaced) {
   const std::vector<std::string> expected{"approach", "descend", "close", "lift",
                                           "transfer", "descend", "open",  "retreat"};
   EXPECT_EQ(phases, expected);
-  if (!c->welcome().capabilities().object_poses())
-    GTEST_SKIP() << "the backend cannot see the objects";
+  const v1::Capabilities& caps = c->welcome().capabilities();
+  if (!caps.object_poses() && !caps.predicted_object_poses())
+    GTEST_SKIP() << "the backend neither sees nor predicts the objects";
+  // Each job says where its object ended, measured or predicted (a Mega's shadow twin).
+  for (const v1::Job* j : {&b1, &b2}) {
+    ASSERT_TRUE(j->has_place_error_mm()) << j->label();
+    EXPECT_LT(j->place_error_mm(), 5.0) << j->label();
+    ASSERT_EQ(j->final_objects_size(), 2) << j->label();
+    EXPECT_EQ(j->final_objects(0).predicted(), caps.predicted_object_poses());
+  }
+  if (!caps.object_poses()) GTEST_SKIP() << "the backend cannot see the objects";
   std::this_thread::sleep_for(300ms);
   auto t = fresh_telemetry(*c);
   ASSERT_TRUE(t);
@@ -185,6 +196,34 @@ TEST_P(Gateway, PickPlaceOfTheBallAndTheBoxEndWherePlaced) {
   EXPECT_NEAR(ox->pose().y_mm(), 160.0, 5.0);
   EXPECT_NEAR(ox->pose().z_mm(), 15.0, 1.0);
   EXPECT_EQ(b2.warnings_size(), 0) << b2.warnings(0);
+}
+
+// The lab report's box put down at (-60, 150) mm: the job's placement error is the one the
+// telemetry shows, and past limits.place_tolerance_mm it is a warning (the job still succeeds).
+TEST_P(Gateway, APickPlaceSaysHowFarFromThePlacePointTheObjectEndedAndWarnsPastTheTolerance) {
+  auto c = connect("placement");
+  if (!c->welcome().capabilities().object_poses())
+    GTEST_SKIP() << "the backend cannot see the objects";
+  const double tolerance_mm = c->welcome().limits().place_tolerance_mm();
+  EXPECT_EQ(tolerance_mm, 5.0);
+  c->subscribe(20);
+  auto r = c->submit(pick_place(point(160, -200, 20), point(-60, 150, 20), v1::OBJECT_KIND_BOX));
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  const v1::Job j = c->wait_job(r.job_id(), 120s);
+  ASSERT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << j.error().message();
+  ASSERT_TRUE(j.has_place_error_mm());
+  auto t = fresh_telemetry(*c);
+  ASSERT_TRUE(t);
+  const auto* box = object(*t, "box");
+  ASSERT_TRUE(box);
+  const double seen_mm = std::hypot(box->pose().x_mm() + 60.0, box->pose().y_mm() - 150.0);
+  EXPECT_NEAR(j.place_error_mm(), seen_mm, 0.5) << "the job's figure is the box's end";
+  std::printf("the box put down at (-60, 150) mm ended %.1f mm off\n", j.place_error_mm());
+  const bool warned = std::any_of(j.warnings().begin(), j.warnings().end(), [](const auto& w) {
+    return w.rfind("the box ended ", 0) == 0 &&
+           w.find("past limits.place_tolerance_mm") != std::string::npos;
+  });
+  EXPECT_EQ(warned, j.place_error_mm() > tolerance_mm) << j.place_error_mm() << " mm";
 }
 
 TEST_P(Gateway, APickThatGraspsNothingFailsAndSaysSo) {

@@ -228,6 +228,16 @@ function renderJobs() {
         p.append(` ${(100 * progress).toFixed(0)} %`);
         p.dataset.progress = progress;
         const notes = cell('');
+        // Job.place_error_mm is set on a succeeded pick/place whose backend sees (or predicts)
+        // the objects, which is when final_objects has them.
+        if (job.kind === 'JOB_KIND_PICK_PLACE' && job.state === 'JOB_STATE_SUCCEEDED' &&
+            job.final_objects.length > 0) {
+          const div = document.createElement('div');
+          div.className = 'placement';
+          const predicted = job.final_objects.some((o) => o.predicted) ? ' (predicted)' : '';
+          div.textContent = `placed ${job.place_error_mm.toFixed(1)} mm off${predicted}`;
+          notes.append(div);
+        }
         for (const w of job.warnings) {
           const div = document.createElement('div');
           div.className = 'warning';

@@ -559,6 +559,22 @@ void JobEngine::run(std::uint64_t id) {
   backend_.push(setpoints);
 }
 
+void JobEngine::judge_placement(v1::Job& job, const Placement& placed,
+                                const Eigen::Vector3d& p_place_m) const {
+  job.set_place_error_mm(placed.error_m * 1e3);
+  if (placed.error_m <= options_.place_tolerance_m) return;
+  const Eigen::Vector3d at = placed.p_WO * 1e3, asked = p_place_m * 1e3;
+  char text[320];
+  std::snprintf(text, sizeof text,
+                "the %s ended %.1f mm from the place point (%.1f, %.1f) mm, at (%.1f, %.1f, %.1f) "
+                "mm%s: past limits.place_tolerance_mm (%.1f)",
+                placed.object.c_str(), placed.error_m * 1e3, asked.x(), asked.y(), at.x(), at.y(),
+                at.z(), placed.predicted ? " as the shadow twin predicts it" : "",
+                options_.place_tolerance_m * 1e3);
+  job.add_warnings(text);
+  spdlog::warn("job {}: {}", job.job_id(), text);
+}
+
 v1::Job JobEngine::finish(std::uint64_t id, v1::JobState state, v1::ErrorCode code,
                           const std::string& message) {
   auto node = active_.extract(id);
@@ -571,7 +587,11 @@ v1::Job JobEngine::finish(std::uint64_t id, v1::JobState state, v1::ErrorCode co
   if (state == v1::JOB_STATE_SUCCEEDED) job.set_progress(1.0);
   job.set_finished_s(latest_.time_s);
   job.set_finished_unix_s(unix_now_s());
-  a.record.final_objects = objects_of(latest_);
+  for (v1::ObjectTelemetry& o : objects_of(latest_)) *job.add_final_objects() = std::move(o);
+  if (state == v1::JOB_STATE_SUCCEEDED) {
+    if (const std::optional<Placement> placed = supervisor_.placement(a.request, latest_, a.watch))
+      judge_placement(job, *placed, std::get<PickPlaceRequest>(a.request).p_place_m);
+  }
   if (was_running) running_.reset();
   if (state == v1::JOB_STATE_SUCCEEDED) {
     spdlog::info("job {} succeeded", id);

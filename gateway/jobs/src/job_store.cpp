@@ -44,7 +44,6 @@ void InMemoryJobStore::put(const JobRecord& record) {
     kept.job = record.job;
     kept.backend = record.backend;
     kept.start_servo_deg = record.start_servo_deg;
-    kept.final_objects = record.final_objects;
   }
   if (was_final || !is_final(record.job.state())) return;
   const std::size_t bytes = record.job.ByteSizeLong() + record.spec.ByteSizeLong();

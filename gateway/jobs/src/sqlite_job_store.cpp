@@ -273,11 +273,11 @@ void SqliteJobStore::put(const JobRecord& r) {
     upsert.bind_blob(8, r.job.SerializeAsString());
     upsert.bind_blob(9, r.spec.SerializeAsString());
     upsert.run();
-    if (finished && !r.final_objects.empty()) {
+    if (finished && r.job.final_objects_size() > 0) {
       Statement& object = prepared(
           "INSERT OR REPLACE INTO job_objects(job_id, name, x_mm, y_mm, z_mm, qw, qx, qy, qz, "
           "grasp) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)");
-      for (const v1::ObjectTelemetry& o : r.final_objects) {
+      for (const v1::ObjectTelemetry& o : r.job.final_objects()) {
         object.reset();
         object.bind(1, static_cast<std::int64_t>(r.job.job_id()));
         object.bind(2, o.name());
@@ -337,14 +337,16 @@ JobRecord SqliteJobStore::read_record(Statement& row, int c) const {
   r.client_key = row.text(c + 2);
   r.backend = row.text(c + 3);
   if (!row.is_null(c + 4)) r.start_servo_deg = split(row.text(c + 4));
-  if (is_final(r.job.state())) {
+  // The job's blob holds its final objects (predicted ones marked); job_objects is their copy
+  // for SQL, and the only one for jobs journaled before Job.final_objects existed.
+  if (is_final(r.job.state()) && r.job.final_objects_size() == 0) {
     Statement& objects = prepared(
         "SELECT name, x_mm, y_mm, z_mm, qw, qx, qy, qz, grasp FROM job_objects WHERE job_id = ?1 "
         "ORDER BY rowid");
     objects.reset();
     objects.bind(1, static_cast<std::int64_t>(r.job.job_id()));
     while (objects.step()) {
-      v1::ObjectTelemetry& o = r.final_objects.emplace_back();
+      v1::ObjectTelemetry& o = *r.job.add_final_objects();
       o.set_name(objects.text(0));
       v1::PoseMm* p = o.mutable_pose();
       p->set_x_mm(objects.real(1));

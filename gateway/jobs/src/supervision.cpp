@@ -108,4 +108,20 @@ bool Supervisor::arrived(const BackendState& s, Watch& watch) const {
   return off <= kArrivedDeg;
 }
 
+std::optional<Placement> Supervisor::placement(const MotionRequest& request, const BackendState& s,
+                                               const Watch& watch) const {
+  const auto* pp = std::get_if<PickPlaceRequest>(&request);
+  if (!pp || !(caps_.object_poses || caps_.predicted_object_poses)) return {};
+  const auto off = [&](const ObjectReport& o) {
+    return (o.X_WO.translation() - pp->p_place_m).head<2>().norm();
+  };
+  const ObjectReport* placed = nullptr;
+  for (const ObjectReport& o : s.objects) {
+    if (!watch.held_object.empty() ? o.name == watch.held_object : !placed || off(o) < off(*placed))
+      placed = &o;
+  }
+  if (!placed) return {};
+  return Placement{placed->name, placed->X_WO.translation(), off(*placed), placed->predicted};
+}
+
 }  // namespace braccio::gateway

@@ -20,12 +20,13 @@ std::filesystem::path resolve(const std::filesystem::path& base, const std::stri
 
 void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   const std::string p = "limits.";
-  r.only_keys(l, p,
-              {"max_queue_depth", "max_frame_bytes", "max_pending_events", "slow_client_grace_s",
-               "accel_deg_s2", "default_speed_fraction", "max_trajectory_waypoints",
-               "max_trajectory_samples", "job_history", "max_job_duration_s", "max_pending_bytes",
-               "max_connections", "hello_timeout_s", "frame_timeout_s", "max_planning_s",
-               "job_history_bytes", "unread_timeout_s", "max_total_pending_bytes"});
+  r.only_keys(
+      l, p,
+      {"max_queue_depth", "max_frame_bytes", "max_pending_events", "slow_client_grace_s",
+       "accel_deg_s2", "default_speed_fraction", "max_trajectory_waypoints",
+       "max_trajectory_samples", "job_history", "max_job_duration_s", "max_pending_bytes",
+       "max_connections", "hello_timeout_s", "frame_timeout_s", "max_planning_s",
+       "job_history_bytes", "unread_timeout_s", "max_total_pending_bytes", "place_tolerance_mm"});
   m.max_queue_depth = static_cast<std::uint32_t>(
       r.integer_or(l, "max_queue_depth", p, m.max_queue_depth, 1, 10000));
   // At most what braccio::Client reads (64 MiB).
@@ -49,6 +50,9 @@ void read_limits(const ConfigReader& r, const YAML::Node& l, LimitsConfig& m) {
   m.max_planning_s = r.positive_or(l, "max_planning_s", p, m.max_planning_s);
   if (m.max_planning_s < 0.1 || m.max_planning_s > 60.0)
     r.fail(p + "max_planning_s", "must be 0.1..60 s");
+  m.place_tolerance_mm = r.positive_or(l, "place_tolerance_mm", p, m.place_tolerance_mm);
+  if (m.place_tolerance_mm < 0.1 || m.place_tolerance_mm > 100.0)
+    r.fail(p + "place_tolerance_mm", "must be 0.1..100 mm");
   // A trajectory needs one waypoint (a joint move alone) and two samples at the least.
   m.max_trajectory_waypoints = static_cast<std::uint32_t>(
       r.integer_or(l, "max_trajectory_waypoints", p, m.max_trajectory_waypoints, 1, 1000000));

@@ -63,8 +63,12 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
       store_(make_job_store(config)),
       engine_(
           planner_, backend, *store_,
-          JobEngine::Options{config.limits.max_queue_depth, config.limits.max_planning_s,
-                             config.journal.state_dir.empty() ? 0 : config.journal.min_free_bytes},
+          JobEngine::Options{.max_queue_depth = config.limits.max_queue_depth,
+                             .max_planning_s = config.limits.max_planning_s,
+                             .min_free_bytes = config.journal.state_dir.empty()
+                                                   ? 0
+                                                   : config.journal.min_free_bytes,
+                             .place_tolerance_m = config.limits.place_tolerance_mm * 1e-3},
           [this](const v1::Job& job, std::uint64_t owner) {
             // After the request that caused it has been answered.
             asio::post(io_, [this, job, owner, alive = std::weak_ptr<bool>(alive_)] {

@@ -164,6 +164,7 @@ v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
   l->set_hello_timeout_s(limits.hello_timeout_s);
   l->set_frame_timeout_s(limits.frame_timeout_s);
   l->set_max_job_duration_s(limits.max_job_duration_s);
+  l->set_place_tolerance_mm(limits.place_tolerance_mm);
   const model::Workspace& ws = model.workspace();
   w.mutable_workspace()->set_radius_mm(ws.radius * 1e3);
   w.mutable_workspace()->set_cylinder_radius_mm(ws.cylinder_radius * 1e3);

@@ -110,6 +110,9 @@ class JobEngine {
     std::uint64_t min_free_bytes = 0;
     // How often (wall seconds) a journal that failed is tried again and the space looked at.
     double journal_retry_s = 1.0;
+    // A pick/place whose object ends farther from its place point (in the table's plane)
+    // warns: limits.place_tolerance_mm.
+    double place_tolerance_m = 0.005;
   };
 
   /// The journal as the engine sees it (Welcome, telemetry, braccio info).
@@ -219,6 +222,9 @@ class JobEngine {
   v1::Job finish(std::uint64_t id, v1::JobState state, v1::ErrorCode code,
                  const std::string& message);
   void fail_running(const JobFailure& failure);
+  /// A succeeded pick/place's placement: its error on the job, a warning past the tolerance.
+  void judge_placement(v1::Job& job, const Placement& placed,
+                       const Eigen::Vector3d& p_place_m) const;
   void set_plan(Active& a, Plan plan);
 
   Backend& backend_;

@@ -24,8 +24,6 @@ struct JobRecord {
   std::string client_key;  // SubmitJob.client_key (empty: none); unique per job.submitted_by
   std::string backend;     // the backend it was accepted on ("twin: scene ..., pacing max")
   std::vector<double> start_servo_deg;  // M1..M6 commanded when it started (empty before)
-  // Where the backend saw the objects when the job ended (empty where it sees none: the Mega).
-  std::vector<v1::ObjectTelemetry> final_objects;
 };
 
 /// An e-stop engaged or released.

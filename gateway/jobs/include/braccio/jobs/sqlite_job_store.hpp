@@ -15,7 +15,8 @@
 //
 // Tables (readable with the sqlite3 shell): jobs (one row per job: its state and submission
 // time as columns for ListJobs, the v1.Job and v1.JobSpec as protobuf blobs, client key,
-// backend, start pose as text "M1,...,M6"), job_objects (where each object ended, per job),
+// backend, start pose as text "M1,...,M6"), job_objects (where each object ended, per job: a
+// copy for SQL of v1.Job.final_objects, without their predicted flag),
 // estops (every e-stop and reset).
 //
 // The WAL is bounded: SQLite checkpoints it into the file once it holds kWalCheckpointPages

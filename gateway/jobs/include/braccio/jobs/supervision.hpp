@@ -8,7 +8,9 @@
 //   command for kTrackingTimeS fails the job BACKEND_FAULT naming it (a stalled or blocked
 //   servo); the gripper is left out, as it stops at the object it closes on;
 // - arrival: a job ends once the arm has reached its last setpoint (measured joints), or as
-//   soon as the last setpoint is played where the joints cannot be measured.
+//   soon as the last setpoint is played where the joints cannot be measured;
+// - placement: where a pick/place's object ended, against its place point (object poses,
+//   measured or predicted).
 // A backend that cannot measure something is never failed for it.
 
 #include <array>
@@ -25,6 +27,14 @@ namespace braccio::gateway {
 struct JobFailure {
   v1::ErrorCode code = v1::ERROR_CODE_UNSPECIFIED;
   std::string message;
+};
+
+/// Where a pick/place's object ended (measured or predicted, as the backend reports it).
+struct Placement {
+  std::string object;
+  Eigen::Vector3d p_WO = Eigen::Vector3d::Zero();  // its centre, metres
+  double error_m = 0.0;                            // from the place point, in the table's plane
+  bool predicted = false;
 };
 
 class Supervisor {
@@ -65,6 +75,12 @@ class Supervisor {
   /// degree on M1..M5, or after half a second of settling at most), at once where the joints
   /// cannot be measured.
   bool arrived(const BackendState& state, Watch& watch) const;
+
+  /// A pick/place's placed object at the end: the one held since the lift where grasps are
+  /// seen, else the one nearest the place point; nothing for another request or a backend that
+  /// reports no objects.
+  std::optional<Placement> placement(const MotionRequest& request, const BackendState& state,
+                                     const Watch& watch) const;
 
  private:
   BackendCapabilities caps_;

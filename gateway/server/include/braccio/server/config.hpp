@@ -47,6 +47,7 @@ struct LimitsConfig {
   double default_speed_fraction = 0.6;  // of the rated speed, when a job gives 0; 0.01..1
   double max_job_duration_s = 600.0;    // no job's motion is planned longer (1..3600 s)
   double max_planning_s = 5.0;          // no job takes longer to plan (0.1..60 s)
+  double place_tolerance_mm = 5.0;      // a pick/place's object ending farther off warns (0.1..100)
   std::uint32_t max_trajectory_waypoints = 2000;
   std::uint32_t max_trajectory_samples = 20000;
   std::uint32_t job_history = 1000;  // finished jobs kept for GetJob / ListJobs (<= 100000)
