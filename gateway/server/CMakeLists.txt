@@ -12,8 +12,9 @@ braccio_room(server
     src/tcp_session.cpp
     src/web_access.cpp
     src/web_session.cpp
-    src/web_session_plain.cpp
-    src/web_session_tls.cpp
+    src/web_socket_peer.cpp
+    src/http_session.cpp
+    src/web_stream.cpp
     src/dispatcher.cpp
     src/telemetry.cpp
     src/server.cpp

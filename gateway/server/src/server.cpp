@@ -240,26 +240,15 @@ void Server::serve_web(tcp::socket socket) {
   options.access.allowed_hosts = config_.web.allowed_hosts;
   options.access.allowed_origins = config_.web.allowed_origins;
   // https and wss with the TCP port's certificate when listen.tls is set.
-  if (tls_) {
-    serve_http<TlsWebStream>(TlsWebStream(boost::beast::tcp_stream(std::move(socket)), *tls_),
-                             std::move(options), std::move(counted));
-  } else {
-    serve_http<PlainWebStream>(PlainWebStream(std::move(socket)), std::move(options),
-                               std::move(counted));
-  }
-}
-
-template <typename Stream>
-void Server::serve_http(Stream stream, HttpSessionOptions options,
-                        std::shared_ptr<std::size_t> counted) {
   std::weak_ptr<bool> alive = alive_;
-  auto http = std::make_shared<BasicHttpSession<Stream>>(
-      std::move(stream), std::move(options),
-      [this, alive, counted](Stream upgraded, HttpRequest request) {
+  auto http = std::make_shared<HttpSession>(
+      tls_ ? WebStream::tls(std::move(socket), *tls_) : WebStream::plain(std::move(socket)),
+      std::move(options),
+      [this, alive, counted = std::move(counted)](WebStream upgraded, HttpRequest request) {
         if (!alive.lock() || shutting_down_) return;  // the connection is dropped
-        auto peer = std::make_shared<BasicWebSocketPeer<Stream>>(
-            std::move(upgraded), dispatcher_, next_session_id_++, session_limits(config_.limits),
-            budget_);
+        auto peer =
+            std::make_shared<WebSocketPeer>(std::move(upgraded), dispatcher_, next_session_id_++,
+                                            session_limits(config_.limits), budget_);
         spdlog::debug("web session {} from {}", peer->id(), peer->address());
         peer->start(std::move(request));
         admit(peer);

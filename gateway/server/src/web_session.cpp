@@ -1,4 +1,4 @@
-// The web port's static files; its sessions' templates are in web_session_impl.hpp.
+// The web port's static files; its sessions are web_socket_peer.cpp and http_session.cpp.
 #include "braccio/server/web_session.hpp"
 
 #include <algorithm>

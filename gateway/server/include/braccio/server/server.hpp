@@ -69,9 +69,6 @@ class Server {
                                            std::function<void(boost::asio::ip::tcp::socket)> serve);
   void serve_tcp(boost::asio::ip::tcp::socket socket);
   void serve_web(boost::asio::ip::tcp::socket socket);
-  /// An HTTP session on `stream` (plain or TLS), counted in http_sessions_ until upgraded.
-  template <typename Stream>
-  void serve_http(Stream stream, HttpSessionOptions options, std::shared_ptr<std::size_t> counted);
   /// Makes `peer` (started) a member of the hub; past limits.max_connections it is told
   /// OVERLOADED.
   void admit(const std::shared_ptr<Peer>& peer);

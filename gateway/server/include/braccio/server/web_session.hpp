@@ -32,7 +32,7 @@
 // closes it. With the gateway's MemoryBudget, its unread output and a message half read count
 // toward limits.max_total_pending_bytes, and the budget may shed it (SLOW_CONSUMER).
 //
-// Both come plain (PlainWebStream) or over TLS (TlsWebStream: https and wss, the TCP port's
+// Both run over a WebStream (web_stream.hpp), plain or TLS (https and wss, the TCP port's
 // listen.tls certificate, the handshake within the HTTP request's timeout).
 
 // <utility> first, in its own block so that clang-format keeps it there: Asio 1.74's
@@ -40,12 +40,9 @@
 #include <utility>
 
 #include <boost/asio.hpp>
-#include <boost/asio/ssl.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
-#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
-#include <boost/beast/websocket/ssl.hpp>
 #include <chrono>
 #include <deque>
 #include <filesystem>
@@ -56,12 +53,11 @@
 
 #include "braccio/server/session_peer.hpp"
 #include "braccio/server/web_access.hpp"
+#include "braccio/server/web_stream.hpp"
 
 namespace braccio::gateway {
 
 using HttpRequest = boost::beast::http::request<boost::beast::http::string_body>;
-using PlainWebStream = boost::beast::tcp_stream;
-using TlsWebStream = boost::beast::ssl_stream<boost::beast::tcp_stream>;
 
 /// Where the WebSocket API is upgraded.
 inline constexpr std::string_view kWebSocketTarget = "/api";
@@ -83,12 +79,10 @@ struct StaticLookup {
 /// a file whose real path (symbolic links followed) is outside the root.
 StaticLookup lookup_static_file(const std::filesystem::path& root, std::string_view target);
 
-template <typename Stream>
-class BasicWebSocketPeer final : public SessionPeer,
-                                 public std::enable_shared_from_this<BasicWebSocketPeer<Stream>> {
+class WebSocketPeer final : public SessionPeer, public std::enable_shared_from_this<WebSocketPeer> {
  public:
-  BasicWebSocketPeer(Stream stream, RequestHandler& handler, std::uint64_t id, Limits limits,
-                     const std::shared_ptr<MemoryBudget>& budget = nullptr);
+  WebSocketPeer(WebStream stream, RequestHandler& handler, std::uint64_t id, Limits limits,
+                const std::shared_ptr<MemoryBudget>& budget = nullptr);
 
   /// Completes the upgrade `request` asked for, then starts the reader and the writer.
   void start(HttpRequest request);
@@ -112,7 +106,7 @@ class BasicWebSocketPeer final : public SessionPeer,
   // Every frame_timeout_s / 4: a message begun without a byte read yet, and the keep-alive.
   void watch();
 
-  boost::beast::websocket::stream<Stream> ws_;
+  boost::beast::websocket::stream<WebStream> ws_;
   boost::beast::websocket::close_code close_code_ = boost::beast::websocket::close_code::normal;
   boost::asio::steady_timer hello_deadline_;
   boost::asio::steady_timer frame_deadline_;  // armed while a message is half read
@@ -124,11 +118,6 @@ class BasicWebSocketPeer final : public SessionPeer,
   bool pinging_ = false;             // a ping is being written
 };
 
-using WebSocketPeer = BasicWebSocketPeer<PlainWebStream>;
-using TlsWebSocketPeer = BasicWebSocketPeer<TlsWebStream>;
-extern template class BasicWebSocketPeer<PlainWebStream>;
-extern template class BasicWebSocketPeer<TlsWebStream>;
-
 struct HttpSessionOptions {
   std::filesystem::path root;       // the static files
   std::filesystem::path arm_urdf;   // served as /arm.urdf
@@ -136,29 +125,23 @@ struct HttpSessionOptions {
   WebAccess access;                 // who may ask (its tls is set from the stream)
 };
 
-template <typename Stream>
-class BasicHttpSession final : public std::enable_shared_from_this<BasicHttpSession<Stream>> {
+class HttpSession final : public std::enable_shared_from_this<HttpSession> {
  public:
   using Options = HttpSessionOptions;
   /// Takes the connection over once the client asked for the WebSocket API.
-  using Upgrade = std::function<void(Stream stream, HttpRequest request)>;
+  using Upgrade = std::function<void(WebStream stream, HttpRequest request)>;
 
-  /// `stream` over an accepted socket; a TlsWebStream handshakes first (as the server).
-  BasicHttpSession(Stream stream, Options options, Upgrade upgrade);
+  /// `stream` over an accepted socket; a TLS one handshakes first (as the server).
+  HttpSession(WebStream stream, Options options, Upgrade upgrade);
   void start();
 
  private:
   boost::asio::awaitable<void> run();
   std::string peer_address();
 
-  Stream stream_;
+  WebStream stream_;
   Options options_;
   Upgrade upgrade_;
 };
-
-using HttpSession = BasicHttpSession<PlainWebStream>;
-using TlsHttpSession = BasicHttpSession<TlsWebStream>;
-extern template class BasicHttpSession<PlainWebStream>;
-extern template class BasicHttpSession<TlsWebStream>;
 
 }  // namespace braccio::gateway

@@ -1,18 +1,13 @@
-#pragma once
-// The web port's templates (BasicWebSocketPeer, BasicHttpSession), each instantiated in a file of
-// its own, web_session_plain.cpp and web_session_tls.cpp: Beast's WebSocket and HTTP templates
-// over Asio's coroutines were one translation unit of 120 s, the build's longest by far; as two
-// they compile at once.
+// The web port's WebSocket API: WebSocketPeer, Beast's WebSocket stream over a WebStream.
+#include "braccio/server/web_session.hpp"
 
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <array>
 #include <optional>
-#include <type_traits>
 
 #include "braccio/api/error.hpp"
-#include "braccio/server/web_session.hpp"
 
 namespace braccio::gateway {
 
@@ -36,18 +31,15 @@ asio::const_buffer message_of(const std::string& frame) {
 
 }  // namespace
 
-template <typename Stream>
-BasicWebSocketPeer<Stream>::BasicWebSocketPeer(Stream stream, RequestHandler& handler,
-                                               std::uint64_t id, Limits limits,
-                                               const std::shared_ptr<MemoryBudget>& budget)
-    : SessionPeer(beast::get_lowest_layer(stream).socket(), handler, id, limits, budget,
-                  "web session"),
+WebSocketPeer::WebSocketPeer(WebStream stream, RequestHandler& handler, std::uint64_t id,
+                             Limits limits, const std::shared_ptr<MemoryBudget>& budget)
+    : SessionPeer(stream.tcp().socket(), handler, id, limits, budget, "web session"),
       ws_(std::move(stream)),
       hello_deadline_(ws_.get_executor()),
       frame_deadline_(ws_.get_executor()),
       watch_(ws_.get_executor()) {
   // The peer's own timers bound it; the HTTP request's expiry must not end it later.
-  beast::get_lowest_layer(ws_).expires_never();
+  ws_.next_layer().tcp().expires_never();
   // Beast's idle timeout stays off: watch() pings, and only between messages. (Beast's timer
   // times out at once if it fires while the close frame is written, cutting the Goodbye off.)
   websocket::stream_base::timeout timeouts =
@@ -61,9 +53,8 @@ BasicWebSocketPeer<Stream>::BasicWebSocketPeer(Stream stream, RequestHandler& ha
   ws_.binary(true);
 }
 
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::start(HttpRequest request) {
-  auto self = this->shared_from_this();
+void WebSocketPeer::start(HttpRequest request) {
+  auto self = shared_from_this();
   // The Hello is due from the connection's upgrade on, as a TCP client's from its connect.
   hello_deadline_.expires_after(steady_seconds(limits_.hello_timeout_s));
   hello_deadline_.async_wait([self](boost::system::error_code ec) {
@@ -79,35 +70,30 @@ void BasicWebSocketPeer<Stream>::start(HttpRequest request) {
       [self, r = std::move(request)]() mutable { return self->run(std::move(r)); }, asio::detached);
 }
 
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::set_welcomed(const std::string& client_name) {
+void WebSocketPeer::set_welcomed(const std::string& client_name) {
   SessionPeer::set_welcomed(client_name);
   hello_deadline_.cancel();
 }
 
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::push_telemetry(const WireFrame& frame) {
+void WebSocketPeer::push_telemetry(const WireFrame& frame) {
   if (closed_ || closing_) return;
   // WebSocket framing allows no partial non-blocking write: the writer always writes it.
   queue_telemetry(frame);
 }
 
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::goodbye(const v1::Error& reason) {
+void WebSocketPeer::goodbye(const v1::Error& reason) {
   say_goodbye(reason, websocket::close_code::normal);
 }
 
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::say_goodbye(const v1::Error& reason, websocket::close_code code) {
+void WebSocketPeer::say_goodbye(const v1::Error& reason, websocket::close_code code) {
   if (closed_ || closing_) return;
   close_code_ = code;
   queue_goodbye(reason);
 }
 
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::close_connection() {
+void WebSocketPeer::close_connection() {
   boost::system::error_code ec;
-  tcp::socket& socket = beast::get_lowest_layer(ws_).socket();
+  tcp::socket& socket = ws_.next_layer().tcp().socket();
   socket.shutdown(tcp::socket::shutdown_both, ec);
   socket.close(ec);
   hello_deadline_.cancel();
@@ -122,9 +108,8 @@ void BasicWebSocketPeer<Stream>::close_connection() {
 #pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 #endif
 
-template <typename Stream>
-asio::awaitable<void> BasicWebSocketPeer<Stream>::run(HttpRequest request) {
-  auto self = this->shared_from_this();
+asio::awaitable<void> WebSocketPeer::run(HttpRequest request) {
+  auto self = shared_from_this();
   boost::system::error_code ec;
   co_await ws_.async_accept(request, asio::redirect_error(asio::use_awaitable, ec));
   if (ec) {
@@ -138,9 +123,8 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::run(HttpRequest request) {
   co_await reader();
 }
 
-template <typename Stream>
-asio::awaitable<void> BasicWebSocketPeer<Stream>::reader() {
-  auto self = this->shared_from_this();
+asio::awaitable<void> WebSocketPeer::reader() {
+  auto self = shared_from_this();
   beast::flat_buffer buffer;
   try {
     while (!closed_) {
@@ -191,11 +175,10 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::reader() {
   close();
 }
 
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::note_message_begun() {
+void WebSocketPeer::note_message_begun() {
   if (message_timed_ || closed_ || closing_) return;
   message_timed_ = true;
-  auto self = this->shared_from_this();
+  auto self = shared_from_this();
   const std::uint64_t message = messages_read_;
   frame_deadline_.expires_after(steady_seconds(limits_.frame_timeout_s));
   frame_deadline_.async_wait([self, message](boost::system::error_code ec) {
@@ -203,10 +186,9 @@ void BasicWebSocketPeer<Stream>::note_message_begun() {
   });
 }
 
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::watch() {
+void WebSocketPeer::watch() {
   if (closed_ || closing_) return;
-  auto self = this->shared_from_this();
+  auto self = shared_from_this();
   if (!ws_.is_message_done()) {
     // Within a message: the frame deadline bounds it (Beast may hold its header alone).
     note_message_begun();
@@ -230,8 +212,7 @@ void BasicWebSocketPeer<Stream>::watch() {
   });
 }
 
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::on_frame_timeout(std::uint64_t message) {
+void WebSocketPeer::on_frame_timeout(std::uint64_t message) {
   // A deadline that had fired as its message ended is not the next message's.
   if (closed_ || closing_ || message != messages_read_) return;
   spdlog::info("web session {} ({}): a message left half-sent, closing", id_, name_);
@@ -242,8 +223,7 @@ void BasicWebSocketPeer<Stream>::on_frame_timeout(std::uint64_t message) {
               websocket::close_code::policy_error);
 }
 
-template <typename Stream>
-void BasicWebSocketPeer<Stream>::on_message(std::string_view body) {
+void WebSocketPeer::on_message(std::string_view body) {
   v1::ClientMessage m;
   if (!m.ParseFromArray(body.data(), static_cast<int>(body.size()))) {
     spdlog::info("web session {} ({}): malformed message of {} bytes", id_, name_, body.size());
@@ -258,9 +238,8 @@ void BasicWebSocketPeer<Stream>::on_message(std::string_view body) {
   handle_request(m);
 }
 
-template <typename Stream>
-asio::awaitable<void> BasicWebSocketPeer<Stream>::writer() {
-  auto self = this->shared_from_this();
+asio::awaitable<void> WebSocketPeer::writer() {
+  auto self = shared_from_this();
   try {
     while (!closed_) {
       if (outbound_.empty()) {
@@ -268,13 +247,10 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::writer() {
         if (closing_) {
           // The Goodbye is written: the close frame follows it, then the socket goes.
           co_await ws_.async_close(close_code_, asio::redirect_error(asio::use_awaitable, ec));
-          if constexpr (std::is_same_v<Stream, TlsWebStream>) {
-            // The client ended its TLS (close_notify) with no close frame Beast could read (it
-            // went into a half-sent message's payload): end ours too, or it sees a truncation.
-            if (ec == asio::error::eof)
-              co_await ws_.next_layer().async_shutdown(
-                  asio::redirect_error(asio::use_awaitable, ec));
-          }
+          // The client ended its TLS (close_notify) with no close frame Beast could read (it
+          // went into a half-sent message's payload): end ours too, or it sees a truncation.
+          if (ec == asio::error::eof && ws_.next_layer().is_tls())
+            co_await ws_.next_layer().async_shutdown(asio::redirect_error(asio::use_awaitable, ec));
           close();
           break;
         }
@@ -295,142 +271,6 @@ asio::awaitable<void> BasicWebSocketPeer<Stream>::writer() {
     spdlog::error("web session {} ({}): closed: {}", id_, name_, e.what());
     close();
   }
-}
-
-// --- HttpSession
-
-template <typename Stream>
-BasicHttpSession<Stream>::BasicHttpSession(Stream stream, Options options, Upgrade upgrade)
-    : stream_(std::move(stream)), options_(std::move(options)), upgrade_(std::move(upgrade)) {
-  options_.access.tls = std::is_same_v<Stream, TlsWebStream>;
-}
-
-template <typename Stream>
-void BasicHttpSession<Stream>::start() {
-  auto self = this->shared_from_this();
-  asio::co_spawn(
-      stream_.get_executor(), [self] { return self->run(); }, asio::detached);
-}
-
-namespace {
-
-template <typename Body>
-void add_security_headers(http::response<Body>& res) {
-  for (const WebHeader& h : kWebSecurityHeaders)
-    res.set(beast::string_view(h.name.data(), h.name.size()),
-            beast::string_view(h.value.data(), h.value.size()));
-}
-
-std::string_view view_of(beast::string_view s) { return {s.data(), s.size()}; }
-
-http::response<http::string_body> text_response(const HttpRequest& request, http::status status,
-                                                std::string text) {
-  http::response<http::string_body> res(status, request.version());
-  add_security_headers(res);
-  res.set(http::field::content_type, "text/plain; charset=utf-8");
-  res.keep_alive(request.keep_alive());
-  res.body() = std::move(text) + "\n";
-  res.prepare_payload();
-  return res;
-}
-
-}  // namespace
-
-template <typename Stream>
-std::string BasicHttpSession<Stream>::peer_address() {
-  boost::system::error_code ec;
-  const auto ep = beast::get_lowest_layer(stream_).socket().remote_endpoint(ec);
-  return ec ? std::string("?") : ep.address().to_string() + ":" + std::to_string(ep.port());
-}
-
-template <typename Stream>
-asio::awaitable<void> BasicHttpSession<Stream>::run() {
-  auto self = this->shared_from_this();
-  beast::flat_buffer buffer;
-  try {
-    if constexpr (std::is_same_v<Stream, TlsWebStream>) {
-      beast::get_lowest_layer(stream_).expires_after(steady_seconds(options_.request_timeout_s));
-      co_await stream_.async_handshake(asio::ssl::stream_base::server, asio::use_awaitable);
-    }
-    for (;;) {
-      beast::get_lowest_layer(stream_).expires_after(steady_seconds(options_.request_timeout_s));
-      http::request_parser<http::string_body> parser;
-      parser.header_limit(16 << 10);
-      parser.body_limit(64 << 10);  // a GET has none; an upgrade neither
-      co_await http::async_read(stream_, buffer, parser, asio::use_awaitable);
-      HttpRequest request = parser.release();
-      const std::string_view target(request.target().data(), request.target().size());
-      const std::string_view path = target.substr(0, target.find_first_of("?#"));
-      const auto host_field = request.find(http::field::host);
-      const bool has_host = host_field != request.end();
-      const std::string_view host = has_host ? view_of(host_field->value()) : std::string_view();
-      std::optional<std::string> refused =
-          refuse_host(options_.access, host, has_host, request.version());
-      std::optional<http::response<http::string_body>> text;
-      std::optional<http::response<http::file_body>> file;
-      if (refused) {
-        spdlog::warn("web: refused {} {} from {}: {}", view_of(request.method_string()),
-                     std::string(path), peer_address(), *refused);
-        text = text_response(
-            request, has_host ? http::status::misdirected_request : http::status::bad_request,
-            *refused);
-      } else if (websocket::is_upgrade(request) && path == kWebSocketTarget) {
-        const auto origin = request.find(http::field::origin);
-        refused =
-            refuse_origin(options_.access, origin != request.end() ? view_of(origin->value()) : "",
-                          origin != request.end(), host);
-        if (!refused) {
-          upgrade_(std::move(stream_), std::move(request));
-          co_return;
-        }
-        spdlog::warn("web: refused the WebSocket API to {}: {}", peer_address(), *refused);
-        text = text_response(request, http::status::forbidden, *refused);
-      } else if (request.method() != http::verb::get) {
-        text = text_response(request, http::status::method_not_allowed,
-                             "only GET is served here (and a WebSocket upgrade of /api)");
-        text->set(http::field::allow, "GET");
-      } else if (path == kWebSocketTarget) {
-        text = text_response(request, http::status::upgrade_required,
-                             "/api is the WebSocket API: open it with a WebSocket client");
-      } else {
-        const StaticLookup found =
-            path == "/arm.urdf" ? lookup_static_file(options_.arm_urdf.parent_path(),
-                                                     "/" + options_.arm_urdf.filename().string())
-                                : lookup_static_file(options_.root, target);
-        beast::error_code ec;
-        http::file_body::value_type body;
-        if (found.status == http::status::ok)
-          body.open(found.file.c_str(), beast::file_mode::scan, ec);
-        if (found.status != http::status::ok) {
-          text = text_response(request, found.status, found.error);
-        } else if (ec) {
-          text = text_response(request, http::status::not_found,
-                               std::string(path) + ": cannot be read (" + ec.message() + ")");
-        } else {
-          file.emplace(std::piecewise_construct, std::make_tuple(std::move(body)),
-                       std::make_tuple(http::status::ok, request.version()));
-          file->set(http::field::content_type,
-                    beast::string_view(found.content_type.data(), found.content_type.size()));
-          file->keep_alive(request.keep_alive());
-          add_security_headers(*file);
-          file->prepare_payload();
-        }
-      }
-      const bool keep_alive = text ? text->keep_alive() : file->keep_alive();
-      if (text)
-        co_await http::async_write(stream_, *text, asio::use_awaitable);
-      else
-        co_await http::async_write(stream_, *file, asio::use_awaitable);
-      if (!keep_alive) break;
-    }
-  } catch (const boost::system::system_error& e) {
-    if (e.code() != http::error::end_of_stream && e.code() != asio::error::operation_aborted &&
-        e.code() != beast::error::timeout) {
-      spdlog::debug("http: {}", e.code().message());
-    }
-  }
-  beast::error_code ec;
-  beast::get_lowest_layer(stream_).socket().shutdown(tcp::socket::shutdown_send, ec);
 }
 
 #if defined(__GNUC__) && !defined(__clang__)
