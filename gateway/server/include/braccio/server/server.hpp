@@ -33,7 +33,6 @@
 #include "braccio/server/dispatcher.hpp"
 #include "braccio/server/hub.hpp"
 #include "braccio/server/memory_budget.hpp"
-#include "braccio/server/web_session.hpp"
 
 namespace braccio::gateway {
 
