@@ -1,8 +1,9 @@
 // braccio: the command-line client of braccio-gateway.
 //
 //   braccio [--host H] [--port P] info | pick-place --pick X,Y,Z --place X,Y,Z [--object ball|box]
-//           | trajectory FILE.csv | move M1 M2 M3 M4 M5 M6 | home | gripper MM | jobs | cancel ID
-//           | estop [REASON] | reset-estop | monitor | record FILE.csv
+//           | trajectory FILE.csv [--interpolation cubic|linear|shape-preserving]
+//           | move M1 M2 M3 M4 M5 M6 | home | gripper MM | jobs | cancel ID
+//           | estop [REASON] | reset-estop | monitor | record FILE.csv [--trajectory]
 //           | replay JOURNAL [--job ID]... [--since UNIX_S] [--until UNIX_S]   (journal_replay.hpp)
 //           | fault silence MS | fault noise CORRUPT DROP [MS] | fault stall M1..M6
 //           | fault slip OBJECT FRICTION | fault clear
@@ -21,6 +22,8 @@
 #include <csignal>
 #include <cstdio>
 #include <fstream>
+#include <map>
+#include <numbers>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -175,11 +178,13 @@ int run_job(Client& c, const v1::JobSpec& spec, bool wait, bool show_objects) {
   return 0;
 }
 
-v1::JobSpec trajectory_from_csv(const std::string& path, double speed, double max_speed_mm_s) {
+v1::JobSpec trajectory_from_csv(const std::string& path, double speed, double max_speed_mm_s,
+                                v1::Interpolation interpolation) {
   std::ifstream in(path);
   if (!in) throw ClientError("cannot open " + path);
   v1::JobSpec spec;
   v1::Trajectory* t = spec.mutable_trajectory();
+  t->set_interpolation(interpolation);
   t->set_speed_fraction(speed);
   t->set_max_speed_mm_s(max_speed_mm_s);
   std::string line;
@@ -213,6 +218,44 @@ v1::JobSpec trajectory_from_csv(const std::string& path, double speed, double ma
     }
   }
   return spec;
+}
+
+// A recording as `braccio trajectory` reads it: time_s,M1..M6, the times on the servo frame
+// grid. Each pose is one frame's, but a backend may stamp it when it hears of it: a Mega's
+// status arrives some milliseconds after its frame, by a varying amount, which would show as
+// accelerations the arm never made. So each time goes to the nearest frame of the grid whose
+// phase fits them all best (their circular mean modulo the frame), counted from the first; a
+// pose whose frame is already taken, or a time that does not increase, is left out.
+std::size_t write_trajectory_csv(std::ostream& out,
+                                 std::vector<std::pair<double, std::vector<double>>> poses,
+                                 double frame_s) {
+  out << "time_s,M1,M2,M3,M4,M5,M6\n";
+  out.precision(10);
+  double phase = 0.0;
+  if (frame_s > 0.0 && !poses.empty()) {
+    double sin_sum = 0.0, cos_sum = 0.0;
+    for (const auto& p : poses) {
+      const double angle = 2.0 * std::numbers::pi * std::fmod(p.first, frame_s) / frame_s;
+      sin_sum += std::sin(angle);
+      cos_sum += std::cos(angle);
+    }
+    phase = std::atan2(sin_sum, cos_sum) / (2.0 * std::numbers::pi) * frame_s;
+  }
+  // From the first pose's frame on (a trajectory's times are relative to its first).
+  std::size_t rows = 0;
+  double first_s = 0.0, last_s = 0.0;
+  for (const auto& [time_s, servo] : poses) {
+    const double t =
+        frame_s > 0.0 ? phase + frame_s * std::round((time_s - phase) / frame_s) : time_s;
+    if (rows == 0) first_s = t;
+    if (rows > 0 && t <= last_s + 1e-9) continue;
+    last_s = t;
+    out << t - first_s;
+    for (double d : servo) out << "," << d;
+    out << "\n";
+    ++rows;
+  }
+  return rows;
 }
 
 }  // namespace
@@ -259,6 +302,16 @@ int main(int argc, char** argv) {
   tr->add_option("file", csv, "the CSV file")->required();
   tr->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
   tr->add_option("--max-speed", max_speed, "cap on the gripper's speed, mm/s");
+  v1::Interpolation interpolation = v1::INTERPOLATION_UNSPECIFIED;
+  tr->add_option("--interpolation", interpolation,
+                 "how joint waypoints are joined: cubic (the default), linear, or "
+                 "shape-preserving (no overshoot: for a recording)")
+      ->transform(CLI::CheckedTransformer(
+          std::map<std::string, v1::Interpolation>{
+              {"cubic", v1::INTERPOLATION_CUBIC_SPLINE},
+              {"linear", v1::INTERPOLATION_LINEAR},
+              {"shape-preserving", v1::INTERPOLATION_SHAPE_PRESERVING}},
+          CLI::ignore_case));
 
   auto* mv = app.add_subcommand("move", "move the servos to M1..M6 (servo degrees)");
   std::vector<double> servo;
@@ -289,6 +342,10 @@ int main(int argc, char** argv) {
   rec->add_option("file", out_path, "the CSV to write")->required();
   rec->add_option("--rate", rate, "telemetry rate, 1..100 Hz");
   rec->add_option("--duration", duration, "seconds to record (0 = until Ctrl-C)");
+  bool as_trajectory = false;
+  rec->add_flag("--trajectory", as_trajectory,
+                "write time_s,M1..M6 (the backend's clock, the commanded servo angles), which "
+                "`braccio trajectory FILE --interpolation shape-preserving` replays");
 
   auto* rp = app.add_subcommand(
       "replay", "run jobs recorded in a gateway's journal again on a twin gateway, and compare");
@@ -410,7 +467,9 @@ int main(int argc, char** argv) {
       spec.set_label("pick-place " + object);
       return run_job(*c, spec, !no_wait, true);
     }
-    if (*tr) return run_job(*c, trajectory_from_csv(csv, speed, max_speed), !no_wait, false);
+    if (*tr)
+      return run_job(*c, trajectory_from_csv(csv, speed, max_speed, interpolation), !no_wait,
+                     false);
     if (*mv) {
       v1::JobSpec spec;
       for (double d : servo) spec.mutable_joint_move()->add_servo_deg(d);
@@ -479,6 +538,27 @@ int main(int argc, char** argv) {
       std::printf("\n");
       if (auto g = c->goodbye(); g && !g_interrupted)
         std::fprintf(stderr, "braccio: %s\n", g->message().c_str());
+      return 0;
+    }
+    if (*rec && as_trajectory) {
+      std::ofstream out(out_path);
+      if (!out) throw ClientError("cannot write " + out_path);
+      c->subscribe(rate);
+      const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration);
+      std::vector<std::pair<double, std::vector<double>>> poses;
+      while (!g_interrupted && c->connected() &&
+             (duration <= 0.0 || std::chrono::steady_clock::now() < end)) {
+        auto t = c->next_telemetry(1s);
+        if (!t || t->commanded_servo_deg_size() != 6) continue;
+        poses.emplace_back(t->sim_time_s(), std::vector<double>(t->commanded_servo_deg().begin(),
+                                                                t->commanded_servo_deg().end()));
+      }
+      const std::size_t rows =
+          write_trajectory_csv(out, std::move(poses), c->welcome().limits().servo_frame_s());
+      std::printf(
+          "%zu poses written to %s (replay: braccio trajectory %s --interpolation "
+          "shape-preserving)\n",
+          rows, out_path.c_str(), out_path.c_str());
       return 0;
     }
     if (*rec) {

@@ -85,6 +85,35 @@ TEST(JobSpecMapping, AJointMoveNeedsSixAngles) {
   EXPECT_NE(t.error().message().find("got 7"), std::string::npos);
 }
 
+TEST(JobSpecMapping, AnInterpolationArrivesForJointWaypointsAndIsRefusedOtherwise) {
+  v1::JobSpec spec;
+  auto* w = spec.mutable_trajectory()->add_joint_waypoints();
+  for (double d : {90.0, 90.0, 90.0, 90.0, 90.0, 73.0}) w->add_servo_deg(d);
+  spec.mutable_trajectory()->set_interpolation(v1::INTERPOLATION_SHAPE_PRESERVING);
+  auto r = to_motion_request(spec);
+  ASSERT_TRUE(r) << r.error().message();
+  EXPECT_EQ(std::get<TrajectoryRequest>(*r).interpolation, Interpolation::kShapePreserving);
+  spec.mutable_trajectory()->set_interpolation(static_cast<v1::Interpolation>(9));
+  auto unknown = to_motion_request(spec);
+  ASSERT_FALSE(unknown);
+  EXPECT_EQ(unknown.error().field(), "trajectory.interpolation");
+  EXPECT_NE(unknown.error().message().find("9 is not an Interpolation"), std::string::npos)
+      << unknown.error().message();
+  v1::JobSpec cartesian;
+  for (double y : {-20.0, 20.0}) {
+    auto* p = cartesian.mutable_trajectory()->add_waypoints();
+    p->set_x_mm(150);
+    p->set_y_mm(y);
+    p->set_z_mm(100);
+  }
+  cartesian.mutable_trajectory()->set_interpolation(v1::INTERPOLATION_LINEAR);
+  auto refused = to_motion_request(cartesian);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().code(), v1::INVALID_ARGUMENT);
+  EXPECT_NE(refused.error().message().find("is for joint_waypoints"), std::string::npos)
+      << refused.error().message();
+}
+
 TEST(JobSpecMapping, EveryKindMapsAndNoKindIsRefused) {
   v1::JobSpec home;
   home.mutable_home()->set_speed_fraction(0.3);

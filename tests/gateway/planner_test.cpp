@@ -16,6 +16,7 @@ namespace {
 
 using test_support::arm;
 using test_support::home;
+using test_support::kServoFrameS;
 using test_support::planner;
 
 void expect_within_limits(const Plan& plan, const model::ServoDegrees& start) {
@@ -136,6 +137,99 @@ TEST(Planner, JointWaypointsTooFastAreRefusedNamingTheSegment) {
   ASSERT_FALSE(plan);
   EXPECT_EQ(plan.error().failure, PlanFailure::kLimitExceeded);
   EXPECT_NE(plan.error().message.find("M1"), std::string::npos) << plan.error().message;
+}
+
+// A recording as `braccio record --trajectory` writes it: a move's frames (out from home with
+// the gripper opening, back with it closing to its limit, 73), every `every`-th one, with the
+// times they played. Made by a planner holding the servos to half their acceleration: a
+// recording below the frame rate cannot be replayed exactly, and a curve through it may need
+// more than the acceleration it was recorded with.
+TrajectoryRequest recording_of_a_move(int every, Interpolation interpolation) {
+  const Planner recorded_on(
+      arm(), Planner::Options{.servo_frame_s = kServoFrameS, .accel_deg_s2 = 3000.0});
+  JointMoveRequest there;
+  there.servo_deg = {40.0, 70.0, 110.0, 70.0, 60.0, 20.0};
+  there.speed_fraction = 1.0;
+  auto out = recorded_on.joint_move(there, home());
+  auto back = recorded_on.joint_move(JointMoveRequest{home(), 1.0}, there.servo_deg);
+  EXPECT_TRUE(out && back);
+  std::vector<model::ServoDegrees> frames = out->frames;
+  frames.insert(frames.end(), 10, there.servo_deg);
+  frames.insert(frames.end(), back->frames.begin(), back->frames.end());
+  frames.insert(frames.end(), 10, home());  // a pause at the gripper's limit
+  TrajectoryRequest t;
+  t.interpolation = interpolation;
+  t.speed_fraction = 1.0;
+  t.joint_waypoints.push_back({0.0, home()});
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    if ((k + 1) % every == 0 || k + 1 == frames.size())
+      t.joint_waypoints.push_back({static_cast<double>(k + 1) * kServoFrameS, frames[k]});
+  }
+  return t;
+}
+
+TEST(Planner, ARecordingAtTheFrameRateReplaysLinearlyAsItsOwnFrames) {
+  const TrajectoryRequest t = recording_of_a_move(1, Interpolation::kLinear);
+  auto plan = planner().trajectory(t, home());
+  ASSERT_TRUE(plan) << plan.error().message;
+  const PlanPhase& track = plan->phases.back();
+  ASSERT_EQ(track.name, "track");
+  ASSERT_EQ(plan->frames.size() - static_cast<std::size_t>(track.first_frame),
+            t.joint_waypoints.size() - 1);
+  for (std::size_t k = 1; k < t.joint_waypoints.size(); ++k) {
+    const model::ServoDegrees& played = plan->frames[track.first_frame + k - 1];
+    for (int i = 0; i < 6; ++i)
+      EXPECT_NEAR(played[i], t.joint_waypoints[k].servo_deg[i], 1e-9) << "M" << i + 1;
+  }
+  expect_within_limits(*plan, home());
+}
+
+TEST(Planner, AShapePreservingReplayStaysWithinTheRecordingsRangeAndWithinADegreeOfIt) {
+  // At 25 Hz, half the frame rate: every other frame is the curve's.
+  const TrajectoryRequest t = recording_of_a_move(2, Interpolation::kShapePreserving);
+  auto plan = planner().trajectory(t, home());
+  ASSERT_TRUE(plan) << plan.error().message;
+  const int first = plan->phases.back().first_frame;
+  for (std::size_t f = static_cast<std::size_t>(first); f < plan->frames.size(); ++f) {
+    const double time_s =
+        static_cast<double>(f - static_cast<std::size_t>(first) + 1) * kServoFrameS;
+    // The waypoints either side of this frame: it lies between their values, servo by servo,
+    // and within a degree of the straight line between them (the recording's own frames).
+    std::size_t w = 1;
+    while (w + 1 < t.joint_waypoints.size() && t.joint_waypoints[w].time_s < time_s - 1e-9) ++w;
+    const JointWaypoint& a = t.joint_waypoints[w - 1];
+    const JointWaypoint& b = t.joint_waypoints[w];
+    const double u = (time_s - a.time_s) / (b.time_s - a.time_s);
+    for (int i = 0; i < 6; ++i) {
+      const double v = plan->frames[f][i];
+      EXPECT_GE(v, std::min(a.servo_deg[i], b.servo_deg[i]) - 1e-9) << "M" << i + 1 << " at "
+                                                                   << time_s;
+      EXPECT_LE(v, std::max(a.servo_deg[i], b.servo_deg[i]) + 1e-9) << "M" << i + 1 << " at "
+                                                                   << time_s;
+      EXPECT_NEAR(v, a.servo_deg[i] + u * (b.servo_deg[i] - a.servo_deg[i]), 1.0)
+          << "M" << i + 1 << " at " << time_s;
+    }
+  }
+  expect_within_limits(*plan, home());
+}
+
+TEST(Planner,
+     ACubicSplineThroughWaypointsAtALimitSwingsPastItAndIsRefusedWhereShapePreservingIsNot) {
+  TrajectoryRequest t;
+  // The gripper closes to its limit and stays there: a spline overshoots past 73 after the
+  // first 73, the shape-preserving curve stays at 73.
+  for (auto [time, m6] : {std::pair{0.0, 20.0}, {0.4, 73.0}, {0.8, 73.0}, {1.2, 73.0}})
+    t.joint_waypoints.push_back({time, {90, 90, 90, 90, 90, m6}});
+  t.speed_fraction = 1.0;
+  t.interpolation = Interpolation::kCubicSpline;
+  auto cubic = planner().trajectory(t, home());
+  ASSERT_FALSE(cubic);
+  EXPECT_NE(cubic.error().message.find("M6"), std::string::npos) << cubic.error().message;
+  t.interpolation = Interpolation::kShapePreserving;
+  auto shape = planner().trajectory(t, home());
+  ASSERT_TRUE(shape) << shape.error().message;
+  for (const model::ServoDegrees& f : shape->frames) EXPECT_LE(f[5], 73.0);
+  EXPECT_EQ(shape->frames.back()[5], 73.0);
 }
 
 // --- Numbers that once got around the limits or crashed the planner -------------------------

@@ -226,6 +226,153 @@ TEST_P(Gateway, APickPlaceSaysHowFarFromThePlacePointTheObjectEndedAndWarnsPastT
   EXPECT_EQ(warned, j.place_error_mm() > tolerance_mm) << j.place_error_mm() << " mm";
 }
 
+// Teach and replay: what `braccio record --trajectory` writes (the backend's clock and the
+// commanded servo angles, at 50 Hz).
+struct Recording {
+  std::vector<double> time_s;
+  std::vector<std::array<double, 6>> servo_deg;
+  /// The servo angles at `t`, straight between the poses either side (nothing outside them).
+  std::optional<std::array<double, 6>> at(double t) const {
+    const auto after = std::upper_bound(time_s.begin(), time_s.end(), t);
+    if (after == time_s.begin() || after == time_s.end()) return std::nullopt;
+    const std::size_t i = static_cast<std::size_t>(after - time_s.begin());
+    const double u = (t - time_s[i - 1]) / (time_s[i] - time_s[i - 1]);
+    std::array<double, 6> q{};
+    for (std::size_t j = 0; j < 6; ++j)
+      q[j] = servo_deg[i - 1][j] + u * (servo_deg[i][j] - servo_deg[i - 1][j]);
+    return q;
+  }
+  /// When the arm first moves (a servo 0.5 degree off the first pose).
+  double motion_start_s() const {
+    for (std::size_t i = 0; i < time_s.size(); ++i) {
+      for (std::size_t j = 0; j < 6; ++j)
+        if (std::abs(servo_deg[i][j] - servo_deg[0][j]) > 0.5) return time_s[i];
+    }
+    return time_s.empty() ? 0.0 : time_s.back();
+  }
+};
+
+Recording read_recording(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "time_s,M1,M2,M3,M4,M5,M6");
+  Recording r;
+  while (std::getline(in, line)) {
+    std::istringstream row(line);
+    double t = 0.0;
+    char comma = 0;
+    std::array<double, 6> q{};
+    row >> t;
+    for (double& v : q) row >> comma >> v;
+    if (!row) {
+      ADD_FAILURE() << file << ": not time_s,M1..M6: " << line;
+      break;
+    }
+    if (!r.time_s.empty()) {
+      EXPECT_GT(t, r.time_s.back()) << "times increase";
+    }
+    r.time_s.push_back(t);
+    r.servo_deg.push_back(q);
+  }
+  return r;
+}
+
+// `braccio record --trajectory FILE` as a child, from its start to a SIGINT.
+class Recorder {
+ public:
+  Recorder(std::uint16_t port, const std::filesystem::path& file)
+      : process_({build_paths::cli().string(), "--port", std::to_string(port), "record",
+                  file.string(), "--trajectory", "--rate", "50"}) {
+    std::this_thread::sleep_for(500ms);  // connected and subscribed
+  }
+  int stop() { return process_.stop(SIGINT, 5000ms); }
+
+ private:
+  ChildProcess process_;
+};
+
+// A move recorded with the CLI replays through `braccio trajectory --interpolation
+// shape-preserving` within 1 degree of the recording, on every backend, the gripper closing to
+// its limit (73) and staying there (a cubic spline may swing past it: planner_test). A twin
+// paced at max is paced to the wall clock here, or 50 Hz of wall clock would hold few poses.
+TEST_P(Gateway, AMoveRecordedWithTheCliReplaysWithinADegreeOfTheRecording) {
+  const v1::Welcome probe = connect("probe")->welcome();
+  if (probe.backend() == v1::BACKEND_KIND_MEGA && probe.capabilities().measured_joints()) {
+    // Left open (issue 23's note): with the firmware driving the twin, Telemetry's commanded
+    // pose is the setpoint matched to the pulse the twin last saw, which can name a neighbour
+    // a frame away: the recording holds accelerations the arm never made (11778 deg/s^2 for
+    // 6000), and its replay is refused LIMIT_EXCEEDED.
+    GTEST_SKIP() << "the commanded pose this backend reports is matched from pulses";
+  }
+  const double pacing = probe.pacing_factor();
+  if (pacing == 0.0 || pacing > 1.5) {
+    gateway_.reset();
+    gateway_ = std::make_unique<GatewayProcess>(
+        build_paths::gateway(), GetParam(),
+        std::vector<std::string>{"--set", "backend.twin.pacing=realtime"});
+  }
+  auto c = connect("teach");
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("braccio-teach-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto taught = dir / "taught.csv", replayed = dir / "replayed.csv";
+  {
+    Recorder recorder(gateway_->port(), taught);
+    // The gripper opens on the way out and closes to its limit (73) on the way home.
+    for (const v1::JobSpec& spec : {joint_move({40, 70, 110, 70, 60, 20}, 0.2), home(0.2)}) {
+      const auto r = c->submit(spec);
+      ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+      ASSERT_EQ(c->wait_job(r.job_id(), 60s).state(), v1::JOB_STATE_SUCCEEDED);
+    }
+    std::this_thread::sleep_for(300ms);
+    ASSERT_EQ(recorder.stop(), 0);
+  }
+  const Recording recording = read_recording(taught);
+  ASSERT_GT(recording.time_s.size(), 100u) << "two seconds of poses at 50 Hz at the least";
+  const std::string cli = build_paths::cli().string() + " --port " +
+                          std::to_string(gateway_->port()) + " trajectory " + taught.string();
+  {
+    Recorder recorder(gateway_->port(), replayed);
+    const auto [status, out] = run_command(cli + " --interpolation shape-preserving");
+    ASSERT_EQ(status, 0) << out;
+    std::this_thread::sleep_for(300ms);
+    ASSERT_EQ(recorder.stop(), 0);
+  }
+  const Recording replay = read_recording(replayed);
+  // The replay against the recording, on the backend's clock, at the shift that fits best (the
+  // two motions' starts are found a frame apart at most). Each pose is matched within one servo
+  // frame of its time: a Mega's telemetry stamps a pose when its status arrives, not at its
+  // frame, so either recording may hold a pose a frame early or late.
+  const auto off_by = [&](std::size_t i, double shift) -> std::optional<double> {
+    std::optional<double> least;
+    for (int ms = -20; ms <= 20; ms += 2) {
+      const auto q = recording.at(replay.time_s[i] + shift + ms * 1e-3);
+      if (!q) continue;
+      double worst = 0.0;
+      for (std::size_t j = 0; j < 6; ++j)
+        worst = std::max(worst, std::abs((*q)[j] - replay.servo_deg[i][j]));
+      least = std::min(least.value_or(worst), worst);
+    }
+    return least;
+  };
+  const double shift0 = recording.motion_start_s() - replay.motion_start_s();
+  double best = 1e9, best_shift = 0.0;
+  for (int ms = -100; ms <= 100; ms += 2) {
+    const double shift = shift0 + ms * 1e-3;
+    double worst = 0.0;
+    int compared = 0;
+    for (std::size_t i = 0; i < replay.time_s.size(); ++i) {
+      if (const auto off = off_by(i, shift)) worst = std::max(worst, *off), ++compared;
+    }
+    if (compared > 80 && worst < best) best = worst, best_shift = shift;
+  }
+  std::printf("replayed within %.3f deg of the recording (%zu poses; shift %.3f s)\n", best,
+              recording.time_s.size(), best_shift);
+  EXPECT_LE(best, 1.0);
+  std::filesystem::remove_all(dir);
+}
+
 TEST_P(Gateway, APickThatGraspsNothingFailsAndSaysSo) {
   auto c = connect("empty-pick");
   if (!c->welcome().capabilities().grasp_state()) GTEST_SKIP() << "the backend cannot tell a grasp";

@@ -80,6 +80,27 @@ Expected<MotionRequest, v1::Error> trajectory(const v1::Trajectory& m) {
     if (!s) return unexpected(s.error());
     r.joint_waypoints.push_back({jw.time_s(), *s});
   }
+  switch (m.interpolation()) {
+    case v1::INTERPOLATION_UNSPECIFIED:
+    case v1::INTERPOLATION_CUBIC_SPLINE:
+      r.interpolation = Interpolation::kCubicSpline;
+      break;
+    case v1::INTERPOLATION_LINEAR:
+      r.interpolation = Interpolation::kLinear;
+      break;
+    case v1::INTERPOLATION_SHAPE_PRESERVING:
+      r.interpolation = Interpolation::kShapePreserving;
+      break;
+    default:
+      return invalid("trajectory.interpolation = " + std::to_string(m.interpolation()) +
+                         " is not an Interpolation: give INTERPOLATION_CUBIC_SPLINE, "
+                         "INTERPOLATION_LINEAR or INTERPOLATION_SHAPE_PRESERVING",
+                     "trajectory.interpolation");
+  }
+  if (r.interpolation != Interpolation::kCubicSpline && m.joint_waypoints_size() == 0)
+    return invalid("trajectory.interpolation: " + v1::Interpolation_Name(m.interpolation()) +
+                       " is for joint_waypoints; Cartesian waypoints follow cscvn's spline",
+                   "trajectory.interpolation");
   r.sample_step_m = model::mm_to_m(m.sample_step_mm());
   r.max_speed_m_s = model::mm_to_m(m.max_speed_mm_s());
   // A speed too small for a double in m/s is still a speed, not 0 ("no cap"): the planner

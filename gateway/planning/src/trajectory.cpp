@@ -1,6 +1,7 @@
-// Trajectories: joint waypoints at given times (a clamped cubic spline per joint, checked
-// against the servos' limits), or Cartesian waypoints of the gripper centre (the lab report's
-// cscvn spline, sampled, solved by IK and timed within the limits).
+// Trajectories: joint waypoints at given times (a curve per joint: a clamped cubic spline,
+// straight segments or a shape-preserving cubic; checked against the servos' limits), or Cartesian
+// waypoints of the gripper centre (the lab report's cscvn spline, sampled, solved by IK and timed
+// within the limits).
 
 #include <algorithm>
 #include <cmath>
@@ -28,15 +29,33 @@ double max_abs_diff(const ServoDegrees& a, const ServoDegrees& b, int count = kN
   return m;
 }
 
-// A clamped cubic spline y(t) (zero slope at both ends) through (t_i, y_i), t increasing.
-class ClampedSpline {
+// One servo's curve y(t) through (t_i, y_i), t increasing, as api.proto's Interpolation says:
+// each starts and ends at rest (zero slope at both ends, where the approach leaves the arm).
+// - kCubicSpline: the clamped cubic spline (its second derivatives m_ from a tridiagonal system);
+// - kLinear: straight segments;
+// - kShapePreserving: Fritsch and Carlson's monotone cubic Hermite (MATLAB's pchip): the slope at
+//   an interior point is 0 where the data turns there, else the weighted harmonic mean of its
+//   two secants, which keeps each piece monotone and so between its two end values.
+class JointCurve {
  public:
-  ClampedSpline(std::vector<double> t, std::vector<double> y) : t_(std::move(t)), y_(std::move(y)) {
+  JointCurve(Interpolation kind, std::vector<double> t, std::vector<double> y)
+      : kind_(kind), t_(std::move(t)), y_(std::move(y)) {
     const std::size_t n = t_.size();
-    m_.assign(n, 0.0);
+    d_.assign(n, 0.0);
     if (n < 2) return;
+    if (kind_ == Interpolation::kShapePreserving) {
+      for (std::size_t i = 1; i + 1 < n; ++i) {
+        const double h0 = t_[i] - t_[i - 1], h1 = t_[i + 1] - t_[i];
+        const double s0 = (y_[i] - y_[i - 1]) / h0, s1 = (y_[i + 1] - y_[i]) / h1;
+        if (s0 * s1 <= 0.0) continue;  // a turn or a flat: no slope, no overshoot
+        const double w0 = 2.0 * h1 + h0, w1 = h1 + 2.0 * h0;
+        d_[i] = (w0 + w1) / (w0 / s0 + w1 / s1);
+      }
+      return;
+    }
+    if (kind_ != Interpolation::kCubicSpline) return;
     // Tridiagonal system for the second derivatives (Thomas algorithm).
-    std::vector<double> a(n), b(n), c(n), d(n);
+    std::vector<double> a(n), b(n), c(n), r(n);
     for (std::size_t i = 0; i < n; ++i) {
       const double h0 = i > 0 ? t_[i] - t_[i - 1] : 0.0;
       const double h1 = i + 1 < n ? t_[i + 1] - t_[i] : 0.0;
@@ -45,28 +64,46 @@ class ClampedSpline {
       a[i] = h0;
       b[i] = 2.0 * (h0 + h1);
       c[i] = h1;
-      d[i] = 6.0 * (s1 - s0);
+      r[i] = 6.0 * (s1 - s0);
     }
     for (std::size_t i = 1; i < n; ++i) {
       const double w = a[i] / b[i - 1];
       b[i] -= w * c[i - 1];
-      d[i] -= w * d[i - 1];
+      r[i] -= w * r[i - 1];
     }
-    m_[n - 1] = d[n - 1] / b[n - 1];
-    for (std::size_t i = n - 1; i-- > 0;) m_[i] = (d[i] - c[i] * m_[i + 1]) / b[i];
+    d_[n - 1] = r[n - 1] / b[n - 1];
+    for (std::size_t i = n - 1; i-- > 0;) d_[i] = (r[i] - c[i] * d_[i + 1]) / b[i];
   }
+
   double operator()(double t) const {
-    std::size_t i = 0;
-    while (i + 2 < t_.size() && t_[i + 1] <= t) ++i;
+    // The piece [t_i, t_i+1] holding t (the last one past the end).
+    const auto after = std::upper_bound(t_.begin() + 1, t_.end() - 1, t);
+    const std::size_t i = static_cast<std::size_t>(after - t_.begin()) - 1;
     const double h = t_[i + 1] - t_[i];
-    const double a = (t_[i + 1] - t) / h;
-    const double b = (t - t_[i]) / h;
+    const double u = (t - t_[i]) / h;  // 0..1 along the piece
+    switch (kind_) {
+      case Interpolation::kLinear:
+        return y_[i] + u * (y_[i + 1] - y_[i]);
+      case Interpolation::kShapePreserving: {
+        const double u2 = u * u, u3 = u2 * u;
+        const double y = (2 * u3 - 3 * u2 + 1) * y_[i] + (u3 - 2 * u2 + u) * h * d_[i] +
+                         (-2 * u3 + 3 * u2) * y_[i + 1] + (u3 - u2) * h * d_[i + 1];
+        // Between the two exactly, as the monotone piece is; rounding must not step a servo
+        // recorded at its limit past it.
+        return std::clamp(y, std::min(y_[i], y_[i + 1]), std::max(y_[i], y_[i + 1]));
+      }
+      case Interpolation::kCubicSpline:
+        break;
+    }
+    const double a = 1.0 - u, b = u;
     return a * y_[i] + b * y_[i + 1] +
-           ((a * a * a - a) * m_[i] + (b * b * b - b) * m_[i + 1]) * (h * h / 6.0);
+           ((a * a * a - a) * d_[i] + (b * b * b - b) * d_[i + 1]) * (h * h / 6.0);
   }
 
  private:
-  std::vector<double> t_, y_, m_;
+  Interpolation kind_;
+  std::vector<double> t_, y_;
+  std::vector<double> d_;  // kCubicSpline: second derivatives; kShapePreserving: slopes
 };
 
 /// A Cartesian path sample: where, which piece of the spline (between waypoints[piece] and
@@ -159,11 +196,11 @@ Expected<Plan, PlanError> Planner::joint_trajectory(const TrajectoryRequest& m, 
       return unexpected(e);
     }
     const int n = std::max(1, static_cast<int>(std::lround(T / frame_s)));
-    std::vector<ClampedSpline> splines;
+    std::vector<JointCurve> splines;
     for (int i = 0; i < kN; ++i) {
       std::vector<double> y;
       for (const ServoDegrees& p : points) y.push_back(p[i]);
-      splines.emplace_back(times, y);
+      splines.emplace_back(m.interpolation, times, y);
     }
     std::vector<ServoDegrees> frames;
     for (int k = 1; k <= n; ++k) {

@@ -35,9 +35,13 @@ struct JointWaypoint {
 };
 
 /// Exactly one of waypoints_m (a Cartesian path of the gripper centre) and joint_waypoints.
+/// How joint waypoints are joined (api.proto's Interpolation says what each does).
+enum class Interpolation { kCubicSpline, kLinear, kShapePreserving };
+
 struct TrajectoryRequest {
   std::vector<Eigen::Vector3d> waypoints_m;
   std::vector<JointWaypoint> joint_waypoints;
+  Interpolation interpolation = Interpolation::kCubicSpline;  // of joint_waypoints
   double sample_step_m = 0.0;  // IK sample spacing on a Cartesian path; 0: 2 mm
   double max_speed_m_s = 0.0;  // cap on the gripper centre's speed; 0: servo limits only
   double wrist_roll_rad = 0.0;
