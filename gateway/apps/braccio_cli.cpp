@@ -3,6 +3,7 @@
 //   braccio [--host H] [--port P] info | pick-place --pick X,Y,Z --place X,Y,Z [--object ball|box]
 //           | trajectory FILE.csv [--interpolation cubic|linear|shape-preserving]
 //           | move M1 M2 M3 M4 M5 M6 | home | gripper MM | jobs | cancel ID
+//           | pose save NAME | pose list | pose go NAME | pose delete NAME
 //           | estop [REASON] | reset-estop | monitor | record FILE.csv [--trajectory]
 //           | replay JOURNAL [--job ID]... [--since UNIX_S] [--until UNIX_S]   (journal_replay.hpp)
 //           | fault silence MS | fault noise CORRUPT DROP [MS] | fault stall M1..M6
@@ -16,6 +17,7 @@
 // the job succeeds, 1 when it is refused or fails, 3 when there is no gateway.
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <cmath>
@@ -323,6 +325,18 @@ int main(int argc, char** argv) {
   double opening = 0.0;
   gr->add_option("opening_mm", opening, "0 (closed) to 90")->required();
 
+  auto* pose = app.add_subcommand("pose", "named poses: save, list, go, delete");
+  pose->require_subcommand(1);
+  std::string pose_name;
+  auto* pose_save = pose->add_subcommand("save", "save the arm's commanded pose as NAME");
+  pose_save->add_option("name", pose_name, "1..64 characters, no spaces")->required();
+  auto* pose_list = pose->add_subcommand("list", "the saved poses");
+  auto* pose_go = pose->add_subcommand("go", "move to the pose saved as NAME (a joint move)");
+  pose_go->add_option("name", pose_name)->required();
+  pose_go->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
+  auto* pose_delete = pose->add_subcommand("delete", "forget the pose saved as NAME");
+  pose_delete->add_option("name", pose_name)->required();
+
   auto* jobs = app.add_subcommand("jobs", "list the jobs");
   bool all = false;
   jobs->add_flag("--all", all, "include finished jobs");
@@ -485,6 +499,40 @@ int main(int argc, char** argv) {
       v1::JobSpec spec;
       spec.mutable_gripper()->set_opening_mm(opening);
       return run_job(*c, spec, !no_wait, false);
+    }
+    if (*pose_save) {
+      const v1::Pose p = c->save_pose(pose_name);
+      std::printf("pose '%s' saved:", p.name().c_str());
+      for (double d : p.servo_deg()) std::printf(" %.2f", d);
+      std::printf("\n");
+      return 0;
+    }
+    if (*pose_list) {
+      const v1::PoseList l = c->list_poses();
+      if (l.poses_size() == 0) std::printf("no saved poses (braccio pose save NAME)\n");
+      for (const v1::Pose& p : l.poses()) {
+        std::printf("%-20s", p.name().c_str());
+        for (double d : p.servo_deg()) std::printf(" %7.2f", d);
+        std::printf("  (by %s)\n", p.saved_by().c_str());
+      }
+      return 0;
+    }
+    if (*pose_go) {
+      const v1::PoseList l = c->list_poses();
+      const auto it = std::find_if(l.poses().begin(), l.poses().end(),
+                                   [&](const v1::Pose& p) { return p.name() == pose_name; });
+      if (it == l.poses().end())
+        throw ClientError("no saved pose is named '" + pose_name + "' (braccio pose list)");
+      v1::JobSpec spec;
+      for (double d : it->servo_deg()) spec.mutable_joint_move()->add_servo_deg(d);
+      spec.mutable_joint_move()->set_speed_fraction(speed);
+      spec.set_label("pose " + pose_name);
+      return run_job(*c, spec, !no_wait, false);
+    }
+    if (*pose_delete) {
+      c->delete_pose(pose_name);
+      std::printf("pose '%s' deleted\n", pose_name.c_str());
+      return 0;
     }
     if (*jobs) {
       const v1::JobList l = c->list_jobs(all);

@@ -123,6 +123,41 @@ TEST(SqliteJobStore, AJobJournaledBeforeJobFinalObjectsGetsThemFromItsTable) {
   EXPECT_DOUBLE_EQ(read->job.final_objects(0).pose().y_mm(), 150.5);
 }
 
+TEST(SqliteJobStore, NamedPosesSurviveReopeningReplacedByNameAndDeleted) {
+  TempDir dir;
+  const auto file = dir / "journal.sqlite3";
+  const auto pose = [](const std::string& name, double m1) {
+    v1::Pose p;
+    p.set_name(name);
+    for (double d : {m1, 90.0, 90.0, 90.0, 90.0, 73.0}) p.add_servo_deg(d);
+    p.set_saved_by("alice");
+    return p;
+  };
+  {
+    SqliteJobStore store(file, {});
+    store.put_pose(pose("ready", 90.0));
+    store.put_pose(pose("over-bin", 40.0));
+    store.put_pose(pose("ready", 95.0));  // replaced, not a second
+  }
+  SqliteJobStore store(file, {});
+  std::vector<v1::Pose> kept = store.poses();
+  ASSERT_EQ(kept.size(), 2u);
+  EXPECT_EQ(kept[0].name(), "over-bin");  // by name
+  EXPECT_EQ(kept[1].name(), "ready");
+  EXPECT_EQ(kept[1].servo_deg(0), 95.0);
+  EXPECT_EQ(kept[1].saved_by(), "alice");
+  EXPECT_TRUE(store.delete_pose("ready"));
+  EXPECT_FALSE(store.delete_pose("ready"));
+  ASSERT_EQ(store.poses().size(), 1u);
+  InMemoryJobStore memory(10);
+  memory.put_pose(pose("b", 1.0));
+  memory.put_pose(pose("a", 2.0));
+  ASSERT_EQ(memory.poses().size(), 2u);
+  EXPECT_EQ(memory.poses()[0].name(), "a");
+  EXPECT_TRUE(memory.delete_pose("a"));
+  EXPECT_FALSE(memory.delete_pose("a"));
+}
+
 TEST(SqliteJobStore, FindsAJobByItsClientsKeyOnly) {
   TempDir dir;
   SqliteJobStore store(dir / "j.sqlite3", {});

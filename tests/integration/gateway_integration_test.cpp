@@ -373,6 +373,59 @@ TEST_P(Gateway, AMoveRecordedWithTheCliReplaysWithinADegreeOfTheRecording) {
   std::filesystem::remove_all(dir);
 }
 
+// Named poses: saved where the arm is commanded, listed by name, gone to with the CLI, deleted;
+// each refusal names what was wrong.
+TEST_P(Gateway, APoseSavedWhereTheArmIsIsListedAndTheCliGoesBackToIt) {
+  auto c = connect("teacher");
+  const std::array<double, 6> there{40, 70, 110, 70, 60, 20};
+  const auto moved = c->submit(joint_move(there, 0.5));
+  ASSERT_EQ(moved.state(), v1::JOB_STATE_QUEUED) << moved.error().message();
+  ASSERT_EQ(c->wait_job(moved.job_id(), 60s).state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::Pose saved = c->save_pose("over-there");
+  ASSERT_EQ(saved.servo_deg_size(), 6);
+  for (int i = 0; i < 6; ++i) EXPECT_NEAR(saved.servo_deg(i), there[i], 0.01) << "M" << i + 1;
+  EXPECT_EQ(saved.saved_by(), "teacher");
+  ASSERT_EQ(c->wait_job(c->submit(home(0.5)).job_id(), 60s).state(), v1::JOB_STATE_SUCCEEDED);
+  c->save_pose("home");
+  const v1::PoseList list = c->list_poses();
+  ASSERT_EQ(list.poses_size(), 2);
+  EXPECT_EQ(list.poses(0).name(), "home");
+  EXPECT_EQ(list.poses(1).name(), "over-there");
+
+  const std::string cli =
+      build_paths::cli().string() + " --port " + std::to_string(gateway_->port()) + " pose ";
+  {
+    const auto [status, out] = run_command(cli + "go over-there --speed 0.5");
+    ASSERT_EQ(status, 0) << out;
+    EXPECT_NE(out.find("SUCCEEDED"), std::string::npos) << out;
+  }
+  c->subscribe(20);
+  auto t = fresh_telemetry(*c);
+  ASSERT_TRUE(t);
+  for (int i = 0; i < 6; ++i)
+    EXPECT_NEAR(t->commanded_servo_deg(i), there[i], 0.01) << "M" << i + 1;
+  {
+    const auto [status, out] = run_command(cli + "go nowhere");
+    EXPECT_NE(status, 0) << out;
+    EXPECT_NE(out.find("no saved pose is named 'nowhere'"), std::string::npos) << out;
+  }
+  try {
+    c->save_pose("two words");
+    ADD_FAILURE() << "a name with a space should be refused";
+  } catch (const ClientError& e) {
+    EXPECT_EQ(e.code(), v1::INVALID_ARGUMENT);
+    EXPECT_NE(std::string(e.what()).find("no spaces"), std::string::npos) << e.what();
+  }
+  c->delete_pose("home");
+  try {
+    c->delete_pose("home");
+    ADD_FAILURE() << "deleting a pose twice should be refused";
+  } catch (const ClientError& e) {
+    EXPECT_EQ(e.code(), v1::POSE_NOT_FOUND) << e.what();
+  }
+  EXPECT_EQ(c->list_poses().poses_size(), 1);
+}
+
 TEST_P(Gateway, APickThatGraspsNothingFailsAndSaysSo) {
   auto c = connect("empty-pick");
   if (!c->welcome().capabilities().grasp_state()) GTEST_SKIP() << "the backend cannot tell a grasp";

@@ -178,6 +178,23 @@ def test_jobs_lists_the_finished_ones_most_recent_first(braccio_client):
     assert arm.jobs(include_finished=False) == []
 
 
+def test_a_saved_pose_is_where_the_arm_was_listed_by_name_and_gone_back_to(braccio_client):
+    arm = braccio_client
+    arm.run(jobs.gripper(60))
+    opened = list(arm.save_pose("opened").servo_deg)
+    arm.run(jobs.gripper(0))
+    arm.save_pose("closed")
+    assert [p.name for p in arm.poses()] == ["closed", "opened"]
+    arm.run(jobs.joint_move(opened))
+    frame = next(arm.telemetry(rate_hz=20))
+    assert list(frame.commanded_servo_deg) == pytest.approx(opened, abs=0.01)
+    arm.delete_pose("closed")
+    with pytest.raises(braccio.GatewayError) as e:
+        arm.delete_pose("closed")
+    assert e.value.code == api_pb2.POSE_NOT_FOUND
+    assert [p.name for p in arm.poses()] == ["opened"]
+
+
 def test_ping_echoes_and_stamps_the_gateways_wall_clock(braccio_client):
     before = time.time_ns()
     pong = braccio_client.ping(b"hello")

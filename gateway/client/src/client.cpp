@@ -300,6 +300,24 @@ v1::JobList Client::list_jobs(bool include_finished) {
   return expect(m, v1::ServerMessage::kJobList).job_list();
 }
 
+v1::Pose Client::save_pose(const std::string& name) {
+  v1::ClientMessage m;
+  m.mutable_save_pose()->set_name(name);
+  return expect(m, v1::ServerMessage::kPose).pose();
+}
+
+v1::PoseList Client::list_poses() {
+  v1::ClientMessage m;
+  m.mutable_list_poses();
+  return expect(m, v1::ServerMessage::kPoseList).pose_list();
+}
+
+void Client::delete_pose(const std::string& name) {
+  v1::ClientMessage m;
+  m.mutable_delete_pose()->set_name(name);
+  expect(m, v1::ServerMessage::kAck);
+}
+
 void Client::estop(const std::string& reason) {
   v1::ClientMessage m;
   m.mutable_estop()->set_reason(reason);

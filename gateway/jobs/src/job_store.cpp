@@ -105,4 +105,10 @@ std::vector<JobRecord> InMemoryJobStore::unfinished() const {
   return out;
 }
 
+std::vector<v1::Pose> InMemoryJobStore::poses() const {
+  std::vector<v1::Pose> out;
+  for (const auto& [name, pose] : poses_) out.push_back(pose);
+  return out;
+}
+
 }  // namespace braccio::gateway

@@ -109,6 +109,10 @@ CREATE TABLE IF NOT EXISTS job_objects(
   x_mm REAL, y_mm REAL, z_mm REAL, qw REAL, qx REAL, qy REAL, qz REAL,
   grasp INTEGER,                      -- braccio.v1.GraspState
   PRIMARY KEY(job_id, name));
+CREATE TABLE IF NOT EXISTS poses(
+  name TEXT PRIMARY KEY,
+  pose BLOB NOT NULL                  -- braccio.v1.Pose
+);
 CREATE TABLE IF NOT EXISTS estops(
   event_id INTEGER PRIMARY KEY AUTOINCREMENT,
   engaged INTEGER NOT NULL, by TEXT NOT NULL, reason TEXT NOT NULL, unix_s REAL NOT NULL);
@@ -465,6 +469,34 @@ std::optional<EStopEvent> SqliteJobStore::last_estop() const {
   EStopEvent e{q.integer(0) != 0, q.text(1), q.text(2), q.real(3)};
   q.reset();
   return e;
+}
+
+void SqliteJobStore::put_pose(const v1::Pose& pose) {
+  Statement& upsert = prepared("INSERT OR REPLACE INTO poses(name, pose) VALUES(?1, ?2)");
+  upsert.reset();
+  upsert.bind(1, pose.name());
+  upsert.bind_blob(2, pose.SerializeAsString());
+  upsert.run();  // autocommit: one transaction
+}
+
+bool SqliteJobStore::delete_pose(const std::string& name) {
+  Statement& erase = prepared("DELETE FROM poses WHERE name = ?1");
+  erase.reset();
+  erase.bind(1, name);
+  erase.run();
+  return sqlite3_changes(db_) > 0;
+}
+
+std::vector<v1::Pose> SqliteJobStore::poses() const {
+  Statement& q = prepared("SELECT pose, name FROM poses ORDER BY name");
+  q.reset();
+  std::vector<v1::Pose> out;
+  while (q.step()) {
+    if (!out.emplace_back().ParseFromString(q.text(0)))
+      fail("pose '" + q.text(1) + "' does not parse");
+  }
+  q.reset();
+  return out;
 }
 
 std::string SqliteJobStore::description() const {

@@ -404,6 +404,31 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
       }
       break;
     }
+    case v1::ClientMessage::kSavePose: {
+      auto r = engine_.save_pose(m.save_pose().name(), identity_of(peer));
+      if (r) {
+        *out.mutable_pose() = *r;
+      } else {
+        *out.mutable_error() = r.error();
+      }
+      break;
+    }
+    case v1::ClientMessage::kListPoses: {
+      auto r = engine_.poses();
+      if (r) {
+        *out.mutable_pose_list() = *r;
+      } else {
+        *out.mutable_error() = r.error();
+      }
+      break;
+    }
+    case v1::ClientMessage::kDeletePose:
+      if (auto why = engine_.delete_pose(m.delete_pose().name())) {
+        *out.mutable_error() = *why;
+      } else {
+        out.mutable_ack();
+      }
+      break;
     case v1::ClientMessage::kEstop:
       engine_.estop(m.estop().reason(), identity_of(peer));
       on_jobs_changed_();

@@ -52,6 +52,24 @@ def list_jobs(include_finished: bool, max_jobs: int) -> Request:
     return m, "job_list"
 
 
+def save_pose(name: str) -> Request:
+    m = api_pb2.ClientMessage()
+    m.save_pose.name = name
+    return m, "pose"
+
+
+def list_poses() -> Request:
+    m = api_pb2.ClientMessage()
+    m.list_poses.SetInParent()
+    return m, "pose_list"
+
+
+def delete_pose(name: str) -> Request:
+    m = api_pb2.ClientMessage()
+    m.delete_pose.name = name
+    return m, "ack"
+
+
 def estop(reason: str) -> Request:
     m = api_pb2.ClientMessage()
     m.estop.reason = reason

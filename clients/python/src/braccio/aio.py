@@ -148,6 +148,15 @@ class AsyncClient:
     async def jobs(self, include_finished: bool = True, max_jobs: int = 0) -> List["api_pb2.Job"]:
         return list((await self._call(*proto.list_jobs(include_finished, max_jobs))).jobs)
 
+    async def save_pose(self, name: str) -> "api_pb2.Pose":
+        return await self._call(*proto.save_pose(name))
+
+    async def poses(self) -> List["api_pb2.Pose"]:
+        return list((await self._call(*proto.list_poses())).poses)
+
+    async def delete_pose(self, name: str) -> None:
+        await self._call(*proto.delete_pose(name))
+
     async def estop(self, reason: str = "") -> None:
         await self._call(*proto.estop(reason))
 

@@ -217,6 +217,17 @@ class Client:
         """Most recent first; max_jobs 0 = the gateway's default (100)."""
         return list(self._call(*proto.list_jobs(include_finished, max_jobs)).jobs)
 
+    def save_pose(self, name: str) -> "api_pb2.Pose":
+        """The arm's commanded pose, saved as `name` (kept in the gateway's journal)."""
+        return self._call(*proto.save_pose(name))
+
+    def poses(self) -> List["api_pb2.Pose"]:
+        """Every saved pose, by name."""
+        return list(self._call(*proto.list_poses()).poses)
+
+    def delete_pose(self, name: str) -> None:
+        self._call(*proto.delete_pose(name))
+
     def estop(self, reason: str = "") -> None:
         self._call(*proto.estop(reason))
 

@@ -91,6 +91,10 @@ class Client {
   v1::Job cancel(std::uint64_t job_id);
   v1::Job get_job(std::uint64_t job_id);
   v1::JobList list_jobs(bool include_finished = true);
+  /// Named poses: the arm's commanded pose saved as `name`; every saved one; one deleted.
+  v1::Pose save_pose(const std::string& name);
+  v1::PoseList list_poses();
+  void delete_pose(const std::string& name);
   void estop(const std::string& reason = {});
   void reset_estop();
   void subscribe(std::uint32_t rate_hz);

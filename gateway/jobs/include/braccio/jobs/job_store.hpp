@@ -61,6 +61,12 @@ class JobStore {
   virtual void record_estop(const EStopEvent& event) = 0;
   /// The last one recorded, if any.
   virtual std::optional<EStopEvent> last_estop() const = 0;
+  /// Named poses (SavePose): one per name, replaced by name. Durable once it returns, as put.
+  virtual void put_pose(const v1::Pose& pose) = 0;
+  /// False if there was none of that name.
+  virtual bool delete_pose(const std::string& name) = 0;
+  /// Every one, by name.
+  virtual std::vector<v1::Pose> poses() const = 0;
   /// For the log: "in memory (lost at exit)", "journal PATH (...)".
   virtual std::string description() const = 0;
   /// Where it grows; nothing for a store in memory (it has no disk to fill).
@@ -103,6 +109,9 @@ class InMemoryJobStore final : public JobStore {
   std::vector<JobRecord> unfinished() const override;
   void record_estop(const EStopEvent& event) override { last_estop_ = event; }
   std::optional<EStopEvent> last_estop() const override { return last_estop_; }
+  void put_pose(const v1::Pose& pose) override { poses_[pose.name()] = pose; }
+  bool delete_pose(const std::string& name) override { return poses_.erase(name) > 0; }
+  std::vector<v1::Pose> poses() const override;
   std::string description() const override { return "in memory (lost at exit)"; }
 
   std::size_t size() const { return jobs_.size(); }
@@ -120,6 +129,7 @@ class InMemoryJobStore final : public JobStore {
   std::deque<std::pair<std::uint64_t, std::size_t>> finished_;  // id, bytes; in finishing order
   std::map<std::pair<std::string, std::string>, std::uint64_t> by_client_key_;
   std::optional<EStopEvent> last_estop_;
+  std::map<std::string, v1::Pose> poses_;
 };
 
 }  // namespace braccio::gateway

@@ -16,8 +16,8 @@
 // Tables (readable with the sqlite3 shell): jobs (one row per job: its state and submission
 // time as columns for ListJobs, the v1.Job and v1.JobSpec as protobuf blobs, client key,
 // backend, start pose as text "M1,...,M6"), job_objects (where each object ended, per job: a
-// copy for SQL of v1.Job.final_objects, without their predicted flag),
-// estops (every e-stop and reset).
+// copy for SQL of v1.Job.final_objects, without their predicted flag), poses (the named poses,
+// v1.Pose blobs), estops (every e-stop and reset).
 //
 // The WAL is bounded: SQLite checkpoints it into the file once it holds kWalCheckpointPages
 // pages, and truncates it to kWalLimitBytes after each checkpoint (journal_size_limit) instead
@@ -75,6 +75,9 @@ class SqliteJobStore final : public JobStore {
   std::vector<JobRecord> unfinished() const override;
   void record_estop(const EStopEvent& event) override;
   std::optional<EStopEvent> last_estop() const override;
+  void put_pose(const v1::Pose& pose) override;
+  bool delete_pose(const std::string& name) override;
+  std::vector<v1::Pose> poses() const override;
   std::string description() const override;
   std::optional<StoreSpace> space() const override;
   void probe() override;
