@@ -95,15 +95,17 @@ TEST_F(ControllerTest, BannerAndIdentifyCarryVersionAndTableHash) {
   const Decoded banner = decode(wire.blocks[0]);
   ASSERT_EQ(banner.messages.size(), 1u);
   EXPECT_EQ(banner.messages[0].id, kMsg_banner);
-  EXPECT_EQ(static_cast<uint32_t>(banner.messages[0].args[3]), kCommandTableHash);
+  EXPECT_EQ(static_cast<uint32_t>(banner.messages[0].args[banner_args::command_hash]),
+            kCommandTableHash);
   const auto replies = send({{kMsg_identify}});
   ASSERT_EQ(replies.size(), 1u);
   EXPECT_EQ(replies[0].id, kMsg_identify_reply);
-  EXPECT_EQ(replies[0].args[0], kVersionMajor);
-  EXPECT_EQ(static_cast<uint32_t>(replies[0].args[3]), kCommandTableHash);
-  EXPECT_EQ(replies[0].args[4], kQueueCapacity);
-  EXPECT_EQ(replies[0].args[5], 20000);
-  EXPECT_EQ(replies[0].args[6], kReceiveWindowBytes);
+  EXPECT_EQ(replies[0].args[identify_reply_args::version_major], kVersionMajor);
+  EXPECT_EQ(static_cast<uint32_t>(replies[0].args[identify_reply_args::command_hash]),
+            kCommandTableHash);
+  EXPECT_EQ(replies[0].args[identify_reply_args::queue_capacity], kQueueCapacity);
+  EXPECT_EQ(replies[0].args[identify_reply_args::frame_period_us], 20000);
+  EXPECT_EQ(replies[0].args[identify_reply_args::receive_window_bytes], kReceiveWindowBytes);
 }
 
 TEST_F(ControllerTest, PlaysOneSetpointPerFrameAtItsStampAndHoldsWhenDry) {
@@ -126,12 +128,12 @@ TEST_F(ControllerTest, PlaysOneSetpointPerFrameAtItsStampAndHoldsWhenDry) {
   EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 1500);
   const auto status = send({{kMsg_get_status}});
   ASSERT_EQ(status.size(), 1u);
-  EXPECT_EQ(status[0].args[0], 18);  // frame
-  EXPECT_EQ(status[0].args[1], 0);   // queue depth
-  EXPECT_EQ(status[0].args[2], 8);   // last played
-  EXPECT_EQ(status[0].args[3], kFlagLinkSeen);
-  EXPECT_EQ(status[0].args[4], 18 * 20);  // uptime ms
-  EXPECT_EQ(status[0].args[5], kServoHomeCdeg[0] + 1500);
+  EXPECT_EQ(status[0].args[status_args::frame], 18);             // frame
+  EXPECT_EQ(status[0].args[status_args::queue_depth], 0);        // queue depth
+  EXPECT_EQ(status[0].args[status_args::last_played_frame], 8);  // last played
+  EXPECT_EQ(status[0].args[status_args::flags], kFlagLinkSeen);
+  EXPECT_EQ(status[0].args[status_args::uptime_ms], 18 * 20);  // uptime ms
+  EXPECT_EQ(status[0].args[status_args::m1_cdeg], kServoHomeCdeg[0] + 1500);
 }
 
 TEST_F(ControllerTest, RefusesAndReportsWhatBreaksALimitAndNeverPlaysIt) {
@@ -149,7 +151,7 @@ TEST_F(ControllerTest, RefusesAndReportsWhatBreaksALimitAndNeverPlaysIt) {
     const auto replies = send({c.message});
     ASSERT_EQ(replies.size(), 1u);
     EXPECT_EQ(replies[0].id, kMsg_setpoint_refused);
-    EXPECT_EQ(replies[0].args[1], c.reason);
+    EXPECT_EQ(replies[0].args[setpoint_refused_args::reason], c.reason);
   }
   EXPECT_EQ(fw.queue_depth(), 0);
   frames(3);
@@ -158,14 +160,14 @@ TEST_F(ControllerTest, RefusesAndReportsWhatBreaksALimitAndNeverPlaysIt) {
   EXPECT_TRUE(send({setpoint(10, home_plus(0, 0))}).empty());
   auto replies = send({setpoint(10, home_plus(0, 0))});
   ASSERT_EQ(replies.size(), 1u);
-  EXPECT_EQ(replies[0].args[1], kRefusedOutOfOrder);
+  EXPECT_EQ(replies[0].args[setpoint_refused_args::reason], kRefusedOutOfOrder);
   for (uint32_t f = 11; f < 10 + kQueueCapacity; ++f)
     EXPECT_TRUE(send({setpoint(f, home_plus(0, 0))}).empty());
   replies = send({setpoint(100, home_plus(0, 0))});
   ASSERT_EQ(replies.size(), 1u);
-  EXPECT_EQ(replies[0].args[1], kRefusedQueueFull);
+  EXPECT_EQ(replies[0].args[setpoint_refused_args::reason], kRefusedQueueFull);
   const auto counters = send({{kMsg_get_counters}});
-  EXPECT_EQ(counters[0].args[3], 7);  // refused setpoints
+  EXPECT_EQ(counters[0].args[counters_args::refused_setpoints], 7);  // refused setpoints
 }
 
 TEST_F(ControllerTest, SpeedIsCheckedAgainstTheLastQueuedPose) {
@@ -173,8 +175,8 @@ TEST_F(ControllerTest, SpeedIsCheckedAgainstTheLastQueuedPose) {
   EXPECT_TRUE(send({setpoint(1, home_plus(0, step)), setpoint(2, home_plus(0, 2 * step))}).empty());
   const auto replies = send({setpoint(3, home_plus(0, 3 * step + 2))});
   ASSERT_EQ(replies.size(), 1u);
-  EXPECT_EQ(replies[0].args[1], kRefusedSpeedLimit);
-  EXPECT_EQ(replies[0].args[3], step + 2);
+  EXPECT_EQ(replies[0].args[setpoint_refused_args::reason], kRefusedSpeedLimit);
+  EXPECT_EQ(replies[0].args[setpoint_refused_args::value], step + 2);
 }
 
 TEST_F(ControllerTest, WatchdogHoldsWithin500msOfSilenceUntilReset) {
@@ -189,13 +191,13 @@ TEST_F(ControllerTest, WatchdogHoldsWithin500msOfSilenceUntilReset) {
   ASSERT_EQ(wire.blocks.size(), 1u);
   const Decoded event = decode(wire.blocks[0]);
   EXPECT_EQ(event.messages[0].id, kMsg_hold_event);
-  EXPECT_EQ(event.messages[0].args[0], kHoldWatchdog);
+  EXPECT_EQ(event.messages[0].args[hold_event_args::reason], kHoldWatchdog);
   EXPECT_EQ(fw.queue_depth(), 0) << "the queued motion is dropped";
   frames(20);
   EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 100) << "held, never limp or moving";
   auto replies = send({setpoint(60, home_plus(0, 100))});
   ASSERT_EQ(replies.size(), 1u);
-  EXPECT_EQ(replies[0].args[1], kRefusedHeld);
+  EXPECT_EQ(replies[0].args[setpoint_refused_args::reason], kRefusedHeld);
   EXPECT_TRUE(send({{kMsg_reset_hold}, setpoint(60, home_plus(0, 150))}).empty());
   EXPECT_EQ(fw.flags() & kFlagWatchdog, 0);
 }
@@ -221,11 +223,12 @@ TEST_F(ControllerTest, EstopHoldsAndFlagsUntilReset) {
   const auto replies = send({{kMsg_emergency_stop}});
   ASSERT_EQ(replies.size(), 1u);
   EXPECT_EQ(replies[0].id, kMsg_hold_event);
-  EXPECT_EQ(replies[0].args[0], kHoldEstop);
+  EXPECT_EQ(replies[0].args[hold_event_args::reason], kHoldEstop);
   frames(5);
   EXPECT_EQ(fw.commanded()[0], kServoHomeCdeg[0] + 100);
   EXPECT_NE(fw.flags() & kFlagEstop, 0);
-  EXPECT_EQ(send({setpoint(20, home_plus(0, 100))})[0].args[1], kRefusedHeld);
+  EXPECT_EQ(send({setpoint(20, home_plus(0, 100))})[0].args[setpoint_refused_args::reason],
+            kRefusedHeld);
   EXPECT_TRUE(send({{kMsg_reset_hold}}).empty());
   EXPECT_EQ(fw.flags() & kFlagEstop, 0);
   EXPECT_TRUE(send({setpoint(20, home_plus(0, 100))}).empty());
@@ -245,12 +248,12 @@ TEST_F(ControllerTest, BadBlocksAreNakedAndUnknownCommandsReported) {
     const auto replies = send({wrong});
     ASSERT_EQ(replies.size(), 1u);
     EXPECT_EQ(replies[0].id, kMsg_command_error);
-    EXPECT_EQ(replies[0].args[0], kErrorUnknownCommand);
-    EXPECT_EQ(replies[0].args[1], wrong[0]);
+    EXPECT_EQ(replies[0].args[command_error_args::code], kErrorUnknownCommand);
+    EXPECT_EQ(replies[0].args[command_error_args::command_id], wrong[0]);
   }
   const auto replies = send({{kMsg_queue_setpoint, 1, 2}});
   ASSERT_EQ(replies.size(), 1u);
-  EXPECT_EQ(replies[0].args[0], kErrorTruncated);
+  EXPECT_EQ(replies[0].args[command_error_args::code], kErrorTruncated);
 }
 
 TEST_F(ControllerTest, TransmitBufferFullIsCountedNotFatal) {
@@ -262,7 +265,8 @@ TEST_F(ControllerTest, TransmitBufferFullIsCountedNotFatal) {
   EXPECT_EQ(fw.receive(writer.data(), length), length);
   wire.full = false;
   const auto counters = send({{kMsg_get_counters}});
-  EXPECT_EQ(counters[0].args[7], 2);  // the identify reply, then the ACK sent in its place
+  EXPECT_EQ(counters[0].args[counters_args::command_errors],
+            2);  // the identify reply, then the ACK sent in its place
 }
 
 }  // namespace

@@ -43,7 +43,7 @@ std::uint32_t current_frame(SimHost& host) {
   fw::Message status;
   host.send({{fw::kMsg_get_status}});
   EXPECT_TRUE(host.wait_for(fw::kMsg_status, 0.1, &status)) << "no status";
-  return static_cast<std::uint32_t>(status.args[0]);
+  return static_cast<std::uint32_t>(status.args[fw::status_args::frame]);
 }
 
 TEST(MegaSimPhysics, TheSoftStartShowsAsTheServosShareOfPowerThenFullPower) {
@@ -103,7 +103,9 @@ TEST(MegaSimPhysics, ThePulsesDriveTheTwinFrameByFrameInLockStepWithTheAvrClock)
   host.step(1.5);
   ASSERT_GT(records.size(), before + 70);
   for (const fw::Message& m : host.inbox()) {
-    EXPECT_NE(m.id, fw::kMsg_setpoint_refused) << "frame " << m.args[0] << " reason " << m.args[1];
+    EXPECT_NE(m.id, fw::kMsg_setpoint_refused)
+        << "frame " << m.args[fw::setpoint_refused_args::frame] << " reason "
+        << m.args[fw::setpoint_refused_args::reason];
   }
 
   // Lock-step: every frame ends exactly 20 ms of AVR cycles after the one before, and the twin's

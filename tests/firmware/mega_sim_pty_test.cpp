@@ -64,7 +64,7 @@ TEST(MegaSimProcess, AnswersIdentifyOnItsPseudoTerminal) {
   ASSERT_GE(fd, 0) << path;
   Message banner;
   ASSERT_TRUE(read_message(fd, kMsg_banner, 2.0, &banner)) << "no banner on " << path;
-  EXPECT_EQ(static_cast<uint32_t>(banner.args[3]), kCommandTableHash);
+  EXPECT_EQ(static_cast<uint32_t>(banner.args[banner_args::command_hash]), kCommandTableHash);
 
   BlockWriter writer;
   writer.begin();
@@ -76,7 +76,8 @@ TEST(MegaSimProcess, AnswersIdentifyOnItsPseudoTerminal) {
   ASSERT_TRUE(read_message(fd, kMsg_identify_reply, 2.0, &reply));
   const double rtt_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - sent).count();
-  EXPECT_EQ(static_cast<uint32_t>(reply.args[3]), kCommandTableHash);
+  EXPECT_EQ(static_cast<uint32_t>(reply.args[identify_reply_args::command_hash]),
+            kCommandTableHash);
   EXPECT_LT(rtt_ms, 100.0);
   std::printf("identify round trip through the pty, paced to the wall clock: %.1f ms\n", rtt_ms);
   close(fd);

@@ -36,7 +36,7 @@ TEST(MegaSim, BootsWithTheBannerAndPulsesTheHomePose) {
   SimHost host(sim);
   Message banner;
   ASSERT_TRUE(host.wait_for(kMsg_banner, 0.1, &banner));
-  EXPECT_EQ(static_cast<uint32_t>(banner.args[3]), kCommandTableHash);
+  EXPECT_EQ(static_cast<uint32_t>(banner.args[banner_args::command_hash]), kCommandTableHash);
   host.step(0.2);
   for (int c = 0; c < kServoCount; ++c) {
     const auto& pulses = sim.servo(c).pulses;
@@ -74,7 +74,8 @@ uint32_t current_frame(SimHost& host) {
   Message status;
   for (int attempt = 0; attempt < 10; ++attempt) {  // a reply may be lost on a faulty line
     host.send({{kMsg_get_status}});
-    if (host.wait_for(kMsg_status, 0.1, &status)) return static_cast<uint32_t>(status.args[0]);
+    if (host.wait_for(kMsg_status, 0.1, &status))
+      return static_cast<uint32_t>(status.args[status_args::frame]);
   }
   ADD_FAILURE() << "no status in 10 tries";
   return 0;
@@ -178,10 +179,10 @@ TEST(MegaSim, EveryPulseIsWithin1usOfItsSetpointWhileTheLinkIsBusy) {
   Message counters;
   host.send({{kMsg_get_counters}});
   ASSERT_TRUE(host.wait_for(kMsg_counters, 0.5, &counters));
-  EXPECT_EQ(counters.args[0], 0) << "bad blocks on a clean line";
-  EXPECT_EQ(counters.args[6], 0) << "receive overflows";
-  EXPECT_EQ(counters.args[3], 0) << "refused setpoints";
-  EXPECT_EQ(counters.args[4], 0) << "late frames";
+  EXPECT_EQ(counters.args[counters_args::bad_blocks], 0) << "bad blocks on a clean line";
+  EXPECT_EQ(counters.args[counters_args::rx_overflows], 0) << "receive overflows";
+  EXPECT_EQ(counters.args[counters_args::refused_setpoints], 0) << "refused setpoints";
+  EXPECT_EQ(counters.args[counters_args::late_frames], 0) << "late frames";
 }
 
 TEST(MegaSim, WithOnePercentOfBytesCorruptedAndOneDroppedNoPulseIsWrong) {
@@ -199,7 +200,7 @@ TEST(MegaSim, WithOnePercentOfBytesCorruptedAndOneDroppedNoPulseIsWrong) {
   const double worst = check_pulses_follow(sim, r);
   std::map<int, int> refusals;  // reason -> count, of the refusals that reached the host
   for (const Message& m : host.inbox()) {
-    if (m.id == kMsg_setpoint_refused) ++refusals[m.args[1]];
+    if (m.id == kMsg_setpoint_refused) ++refusals[m.args[setpoint_refused_args::reason]];
   }
   for (const auto& [reason, count] : refusals) {
     std::printf("refused for reason %d: %d setpoints\n", reason, count);
@@ -214,20 +215,25 @@ TEST(MegaSim, WithOnePercentOfBytesCorruptedAndOneDroppedNoPulseIsWrong) {
   }
   ASSERT_EQ(counters.argc, 8);
   ASSERT_EQ(status.argc, 11);
-  EXPECT_EQ(static_cast<uint32_t>(status.args[2]), r.last) << "the last setpoint was played";
-  EXPECT_EQ(status.args[3] & (kFlagEstop | kFlagWatchdog), 0) << "flags " << status.args[3];
+  EXPECT_EQ(static_cast<uint32_t>(status.args[status_args::last_played_frame]), r.last)
+      << "the last setpoint was played";
+  EXPECT_EQ(status.args[status_args::flags] & (kFlagEstop | kFlagWatchdog), 0)
+      << "flags " << status.args[status_args::flags];
   std::printf(
       "with 1%% corrupted and 1%% dropped each way: worst pulse error %.3f us; %d blocks, "
       "%d retransmitted; firmware saw %d bad blocks, %d out of sequence, sent %d NAKs\n",
       worst, static_cast<int>(host.health().blocks_sent),
-      static_cast<int>(host.health().retransmitted), counters.args[0], counters.args[1],
-      counters.args[2]);
+      static_cast<int>(host.health().retransmitted), counters.args[counters_args::bad_blocks],
+      counters.args[counters_args::out_of_sequence], counters.args[counters_args::naks_sent]);
   std::printf("counters:");
   for (int i = 0; i < 8; ++i) std::printf(" %d", counters.args[i]);
   std::printf("\n");
-  EXPECT_GT(counters.args[0] + counters.args[1], 0) << "the faults must have hit something";
-  EXPECT_EQ(counters.args[3], 0) << "refused setpoints: every one is played";
-  EXPECT_EQ(counters.args[4], 0) << "late frames";
+  EXPECT_GT(
+      counters.args[counters_args::bad_blocks] + counters.args[counters_args::out_of_sequence], 0)
+      << "the faults must have hit something";
+  EXPECT_EQ(counters.args[counters_args::refused_setpoints], 0)
+      << "refused setpoints: every one is played";
+  EXPECT_EQ(counters.args[counters_args::late_frames], 0) << "late frames";
 }
 
 TEST(MegaSim, SoftStartRampsPin12AsTheBraccioLibrary) {
@@ -294,7 +300,7 @@ TEST(MegaSim, WatchdogHoldsWithin500msOfSilence) {
   Message hold;
   ASSERT_TRUE(host.wait_for(kMsg_hold_event, 1.0, &hold));
   const double after = sim.time_s() - silent_from;
-  EXPECT_EQ(hold.args[0], kHoldWatchdog);
+  EXPECT_EQ(hold.args[hold_event_args::reason], kHoldWatchdog);
   EXPECT_LE(after, 0.5 + 0.002) << "hold reported " << after << " s after the last block";
   EXPECT_GE(after, 0.46);
   sim.clear_pulses();
@@ -319,7 +325,7 @@ TEST(MegaSim, FloorGuardRefusesAndTheArmNeverGoesThere) {
   host.send({setpoint(f + 40, through_table)});
   Message refused;
   ASSERT_TRUE(host.wait_for(kMsg_setpoint_refused, 0.1, &refused));
-  EXPECT_EQ(refused.args[1], kRefusedFloorGuard);
+  EXPECT_EQ(refused.args[setpoint_refused_args::reason], kRefusedFloorGuard);
   host.step(1.0);
   for (const auto& p : sim.servo(1).pulses) {
     EXPECT_NEAR(p.width_us(), expected_us(kServoHomeCdeg[1]), 1.0) << "M2 never moves";
