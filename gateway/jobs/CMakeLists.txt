@@ -9,12 +9,14 @@ braccio_room(journal
   PUBLIC braccio::api
   PRIVATE SQLite::SQLite3)
 
-# jobs: the job engine, the JobStore seam, supervision, and the JobSpec -> MotionRequest mapping.
+# jobs: the job engine, the JobStore seam, supervision, the JobSpec -> MotionRequest mapping,
+# and the named poses.
 braccio_room(jobs
   SOURCES
     src/job_engine.cpp
     src/plan_worker.cpp
     src/supervision.cpp
     src/job_spec_mapping.cpp
+    src/pose_book.cpp
   PUBLIC braccio::api braccio::journal braccio::planning braccio::backends
   PRIVATE spdlog::spdlog)

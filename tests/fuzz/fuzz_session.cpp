@@ -147,7 +147,7 @@ class Gateway {
             },
             [this](std::function<void()> f) { boost::asio::post(io_, std::move(f)); }),
         hub_(io_, [this](std::uint64_t seq) { return telemetry(seq); }),
-        dispatcher_(io_, config(), engine_, hub_,
+        dispatcher_(io_, config(), engine_, poses_, hub_,
                     make_welcome(arm(), backend_, planner().limits(), config().limits), [] {}),
         peer_(std::make_shared<RecordingPeer>(dispatcher_)) {
     hub_.add(peer_);
@@ -213,6 +213,7 @@ class Gateway {
   FakeBackend backend_;
   InMemoryJobStore store_;
   JobEngine engine_;
+  PoseBook poses_{store_};
   Hub hub_;
   Dispatcher dispatcher_;
   std::shared_ptr<RecordingPeer> peer_;

@@ -6,6 +6,7 @@
 #include <limits>
 #include <sstream>
 
+#include "braccio/api/protocol.hpp"
 #include "braccio/common/build_paths.hpp"
 #include "braccio/planning/planner.hpp"
 #include "braccio/server/web_access.hpp"
@@ -108,9 +109,7 @@ void read_auth(const ConfigReader& r, const YAML::Node& auth, Config& c) {
     r.only_keys(t, at, {"name", "role", "sha256"});
     AccessToken token;
     token.name = r.text(t, "name", at);
-    if (token.name.empty() || token.name.size() > 64 ||
-        !std::all_of(token.name.begin(), token.name.end(),
-                     [](char ch) { return ch > ' ' && ch < 127; }))
+    if (!is_one_word_name(token.name))
       r.fail(at + "name", "'" + token.name +
                               "' is not a name: give 1..64 printable ASCII characters, no spaces");
     const std::string role = r.text(t, "role", at);

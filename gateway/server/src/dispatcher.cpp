@@ -63,11 +63,12 @@ const RequestTable& request_table() {
 }
 
 Dispatcher::Dispatcher(boost::asio::io_context& io, const Config& config, JobEngine& engine,
-                       Hub& hub, v1::Welcome welcome, std::function<void()> on_jobs_changed,
-                       Backend* backend)
+                       PoseBook& poses, Hub& hub, v1::Welcome welcome,
+                       std::function<void()> on_jobs_changed, Backend* backend)
     : io_(io),
       config_(config),
       engine_(engine),
+      poses_(poses),
       hub_(hub),
       welcome_(std::move(welcome)),
       on_jobs_changed_(std::move(on_jobs_changed)),
@@ -303,6 +304,20 @@ void Dispatcher::inject_fault(const Peer& peer, const v1::InjectFault& f, v1::Se
   out.mutable_ack();
 }
 
+namespace {
+
+// A request's answer: the value into the body `field` names, or its error.
+template <typename T, typename Field>
+void answer(v1::ServerMessage& out, const Expected<T, v1::Error>& result, Field field) {
+  if (result) {
+    *(out.*field)() = *result;
+  } else {
+    *out.mutable_error() = result.error();
+  }
+}
+
+}  // namespace
+
 void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
   if (hold_if_throttled(peer, m)) return;
   v1::ServerMessage out;
@@ -360,24 +375,13 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
     case v1::ClientMessage::kInjectFault:
       inject_fault(peer, m.inject_fault(), out);
       break;
-    case v1::ClientMessage::kCancelJob: {
-      auto r = engine_.cancel(m.cancel_job().job_id(), identity_of(peer));
-      if (r) {
-        *out.mutable_job() = *r;
-      } else {
-        *out.mutable_error() = r.error();
-      }
+    case v1::ClientMessage::kCancelJob:
+      answer(out, engine_.cancel(m.cancel_job().job_id(), identity_of(peer)),
+             &v1::ServerMessage::mutable_job);
       break;
-    }
-    case v1::ClientMessage::kGetJob: {
-      auto r = engine_.get(m.get_job().job_id());
-      if (r) {
-        *out.mutable_job() = *r;
-      } else {
-        *out.mutable_error() = r.error();
-      }
+    case v1::ClientMessage::kGetJob:
+      answer(out, engine_.get(m.get_job().job_id()), &v1::ServerMessage::mutable_job);
       break;
-    }
     case v1::ClientMessage::kListJobs: {
       const v1::ListJobs& l = m.list_jobs();
       std::string bad_state;
@@ -404,26 +408,15 @@ void Dispatcher::handle(Peer& peer, const v1::ClientMessage& m) {
       }
       break;
     }
-    case v1::ClientMessage::kSavePose: {
-      auto r = engine_.save_pose(m.save_pose().name(), identity_of(peer));
-      if (r) {
-        *out.mutable_pose() = *r;
-      } else {
-        *out.mutable_error() = r.error();
-      }
+    case v1::ClientMessage::kSavePose:
+      answer(out, poses_.save(m.save_pose().name(), engine_.commanded(), identity_of(peer)),
+             &v1::ServerMessage::mutable_pose);
       break;
-    }
-    case v1::ClientMessage::kListPoses: {
-      auto r = engine_.poses();
-      if (r) {
-        *out.mutable_pose_list() = *r;
-      } else {
-        *out.mutable_error() = r.error();
-      }
+    case v1::ClientMessage::kListPoses:
+      answer(out, poses_.list(), &v1::ServerMessage::mutable_pose_list);
       break;
-    }
     case v1::ClientMessage::kDeletePose:
-      if (auto why = engine_.delete_pose(m.delete_pose().name())) {
+      if (auto why = poses_.remove(m.delete_pose().name())) {
         *out.mutable_error() = *why;
       } else {
         out.mutable_ack();

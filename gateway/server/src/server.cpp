@@ -78,9 +78,10 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
             });
           },
           [this](std::function<void()> f) { asio::post(io_, std::move(f)); }),
+      poses_(*store_),
       hub_(io, [this](std::uint64_t seq) { return telemetry_frame(seq); }),
       dispatcher_(
-          io, config_, engine_, hub_,
+          io, config_, engine_, poses_, hub_,
           make_welcome(model, backend, planner_.limits(), config.limits, config.faults.injection),
           [this] { state_dirty_ = true; }, &backend),
       acceptor_(io),

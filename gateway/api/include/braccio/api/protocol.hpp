@@ -7,8 +7,10 @@
 // the backends or the server. May call: protobuf. Everything else in the gateway, and the
 // client library, may include it.
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
+#include <string_view>
 
 namespace braccio::gateway {
 
@@ -21,5 +23,12 @@ inline constexpr std::uint32_t kMaxTelemetryRateHz = 100;
 /// Free text the gateway keeps and repeats (Hello.client_name, JobSpec.label), in bytes.
 inline constexpr std::size_t kMaxClientNameBytes = 64;
 inline constexpr std::size_t kMaxLabelBytes = 256;
+
+/// A name the gateway keeps as one word, for a command line and a log (a token's, a pose's):
+/// 1..64 printable ASCII characters, no spaces.
+inline bool is_one_word_name(std::string_view name) {
+  return !name.empty() && name.size() <= 64 &&
+         std::all_of(name.begin(), name.end(), [](char c) { return c > ' ' && c < 127; });
+}
 
 }  // namespace braccio::gateway

@@ -144,15 +144,8 @@ class JobEngine {
   Expected<v1::Job, v1::Error> cancel(std::uint64_t job_id, const std::string& client);
   Expected<v1::Job, v1::Error> get(std::uint64_t job_id) const;
   v1::JobList list(const v1::ListJobs& request) const;
-
-  /// Named poses (teach and replay), kept in the store. At most kMaxPoses of them.
-  static constexpr std::size_t kMaxPoses = 1000;
-  /// The pose the arm is commanded to now, saved as `name` by `client`, replacing one of that
-  /// name: the pose saved, or why not (a bad name, too many, the journal's fault).
-  Expected<v1::Pose, v1::Error> save_pose(const std::string& name, const std::string& client);
-  Expected<v1::PoseList, v1::Error> poses() const;
-  /// Nothing, or POSE_NOT_FOUND (or the journal's fault).
-  std::optional<v1::Error> delete_pose(const std::string& name);
+  /// The servo angles the arm is commanded to, at the last servo frame.
+  const model::ServoDegrees& commanded() const { return latest_.commanded; }
 
   void estop(const std::string& reason, const std::string& client);
   void reset_estop(const std::string& client);

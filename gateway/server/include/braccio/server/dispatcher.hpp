@@ -23,6 +23,7 @@
 #include <unordered_map>
 
 #include "braccio/jobs/job_engine.hpp"
+#include "braccio/jobs/pose_book.hpp"
 #include "braccio/server/auth.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/hub.hpp"
@@ -49,8 +50,8 @@ class Dispatcher final : public RequestHandler {
   /// `on_jobs_changed` is called after a request that may have changed the jobs or e-stop;
   /// `backend` makes the faults InjectFault asks for (none: every InjectFault is refused). It
   /// must outlive the dispatcher.
-  Dispatcher(boost::asio::io_context& io, const Config& config, JobEngine& engine, Hub& hub,
-             v1::Welcome welcome, std::function<void()> on_jobs_changed,
+  Dispatcher(boost::asio::io_context& io, const Config& config, JobEngine& engine, PoseBook& poses,
+             Hub& hub, v1::Welcome welcome, std::function<void()> on_jobs_changed,
              Backend* backend = nullptr);
   ~Dispatcher() override { *alive_ = false; }
 
@@ -82,6 +83,7 @@ class Dispatcher final : public RequestHandler {
   boost::asio::io_context& io_;
   const Config& config_;
   JobEngine& engine_;
+  PoseBook& poses_;
   Hub& hub_;
   v1::Welcome welcome_;
   std::function<void()> on_jobs_changed_;

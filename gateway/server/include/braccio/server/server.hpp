@@ -28,6 +28,7 @@
 #include "braccio/backends/backend.hpp"
 #include "braccio/jobs/job_engine.hpp"
 #include "braccio/jobs/job_store.hpp"
+#include "braccio/jobs/pose_book.hpp"
 #include "braccio/planning/planner.hpp"
 #include "braccio/server/config.hpp"
 #include "braccio/server/dispatcher.hpp"
@@ -83,6 +84,7 @@ class Server {
   Planner planner_;
   std::unique_ptr<JobStore> store_;  // the journal (config.journal), or in memory
   JobEngine engine_;
+  PoseBook poses_;  // in store_
   Hub hub_;
   Dispatcher dispatcher_;
   std::unique_ptr<boost::asio::ssl::context> tls_;  // listen.tls, for the TCP port
