@@ -22,6 +22,11 @@
   generator and the twin read one file. urdfdom ignores the namespaced element; the model
   loader reads it with TinyXML (the parser urdfdom itself uses).
   Servo ranges are not restated: they are the joint limits seen through the calibration.
+  One arm's servos sit where its horns were seated, not exactly at zero_deg: the gateway's
+  config gives that arm's offsets (arm.calibration), which move each zero and, with it, the
+  joint limits, while the servo ranges stay the servos'. <braccio:calibration
+  max_servo_offset_deg> bounds them, in the gateway and in the firmware: a horn a tooth off on
+  the 25-tooth spline is 14.4 degrees, and an arm further off wants its horn re-seated.
   Joint <limit>: effort = stall torque (N m; N for the fingers), velocity = rated no-load speed.
   <braccio:servo acceleration> (rad/s^2, m/s^2 for the fingers): the most the servo's speed
   changes per second, rated speed reached in 50 ms from rest. The datasheets give no figure;
@@ -34,6 +39,7 @@
   <!-- Any collision shape of a link not listed as exempt (those sit on the table), and the
        gripper centre, must stay this far above the table top. -->
   <braccio:floor_guard table_z="0.0" margin="0.003" exempt_links="base_link turntable"/>
+  <braccio:calibration max_servo_offset_deg="20"/>
 
   <link name="base_link">
     <!-- fixed base with the M1 servo inside -->

@@ -6,6 +6,7 @@ namespace fw {
 Controller::Controller(BlockSink sink, void* sink_context)
     : sink_(sink), sink_context_(sink_context) {
   for (uint8_t i = 0; i < kServoCount; ++i) commanded_[i] = kServoHomeCdeg[i];
+  calibration_hash_ = calibration_hash(offset_cdeg_);
 }
 
 uint8_t Controller::flags() const {
@@ -114,6 +115,7 @@ void Controller::handle(const Message& message) {
       args[A::flags] = flags();
       args[A::uptime_ms] = static_cast<int32_t>(frame_ * (kFramePeriodUs / 1000));
       for (uint8_t i = 0; i < kServoCount; ++i) args[A::m1_cdeg + i] = commanded_[i];
+      args[A::calibration_hash] = static_cast<int32_t>(calibration_hash_);
       send(kMsg_status, args, A::kCount);
       return;
     }
@@ -142,6 +144,9 @@ void Controller::handle(const Message& message) {
       return;
     case kMsg_reset_hold:
       hold_flags_ = 0;
+      return;
+    case kMsg_set_calibration:
+      set_calibration(message);
       return;
     default: {  // a response id sent to the firmware
       ++command_errors_;
@@ -207,11 +212,32 @@ void Controller::queue_setpoint(const Message& message) {
   }
   if (!within_joint_limits(setpoint.cdeg, &refusal) ||
       !within_speed_limits(from, from_frame, setpoint.cdeg, setpoint.frame, &refusal) ||
-      !above_floor(setpoint.cdeg, &refusal)) {
+      !above_floor(setpoint.cdeg, offset_cdeg_, &refusal)) {
     refuse(setpoint.frame, refusal);
     return;
   }
   queue_.push(setpoint);
+}
+
+void Controller::set_calibration(const Message& message) {
+  // The queued setpoints passed the floor guard of the calibration they were sent with.
+  if (!queue_.empty()) {
+    ++command_errors_;
+    send_command_error(kErrorQueueNotEmpty, kMsg_set_calibration);
+    return;
+  }
+  using A = set_calibration_args;
+  if (offset_out_of_range(&message.args[A::m1_offset_cdeg]) != 0) {
+    ++command_errors_;
+    send_command_error(kErrorOutOfRange, kMsg_set_calibration);
+    return;
+  }
+  for (uint8_t i = 0; i < kServoCount; ++i) {
+    offset_cdeg_[i] = static_cast<int16_t>(message.args[A::m1_offset_cdeg + i]);
+  }
+  calibration_hash_ = calibration_hash(offset_cdeg_);
+  const int32_t hash = static_cast<int32_t>(calibration_hash_);
+  send(kMsg_calibration_set, &hash, calibration_set_args::kCount);
 }
 
 void Controller::hold(uint8_t reason, uint8_t flag) {

@@ -82,8 +82,9 @@ void rotate_row(const float* row, const float* axis, float angle, float* out) {
   for (uint8_t i = 0; i < 3; ++i) out[i] = c * row[i] + s * cross[i] + along * axis[i];
 }
 
-float joint_of_servo(uint8_t servo, int16_t cdeg) {
-  return kServoSign[servo] * (static_cast<float>(cdeg) * 0.01f - kServoZeroDeg[servo]) *
+float joint_of_servo(uint8_t servo, int16_t cdeg, int16_t offset_cdeg) {
+  return kServoSign[servo] *
+         (static_cast<float>(cdeg - offset_cdeg) * 0.01f - kServoZeroDeg[servo]) *
          kServoUnitPerDeg[servo];
 }
 
@@ -108,7 +109,7 @@ float lowest_z(const FkShape& shape, const Height& link) {
 
 }  // namespace
 
-FloorClearance floor_clearance(const int16_t* cdeg) {
+FloorClearance floor_clearance(const int16_t* cdeg, const int16_t* offset_cdeg) {
   Height links[kLinkCount];
   links[0].row[0] = links[0].row[1] = 0.0f;  // the root is the world frame
   links[0].row[2] = 1.0f;
@@ -118,11 +119,12 @@ FloorClearance floor_clearance(const int16_t* cdeg) {
     flash_read(&joint, &kJoints[j], sizeof joint);
     const Height& parent = links[joint.parent];
     Height& child = links[joint.child];
-    const float q = joint.source < 0
-                        ? 0.0f
-                        : joint.multiplier * joint_of_servo(static_cast<uint8_t>(joint.source),
-                                                            cdeg[joint.source]) +
-                              joint.offset;
+    const float q =
+        joint.source < 0
+            ? 0.0f
+            : joint.multiplier * joint_of_servo(static_cast<uint8_t>(joint.source),
+                                                cdeg[joint.source], offset_cdeg[joint.source]) +
+                  joint.offset;
     child.z = parent.z + dot(parent.row, joint.origin);
     float row[3];
     if (is_identity(joint.rotation)) {
@@ -152,9 +154,9 @@ FloorClearance floor_clearance(const int16_t* cdeg) {
   return lowest;
 }
 
-bool above_floor(const int16_t* cdeg, Refusal* refusal) {
+bool above_floor(const int16_t* cdeg, const int16_t* offset_cdeg, Refusal* refusal) {
   constexpr float kAllowedZ = BRACCIO_FLOOR_TABLE_Z_M + BRACCIO_FLOOR_MARGIN_M;
-  const FloorClearance lowest = floor_clearance(cdeg);
+  const FloorClearance lowest = floor_clearance(cdeg, offset_cdeg);
   if (lowest.lowest_z_m >= kAllowedZ) return true;
   refusal->reason = kRefusedFloorGuard;
   refusal->channel = 0;

@@ -169,8 +169,10 @@ int main(int argc, char** argv) {
     std::unique_ptr<braccio::mega_sim::PhysicsCoupling> physics;
     std::unique_ptr<braccio::mega_sim::HarnessChannelServer> channel;
     if (!scene_path.empty()) {
-      arm = braccio::model::ArmModel::load(urdf_path);
       scene = braccio::sim::load_scene(scene_path);
+      // The arm as built: the scene's servo offsets are its error, which pulses drive.
+      arm = braccio::model::ArmModel::load(urdf_path).with_servo_offsets(
+          scene->arm.servo_offsets_deg);
       physics = std::make_unique<braccio::mega_sim::PhysicsCoupling>(sim, *arm, *scene);
       if (channel_path.empty()) {
         channel_path = (std::filesystem::temp_directory_path() /

@@ -99,7 +99,10 @@ std::string generate(const ArmModel& model, const std::string& urdf_name) {
       << "#define BRACCIO_SERVO_SIGN " << list(kJointCount, [&](int i) { return f(servo(i).sign); })
       << "\n"
       << "#define BRACCIO_SERVO_UNIT_PER_DEG "
-      << list(kJointCount, [&](int i) { return f(servo(i).unit_per_degree); }) << "\n\n";
+      << list(kJointCount, [&](int i) { return f(servo(i).unit_per_degree); }) << "\n"
+      << "/* One arm's offsets over zero_deg (set_calibration) are within +-this */\n"
+      << "#define BRACCIO_MAX_SERVO_OFFSET_CDEG "
+      << std::lround(model.max_servo_offset_deg() * 100.0) << "\n\n";
 
   // The floor guard's chain: only the links it needs (a guarded shape, the gripper centre, or
   // a descendant of one), renumbered in the URDF's topological order.

@@ -443,9 +443,11 @@ int main(int argc, char** argv) {
                   w.capabilities().object_poses() ? "yes" : "no",
                   w.capabilities().grasp_state() ? "yes" : "no");
       for (const auto& j : w.limits().joints()) {
-        std::printf("  %s %-12s servo %5.1f..%5.1f deg (home %5.1f), %6.1f deg/s, %6.0f deg/s^2\n",
-                    j.channel().c_str(), j.name().c_str(), j.min_servo_deg(), j.max_servo_deg(),
-                    j.home_servo_deg(), j.max_speed_deg_s(), j.max_accel_deg_s2());
+        std::printf(
+            "  %s %-12s servo %5.1f..%5.1f deg (home %5.1f, calibrated %+5.2f), %6.1f deg/s, "
+            "%6.0f deg/s^2\n",
+            j.channel().c_str(), j.name().c_str(), j.min_servo_deg(), j.max_servo_deg(),
+            j.home_servo_deg(), j.servo_offset_deg(), j.max_speed_deg_s(), j.max_accel_deg_s2());
       }
       std::printf(
           "workspace: radius %.0f mm minus a cylinder of %.0f mm radius, %.0f mm high; floor z >= "

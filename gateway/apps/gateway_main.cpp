@@ -194,7 +194,7 @@ int main(int argc, char** argv) {
           "(braccio-gateway --hash-token prints the hash)",
           config_path);
 
-    const model::ArmModel arm = model::ArmModel::load(config.arm.urdf);
+    const model::ArmModel arm = gateway::load_arm(config);
     std::unique_ptr<gateway::Backend> backend;
     try {
       backend = gateway::make_backend(config.backend, arm);

@@ -108,7 +108,7 @@ int main(int argc, char** argv) {
 
   try {
     const gateway::Config config = gateway::load_config(config_path);
-    const model::ArmModel arm = model::ArmModel::load(config.arm.urdf);
+    const model::ArmModel arm = gateway::load_arm(config);
     GatewayChild gw(gateway_exe, config_path, -1);
     auto c = Client::connect("127.0.0.1", gw.port(), "cycle-bench");
     // The servo frame period is the backend's: the gateway says it in Welcome.

@@ -28,8 +28,9 @@ TEST(CommandTable, TextNamesEveryMessageWithItsArguments) {
 TEST(CommandTable, ArgCounts) {
   EXPECT_EQ(message_arg_count(kMsg_identify), 0);
   EXPECT_EQ(message_arg_count(kMsg_queue_setpoint), 7);
-  EXPECT_EQ(message_arg_count(kMsg_status), 11);
-  EXPECT_EQ(message_arg_count(7), -1);
+  EXPECT_EQ(message_arg_count(kMsg_status), 12);
+  EXPECT_EQ(message_arg_count(kMsg_set_calibration), 6);
+  EXPECT_EQ(message_arg_count(8), -1);
   EXPECT_EQ(message_arg_count(255), -1);
 }
 
@@ -54,11 +55,11 @@ TEST(Messages, EncodeDecodeSeveralInOneBlock) {
 }
 
 TEST(Messages, UnknownAndTruncated) {
-  const uint8_t unknown[] = {7};
+  const uint8_t unknown[] = {8};
   uint8_t pos = 0;
   Message m;
   EXPECT_EQ(decode_message(unknown, 1, &pos, &m), DecodeResult::kUnknown);
-  EXPECT_EQ(m.id, 7);
+  EXPECT_EQ(m.id, 8);
   const uint8_t truncated[] = {kMsg_queue_setpoint, 1, 2, 3};
   pos = 0;
   EXPECT_EQ(decode_message(truncated, sizeof truncated, &pos, &m), DecodeResult::kTruncated);

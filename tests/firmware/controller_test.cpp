@@ -179,6 +179,84 @@ TEST_F(ControllerTest, SpeedIsCheckedAgainstTheLastQueuedPose) {
   EXPECT_EQ(replies[0].args[setpoint_refused_args::value], step + 2);
 }
 
+// set_calibration: the arm's servo offsets, which the floor guard judges with from then on,
+// and their hash in its answer and in every status.
+TEST_F(ControllerTest, ACalibrationIsTakenWithItsHashAndRefusedPastItsBoundOrWithAQueue) {
+  const int16_t none[kServoCount] = {};
+  auto status = send({{kMsg_get_status}});
+  ASSERT_EQ(status.size(), 1u);
+  EXPECT_EQ(static_cast<uint32_t>(status[0].args[status_args::calibration_hash]),
+            calibration_hash(none))
+      << "from boot, the URDF's arm";
+  const int16_t offsets[kServoCount] = {150, -320, 40, 0, -5, 210};
+  std::vector<int32_t> calibrate = {kMsg_set_calibration};
+  calibrate.insert(calibrate.end(), offsets, offsets + kServoCount);
+  auto replies = send({calibrate});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(replies[0].id, kMsg_calibration_set);
+  const uint32_t hash = calibration_hash(offsets);
+  EXPECT_NE(hash, calibration_hash(none));
+  EXPECT_EQ(static_cast<uint32_t>(replies[0].args[calibration_set_args::calibration_hash]), hash);
+  status = send({{kMsg_get_status}});
+  EXPECT_EQ(static_cast<uint32_t>(status[0].args[status_args::calibration_hash]), hash);
+  for (uint8_t i = 0; i < kServoCount; ++i) EXPECT_EQ(fw.servo_offsets_cdeg()[i], offsets[i]);
+
+  // Past the URDF's bound: refused, the calibration before kept.
+  std::vector<int32_t> too_far = {kMsg_set_calibration, 0, 0, 0, kMaxServoOffsetCdeg + 1, 0, 0};
+  replies = send({too_far});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(replies[0].id, kMsg_command_error);
+  EXPECT_EQ(replies[0].args[command_error_args::code], kErrorOutOfRange);
+  EXPECT_EQ(replies[0].args[command_error_args::command_id], kMsg_set_calibration);
+  // With a setpoint queued (judged by the calibration it was sent under): refused.
+  EXPECT_TRUE(send({setpoint(5, home_plus(0, 0))}).empty());
+  replies = send({{kMsg_set_calibration, 0, 0, 0, 0, 0, 0}});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(replies[0].args[command_error_args::code], kErrorQueueNotEmpty);
+  status = send({{kMsg_get_status}});
+  EXPECT_EQ(static_cast<uint32_t>(status[0].args[status_args::calibration_hash]), hash);
+  // Emptied first, in the same block (as the gateway sends it): taken.
+  replies = send({{kMsg_flush_queue}, {kMsg_set_calibration, 0, 0, 0, 0, 0, 0}});
+  ASSERT_EQ(replies.size(), 1u);
+  EXPECT_EQ(static_cast<uint32_t>(replies[0].args[calibration_set_args::calibration_hash]),
+            calibration_hash(none));
+}
+
+// The floor guard applies to the calibrated arm: with the shoulder's servo 3 degrees further
+// forward than the URDF's (offset -3), a pose that clears the table on the URDF's arm is
+// refused, and with it 3 degrees back (+3) one that would not clear it is played.
+TEST_F(ControllerTest, TheFloorGuardJudgesTheCalibratedArm) {
+  const int16_t none[kServoCount] = {};
+  // The forearm reaching down to the table: the shoulder's servo from straight forward back.
+  int16_t clears[kServoCount] = {9000, 16500, 18000, 0, 9000, 7300};
+  int16_t below[kServoCount] = {9000, 16500, 18000, 0, 9000, 7300};
+  const float allowed_z = BRACCIO_FLOOR_TABLE_Z_M + BRACCIO_FLOOR_MARGIN_M;
+  for (int16_t m2 = 16500; m2 > kServoLowCdeg[1]; m2 = static_cast<int16_t>(m2 - 10)) {
+    clears[1] = m2;
+    const float z = floor_clearance(clears, none).lowest_z_m;
+    if (z >= allowed_z + 0.002f) break;  // the first 2 mm clear of the guard
+    if (z < allowed_z) below[1] = m2;    // the last under it
+  }
+  ASSERT_GE(floor_clearance(clears, none).lowest_z_m, allowed_z);
+  ASSERT_LT(floor_clearance(below, none).lowest_z_m, allowed_z);
+  const auto calibrate = [&](int32_t m2_offset_cdeg) {
+    const auto replies = send({{kMsg_set_calibration, 0, m2_offset_cdeg, 0, 0, 0, 0}});
+    ASSERT_EQ(replies.size(), 1u);
+    EXPECT_EQ(replies[0].id, kMsg_calibration_set);
+  };
+  const auto refused_reason = [&](const int16_t* pose) -> int32_t {
+    const auto replies = send({setpoint(fw.frame() + 500, std::vector<int32_t>(pose, pose + 6))});
+    send({{kMsg_flush_queue}});
+    return replies.empty() ? 0 : replies[0].args[setpoint_refused_args::reason];
+  };
+  EXPECT_EQ(refused_reason(clears), 0);
+  EXPECT_EQ(refused_reason(below), kRefusedFloorGuard);
+  calibrate(-300);
+  EXPECT_EQ(refused_reason(clears), kRefusedFloorGuard) << "this arm's shoulder is further down";
+  calibrate(+300);
+  EXPECT_EQ(refused_reason(below), 0) << "this arm's shoulder is further up";
+}
+
 TEST_F(ControllerTest, WatchdogHoldsWithin500msOfSilenceUntilReset) {
   EXPECT_TRUE(send({setpoint(2, home_plus(0, 100))}).empty());
   for (uint32_t f = 30; f < 40; ++f) EXPECT_TRUE(send({setpoint(f, home_plus(0, 200))}).empty());
@@ -244,7 +322,7 @@ TEST_F(ControllerTest, BadBlocksAreNakedAndUnknownCommandsReported) {
   EXPECT_EQ(nak.seq, 0);
   for (const std::vector<int32_t>& wrong :
        {std::vector<int32_t>{kMsg_hold_event, 1, 2},  // a response
-        std::vector<int32_t>{7}}) {                   // not in the table
+        std::vector<int32_t>{8}}) {                   // not in the table
     const auto replies = send({wrong});
     ASSERT_EQ(replies.size(), 1u);
     EXPECT_EQ(replies[0].id, kMsg_command_error);

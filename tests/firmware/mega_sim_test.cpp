@@ -207,14 +207,16 @@ TEST(MegaSim, WithOnePercentOfBytesCorruptedAndOneDroppedNoPulseIsWrong) {
   }
   // The last word: fresh counters and status (asked again while a reply is lost).
   Message counters, status;
-  for (int i = 0; i < 10 && (counters.argc != 8 || status.argc != 11); ++i) {
+  for (int i = 0;
+       i < 10 && (counters.argc != counters_args::kCount || status.argc != status_args::kCount);
+       ++i) {
     host.inbox().clear();
     host.send({{kMsg_get_counters}, {kMsg_get_status}});
     host.wait_for(kMsg_counters, 0.2, &counters);
     host.wait_for(kMsg_status, 0.05, &status);
   }
-  ASSERT_EQ(counters.argc, 8);
-  ASSERT_EQ(status.argc, 11);
+  ASSERT_EQ(counters.argc, counters_args::kCount);
+  ASSERT_EQ(status.argc, status_args::kCount);
   EXPECT_EQ(static_cast<uint32_t>(status.args[status_args::last_played_frame]), r.last)
       << "the last setpoint was played";
   EXPECT_EQ(status.args[status_args::flags] & (kFlagEstop | kFlagWatchdog), 0)

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -149,6 +150,54 @@ TEST(Config, AnInvalidBackendValueNamesTheKey) {
   expect_error("backend: {twin: {urdf: braccio.urdf}}", "backend.twin.urdf", {"arm.urdf"});
   expect_error("backend: {twin: {speed: 2}}", "backend.twin.speed", {"pacing"});
   expect_error("backend: {twin: 5}", "backend.twin", {"mapping"});
+}
+
+// arm.calibration: this arm's servo offsets, inline or in a file the config names.
+TEST(Config, TheArmsCalibrationIsInlineOrInAFileAndReachesTheModel) {
+  const Config inline_one =
+      parse("arm: {calibration: {servo_offsets_deg: {M2: -3.25, M6: 1.5}}}");
+  EXPECT_EQ(inline_one.arm.servo_offsets_deg, (std::array<double, 6>{0, -3.25, 0, 0, 0, 1.5}));
+  EXPECT_TRUE(inline_one.arm.calibration_file.empty());
+  const model::ArmModel arm = load_arm(inline_one);
+  EXPECT_DOUBLE_EQ(arm.servo_offsets_deg()[1], -3.25);
+  EXPECT_DOUBLE_EQ(arm.actuated_joint(1).servo->zero_deg, 86.75);
+
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("braccio-calibration-" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "arm-3.yaml") << "servo_offsets_deg: {M1: 2, M4: -7.5}\n";
+  const Config from_file = parse_config("arm: {calibration: arm-3.yaml}", dir, "test.yaml");
+  EXPECT_EQ(from_file.arm.calibration_file, dir / "arm-3.yaml");
+  EXPECT_EQ(from_file.arm.servo_offsets_deg, (std::array<double, 6>{2, 0, 0, -7.5, 0, 0}));
+  // Past the URDF's bound: the file and the key, the channel and the bound.
+  std::ofstream(dir / "arm-3.yaml") << "servo_offsets_deg: {M3: 24}\n";
+  try {
+    load_arm(parse_config("arm: {calibration: arm-3.yaml}", dir, "test.yaml"));
+    ADD_FAILURE() << "24 degrees accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              (dir / "arm-3.yaml").string() +
+                  ": servo_offsets_deg: M3's servo offset 24 deg is outside -20..20 deg (past "
+                  "that, seat the servo's horn a tooth closer to its zero)");
+  }
+  std::ofstream(dir / "arm-3.yaml") << "servo_offsets_deg: {M7: 1}\n";
+  try {
+    parse_config("arm: {calibration: arm-3.yaml}", dir, "test.yaml");
+    ADD_FAILURE() << "M7 accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(std::string(e.what()), (dir / "arm-3.yaml").string() +
+                                         ": servo_offsets_deg.M7: is not a key here: use M1, "
+                                         "M2, M3, M4, M5, M6");
+  }
+  std::filesystem::remove_all(dir);
+  expect_error("arm: {calibration: none.yaml}", "arm.calibration",
+               {"cannot open the calibration file /etc/braccio/config/none.yaml",
+                "No such file"});
+  expect_error("arm: {calibration: {offsets: {M1: 1}}}", "arm.calibration.offsets",
+               {"servo_offsets_deg"});
+  expect_error("arm: {calibration: {servo_offsets_deg: {M2: x}}}",
+               "arm.calibration.servo_offsets_deg.M2", {"number"});
+  expect_error("arm: {calibration: [1, 2]}", "arm.calibration", {"servo_offsets_deg"});
 }
 
 TEST(Config, AnInvalidLimitNamesTheKeyAndTheRange) {

@@ -24,6 +24,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -1284,6 +1285,72 @@ TEST_P(Gateway, APickOfABallTheGripperCannotHoldFailsSayingWhereItWasLost) {
   const auto* ball = object(*t, "ball");
   ASSERT_TRUE(ball);
   EXPECT_GT(std::hypot(ball->pose().x_mm() + 130.0, ball->pose().y_mm() - 130.0), 50.0);
+}
+
+// One arm's calibration (issue 23): the twin's arm built with its servos off the URDF's zeros
+// (the scene's arm.servo_offsets_deg, which the planner does not know) puts the ball off its
+// place point; the same offsets as the gateway's arm.calibration put it back within 2 mm. On the
+// Mega's emulator the firmware judges with them too (set_calibration at connect).
+TEST_P(Gateway, TheArmsCalibrationInTheConfigPutsTheBallWhereTheMiscalibratedArmMissesIt) {
+  if (!connect("sees?")->welcome().capabilities().object_poses())
+    GTEST_SKIP() << "the backend cannot see where the ball ends";
+  const bool behind_emulator = !is_twin(GetParam());
+  const std::map<std::string, double> offsets{{"M1", 8.0},  {"M2", -6.0}, {"M3", 7.0},
+                                              {"M4", -8.0}, {"M5", 3.0},  {"M6", 2.0}};
+  YAML::Node scene = YAML::LoadFile((assets_dir() / "scenes/default.yaml").string());
+  for (const auto& [channel, deg] : offsets) scene["arm"]["servo_offsets_deg"][channel] = deg;
+  const std::string scene_file = (std::filesystem::temp_directory_path() /
+                                  ("braccio-miscalibrated-" + std::to_string(getpid()) + ".yaml"))
+                                     .string();
+  std::ofstream(scene_file) << scene;
+  struct Outcome {
+    v1::Job job;
+    double miss_mm = 1e9;  // the ball's centre from the place point, in the table's plane
+  };
+  const auto pick_place_ball = [&](bool calibrated) {
+    const std::string config = edited_config(GetParam(), "calibrated", [&](YAML::Node& root) {
+      if (behind_emulator)
+        root["backend"]["mega"]["emulator"]["scene"] = scene_file;
+      else
+        root["backend"]["twin"]["scene"] = scene_file;
+      if (calibrated) {
+        for (const auto& [channel, deg] : offsets)
+          root["arm"]["calibration"]["servo_offsets_deg"][channel] = deg;
+      }
+    });
+    gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), config);
+    std::filesystem::remove(config);
+    auto c = connect(calibrated ? "calibrated" : "miscalibrated");
+    c->subscribe(20);
+    auto r =
+        c->submit(pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
+    EXPECT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+    Outcome out;
+    out.job = c->wait_job(r.job_id(), 120s);
+    std::this_thread::sleep_for(300ms);  // the ball at rest
+    const auto t = fresh_telemetry(*c);
+    const auto* ball = t ? object(*t, "ball") : nullptr;
+    EXPECT_TRUE(ball);
+    if (ball) out.miss_mm = std::hypot(ball->pose().x_mm() + 130.0, ball->pose().y_mm() - 130.0);
+    return out;
+  };
+  const Outcome before = pick_place_ball(false);
+  const Outcome after = pick_place_ball(true);
+  std::filesystem::remove(scene_file);
+  std::printf(
+      "the ball on an arm off by up to 8 degrees a servo: uncalibrated %s, %.1f mm from "
+      "its place point; calibrated %s, %.1f mm\n",
+      v1::JobState_Name(before.job.state()).c_str() + 10, before.miss_mm,
+      v1::JobState_Name(after.job.state()).c_str() + 10, after.miss_mm);
+  // Uncalibrated, the fingers close beside the ball (it is pushed, not held), or carry it off.
+  if (before.job.state() == v1::JOB_STATE_FAILED) {
+    EXPECT_EQ(before.job.error().code(), v1::GRASP_FAILED) << before.job.error().message();
+  } else {
+    EXPECT_EQ(before.job.state(), v1::JOB_STATE_SUCCEEDED) << before.job.error().message();
+  }
+  EXPECT_GT(before.miss_mm, 10.0) << "the miscalibration must show";
+  EXPECT_EQ(after.job.state(), v1::JOB_STATE_SUCCEEDED) << after.job.error().message();
+  EXPECT_LT(after.miss_mm, 2.0);
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, Gateway, ::testing::ValuesIn(configs()),

@@ -592,6 +592,94 @@ TEST(MegaGatewayOnANarrowerFirmware, ARefusedSetpointFailsTheJobAndTheArmHolds) 
   EXPECT_EQ(gateway.stop(SIGTERM), 0);
 }
 
+// The arm's calibration reaches the firmware at connect (set_calibration, its hash checked): a
+// calibrated arm is driven, and one the firmware will not take is not.
+class CalibratedMegaConfig {
+ public:
+  /// `urdf_max_offset_deg`: the gateway's URDF's bound (the firmware's is the project's 20).
+  CalibratedMegaConfig(const std::string& tag, const std::string& offsets,
+                       double urdf_max_offset_deg = 20.0)
+      : dir_(std::filesystem::temp_directory_path() /
+             ("braccio-calibrated-" + tag + "-" + std::to_string(getpid()))) {
+    std::filesystem::create_directories(dir_);
+    std::ifstream in(build_paths::urdf());
+    std::stringstream urdf;
+    urdf << in.rdbuf();
+    std::string text = urdf.str();
+    const std::string bound = "max_servo_offset_deg=\"20\"";
+    text.replace(text.find(bound), bound.size(),
+                 "max_servo_offset_deg=\"" + std::to_string(urdf_max_offset_deg) + "\"");
+    std::ofstream(dir_ / "braccio.urdf") << text;
+    std::ofstream(dir_ / "gateway.yaml")
+        << "arm: {urdf: braccio.urdf, calibration: {servo_offsets_deg: {" << offsets << "}}}\n"
+        << "log: {level: warn}\n"
+        << "backend: {kind: mega, mega: {emulator: {}}}\n";
+  }
+  ~CalibratedMegaConfig() {
+    std::error_code ignored;
+    std::filesystem::remove_all(dir_, ignored);
+  }
+  std::string path() const { return (dir_ / "gateway.yaml").string(); }
+
+ private:
+  std::filesystem::path dir_;
+};
+
+TEST(MegaGatewayCalibration, ACalibratedArmIsDrivenWithTheFirmwareJudgingByItsOffsets) {
+  const CalibratedMegaConfig config("driven", "M2: -3.25, M3: 4, M6: 1.5");
+  GatewayProcess gateway(build_paths::gateway(), config.path());
+  auto c = Client::connect("127.0.0.1", gateway.port(), "calibrated");
+  const auto& joints = c->welcome().limits().joints();
+  ASSERT_EQ(joints.size(), 6);
+  EXPECT_DOUBLE_EQ(joints[1].servo_offset_deg(), -3.25);
+  EXPECT_DOUBLE_EQ(joints[2].servo_offset_deg(), 4.0);
+  EXPECT_DOUBLE_EQ(joints[0].servo_offset_deg(), 0.0);
+  EXPECT_DOUBLE_EQ(joints[1].min_servo_deg(), 15.0) << "the servo's range, whatever the offset";
+  // Home is every joint at 0: on this arm, its servos' own zeros.
+  EXPECT_DOUBLE_EQ(joints[1].home_servo_deg(), 86.75);
+  c->subscribe(50);
+  auto t = c->next_telemetry(2s);
+  ASSERT_TRUE(t);
+  ASSERT_TRUE(t->health().ok()) << t->health().fault();
+  auto r = c->submit(home());
+  ASSERT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  const v1::Job j = c->wait_job(r.job_id(), 30s);
+  ASSERT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << j.error().message();
+  std::this_thread::sleep_for(200ms);
+  c->next_telemetry(0ms);
+  auto at_home = c->next_telemetry(2s);
+  ASSERT_TRUE(at_home);
+  EXPECT_LT(max_difference(*at_home, {90, 86.75, 94, 90, 90, 73}), 0.01)
+      << "the gripper's 0 (servo 74.5) is past its servo's 73: home closes it to 73";
+  EXPECT_EQ(gateway.stop(SIGTERM), 0);
+}
+
+TEST(MegaGatewayCalibration, AFirmwareThatRefusesTheArmsCalibrationIsNotDriven) {
+  // The gateway's URDF allows 25 degrees; the firmware was built from the project's (20).
+  const CalibratedMegaConfig config("refused", "M3: 25", 30.0);
+  GatewayProcess gateway(build_paths::gateway(), config.path());
+  auto c = Client::connect("127.0.0.1", gateway.port(), "refused");
+  c->subscribe(50);
+  auto t = c->next_telemetry(2s);
+  ASSERT_TRUE(t);
+  EXPECT_FALSE(t->health().ok());
+  const std::string& fault = t->health().fault();
+  EXPECT_NE(fault.find("refused the firmware"), std::string::npos) << fault;
+  EXPECT_NE(fault.find("the firmware refused the arm's calibration: an offset is past its "
+                       "max_servo_offset_deg"),
+            std::string::npos)
+      << fault;
+  auto r = c->submit(home());
+  std::string why = r.error().message();
+  if (r.state() == v1::JOB_STATE_QUEUED) {
+    const v1::Job j = c->wait_job(r.job_id(), 30s);
+    EXPECT_NE(j.state(), v1::JOB_STATE_SUCCEEDED) << "a firmware without the calibration moved";
+    why = j.error().message();
+  }
+  EXPECT_NE(why.find("calibration"), std::string::npos) << why;
+  EXPECT_EQ(gateway.stop(SIGTERM), 0);
+}
+
 namespace pulses {
 
 using braccio::fw::kPulseMaxUs;

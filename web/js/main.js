@@ -4,7 +4,7 @@
 import {GatewayConnection, loadApiTypes} from './api.js';
 import {JointPlots} from './plots.js';
 import {ArmView, GRASP_COLOURS} from './scene.js';
-import {parseUrdf} from './urdf.js';
+import {parseUrdf, setServoOffsets} from './urdf.js';
 
 const TELEMETRY_RATE_HZ = 20;
 const RECONNECT_S = 2;
@@ -98,6 +98,8 @@ function onWelcome(welcome) {
       predicted.map(([n]) => `  ≈ ${n} (predicted)`).join(''));
   $('capabilities').title =
       'What this backend measures (Welcome.capabilities); what it cannot is computed from commands or not shown';
+  // JSON leaves a 0 out: an uncalibrated servo has no servo_offset_deg.
+  setServoOffsets(view.arm, welcome.limits.joints.map((j) => j.servo_offset_deg ?? 0));
   view.setWorkspace(welcome.workspace);
   view.setSceneObjects(welcome.scene_objects, caps.object_poses);
   $('predicted-note').hidden = caps.object_poses || welcome.scene_objects.length === 0;

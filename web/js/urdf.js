@@ -93,6 +93,7 @@ export function parseUrdf(text) {
       servo: servo ? {
         channel: servo.getAttribute('channel'),
         zeroDeg: Number(servo.getAttribute('zero_deg')),
+        urdfZeroDeg: Number(servo.getAttribute('zero_deg')),
         sign: Number(servo.getAttribute('sign')),
         // Revolute: degrees to radians; prismatic: the file's metres per degree.
         unit: type === 'prismatic' ? Number(servo.getAttribute('metres_per_degree')) :
@@ -113,6 +114,14 @@ export function parseUrdf(text) {
           .sort((a, b) => a.servo.channel.localeCompare(b.servo.channel, 'en', {numeric: true}));
 
   return {name: robot.getAttribute('name'), links, joints, rootLink: roots[0], servoJoints};
+}
+
+// One arm's calibration (Welcome.limits.joints[i].servo_offset_deg, M1..M6): each servo's zero
+// moved from the URDF's, as the gateway's model moves it, so that servo degrees draw this arm.
+export function setServoOffsets(arm, offsetsDeg) {
+  arm.servoJoints.forEach((joint, i) => {
+    joint.servo.zeroDeg = joint.servo.urdfZeroDeg + (offsetsDeg[i] ?? 0);
+  });
 }
 
 // Joint positions (rad or m) by joint name, from servo degrees in channel order; mimic joints

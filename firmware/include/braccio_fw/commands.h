@@ -22,7 +22,10 @@ namespace fw {
   X(3, queue_setpoint, (frame, m1_cdeg, m2_cdeg, m3_cdeg, m4_cdeg, m5_cdeg, m6_cdeg)) \
   X(4, flush_queue, ())                                                               \
   X(5, emergency_stop, ())                                                            \
-  X(6, reset_hold, ())
+  X(6, reset_hold, ())                                                                \
+  X(7, set_calibration,                                                               \
+    (m1_offset_cdeg, m2_offset_cdeg, m3_offset_cdeg, m4_offset_cdeg, m5_offset_cdeg,  \
+     m6_offset_cdeg))
 
 // The boot banner is an identify_reply sent unasked.
 #define BRACCIO_FW_IDENTITY_ARGS                                                               \
@@ -34,13 +37,14 @@ namespace fw {
   X(33, identify_reply, BRACCIO_FW_IDENTITY_ARGS)                                                 \
   X(34, status,                                                                                   \
     (frame, queue_depth, last_played_frame, flags, uptime_ms, m1_cdeg, m2_cdeg, m3_cdeg, m4_cdeg, \
-     m5_cdeg, m6_cdeg))                                                                           \
+     m5_cdeg, m6_cdeg, calibration_hash))                                                         \
   X(35, counters,                                                                                 \
     (bad_blocks, out_of_sequence, naks_sent, refused_setpoints, late_frames, watchdog_trips,      \
      rx_overflows, command_errors))                                                               \
   X(36, setpoint_refused, (frame, reason, channel, value, limit))                                 \
   X(37, hold_event, (reason, frame))                                                              \
-  X(38, command_error, (code, command_id))
+  X(38, command_error, (code, command_id))                                                        \
+  X(39, calibration_set, (calibration_hash))
 
 // A table line's arguments as text, after the line's macros are expanded:
 // "(frame, m1_cdeg)".
@@ -78,7 +82,7 @@ BRACCIO_FW_COMMANDS(BRACCIO_FW_ARG_ENUM)
 BRACCIO_FW_RESPONSES(BRACCIO_FW_ARG_ENUM)
 #undef BRACCIO_FW_ARG_ENUM
 
-constexpr uint8_t kMaxArgs = 11;
+constexpr uint8_t kMaxArgs = 12;
 #define BRACCIO_FW_CHECK(id, name, args) \
   static_assert(name##_args::kCount <= kMaxArgs, #name ": more arguments than Message holds");
 BRACCIO_FW_COMMANDS(BRACCIO_FW_CHECK)
@@ -113,6 +117,8 @@ enum CommandError : uint8_t {
   kErrorUnknownCommand = 1,  // command_id is not in the table
   kErrorTruncated = 2,       // the payload ends inside the command's arguments
   kErrorReplyDropped = 3,    // the transmit buffer was full (the host reads too slowly)
+  kErrorOutOfRange = 4,      // an argument is outside its range (set_calibration's offsets)
+  kErrorQueueNotEmpty = 5,   // set_calibration while setpoints judged by the old one wait
 };
 
 /// Arguments of message `id`, or -1 if the table has no such message.

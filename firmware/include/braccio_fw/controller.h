@@ -9,6 +9,7 @@
 
 #include <stdint.h>
 
+#include "braccio_fw/calibration.h"
 #include "braccio_fw/commands.h"
 #include "braccio_fw/link.h"
 #include "braccio_fw/queue.h"
@@ -45,6 +46,8 @@ class Controller {
   uint32_t frame() const { return frame_; }
   uint8_t flags() const;
   uint8_t queue_depth() const { return queue_.size(); }
+  /// The arm's servo zero offsets the floor guard judges with (all 0 from boot).
+  const int16_t* servo_offsets_cdeg() const { return offset_cdeg_; }
 
   /// Facts only the hardware layer knows.
   void set_soft_start(bool ramping) { soft_start_ = ramping; }
@@ -55,6 +58,7 @@ class Controller {
   void dispatch(const uint8_t* payload, uint8_t length);
   void handle(const Message& message);
   void queue_setpoint(const Message& message);
+  void set_calibration(const Message& message);
   void hold(uint8_t reason, uint8_t flag);
   void send_block();
   void send(uint8_t id, const int32_t* args, uint8_t argc);
@@ -68,6 +72,8 @@ class Controller {
   BlockWriter writer_;
   SetpointQueue queue_;
   int16_t commanded_[kServoCount];
+  int16_t offset_cdeg_[kServoCount] = {};
+  uint32_t calibration_hash_ = 0;
   uint32_t frame_ = 0;
   uint32_t last_played_frame_ = 0;
   uint32_t frames_since_block_ = 0;

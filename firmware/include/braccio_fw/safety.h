@@ -28,16 +28,17 @@ bool within_joint_limits(const int16_t* cdeg, Refusal* refusal);
 bool within_speed_limits(const int16_t* from, uint32_t from_frame, const int16_t* to,
                          uint32_t to_frame, Refusal* refusal);
 
-/// The lowest point of the arm for servo angles in cdeg: the lowest guarded shape or the
-/// gripper centre, in metres above the table's z = 0, and which link of the generated chain.
+/// The lowest point of the arm for servo angles in cdeg, on an arm whose servo zeros sit
+/// offset_cdeg from the URDF's (calibration.h): the lowest guarded shape or the gripper
+/// centre, in metres above the table's z = 0, and which link of the generated chain.
 struct FloorClearance {
   float lowest_z_m = 0.0f;
   uint8_t link = 0;
 };
-FloorClearance floor_clearance(const int16_t* cdeg);
+FloorClearance floor_clearance(const int16_t* cdeg, const int16_t* offset_cdeg);
 
 /// True if the arm stays at or above table_z + margin everywhere.
-bool above_floor(const int16_t* cdeg, Refusal* refusal);
+bool above_floor(const int16_t* cdeg, const int16_t* offset_cdeg, Refusal* refusal);
 
 }  // namespace fw
 }  // namespace braccio

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <boost/asio/ip/address.hpp>
+#include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -238,6 +240,37 @@ void apply_set(const ConfigReader& r, YAML::Node root, const std::string& assign
   node[key.substr(begin)] = value;
 }
 
+// A calibration's mapping, inline or in its file: {servo_offsets_deg: {M1..M6: degrees}}. The
+// URDF's bound (max_servo_offset_deg) is load_arm's to check: the URDF is not read here.
+void read_offsets(const ConfigReader& r, const YAML::Node& node, const std::string& path,
+                  ArmConfig& arm) {
+  if (node && !node.IsMap())
+    r.fail(path.substr(0, path.size() - 1), "expected {servo_offsets_deg: {M1..M6: degrees}}");
+  r.only_keys(node, path, {"servo_offsets_deg"});
+  arm.servo_offsets_deg = r.per_servo_in(node, "servo_offsets_deg", path, -90.0, 90.0, "deg");
+}
+
+void read_calibration(const ConfigReader& r, const YAML::Node& arm,
+                      const std::filesystem::path& base_dir, ArmConfig& out) {
+  const YAML::Node calibration = arm["calibration"];
+  if (!calibration.IsScalar()) {
+    read_offsets(r, calibration, "arm.calibration.", out);
+    return;
+  }
+  out.calibration_file = resolve(base_dir, r.text(arm, "calibration", "arm."));
+  std::ifstream in(out.calibration_file);
+  if (!in) {
+    r.fail("arm.calibration", "cannot open the calibration file " + out.calibration_file.string() +
+                                  ": " + std::strerror(errno));
+  }
+  std::stringstream text;
+  text << in.rdbuf();
+  const ConfigReader file_reader{out.calibration_file.string()};
+  const YAML::Node root = file_reader.load(text.str());
+  if (!root || root.IsNull()) file_reader.fail("(file)", "empty: expected servo_offsets_deg");
+  read_offsets(file_reader, root, "", out);
+}
+
 }  // namespace
 
 Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir,
@@ -284,8 +317,9 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
                  "' is not a level: use trace, debug, info, warn, error, critical, off");
   }
   if (const YAML::Node arm = r.section(root, "arm", "")) {
-    r.only_keys(arm, "arm.", {"urdf"});
+    r.only_keys(arm, "arm.", {"urdf", "calibration"});
     if (arm["urdf"]) c.arm.urdf = resolve(base_dir, r.text(arm, "urdf", "arm."));
+    if (arm["calibration"]) read_calibration(r, arm, base_dir, c.arm);
   }
   c.backend = parse_backend_config(r, r.section(root, "backend", ""), base_dir);
   if (const YAML::Node l = r.section(root, "limits", "")) read_limits(r, l, c.limits);
@@ -302,6 +336,18 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
            "braccio-gateway --hash-token prints a token's sha256), or say auth.open: true to "
            "run it open on loopback anyway");
   return c;
+}
+
+model::ArmModel load_arm(const Config& config) {
+  const model::ArmModel urdf = model::ArmModel::load(config.arm.urdf);
+  try {
+    return urdf.with_servo_offsets(config.arm.servo_offsets_deg);
+  } catch (const model::ModelError& e) {
+    const std::string where = config.arm.calibration_file.empty()
+                                  ? config.source.string() + ": arm.calibration.servo_offsets_deg"
+                                  : config.arm.calibration_file.string() + ": servo_offsets_deg";
+    throw ConfigError(where + ": " + e.what());
+  }
 }
 
 bool drives_real_arm(const Config& config) {

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
 #include <regex>
 #include <sstream>
@@ -68,6 +69,57 @@ TEST(ArmModel, ServoRangesAreTheLibrarysLimits) {
     EXPECT_NEAR(range.low_deg, expected[i][0], 1e-9) << "M" << i + 1;
     EXPECT_NEAR(range.high_deg, expected[i][1], 1e-9) << "M" << i + 1;
   }
+}
+
+// One arm's calibration: its servos' zeros move, their ranges do not, and what the closed-form
+// IK is derived from follows the joint limits.
+TEST(ArmModel, ServoOffsetsMoveTheZerosAndKeepTheServoRanges) {
+  const ArmModel& urdf = braccio();
+  const ServoDegrees offsets{2.0, -3.456, 8.0, -20.0, 0.5, 1.0};
+  const ArmModel arm = urdf.with_servo_offsets(offsets);
+  EXPECT_DOUBLE_EQ(arm.servo_offsets_deg()[1], -3.46) << "to the centidegree the firmware takes";
+  for (int i = 0; i < kJointCount; ++i) {
+    const ServoRange before = servo_range(urdf, i), after = servo_range(arm, i);
+    EXPECT_NEAR(after.low_deg, before.low_deg, 1e-9) << "M" << i + 1;
+    EXPECT_NEAR(after.high_deg, before.high_deg, 1e-9) << "M" << i + 1;
+    const ServoCalibration& servo = *arm.actuated_joint(i).servo;
+    EXPECT_DOUBLE_EQ(servo.zero_deg, servo.urdf_zero_deg + arm.servo_offsets_deg()[i]);
+    // The joint's zero is where this arm's servo stands at its URDF zero plus the offset.
+    EXPECT_NEAR(servo.to_joint(servo.urdf_zero_deg + arm.servo_offsets_deg()[i]), 0.0, 1e-12);
+  }
+  // Shoulder: servo 100 is 10 degrees forward on the URDF's arm, 13.46 on this one.
+  const double shoulder = arm.actuated_joint(kShoulder).servo->to_joint(100.0);
+  EXPECT_NEAR(rad_to_deg(shoulder), 13.46, 1e-9);
+  EXPECT_NEAR(rad_to_deg(arm.actuated_joint(kShoulder).upper), 78.46, 1e-9) << "165 - 86.54";
+  EXPECT_NEAR(arm.planar_chain().dh_range[1].lo, kPi / 2 - arm.actuated_joint(kShoulder).upper,
+              1e-12);
+  // Offsets are absolute: applied to a calibrated model they replace its own.
+  const ArmModel again = arm.with_servo_offsets({});
+  for (int i = 0; i < kJointCount; ++i) {
+    EXPECT_DOUBLE_EQ(again.actuated_joint(i).servo->zero_deg,
+                     urdf.actuated_joint(i).servo->zero_deg);
+    EXPECT_DOUBLE_EQ(again.actuated_joint(i).lower, urdf.actuated_joint(i).lower);
+  }
+  // The gripper's 0 (closed) past its servo's end on this arm: home stays within the limits.
+  EXPECT_FALSE(check_joint_limits(arm, arm.home())) << *check_joint_limits(arm, arm.home());
+}
+
+TEST(ArmModel, ServoOffsetsPastTheUrdfsBoundOrNotFiniteAreRefusedNamingTheChannel) {
+  EXPECT_EQ(braccio().max_servo_offset_deg(), 20.0);
+  const auto refusal = [](const ServoDegrees& offsets) {
+    try {
+      (void)braccio().with_servo_offsets(offsets);
+    } catch (const ModelError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(refusal({0, 0, 20.004, 0, 0, 0}), "accepted") << "20.00 to the centidegree";
+  EXPECT_EQ(refusal({0, 0, 0, -20.01, 0, 0}),
+            "M4's servo offset -20.01 deg is outside -20..20 deg (past that, seat the servo's "
+            "horn a tooth closer to its zero)");
+  EXPECT_NE(refusal({std::nan(""), 0, 0, 0, 0, 0}).find("M1's servo offset nan"),
+            std::string::npos);
 }
 
 TEST(ArmModel, FingersAreGearedToEachOther) {

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -245,7 +246,7 @@ ArmModel ArmModel::parse(std::string_view urdf_xml, std::string_view source_name
     servo.pin = static_cast<int>(attribute_double(e, "pin", source));
     const char* servo_model = e.Attribute("model");
     servo.servo_model = servo_model != nullptr ? servo_model : "";
-    servo.zero_deg = attribute_double(e, "zero_deg", source);
+    servo.zero_deg = servo.urdf_zero_deg = attribute_double(e, "zero_deg", source);
     servo.sign = attribute_double(e, "sign", source);
     if (servo.sign != 1.0 && servo.sign != -1.0) {
       fail(source, "joint " + joint.name + ": <braccio:servo sign> must be 1 or -1");
@@ -290,6 +291,13 @@ ArmModel ArmModel::parse(std::string_view urdf_xml, std::string_view source_name
     for (std::string link_name; names >> link_name;) {
       model.floor_guard_.exempt_links.push_back(model.link_index(link_name));
     }
+  }
+
+  const TiXmlElement* calibration = robot->FirstChildElement("braccio:calibration");
+  if (calibration == nullptr) fail(source, "missing <braccio:calibration>");
+  model.max_servo_offset_deg_ = attribute_double(*calibration, "max_servo_offset_deg", source);
+  if (!(model.max_servo_offset_deg_ > 0.0 && model.max_servo_offset_deg_ < 90.0)) {
+    fail(source, "<braccio:calibration max_servo_offset_deg> must be in 0..90 degrees");
   }
 
   model.gripper_centre_link_ = model.link_index("gripper_centre");
@@ -371,6 +379,37 @@ void ArmModel::derive_planar_chain() {
   planar_.dh_range[2] = range(-s[1] * elbow.lower, -s[1] * elbow.upper);
   const Joint& pitch = actuated_joint(kWristPitch);
   planar_.dh_range[3] = range(-s[2] * pitch.lower, -s[2] * pitch.upper);
+}
+
+ArmModel ArmModel::with_servo_offsets(const std::array<double, kJointCount>& offsets_deg) const {
+  ArmModel arm = *this;
+  for (int i = 0; i < kJointCount; ++i) {
+    const double offset = std::round(offsets_deg[static_cast<size_t>(i)] * 100.0) / 100.0;
+    const std::string channel = "M" + std::to_string(i + 1);
+    if (!std::isfinite(offset) || std::abs(offset) > max_servo_offset_deg_) {
+      char text[160];
+      std::snprintf(text, sizeof text,
+                    "%s's servo offset %g deg is outside -%g..%g deg (past that, seat the "
+                    "servo's horn a tooth closer to its zero)",
+                    channel.c_str(), offsets_deg[static_cast<size_t>(i)], max_servo_offset_deg_,
+                    max_servo_offset_deg_);
+      throw ModelError(text);
+    }
+    Joint& joint = arm.joints_[static_cast<size_t>(actuated_[static_cast<size_t>(i)])];
+    ServoCalibration& servo = *joint.servo;
+    const double servo_a = servo.to_servo(joint.lower), servo_b = servo.to_servo(joint.upper);
+    servo.zero_deg = servo.urdf_zero_deg + offset;
+    const double a = servo.to_joint(servo_a), b = servo.to_joint(servo_b);
+    joint.lower = std::min(a, b);
+    joint.upper = std::max(a, b);
+    arm.servo_offsets_deg_[static_cast<size_t>(i)] = offset;
+  }
+  arm.derive_planar_chain();
+  return arm;
+}
+
+JointPositions ArmModel::home() const {
+  return JointPositions::Zero().cwiseMax(lower_limits()).cwiseMin(upper_limits());
 }
 
 int ArmModel::link_index(std::string_view name) const {

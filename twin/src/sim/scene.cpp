@@ -101,6 +101,10 @@ Scene parse_scene(std::string_view yaml, std::string_view source_name) {
   const YAML::Node arm = r.child(root, "arm", "");
   scene.arm.finger_friction = r.number_in(arm, "finger_friction", "arm.", 0.0, 2.0, "");
   scene.arm.link_friction = r.number_in(arm, "link_friction", "arm.", 0.0, 2.0, "");
+  // The URDF's tighter bound (max_servo_offset_deg) is checked where the arm is built from it
+  // (ArmModel::with_servo_offsets): a scene does not name its URDF.
+  scene.arm.servo_offsets_deg =
+      r.per_servo_in(arm, "servo_offsets_deg", "arm.", -90.0, 90.0, "deg");
 
   const YAML::Node objects = r.child(root, "objects", "");
   if (!objects.IsSequence()) r.fail("objects", "expected a list");

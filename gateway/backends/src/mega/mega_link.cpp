@@ -8,6 +8,7 @@
 
 #include "braccio/backends/mega/emulator_process.hpp"
 #include "braccio/backends/mega/harness_channel.hpp"
+#include "braccio_fw/calibration.h"
 
 namespace braccio::gateway {
 namespace {
@@ -39,7 +40,15 @@ MegaLink::MegaLink(const model::ArmModel& model, const MegaBackendConfig& config
             if (!stopping_) lose(now_s(), what);
           }),
       tick_(io_),
-      epoch_(std::chrono::steady_clock::now()) {}
+      epoch_(std::chrono::steady_clock::now()) {
+  std::array<std::int16_t, model::kJointCount> offsets{};
+  for (int i = 0; i < model::kJointCount; ++i) {
+    // ArmModel keeps its offsets to the centidegree, so this is exact.
+    offsets_cdeg_[i] = static_cast<std::int32_t>(std::lround(model.servo_offsets_deg()[i] * 100.0));
+    offsets[i] = static_cast<std::int16_t>(offsets_cdeg_[i]);
+  }
+  calibration_hash_ = fw::calibration_hash(offsets.data());
+}
 
 MegaLink::~MegaLink() = default;
 
@@ -111,6 +120,11 @@ void MegaLink::on_tick() {
       if (now - identify_sent_at_ > kIdentifyTimeoutS) {
         lose(now, "no answer to identify within 1 s (is the Braccio firmware flashed?)");
       }
+      break;
+    case Phase::kCalibrating:
+      transport_.write(host_->poll(now));
+      if (now - calibration_sent_at_ > kIdentifyTimeoutS)
+        lose(now, "no answer to set_calibration within 1 s");
       break;
     case Phase::kRunning:
       if (now - last_rx_at_ > kLinkLostS) {
@@ -225,14 +239,7 @@ void MegaLink::on_identity(const fw::Message& m, double now) {
   const FirmwareIdentity firmware = identity_from(m);
   const std::string mismatch = identity_mismatch(firmware, expected_identity());
   if (!mismatch.empty()) {
-    spdlog::error("mega: {}", mismatch);
-    close_port();
-    emulator_.reset();
-    fault_ = "refused the firmware on " + device_ + ": " + mismatch;
-    phase_ = Phase::kRefused;
-    retry_at_ = now + kRefusedRetryS;
-    emit(now, last_commanded());  // a job is refused for this, not as "connecting"
-    report_first_outcome();
+    refuse(now, mismatch);
     return;
   }
   spdlog::info("mega: firmware {} on {}", to_string(firmware), device_name());
@@ -241,10 +248,39 @@ void MegaLink::on_identity(const fw::Message& m, double now) {
                  (host_->next_seq() + fw::kSeqMask) & fw::kSeqMask);
   }
   identity_ = firmware;
+  // The arm's calibration, after emptying a queue an earlier host may have left (its setpoints
+  // were judged by that host's calibration, and the firmware takes one only with none queued).
+  std::vector<std::int32_t> calibration{fw::kMsg_set_calibration};
+  calibration.insert(calibration.end(), offsets_cdeg_.begin(), offsets_cdeg_.end());
+  phase_ = Phase::kCalibrating;
+  calibration_sent_at_ = now;
+  transport_.write(host_->send({{fw::kMsg_flush_queue}, calibration}, now));
+}
+
+void MegaLink::on_calibration_set(std::uint32_t firmware_hash, double now) {
+  if (firmware_hash != calibration_hash_) {
+    refuse(now, fmt::format("the firmware took the calibration with hash {:08x}, not the arm's "
+                            "{:08x} (a firmware built from another braccio.urdf?)",
+                            firmware_hash, calibration_hash_));
+    return;
+  }
+  spdlog::info("mega: the firmware judges with the arm's calibration (hash {:08x})",
+               calibration_hash_);
   phase_ = Phase::kRunning;
   fault_.clear();
   status_asked_s_ = counters_asked_s_ = -1e9;
   serve(now);
+}
+
+void MegaLink::refuse(double now, const std::string& why) {
+  spdlog::error("mega: {}", why);
+  close_port();
+  emulator_.reset();
+  fault_ = "refused the firmware on " + device_ + ": " + why;
+  phase_ = Phase::kRefused;
+  retry_at_ = now + kRefusedRetryS;
+  emit(now, last_commanded());  // a job is refused for this, not as "connecting"
+  report_first_outcome();
 }
 
 void MegaLink::lose(double now, const std::string& why) {

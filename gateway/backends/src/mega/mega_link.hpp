@@ -1,6 +1,7 @@
 #pragma once
 // MegaLink: the Mega backend's io thread. It connects (a serial device, or a fresh emulator
-// and its pty: boot banner, identify, refusing a mismatched firmware), then runs the link: a
+// and its pty: boot banner, identify, refusing a mismatched firmware, then the arm's
+// calibration, driving only a firmware whose calibration hash is the arm's), then runs the link: a
 // status once a servo frame and counters once a second, the setpoints handed to the
 // SetpointStreamer and its blocks to HostLink, the firmware's frame clock, and one BackendState
 // per firmware frame. A lost link (no answer for 500 ms, a restarted firmware, an I/O error)
@@ -8,6 +9,7 @@
 // wait_first_outcome() are the other threads'; everything else runs on the io thread.
 // mega_link.cpp connects, mega_link_running.cpp runs the connection.
 
+#include <array>
 #include <boost/asio/steady_timer.hpp>
 #include <chrono>
 #include <condition_variable>
@@ -61,7 +63,7 @@ class MegaLink {
   void wait_first_outcome(std::chrono::milliseconds timeout);
 
  private:
-  enum class Phase { kClosed, kWaitBanner, kIdentifying, kRunning, kRefused };
+  enum class Phase { kClosed, kWaitBanner, kIdentifying, kCalibrating, kRunning, kRefused };
 
   double now_s() const;
   std::string device_name() const;
@@ -74,6 +76,9 @@ class MegaLink {
   void open_failed(double now, const std::exception& e);
   void send_identify(double now);
   void on_identity(const fw::Message& m, double now);
+  void on_calibration_set(std::uint32_t firmware_hash, double now);
+  /// Closes the link and waits kRefusedRetryS before trying again: a firmware not to drive.
+  void refuse(double now, const std::string& why);
   void lose(double now, const std::string& why);
   void close_port();
 
@@ -104,6 +109,10 @@ class MegaLink {
   std::string fault_ = "not connected yet";
   std::string firmware_hold_;  // a hold the firmware took by itself, reported once
   FirmwareIdentity identity_;
+  // The arm's calibration as the firmware takes it (model_'s servo offsets) and its hash.
+  std::array<std::int32_t, model::kJointCount> offsets_cdeg_{};
+  std::uint32_t calibration_hash_ = 0;
+  double calibration_sent_at_ = 0.0;
   double retry_at_ = 0.0;
   OpenRetryPacer open_pacer_;
   double opened_at_ = 0.0;

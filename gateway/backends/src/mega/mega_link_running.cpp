@@ -43,6 +43,12 @@ void MegaLink::on_message(const fw::Message& m, double now) {
     case fw::kMsg_identify_reply:
       if (phase_ == Phase::kIdentifying) on_identity(m, now);
       return;
+    case fw::kMsg_calibration_set:
+      if (phase_ == Phase::kCalibrating) {
+        on_calibration_set(
+            static_cast<std::uint32_t>(m.args[fw::calibration_set_args::calibration_hash]), now);
+      }
+      return;
     case fw::kMsg_status:
       if (phase_ == Phase::kRunning) on_status(m, now);
       return;
@@ -66,6 +72,17 @@ void MegaLink::on_message(const fw::Message& m, double now) {
           static_cast<std::uint32_t>(m.args[fw::hold_event_args::frame]));
       return;
     case fw::kMsg_command_error:
+      if (phase_ == Phase::kCalibrating &&
+          m.args[fw::command_error_args::command_id] == fw::kMsg_set_calibration) {
+        const int code = m.args[fw::command_error_args::code];
+        refuse(now, std::string("the firmware refused the arm's calibration: ") +
+                        (code == fw::kErrorOutOfRange
+                             ? "an offset is past its max_servo_offset_deg (a firmware built "
+                               "from another braccio.urdf?)"
+                         : code == fw::kErrorQueueNotEmpty ? "setpoints were still queued"
+                                                           : "error " + std::to_string(code)));
+        return;
+      }
       spdlog::error("mega: the firmware reports command error {} for command {}",
                     m.args[fw::command_error_args::code],
                     m.args[fw::command_error_args::command_id]);
@@ -122,6 +139,13 @@ void MegaLink::on_status(const fw::Message& m, double now) {
   const auto frame = static_cast<std::uint32_t>(m.args[A::frame]);
   const auto last_played = static_cast<std::uint32_t>(m.args[A::last_played_frame]);
   const int flags = m.args[A::flags];
+  if (const auto hash = static_cast<std::uint32_t>(m.args[A::calibration_hash]);
+      hash != calibration_hash_) {
+    lose(now, fmt::format("the firmware's calibration hash is {:08x}, not the arm's {:08x} "
+                          "(another host calibrated it); not driven",
+                          hash, calibration_hash_));
+    return;
+  }
   totals_.on_queue_depth(m.args[A::queue_depth]);
   model::ServoDegrees pose{};
   for (int i = 0; i < model::kJointCount; ++i) pose[i] = m.args[A::m1_cdeg + i] / 100.0;

@@ -14,11 +14,12 @@
 namespace braccio::gateway {
 
 TwinBackend::TwinBackend(const model::ArmModel& model, const TwinBackendConfig& config)
-    : model_(model), config_(config) {
-  scene_ = std::make_unique<sim::Scene>(sim::load_scene(config.scene));
-  world_ = std::make_unique<sim::TwinWorld>(model_, *scene_);
+    : config_(config),
+      scene_(std::make_unique<sim::Scene>(sim::load_scene(config.scene))),
+      physical_(model.with_servo_offsets(scene_->arm.servo_offsets_deg)) {
+  world_ = std::make_unique<sim::TwinWorld>(physical_, *scene_);
   world_->set_pacing(sim::Pacing::kAsFastAsPossible);
-  last_commanded_ = model::joints_to_servo(model_, world_->state().commanded);
+  last_commanded_ = model::joints_to_servo(physical_, world_->state().commanded);
   latest_ = convert();
 }
 
@@ -66,8 +67,8 @@ BackendState TwinBackend::convert() const {
   BackendState s;
   s.time_s = ts.sim_time_s;
   s.servo_frame = ts.frame;
-  s.commanded = model::joints_to_servo(model_, ts.commanded);
-  s.measured = model::joints_to_servo(model_, ts.measured);
+  s.commanded = model::joints_to_servo(physical_, ts.commanded);
+  s.measured = model::joints_to_servo(physical_, ts.measured);
   s.gripper_opening_m = ts.gripper_opening_m;
   s.X_WG = ts.X_WG;
   for (const sim::ObjectState& o : ts.objects) s.objects.push_back({o.name, o.X_WO, o.grasp});

@@ -8,6 +8,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <Eigen/Core>
+#include <array>
 #include <cmath>
 #include <initializer_list>
 #include <limits>
@@ -136,6 +137,22 @@ class YamlReader {
   double number_in_or(const YAML::Node& node, const std::string& key, const std::string& path,
                       double low, double high, const std::string& unit, double fallback) const {
     return at(node, key, path) ? number_in(node, key, path, low, high, unit) : fallback;
+  }
+
+  /// A mapping of servo channels to numbers in [low, high] ("{M2: 1.5, M4: -2}"), as an array
+  /// M1..M6; channels not given are 0, and an absent key is all 0.
+  std::array<double, 6> per_servo_in(const YAML::Node& node, const std::string& key,
+                                     const std::string& path, double low, double high,
+                                     const std::string& unit) const {
+    std::array<double, 6> values{};
+    const YAML::Node map = section(node, key, path);
+    if (!map) return values;
+    only_keys(map, path + key + ".", {"M1", "M2", "M3", "M4", "M5", "M6"});
+    for (std::size_t i = 0; i < values.size(); ++i) {
+      const std::string channel = "M" + std::to_string(i + 1);
+      values[i] = number_in_or(map, channel, path + key + ".", low, high, unit, 0.0);
+    }
+    return values;
   }
 
   /// [x, y, z] with each in [low, high].

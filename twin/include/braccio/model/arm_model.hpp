@@ -60,12 +60,14 @@ struct Inertial {
   Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();       // about the COM, in X_LC's axes
 };
 
-/// joint = sign * (servo_deg - zero_deg) * unit_per_degree.
+/// joint = sign * (servo_deg - zero_deg) * unit_per_degree, zero_deg = urdf_zero_deg + this
+/// arm's offset (ArmModel::with_servo_offsets).
 struct ServoCalibration {
   std::string channel;  // "M1".."M6"
   int pin = -1;         // Arduino Mega pin of the shield's connector
   std::string servo_model;
   double zero_deg = 90.0;
+  double urdf_zero_deg = 90.0;  // the URDF's, the same on every arm
   double sign = 1.0;
   double unit_per_degree = 0.0;   // rad per degree (revolute) or m per degree (gripper)
   double max_acceleration = 0.0;  // rad/s^2 or m/s^2: how fast the servo's speed can change
@@ -143,6 +145,18 @@ class ArmModel {
   static ArmModel load(const std::filesystem::path& urdf_path);
   static ArmModel parse(std::string_view urdf_xml, std::string_view source_name = "<string>");
 
+  /// This model for one arm: each servo's zero moved by offsets_deg (M1..M6, degrees, rounded
+  /// to the centidegree the firmware takes) from the URDF's zero_deg, where that arm's servo
+  /// really is at the joint's zero (a horn seated a tooth off is 14.4 degrees). The servo
+  /// ranges stay the servos' (0..180, 15..165, 10..73): the joint limits move with the zeros.
+  /// Offsets are absolute (not added to this model's); past +-max_servo_offset_deg() or not
+  /// finite throws ModelError naming the channel.
+  ArmModel with_servo_offsets(const std::array<double, kJointCount>& offsets_deg) const;
+  /// The offsets this model carries (all 0 for the URDF's own).
+  const std::array<double, kJointCount>& servo_offsets_deg() const { return servo_offsets_deg_; }
+  /// The URDF's <braccio:calibration max_servo_offset_deg>.
+  double max_servo_offset_deg() const { return max_servo_offset_deg_; }
+
   const std::vector<Link>& links() const { return links_; }
   /// Joints in topological order: a joint's parent link is placed by an earlier joint.
   const std::vector<Joint>& joints() const { return joints_; }
@@ -162,8 +176,9 @@ class ArmModel {
   double total_mass() const;
   JointPositions lower_limits() const;
   JointPositions upper_limits() const;
-  /// All joints at 0: the arm straight up (servo 90 on M1..M5), gripper closed.
-  JointPositions home() const { return JointPositions::Zero(); }
+  /// All joints at 0: the arm straight up (servo 90 on M1..M5), gripper closed; each within
+  /// its limits (a calibrated gripper's 0 may lie past its servo's end).
+  JointPositions home() const;
 
   const std::string& name() const { return name_; }
   const std::string& source() const { return source_; }
@@ -183,6 +198,8 @@ class ArmModel {
   Workspace workspace_;
   FloorGuardSpec floor_guard_;
   PlanarChain planar_;
+  std::array<double, kJointCount> servo_offsets_deg_{};
+  double max_servo_offset_deg_ = 0.0;
 };
 
 }  // namespace braccio::model

@@ -7,6 +7,7 @@
 // key and what was expected; nothing in a scene has a default except where noted.
 
 #include <Eigen/Geometry>
+#include <array>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
@@ -44,6 +45,10 @@ struct TableSpec {
 struct ArmContactSpec {
   double finger_friction = 1.0;
   double link_friction = 0.5;
+  /// The twin's arm as built (optional key, M1..M6, degrees): where its servos really sit
+  /// over the URDF's zero_deg, the error a calibration (the gateway's arm.calibration) must
+  /// find. Unknown to the planner; all 0 is the URDF's arm.
+  std::array<double, 6> servo_offsets_deg{};
 };
 
 struct ObjectSpec {

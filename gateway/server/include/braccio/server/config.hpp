@@ -6,7 +6,7 @@
 //
 //   listen: {address, port, tls: {cert, key}}   auth: {tokens: [{name, role, sha256}], open}
 //   log: {level}
-//   arm: {urdf}               the arm, shared by every backend and the planner
+//   arm: {urdf, calibration}  the arm, shared by every backend and the planner
 //   backend: {kind, twin: {...}}   parsed by the backends (backend_config.hpp)
 //   limits: {...}             below
 //   web: {enabled, address, port, root, allowed_hosts, allowed_origins}   HTTP and the
@@ -15,6 +15,7 @@
 //            jobs in memory)
 //   faults: {injection}      InjectFault, for testing clients (off by default)
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <string>
@@ -22,12 +23,18 @@
 #include <vector>
 
 #include "braccio/backends/backend_config.hpp"
+#include "braccio/model/arm_model.hpp"
 #include "braccio/server/auth.hpp"
 
 namespace braccio::gateway {
 
 struct ArmConfig {
   std::filesystem::path urdf;  // default: the build's braccio::build_paths::urdf()
+  // arm.calibration: this arm's servo offsets over the URDF's zero_deg (degrees, M1..M6; see
+  // ArmModel::with_servo_offsets), inline as {servo_offsets_deg: {M2: 1.5}}, or a file that
+  // holds that mapping (what braccio calibrate writes), named relative to the config.
+  std::array<double, 6> servo_offsets_deg{};
+  std::filesystem::path calibration_file;  // empty: inline, or none (all 0)
 };
 
 struct LimitsConfig {
@@ -138,6 +145,11 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
 std::filesystem::path find_config(const std::string& name_or_path);
 /// The shipped configs' names, sorted.
 std::vector<std::string> shipped_config_names();
+
+/// The arm the config names (arm.urdf) with its calibration (arm.calibration), which the
+/// planner, the preflight, the shadow twin and the firmware all use. Throws ConfigError naming
+/// the key for an offset past the URDF's bound, model::ModelError for the URDF itself.
+model::ArmModel load_arm(const Config& config);
 
 /// Whether the backend drives hardware (a serial device), so that a wrong move hurts.
 bool drives_real_arm(const Config& config);

@@ -34,8 +34,10 @@ std::vector<SceneObject> scene_objects_of(const sim::Scene& scene);
 
 class TwinBackend final : public Backend {
  public:
-  /// Builds the twin (throws sim::SceneError / sim::SimError if it cannot). The model must
-  /// outlive the backend.
+  /// Builds the twin (throws sim::SceneError / sim::SimError / model::ModelError if it cannot).
+  /// `model` is the gateway's (with the config's calibration); the twin's own arm is the
+  /// URDF's with the scene's arm.servo_offsets_deg, the arm as built, which servo degrees
+  /// drive.
   TwinBackend(const model::ArmModel& model, const TwinBackendConfig& config);
   ~TwinBackend() override;
 
@@ -62,9 +64,9 @@ class TwinBackend final : public Backend {
   void run();
   BackendState convert() const;
 
-  const model::ArmModel& model_;
   TwinBackendConfig config_;
   std::unique_ptr<sim::Scene> scene_;
+  const model::ArmModel physical_;  // the arm as built: servo degrees <-> the world's joints
   std::unique_ptr<sim::TwinWorld> world_;
   StateCallback on_state_;
 
