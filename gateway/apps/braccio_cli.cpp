@@ -33,6 +33,7 @@
 
 #include "braccio/client/client.hpp"
 #include "braccio/common/version.hpp"
+#include "calibrate.hpp"
 #include "journal_replay.hpp"
 
 using namespace braccio;
@@ -374,6 +375,20 @@ int main(int argc, char** argv) {
                  "an object ending farther than this (mm) from its record differs")
       ->capture_default_str();
 
+  auto* cal = app.add_subcommand(
+      "calibrate",
+      "joint by joint, move each servo until the arm matches its reference, and write the "
+      "offsets for the gateway's arm.calibration (operator)");
+  CalibrateOptions calibration;
+  cal->add_option("--write", calibration.output, "the calibration file to write")
+      ->capture_default_str();
+  cal->add_option("--joints", calibration.joints, "the servos to calibrate, in order")
+      ->capture_default_str();
+  cal->add_option("--speed", calibration.speed_fraction,
+                  "fraction of the rated speed for each step")
+      ->capture_default_str()
+      ->check(CLI::Range(0.01, 1.0));
+
   auto* fault = app.add_subcommand(
       "fault",
       "inject a fault to test a client against it (admin; the gateway's config must enable it)");
@@ -427,6 +442,7 @@ int main(int argc, char** argv) {
     if (*rp) return replay_journal(replay, options);
     auto c = Client::connect(options);
     const v1::Welcome& w = c->welcome();
+    if (*cal) return calibrate(*c, calibration);
     if (*fault) {
       c->inject_fault(injected);
       std::printf("fault %s in place\n", v1::FaultKind_Name(injected.kind()).c_str() + 11);

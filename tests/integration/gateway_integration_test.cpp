@@ -1287,56 +1287,83 @@ TEST_P(Gateway, APickOfABallTheGripperCannotHoldFailsSayingWhereItWasLost) {
   EXPECT_GT(std::hypot(ball->pose().x_mm() + 130.0, ball->pose().y_mm() - 130.0), 50.0);
 }
 
-// One arm's calibration (issue 23): the twin's arm built with its servos off the URDF's zeros
-// (the scene's arm.servo_offsets_deg, which the planner does not know) puts the ball off its
-// place point; the same offsets as the gateway's arm.calibration put it back within 2 mm. On the
-// Mega's emulator the firmware judges with them too (set_calibration at connect).
+// One arm's calibration (issue 23). The twin's arm is built with its servos off the URDF's
+// zeros (the scene's arm.servo_offsets_deg, which the planner does not know), up to 8 degrees.
+const std::map<std::string, double> kHiddenOffsetsDeg{{"M1", 8.0},  {"M2", -6.0}, {"M3", 7.0},
+                                                      {"M4", -8.0}, {"M5", 3.0},  {"M6", -2.0}};
+
+/// The default scene with the arm miscalibrated by kHiddenOffsetsDeg, in a temporary file.
+class MiscalibratedScene {
+ public:
+  MiscalibratedScene()
+      : path_((std::filesystem::temp_directory_path() /
+               ("braccio-miscalibrated-" + std::to_string(getpid()) + ".yaml"))
+                  .string()) {
+    YAML::Node scene = YAML::LoadFile((assets_dir() / "scenes/default.yaml").string());
+    for (const auto& [channel, deg] : kHiddenOffsetsDeg)
+      scene["arm"]["servo_offsets_deg"][channel] = deg;
+    std::ofstream(path_) << scene;
+  }
+  ~MiscalibratedScene() { std::filesystem::remove(path_); }
+  MiscalibratedScene(const MiscalibratedScene&) = delete;
+  MiscalibratedScene& operator=(const MiscalibratedScene&) = delete;
+
+  /// `config` on this scene (the twin's, or the one behind the Mega's emulator), with
+  /// arm.calibration set to `calibration` unless it is null.
+  std::string config(const std::string& config, const YAML::Node& calibration) const {
+    const bool behind_emulator = !is_twin(config);
+    return edited_config(config, "calibrated", [&](YAML::Node& root) {
+      if (behind_emulator)
+        root["backend"]["mega"]["emulator"]["scene"] = path_;
+      else
+        root["backend"]["twin"]["scene"] = path_;
+      if (!calibration.IsNull()) root["arm"]["calibration"] = calibration;
+    });
+  }
+
+ private:
+  std::string path_;
+};
+
+struct BallOutcome {
+  v1::Job job;
+  double miss_mm = 1e9;  // the ball's centre from the place point, in the table's plane
+};
+
+/// The lab report's ball task on `gateway`, and where the ball came to rest.
+BallOutcome pick_place_ball(Client& c) {
+  c.subscribe(20);
+  auto r = c.submit(pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
+  EXPECT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
+  BallOutcome out;
+  out.job = c.wait_job(r.job_id(), 120s);
+  std::this_thread::sleep_for(300ms);  // the ball at rest
+  const auto t = fresh_telemetry(c);
+  const auto* ball = t ? object(*t, "ball") : nullptr;
+  EXPECT_TRUE(ball);
+  if (ball) out.miss_mm = std::hypot(ball->pose().x_mm() + 130.0, ball->pose().y_mm() - 130.0);
+  return out;
+}
+
+// The same offsets as the gateway's arm.calibration put the ball back within 2 mm; on the Mega's
+// emulator the firmware judges with them too (set_calibration at connect).
 TEST_P(Gateway, TheArmsCalibrationInTheConfigPutsTheBallWhereTheMiscalibratedArmMissesIt) {
   if (!connect("sees?")->welcome().capabilities().object_poses())
     GTEST_SKIP() << "the backend cannot see where the ball ends";
-  const bool behind_emulator = !is_twin(GetParam());
-  const std::map<std::string, double> offsets{{"M1", 8.0},  {"M2", -6.0}, {"M3", 7.0},
-                                              {"M4", -8.0}, {"M5", 3.0},  {"M6", 2.0}};
-  YAML::Node scene = YAML::LoadFile((assets_dir() / "scenes/default.yaml").string());
-  for (const auto& [channel, deg] : offsets) scene["arm"]["servo_offsets_deg"][channel] = deg;
-  const std::string scene_file = (std::filesystem::temp_directory_path() /
-                                  ("braccio-miscalibrated-" + std::to_string(getpid()) + ".yaml"))
-                                     .string();
-  std::ofstream(scene_file) << scene;
-  struct Outcome {
-    v1::Job job;
-    double miss_mm = 1e9;  // the ball's centre from the place point, in the table's plane
-  };
-  const auto pick_place_ball = [&](bool calibrated) {
-    const std::string config = edited_config(GetParam(), "calibrated", [&](YAML::Node& root) {
-      if (behind_emulator)
-        root["backend"]["mega"]["emulator"]["scene"] = scene_file;
-      else
-        root["backend"]["twin"]["scene"] = scene_file;
-      if (calibrated) {
-        for (const auto& [channel, deg] : offsets)
-          root["arm"]["calibration"]["servo_offsets_deg"][channel] = deg;
-      }
-    });
+  const MiscalibratedScene scene;
+  const auto run = [&](bool calibrated) {
+    YAML::Node calibration;
+    if (calibrated) {
+      for (const auto& [channel, deg] : kHiddenOffsetsDeg)
+        calibration["servo_offsets_deg"][channel] = deg;
+    }
+    const std::string config = scene.config(GetParam(), calibration);
     gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), config);
     std::filesystem::remove(config);
-    auto c = connect(calibrated ? "calibrated" : "miscalibrated");
-    c->subscribe(20);
-    auto r =
-        c->submit(pick_place(point(-130, -130, 20), point(-130, 130, 20), v1::OBJECT_KIND_BALL));
-    EXPECT_EQ(r.state(), v1::JOB_STATE_QUEUED) << r.error().message();
-    Outcome out;
-    out.job = c->wait_job(r.job_id(), 120s);
-    std::this_thread::sleep_for(300ms);  // the ball at rest
-    const auto t = fresh_telemetry(*c);
-    const auto* ball = t ? object(*t, "ball") : nullptr;
-    EXPECT_TRUE(ball);
-    if (ball) out.miss_mm = std::hypot(ball->pose().x_mm() + 130.0, ball->pose().y_mm() - 130.0);
-    return out;
+    return pick_place_ball(*connect(calibrated ? "calibrated" : "miscalibrated"));
   };
-  const Outcome before = pick_place_ball(false);
-  const Outcome after = pick_place_ball(true);
-  std::filesystem::remove(scene_file);
+  const BallOutcome before = run(false);
+  const BallOutcome after = run(true);
   std::printf(
       "the ball on an arm off by up to 8 degrees a servo: uncalibrated %s, %.1f mm from "
       "its place point; calibrated %s, %.1f mm\n",
@@ -1351,6 +1378,54 @@ TEST_P(Gateway, TheArmsCalibrationInTheConfigPutsTheBallWhereTheMiscalibratedArm
   EXPECT_GT(before.miss_mm, 10.0) << "the miscalibration must show";
   EXPECT_EQ(after.job.state(), v1::JOB_STATE_SUCCEEDED) << after.job.error().message();
   EXPECT_LT(after.miss_mm, 2.0);
+}
+
+// `braccio calibrate` on the miscalibrated arm: the test is the user's eye. It knows where each
+// of the twin's joints really has its zero (the scene's offsets, as an eye sees the upper arm
+// upright) and steps each servo there as a user would, a degree at a time and then tenths; the
+// CLI does not know them. The file it writes recovers every offset within 0.5 degree, and as
+// the gateway's arm.calibration puts the ball within 2 mm of its place point.
+TEST_P(Gateway, BraccioCalibrateRecoversTheHiddenOffsetsAndThenTheBallLandsWithinTwoMillimetres) {
+  if (!connect("sees?")->welcome().capabilities().object_poses())
+    GTEST_SKIP() << "the backend cannot see where the ball ends";
+  const MiscalibratedScene scene;
+  const std::string uncalibrated = scene.config(GetParam(), YAML::Node());
+  gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), uncalibrated);
+  std::filesystem::remove(uncalibrated);
+  std::string steps;
+  for (const auto& [channel, deg] : kHiddenOffsetsDeg) {  // M1..M6, each from the URDF's zero
+    const int tenths = static_cast<int>(std::lround(std::abs(deg) * 10.0));
+    const char* sign = deg < 0 ? "-" : "+";
+    for (int k = 0; k < tenths / 10; ++k) steps += std::string(sign) + "1 ";
+    for (int k = 0; k < tenths % 10; ++k) steps += std::string(sign) + "0.1 ";
+    steps += "ok\n";
+  }
+  const std::string file = (std::filesystem::temp_directory_path() /
+                            ("braccio-calibration-" + std::to_string(getpid()) + ".yaml"))
+                               .string();
+  const auto [status, output] =
+      run_command("printf '" + steps + "' | " + build_paths::cli().string() + " --port " +
+                  std::to_string(gateway_->port()) + " calibrate --write " + file);
+  ASSERT_EQ(status, 0) << output;
+  EXPECT_NE(output.find("M2 shoulder: move it until the upper arm stands vertical"),
+            std::string::npos)
+      << output;
+  EXPECT_NE(output.find("  M2   +0.00    -6.00    -6.00"), std::string::npos)
+      << "the before/after table: " << output;
+  const YAML::Node written = YAML::LoadFile(file);
+  for (const auto& [channel, deg] : kHiddenOffsetsDeg)
+    EXPECT_NEAR(written["servo_offsets_deg"][channel].as<double>(), deg, 0.5) << channel;
+
+  const std::string calibrated = scene.config(GetParam(), YAML::Node(file));
+  gateway_ = std::make_unique<GatewayProcess>(build_paths::gateway(), calibrated);
+  std::filesystem::remove(calibrated);
+  auto c = connect("calibrated");
+  EXPECT_DOUBLE_EQ(c->welcome().limits().joints(1).servo_offset_deg(), -6.0);
+  const BallOutcome ball = pick_place_ball(*c);
+  std::filesystem::remove(file);
+  EXPECT_EQ(ball.job.state(), v1::JOB_STATE_SUCCEEDED) << ball.job.error().message();
+  EXPECT_LT(ball.miss_mm, 2.0);
+  std::printf("after braccio calibrate: the ball %.1f mm from its place point\n", ball.miss_mm);
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, Gateway, ::testing::ValuesIn(configs()),

@@ -153,6 +153,7 @@ v1::Welcome make_welcome(const model::ArmModel& model, const Backend& backend,
     jl->set_max_speed_deg_s(motion.max_speed_deg_s[i]);
     jl->set_max_accel_deg_s2(motion.max_accel_deg_s2[i]);
     jl->set_servo_offset_deg(model.servo_offsets_deg()[i]);
+    if (j.servo) jl->set_urdf_zero_servo_deg(j.servo->urdf_zero_deg);
   }
   l->set_max_queue_depth(limits.max_queue_depth);
   l->set_max_frame_bytes(limits.max_frame_bytes);
