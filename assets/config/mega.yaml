@@ -16,6 +16,8 @@ log:
   level: warn
 arm:
   urdf: ../braccio.urdf  # the arm, for every backend and the planner
+  # calibration: arm-1.yaml  # this arm's servo offsets over the URDF's zeros (braccio calibrate
+  #                          # writes it; relative to this file); the firmware takes it at connect
 backend:
   kind: mega
   mega:

@@ -11,6 +11,7 @@ log:
   level: info            # trace, debug, info, warn, error, critical, off
 arm:
   urdf: ../braccio.urdf  # the arm, for every backend and the planner
+  # calibration: {servo_offsets_deg: {M2: -3}}  # an arm's servo offsets (braccio calibrate)
 backend:
   kind: twin
   twin:

@@ -269,8 +269,12 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   Client::Options options;
   options.client_name = "braccio-cli";
-  app.add_option("--host", options.host, "the gateway's address")->capture_default_str();
-  app.add_option("--port", options.port, "the gateway's port")->capture_default_str();
+  app.add_option("--host", options.host, "the gateway's address (else $BRACCIO_HOST)")
+      ->envname("BRACCIO_HOST")
+      ->capture_default_str();
+  app.add_option("--port", options.port, "the gateway's port (else $BRACCIO_PORT)")
+      ->envname("BRACCIO_PORT")
+      ->capture_default_str();
   CredentialFlags credentials;
   app.add_option("--token", credentials.token,
                  "a token of the gateway's auth.tokens (visible in ps: prefer --token-file or "
@@ -322,6 +326,7 @@ int main(int argc, char** argv) {
   mv->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
 
   auto* hm = app.add_subcommand("home", "back to the home pose (straight up)");
+  hm->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
   auto* gr = app.add_subcommand("gripper", "open the gripper to OPENING mm between the pads");
   double opening = 0.0;
   gr->add_option("opening_mm", opening, "0 (closed) to 90")->required();
@@ -482,6 +487,10 @@ int main(int argc, char** argv) {
       if (t && t->health().has_link())
         std::printf("%s\n", link_summary(t->health().link()).c_str());
       if (t && !t->health().ok()) std::printf("  %s\n", t->health().fault().c_str());
+      if (t) {
+        std::printf("%s\n", t->estop() ? "e-stop: SET, every job refused until reset-estop"
+                                       : "e-stop: clear");
+      }
       // The telemetry's is newer than the Welcome's.
       std::printf("%s\n", journal_summary(t ? t->journal() : w.journal()).c_str());
       return 0;
@@ -510,7 +519,7 @@ int main(int argc, char** argv) {
     }
     if (*hm) {
       v1::JobSpec spec;
-      spec.mutable_home();
+      spec.mutable_home()->set_speed_fraction(speed);
       return run_job(*c, spec, !no_wait, false);
     }
     if (*gr) {

@@ -86,6 +86,13 @@ if(TARGET braccio-mega-sim)
     DEPENDS braccio-mega-sim braccio_firmware_avr)
 endif()
 
+# docs/bring-up.md's every sh block, run in order on the emulator (the guide's mega.yaml with
+# emulator: {}): the first hour with a real arm, jobs at a tenth of the speed (about 60 s).
+if(TARGET braccio-mega-sim)
+  braccio_gateway_process_test(bring_up_guide_test PACED
+    DEPENDS braccio braccio-mega-sim braccio_firmware_avr)
+endif()
+
 # The job journal: kill -9 mid-job and the restart, client keys across it, braccio replay.
 braccio_gateway_process_test(journal_test DEPENDS braccio)
 
