@@ -20,9 +20,11 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <cerrno>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <numbers>
@@ -33,7 +35,9 @@
 
 #include "braccio/client/client.hpp"
 #include "braccio/common/version.hpp"
+
 #include "calibrate.hpp"
+#include "cli_input.hpp"
 #include "journal_replay.hpp"
 
 using namespace braccio;
@@ -43,25 +47,11 @@ namespace {
 
 std::atomic<bool> g_interrupted{false};
 
-std::vector<double> parse_numbers(const std::string& s) {
-  std::vector<double> out;
-  std::stringstream ss(s);
-  for (std::string item; std::getline(ss, item, ',');) {
-    size_t used = 0;
-    out.push_back(std::stod(item, &used));
-  }
-  return out;
-}
-
 v1::PointMm point_of(const std::string& s, const std::string& what) {
-  std::vector<double> v;
-  try {
-    v = parse_numbers(s);
-  } catch (const std::exception&) {
-    throw CLI::ValidationError(what, "'" + s + "' is not X,Y,Z in millimetres");
-  }
+  const std::vector<double> v = cli::parse_numbers(s, what + " (X,Y,Z in millimetres)");
   if (v.size() != 3)
-    throw CLI::ValidationError(what, "'" + s + "': expected X,Y,Z (3 numbers, mm)");
+    throw cli::UsageError(what + ": '" + s + "': expected X,Y,Z (3 numbers, mm), got " +
+                          std::to_string(v.size()));
   v1::PointMm p;
   p.set_x_mm(v[0]);
   p.set_y_mm(v[1]);
@@ -184,7 +174,7 @@ int run_job(Client& c, const v1::JobSpec& spec, bool wait, bool show_objects) {
 v1::JobSpec trajectory_from_csv(const std::string& path, double speed, double max_speed_mm_s,
                                 v1::Interpolation interpolation) {
   std::ifstream in(path);
-  if (!in) throw ClientError("cannot open " + path);
+  if (!in) throw ClientError("cannot open " + path + ": " + std::strerror(errno));
   v1::JobSpec spec;
   v1::Trajectory* t = spec.mutable_trajectory();
   t->set_interpolation(interpolation);
@@ -197,10 +187,10 @@ v1::JobSpec trajectory_from_csv(const std::string& path, double speed, double ma
     if (line.empty() || line[0] == '#') continue;
     std::vector<double> v;
     try {
-      v = parse_numbers(line);
-    } catch (const std::exception&) {
+      v = cli::parse_numbers(line, path + ":" + std::to_string(number));
+    } catch (const cli::UsageError& e) {
       if (number == 1) continue;  // a header
-      throw ClientError(path + ":" + std::to_string(number) + ": not numbers: " + line);
+      throw ClientError(std::string(e.what()) + " (the line: " + line + ")");
     }
     if (v.size() == 3) {
       *t->add_waypoints() = [&] {
@@ -418,7 +408,20 @@ int main(int argc, char** argv) {
   slip->add_option("friction", friction, "the new friction coefficient, 0..1")->required();
   auto* clear = fault->add_subcommand("clear", "every injected fault undone");
 
-  CLI11_PARSE(app, argc, argv);
+  app.footer(
+      "exit status: 0 done; 1 an error, or a job that did not succeed; 2 a usage error; 3 no "
+      "gateway at the address");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(e);
+    const std::string hint = cli::unknown_argument_hint(app, argc, argv);
+    std::fprintf(stderr,
+                 "braccio: %s\nusage: braccio [OPTIONS] SUBCOMMAND ...; braccio --help "
+                 "lists them, braccio SUBCOMMAND --help its options\n",
+                 hint.empty() ? e.what() : hint.c_str());
+    return 2;
+  }
   std::signal(SIGINT, [](int) { g_interrupted = true; });
 
   if (*fault) {
@@ -443,6 +446,14 @@ int main(int argc, char** argv) {
   }
 
   try {
+    // What the arguments mean is checked before anything connects: a usage error is one.
+    v1::PointMm pick_point, place_point;
+    if (*pp) {
+      pick_point = point_of(pick, "--pick");
+      place_point = point_of(place, "--place");
+    }
+    v1::JobSpec trajectory;
+    if (*tr) trajectory = trajectory_from_csv(csv, speed, max_speed, interpolation);
     apply_credentials(options, credentials);
     if (*rp) return replay_journal(replay, options);
     auto c = Client::connect(options);
@@ -498,8 +509,8 @@ int main(int argc, char** argv) {
     if (*pp) {
       v1::JobSpec spec;
       auto* m = spec.mutable_pick_place();
-      *m->mutable_pick() = point_of(pick, "--pick");
-      *m->mutable_place() = point_of(place, "--place");
+      *m->mutable_pick() = pick_point;
+      *m->mutable_place() = place_point;
       m->set_object(object == "ball"  ? v1::OBJECT_KIND_BALL
                     : object == "box" ? v1::OBJECT_KIND_BOX
                                       : v1::OBJECT_KIND_NONE);
@@ -508,9 +519,7 @@ int main(int argc, char** argv) {
       spec.set_label("pick-place " + object);
       return run_job(*c, spec, !no_wait, true);
     }
-    if (*tr)
-      return run_job(*c, trajectory_from_csv(csv, speed, max_speed, interpolation), !no_wait,
-                     false);
+    if (*tr) return run_job(*c, trajectory, !no_wait, false);
     if (*mv) {
       v1::JobSpec spec;
       for (double d : servo) spec.mutable_joint_move()->add_servo_deg(d);
@@ -595,10 +604,10 @@ int main(int argc, char** argv) {
         auto t = c->next_telemetry(1s);
         if (!t) continue;
         std::printf(
-            "\r t=%8.2f s %s job %-3llu %-9s %s %5.1f%%  gripper (%6.1f, %6.1f, %6.1f) mm open "
+            "\r t=%8.2f s %s job %-3s %-9s %s %5.1f%%  gripper (%6.1f, %6.1f, %6.1f) mm open "
             "%4.1f mm%s ",
             t->sim_time_s(), t->estop() ? "ESTOP" : "ok   ",
-            static_cast<unsigned long long>(t->job_id()), t->job_phase().c_str(),
+            t->job_id() == 0 ? "-" : std::to_string(t->job_id()).c_str(), t->job_phase().c_str(),
             bar(t->job_progress(), 20).c_str(), 100.0 * t->job_progress(), t->gripper().x_mm(),
             t->gripper().y_mm(), t->gripper().z_mm(), t->gripper_opening_mm(),
             t->health().ok() ? "" : (" FAULT: " + t->health().fault()).c_str());
@@ -617,7 +626,7 @@ int main(int argc, char** argv) {
     }
     if (*rec && as_trajectory) {
       std::ofstream out(out_path);
-      if (!out) throw ClientError("cannot write " + out_path);
+      if (!out) throw ClientError("cannot write " + out_path + ": " + std::strerror(errno));
       c->subscribe(rate);
       const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration);
       std::vector<std::pair<double, std::vector<double>>> poses;
@@ -638,7 +647,7 @@ int main(int argc, char** argv) {
     }
     if (*rec) {
       std::ofstream out(out_path);
-      if (!out) throw ClientError("cannot write " + out_path);
+      if (!out) throw ClientError("cannot write " + out_path + ": " + std::strerror(errno));
       out << "seq,sim_time_s,wall_time_s,job_id,job_phase,job_progress,estop";
       for (int i = 1; i <= 6; ++i) out << ",cmd_M" << i << "_deg";
       for (int i = 1; i <= 6; ++i) out << ",meas_M" << i << "_deg";
@@ -674,6 +683,9 @@ int main(int argc, char** argv) {
       std::printf("%zu telemetry rows written to %s\n", rows, out_path.c_str());
       return 0;
     }
+  } catch (const cli::UsageError& e) {
+    std::fprintf(stderr, "braccio: %s\n", e.what());
+    return 2;
   } catch (const ClientError& e) {
     const bool absent =
         e.code() == v1::ERROR_CODE_UNSPECIFIED && std::string(e.what()).rfind("no gateway", 0) == 0;
@@ -682,6 +694,9 @@ int main(int argc, char** argv) {
         e.code() == v1::ERROR_CODE_UNSPECIFIED ? "" : (v1::ErrorCode_Name(e.code()) + ": ").c_str(),
         e.what());
     return absent ? 3 : 1;
+  } catch (const std::exception& e) {  // nothing a user gives may abort the CLI
+    std::fprintf(stderr, "braccio: %s\n", e.what());
+    return 1;
   }
   return 0;
 }

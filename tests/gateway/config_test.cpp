@@ -36,7 +36,9 @@ void expect_error(const std::string& yaml, const std::string& key,
                   const std::vector<std::string>& says) {
   const std::string m = error_of(yaml);
   ASSERT_FALSE(m.empty()) << "no error for: " << yaml;
-  EXPECT_EQ(m.rfind("test.yaml: " + key + ": ", 0), 0u) << m;
+  // The file as a whole ("(file)") is named by the file alone.
+  EXPECT_EQ(m.rfind(key == "(file)" ? "test.yaml: " : "test.yaml: " + key + ": ", 0), 0u) << m;
+  EXPECT_EQ(m.find("(file)"), std::string::npos) << m;
   for (const std::string& s : says)
     EXPECT_NE(m.find(s), std::string::npos) << m << "\n(" << s << ")";
 }
@@ -200,6 +202,17 @@ TEST(Config, TheArmsCalibrationIsInlineOrInAFileAndReachesTheModel) {
   expect_error("arm: {calibration: [1, 2]}", "arm.calibration", {"servo_offsets_deg"});
 }
 
+TEST(Config, AnArmDescriptionThatCannotBeOpenedIsNamedWithItsKeyAndTheSystemsReason) {
+  try {
+    load_arm(parse("arm: {urdf: /nonexistent/braccio.urdf}"));
+    ADD_FAILURE() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "test.yaml: arm.urdf: cannot open the arm description /nonexistent/braccio.urdf: "
+              "No such file or directory");
+  }
+}
+
 TEST(Config, AnInvalidLimitNamesTheKeyAndTheRange) {
   expect_error("limits: {max_frame_bytes: 10}", "limits.max_frame_bytes", {"64..", "10"});
   expect_error("limits: {max_pending_events: 0}", "limits.max_pending_events", {"1..", "got 0"});
@@ -240,6 +253,10 @@ TEST(Config, AFileThatIsNotAMappingOfSectionsIsRefused) {
   expect_error("- a\n- b\n", "(file)", {"mapping"});
   expect_error("just text", "(file)", {"mapping"});
   expect_error("listen: {port: 1\n", "(file)", {"not valid YAML"});
+  expect_error("log: {level: info}\nlimits: {}\nlog: {level: warn}\n", "log",
+               {"given twice in one mapping"});
+  expect_error("limits: {max_queue_depth: 4, max_queue_depth: 5}", "limits.max_queue_depth",
+               {"given twice"});
   expect_error("listen: 5", "listen", {"mapping"});
   expect_error("limits: [1, 2]", "limits", {"mapping"});
   expect_error("backend: twin", "backend", {"mapping"});

@@ -106,6 +106,9 @@ endif()
 # (limits.max_total_pending_bytes). About 10 s, most of it 2 GB of Pings through loopback.
 braccio_gateway_process_test(memory_bound_test SLOW)
 
+# The braccio CLI's conventions: usage errors, strict numbers, file errors (no gateway needed).
+braccio_gateway_process_test(cli_conventions_test DEPENDS braccio)
+
 # The users' GoogleTest helper (braccio/client/testing.hpp) where it refuses or isolates.
 braccio_gateway_process_test(client_testing_test LIBS braccio::client)
 

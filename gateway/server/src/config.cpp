@@ -339,7 +339,13 @@ Config parse_config(std::string_view yaml, const std::filesystem::path& base_dir
 }
 
 model::ArmModel load_arm(const Config& config) {
-  const model::ArmModel urdf = model::ArmModel::load(config.arm.urdf);
+  const model::ArmModel urdf = [&] {
+    try {
+      return model::ArmModel::load(config.arm.urdf);
+    } catch (const model::ModelError& e) {
+      throw ConfigError(config.source.string() + ": arm.urdf: " + e.what());
+    }
+  }();
   try {
     return urdf.with_servo_offsets(config.arm.servo_offsets_deg);
   } catch (const model::ModelError& e) {

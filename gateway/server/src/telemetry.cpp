@@ -1,6 +1,7 @@
 #include "braccio/server/telemetry.hpp"
 
 #include <chrono>
+#include <cmath>
 
 #include "braccio/api/protocol.hpp"
 #include "braccio/common/version.hpp"
@@ -80,7 +81,9 @@ void fill_telemetry(const BackendState& s, v1::Telemetry& t) {
     for (double d : *s.measured) t.add_measured_servo_deg(d);
   }
   set_pose(t.mutable_gripper(), s.X_WG);
-  t.set_gripper_opening_mm(s.gripper_opening_m * 1e3);
+  // A closed gripper's opening is a rounding error either side of 0 (-9.9e-321 seen): 0.
+  const double opening_mm = s.gripper_opening_m * 1e3;
+  t.set_gripper_opening_mm(std::abs(opening_mm) < 1e-6 ? 0.0 : opening_mm);
   for (const ObjectReport& o : s.objects) {
     v1::ObjectTelemetry* ot = t.add_objects();
     ot->set_name(o.name);

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -82,7 +84,10 @@ double axis_sign(const Eigen::Vector3d& axis, const Eigen::Vector3d& reference) 
 
 ArmModel ArmModel::load(const std::filesystem::path& urdf_path) {
   std::ifstream in(urdf_path);
-  if (!in) throw ModelError("cannot open the arm description " + urdf_path.string());
+  if (!in) {
+    throw ModelError("cannot open the arm description " + urdf_path.string() + ": " +
+                     std::strerror(errno));
+  }
   std::stringstream text;
   text << in.rdbuf();
   return parse(text.str(), urdf_path.string());

@@ -3,6 +3,8 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
+#include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -122,7 +124,7 @@ Scene parse_scene(std::string_view yaml, std::string_view source_name) {
 
 Scene load_scene(const std::filesystem::path& path) {
   std::ifstream in(path);
-  if (!in) throw SceneError(path.string() + ": cannot open the scene file");
+  if (!in) throw SceneError(path.string() + ": cannot open the scene file: " + std::strerror(errno));
   std::ostringstream text;
   text << in.rdbuf();
   return parse_scene(text.str(), path.string());

@@ -8,12 +8,14 @@
 #include <yaml-cpp/yaml.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <initializer_list>
 #include <limits>
 #include <sstream>
 #include <string>
+#include <vector>
 
 namespace braccio {
 
@@ -24,7 +26,9 @@ class YamlReader {
 
   const std::string& source() const { return source_; }
 
+  /// "FILE: KEY: WHAT"; for the file as a whole (key "(file)"), "FILE: WHAT".
   [[noreturn]] void fail(const std::string& key, const std::string& what) const {
+    if (key == "(file)") throw Error(source_ + ": " + printable(what));
     throw Error(source_ + ": " + printable(key) + ": " + printable(what));
   }
 
@@ -78,8 +82,13 @@ class YamlReader {
   void only_keys(const YAML::Node& node, const std::string& path,
                  std::initializer_list<const char*> known) const {
     if (!node || !node.IsMap()) return;
+    std::vector<std::string> seen;
     for (const auto& entry : node) {
       const std::string key = entry.first.Scalar();
+      // yaml-cpp keeps both of a key given twice, and a lookup finds the first: refused.
+      if (std::find(seen.begin(), seen.end(), key) != seen.end())
+        fail(path + key, "given twice in one mapping: keep one");
+      seen.push_back(key);
       bool ok = false;
       for (const char* k : known) ok = ok || key == k;
       if (ok) continue;
