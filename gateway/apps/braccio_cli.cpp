@@ -16,6 +16,8 @@
 // Jobs are followed live (phase and a progress bar) until they end; the exit status is 0 when
 // the job succeeds, 1 when it is refused or fails, 3 when there is no gateway.
 
+#include <google/protobuf/util/json_util.h>
+
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <array>
@@ -57,6 +59,16 @@ v1::PointMm point_of(const std::string& s, const std::string& what) {
   p.set_y_mm(v[1]);
   p.set_z_mm(v[2]);
   return p;
+}
+
+// A message in protobuf's JSON mapping, with api.proto's field names.
+std::string json_of(const google::protobuf::Message& m) {
+  std::string out;
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  if (!google::protobuf::util::MessageToJsonString(m, &out, options).ok())
+    throw ClientError("cannot write a " + m.GetTypeName() + " as JSON");
+  return out;
 }
 
 std::string bar(double progress, int width = 30) {
@@ -336,8 +348,14 @@ int main(int argc, char** argv) {
   auto* jobs = app.add_subcommand("jobs", "list the jobs");
   bool all = false;
   jobs->add_flag("--all", all, "include finished jobs");
-  auto* cn = app.add_subcommand("cancel", "cancel a job");
+  auto* job = app.add_subcommand("job", "one job: its state, phase, error, warnings, placement");
   std::uint64_t job_id = 0;
+  job->add_option("id", job_id, "the job id")->required();
+  // For scripts: the API's own messages in protobuf's JSON mapping (api.proto's field names).
+  bool as_json = false;
+  for (CLI::App* sub : {info, jobs, job})
+    sub->add_flag("--json", as_json, "print the API's message as JSON (api.proto's names)");
+  auto* cn = app.add_subcommand("cancel", "cancel a job");
   cn->add_option("id", job_id, "the job id")->required();
   auto* es = app.add_subcommand("estop", "stop the arm and refuse jobs until reset-estop");
   std::string reason;
@@ -462,6 +480,39 @@ int main(int argc, char** argv) {
     if (*fault) {
       c->inject_fault(injected);
       std::printf("fault %s in place\n", v1::FaultKind_Name(injected.kind()).c_str() + 11);
+      return 0;
+    }
+    if (*info && as_json) {
+      c->subscribe(50);  // the link's health and the e-stop are in the telemetry
+      const auto t = c->next_telemetry(1s);
+      std::printf("{\"welcome\": %s, \"telemetry\": %s}\n", json_of(w).c_str(),
+                  t ? json_of(*t).c_str() : "null");
+      return 0;
+    }
+    if (*jobs && as_json) {
+      std::printf("%s\n", json_of(c->list_jobs(all)).c_str());
+      return 0;
+    }
+    if (*job) {
+      const v1::Job j = c->get_job(job_id);
+      if (as_json) {
+        std::printf("%s\n", json_of(j).c_str());
+        return 0;
+      }
+      std::printf("job %llu %s %s, phase %s, %.1f%%%s%s\n",
+                  static_cast<unsigned long long>(j.job_id()),
+                  v1::JobKind_Name(j.kind()).c_str() + 9, v1::JobState_Name(j.state()).c_str() + 10,
+                  j.phase().empty() ? "-" : j.phase().c_str(), 100.0 * j.progress(),
+                  j.label().empty() ? "" : (", " + j.label()).c_str(),
+                  j.submitted_by().empty() ? "" : (", by " + j.submitted_by()).c_str());
+      if (j.error().code() != v1::ERROR_CODE_UNSPECIFIED) {
+        std::printf("  %s: %s\n", v1::ErrorCode_Name(j.error().code()).c_str(),
+                    j.error().message().c_str());
+      }
+      if (j.has_place_error_mm())
+        std::printf("  placed %.1f mm from the place point\n", j.place_error_mm());
+      for (const std::string& warning : j.warnings())
+        std::printf("  warning: %s\n", warning.c_str());
       return 0;
     }
     if (*info) {

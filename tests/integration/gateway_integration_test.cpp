@@ -1287,6 +1287,37 @@ TEST_P(Gateway, APickOfABallTheGripperCannotHoldFailsSayingWhereItWasLost) {
   EXPECT_GT(std::hypot(ball->pose().x_mm() + 130.0, ball->pose().y_mm() - 130.0), 50.0);
 }
 
+// For scripts: `braccio info|jobs|job ID --json` print the API's own messages.
+TEST_P(Gateway, TheCliPrintsInfoJobsAndAJobAsTheApisJson) {
+  auto c = connect("json");
+  const v1::Job done = c->wait_job(c->submit(home(0.5)).job_id(), 60s);
+  ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error().message();
+  const std::string cli =
+      build_paths::cli().string() + " --port " + std::to_string(gateway_->port()) + " ";
+  const auto [info_status, info] = run_command(cli + "info --json");
+  ASSERT_EQ(info_status, 0) << info;
+  const YAML::Node info_json = YAML::Load(info);  // JSON is YAML
+  EXPECT_EQ(info_json["welcome"]["backend"].as<std::string>(),
+            v1::BackendKind_Name(c->welcome().backend()));
+  EXPECT_EQ(info_json["welcome"]["limits"]["joints"][1]["channel"].as<std::string>(), "M2");
+  EXPECT_TRUE(info_json["telemetry"]["health"]["ok"].as<bool>());
+  const auto [jobs_status, jobs] = run_command(cli + "jobs --all --json");
+  ASSERT_EQ(jobs_status, 0) << jobs;
+  const YAML::Node list = YAML::Load(jobs)["jobs"];
+  ASSERT_TRUE(list.IsSequence()) << jobs;
+  EXPECT_EQ(list[list.size() - 1]["state"].as<std::string>(), "JOB_STATE_SUCCEEDED");
+  const std::string id = std::to_string(done.job_id());
+  const auto [job_status, job] = run_command(cli + "job " + id + " --json");
+  ASSERT_EQ(job_status, 0) << job;
+  EXPECT_EQ(YAML::Load(job)["job_id"].as<std::string>(), id) << "uint64 is a string in JSON";
+  const auto [text_status, text] = run_command(cli + "job " + id);
+  EXPECT_EQ(text_status, 0) << text;
+  EXPECT_EQ(text.rfind("job " + id + " HOME SUCCEEDED", 0), 0u) << text;
+  const auto [missing_status, missing] = run_command(cli + "job 999999");
+  EXPECT_EQ(missing_status, 1) << missing;
+  EXPECT_NE(missing.find("JOB_NOT_FOUND"), std::string::npos) << missing;
+}
+
 // One arm's calibration (issue 23). The twin's arm is built with its servos off the URDF's
 // zeros (the scene's arm.servo_offsets_deg, which the planner does not know), up to 8 degrees.
 const std::map<std::string, double> kHiddenOffsetsDeg{{"M1", 8.0},  {"M2", -6.0}, {"M3", 7.0},
