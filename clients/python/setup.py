@@ -1,9 +1,11 @@
-"""Generates braccio/v1/api_pb2.py from the repository's proto/braccio/v1/api.proto with protoc
-when the package is built (never checked in), so that the client and the gateway speak the same
-file. The proto directory is found two levels up (the repository's proto/), or in
+"""Generates braccio/v1/api_pb2.py (and its stubs and enums) from the repository's
+proto/braccio/v1/api.proto with protoc when the package is built (never checked in), so that
+the client and the gateway speak the same file; the version is the project's (CMakeLists.txt
+beside proto/). The proto directory is found two levels up (the repository's proto/), or in
 $BRACCIO_PROTO_DIR; protoc on PATH, or $PROTOC."""
 
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -41,12 +43,49 @@ class BuildPyWithProto(build_py):
         super().run()
         out = Path(self.build_lib)
         src = proto_dir()
+        # The messages, and their type stubs (api_pb2.pyi) for IDEs and type checkers.
         subprocess.run(
-            [protoc(), f"-I{src}", f"--python_out={out}", str(src / PROTO_FILE)], check=True
+            [protoc(), f"-I{src}", f"--python_out={out}", f"--pyi_out={out}", str(src / PROTO_FILE)],
+            check=True,
         )
         generated = out / "braccio" / "v1" / "api_pb2.py"
         if not generated.is_file():
             raise SystemExit(f"braccio: protoc did not write {generated}")
+        write_enums(generated, out / "braccio" / "v1" / "enums.py")
 
 
-setup(cmdclass={"build_py": BuildPyWithProto})
+def write_enums(api_pb2: Path, out: Path) -> None:
+    """braccio/v1/enums.py: each of the API's enums as a Python IntEnum (JobState.SUCCEEDED), its
+    members the proto's values with the enum's own prefix left off, written from the generated
+    module's descriptors so that the proto stays the one place they are said."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_braccio_api_pb2", api_pb2)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    lines = [
+        '"""The API\'s enums as IntEnums, generated from proto/braccio/v1/api.proto when the package',
+        'is built. Each compares equal to the int the messages carry: job.state == JobState.SUCCEEDED."""',
+        "",
+        "import enum",
+    ]
+    for enum_type in module.DESCRIPTOR.enum_types_by_name.values():
+        prefix = "".join("_" + c if c.isupper() and i else c for i, c in enumerate(enum_type.name))
+        prefix = prefix.upper() + "_"
+        lines += ["", "", f"class {enum_type.name}(enum.IntEnum):"]
+        for value in enum_type.values:
+            name = value.name[len(prefix):] if value.name.startswith(prefix) else value.name
+            lines.append(f"    {name} = {value.number}")
+    out.write_text("\n".join(lines) + "\n")
+
+
+def version() -> str:
+    """The project's version: CMakeLists.txt's project(... VERSION x.y.z), beside proto/."""
+    cmake = proto_dir().parent / "CMakeLists.txt"
+    found = re.search(r"project\(\s*\w+\s+VERSION\s+([0-9][0-9.]*)", cmake.read_text())
+    if not found:
+        raise SystemExit(f"braccio: no project(... VERSION x.y.z) in {cmake}")
+    return found.group(1)
+
+
+setup(version=version(), cmdclass={"build_py": BuildPyWithProto})

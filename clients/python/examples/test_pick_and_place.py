@@ -31,19 +31,16 @@ def my_program(arm: braccio.Client, place_xy):
 @pytest.mark.braccio_needs("object_poses", "grasp_state")
 def test_the_ball_ends_where_my_program_puts_it(braccio_client):
     job = my_program(braccio_client, (-130, 130))
-    assert job.state == braccio.api_pb2.JOB_STATE_SUCCEEDED
+    assert job.state == braccio.JobState.SUCCEEDED
 
     frame = next(braccio_client.telemetry(rate_hz=10))
     ball = braccio.find_object(frame, "ball")  # measured: a prediction would fail the test
     assert math.hypot(ball.pose.x_mm + 130, ball.pose.y_mm - 130) < 5, ball.pose
-    assert ball.grasp == braccio.api_pb2.GRASP_STATE_FREE  # put down, not still in the hand
+    assert ball.grasp == braccio.GraspState.FREE  # put down, not still in the hand
 
 
 def test_a_place_out_of_reach_is_refused_before_anything_moves(braccio_client):
-    try:
+    with pytest.raises(braccio.JobRejected) as refused:
         my_program(braccio_client, (450, 0))
-    except braccio.JobRejected as e:
-        assert e.code == braccio.api_pb2.OUTSIDE_WORKSPACE
-        assert e.field == "pick_place.place"
-    else:
-        raise AssertionError("a place 450 mm away should be refused")
+    assert refused.value.code == braccio.ErrorCode.OUTSIDE_WORKSPACE
+    assert refused.value.field == "pick_place.place"

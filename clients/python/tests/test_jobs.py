@@ -44,3 +44,36 @@ def test_final_states():
     assert jobs.is_final(api_pb2.JOB_STATE_REJECTED)
     assert not jobs.is_final(api_pb2.JOB_STATE_RUNNING)
     assert not jobs.is_final(api_pb2.JOB_STATE_QUEUED)
+
+
+def test_the_object_keyword_still_works_with_a_deprecation_warning():
+    with pytest.warns(DeprecationWarning, match="kind="):
+        spec = jobs.pick_place((0, 0, 0), (0, 0, 0), object="ball")
+    assert spec.pick_place.object == api_pb2.OBJECT_KIND_BALL
+    assert jobs.pick_place((0, 0, 0), (0, 0, 0), kind="box").pick_place.object == api_pb2.OBJECT_KIND_BOX
+    with pytest.raises(TypeError, match="'objekt'"):
+        jobs.pick_place((0, 0, 0), (0, 0, 0), objekt="ball")
+
+
+def test_every_enum_of_the_api_is_an_int_enum_of_its_values_without_its_prefix():
+    import braccio
+    from braccio.v1 import enums
+
+    for descriptor in api_pb2.DESCRIPTOR.enum_types_by_name.values():
+        python_enum = getattr(enums, descriptor.name)
+        assert [m.value for m in python_enum] == [v.number for v in descriptor.values]
+    assert braccio.JobState.SUCCEEDED == api_pb2.JOB_STATE_SUCCEEDED
+    assert braccio.JobState(api_pb2.JOB_STATE_FAILED).name == "FAILED"
+    assert braccio.ErrorCode.OUTSIDE_WORKSPACE == api_pb2.OUTSIDE_WORKSPACE
+    assert braccio.ErrorCode.UNSPECIFIED == api_pb2.ERROR_CODE_UNSPECIFIED
+    assert braccio.GraspState.FREE == api_pb2.GRASP_STATE_FREE
+
+
+def test_the_package_is_typed_and_its_messages_have_stubs():
+    from importlib import resources
+
+    package = resources.files("braccio")
+    assert package.joinpath("py.typed").is_file()
+    stubs = package.joinpath("v1", "api_pb2.pyi").read_text()
+    assert "class Job(_message.Message)" in stubs
+    assert "job_id: int" in stubs

@@ -7,8 +7,9 @@
         job = arm.run(jobs.pick_place((-130, -130, 20), (-130, 130, 20), "ball"))
 
 braccio.Client is blocking, braccio.AsyncClient the same for asyncio; braccio.jobs builds job
-specs; braccio.v1.api_pb2 holds the API's messages; braccio.errors what is raised; braccio.find_object
-an object in a telemetry frame, measured. The pytest plugin (braccio.pytest) gives tests a
+specs; braccio.v1.api_pb2 holds the API's messages (with type stubs) and braccio.JobState,
+braccio.ErrorCode and the API's other enums are IntEnums of their values; braccio.errors what is
+raised; braccio.find_object an object in a telemetry frame, measured. The pytest plugin (braccio.pytest) gives tests a
 gateway on the twin or any other backend: the `braccio_client` fixture.
 """
 
@@ -26,18 +27,25 @@ from .errors import (
 )
 from .gateway import GatewayProcess
 from .v1 import api_pb2
+from .v1.enums import BackendKind, ErrorCode, GraspState, JobState, ObjectKind, Role
 
 __all__ = [
     "AsyncClient",
+    "BackendKind",
     "BraccioError",
     "Client",
     "ClientTimeout",
     "Disconnected",
+    "ErrorCode",
     "GatewayError",
     "GatewayProcess",
+    "GraspState",
     "JobFailed",
     "JobRejected",
+    "JobState",
     "NotMeasured",
+    "ObjectKind",
+    "Role",
     "api_pb2",
     "find_object",
     "jobs",

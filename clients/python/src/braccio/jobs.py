@@ -4,6 +4,7 @@ api.proto says; the gateway checks every number and names the field at fault whe
 
 from __future__ import annotations
 
+import warnings
 from typing import Iterable, Sequence, Tuple, Union
 
 from .v1 import api_pb2
@@ -47,7 +48,7 @@ def _servo(angles: Sequence[float], what: str) -> list:
 def pick_place(
     pick: Point,
     place: Point,
-    object: Union[str, int, None] = None,
+    kind: Union[str, int, None] = None,
     *,
     speed_fraction: float = 0.0,
     approach_height_mm: float = 0.0,
@@ -55,13 +56,26 @@ def pick_place(
     open_width_mm: float = 0.0,
     object_yaw_deg: Union[float, None] = None,
     label: str = "",
+    **deprecated: Union[str, int, None],
 ) -> "api_pb2.JobSpec":
+    """`kind`: the object picked, "ball", "box", "none"/None, or an ObjectKind (PickPlace.object).
+    The keyword `object=` (which shadowed the builtin) still works, with a DeprecationWarning."""
+    if deprecated:
+        unknown = sorted(set(deprecated) - {"object"})
+        if unknown:
+            raise TypeError(f"pick_place() got an unexpected keyword argument {unknown[0]!r}")
+        warnings.warn(
+            "jobs.pick_place(object=...) is deprecated: give kind=... (or the third argument)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        kind = deprecated["object"]
     spec = api_pb2.JobSpec(label=label)
     pp = spec.pick_place
     pp.SetInParent()  # the oneof is set even when every field is left at its default
     pp.pick.CopyFrom(point(pick))
     pp.place.CopyFrom(point(place))
-    pp.object = object_kind(object)
+    pp.object = object_kind(kind)
     pp.speed_fraction = speed_fraction
     pp.approach_height_mm = approach_height_mm
     pp.grip_servo_deg = grip_servo_deg
