@@ -7,6 +7,7 @@ braccio_room(server
     src/config.cpp
     src/hub.cpp
     src/memory_budget.cpp
+    src/metrics.cpp
     src/outbound_queue.cpp
     src/session_peer.cpp
     src/tcp_session.cpp

@@ -106,6 +106,9 @@ endif()
 # (limits.max_total_pending_bytes). About 10 s, most of it 2 GB of Pings through loopback.
 braccio_gateway_process_test(memory_bound_test SLOW)
 
+# GET /metrics and /healthz on the web port, behind a token (a twin gateway each).
+braccio_gateway_process_test(monitoring_test)
+
 # The braccio CLI's conventions: usage errors, strict numbers, file errors (no gateway needed).
 braccio_gateway_process_test(cli_conventions_test DEPENDS braccio)
 

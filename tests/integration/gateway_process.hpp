@@ -63,6 +63,19 @@ class GatewayProcess {
   GatewayProcess& operator=(const GatewayProcess&) = delete;
 
   std::uint16_t port() const { return port_; }
+  /// The web port, from the "web listening on ADDRESS:PORT" line a config with web.enabled
+  /// prints next (read once, within the start deadline).
+  std::uint16_t web_port() {
+    if (web_port_ == 0) {
+      const std::optional<std::string> line = process_.read_line(scaled(kStartTimeout));
+      const auto colon = line ? line->rfind(':') : std::string::npos;
+      if (!line || line->rfind("web listening on ", 0) != 0 || colon == std::string::npos)
+        throw std::runtime_error("no \"web listening on\" line from braccio-gateway: " +
+                                 line.value_or("(none)"));
+      web_port_ = static_cast<std::uint16_t>(std::stoi(line->substr(colon + 1)));
+    }
+    return web_port_;
+  }
   pid_t pid() const { return process_.pid(); }
 
   /// Sends `signo` and waits (up to `timeout`, scaled) for the exit; returns the exit status,
@@ -86,6 +99,7 @@ class GatewayProcess {
 
   ChildProcess process_;
   std::uint16_t port_ = 0;
+  std::uint16_t web_port_ = 0;
 };
 
 }  // namespace braccio::testing

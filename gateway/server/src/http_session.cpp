@@ -61,6 +61,38 @@ http::response<http::string_body> text_response(const HttpRequest& request, http
 
 }  // namespace
 
+http::response<http::string_body> HttpSession::monitoring_response(const HttpRequest& request,
+                                                                   std::string_view path) {
+  if (!options_.tokens.empty()) {
+    const auto authorization = request.find(http::field::authorization);
+    const std::string_view given =
+        authorization != request.end() ? view_of(authorization->value()) : std::string_view();
+    constexpr std::string_view kBearer = "Bearer ";
+    if (given.substr(0, kBearer.size()) != kBearer ||
+        find_token(options_.tokens, given.substr(kBearer.size())) == nullptr) {
+      spdlog::warn("web: refused {} to {}: {}", std::string(path), peer_address(),
+                   given.empty() ? "no token" : "not a token of auth.tokens");
+      auto res = text_response(request, http::status::unauthorized,
+                               std::string(path) +
+                                   " needs a token of auth.tokens (any role): Authorization: "
+                                   "Bearer TOKEN");
+      res.set(http::field::www_authenticate, "Bearer realm=\"braccio\"");
+      return res;
+    }
+  }
+  const GatewayMetrics m = options_.metrics();
+  if (path == "/healthz") {
+    const GatewayHealth h = health_of(m);
+    return text_response(request, h.ok ? http::status::ok : http::status::service_unavailable,
+                         h.ok ? "ok" : h.reason);
+  }
+  auto res = text_response(request, http::status::ok, prometheus_text(m));
+  res.body().pop_back();  // the exposition ends its last line itself
+  res.set(http::field::content_type, "text/plain; version=0.0.4; charset=utf-8");
+  res.prepare_payload();
+  return res;
+}
+
 std::string HttpSession::peer_address() {
   boost::system::error_code ec;
   const auto ep = stream_.tcp().socket().remote_endpoint(ec);
@@ -115,6 +147,8 @@ asio::awaitable<void> HttpSession::run() {
       } else if (path == kWebSocketTarget) {
         text = text_response(request, http::status::upgrade_required,
                              "/api is the WebSocket API: open it with a WebSocket client");
+      } else if ((path == "/metrics" || path == "/healthz") && options_.metrics) {
+        text = monitoring_response(request, path);
       } else {
         const StaticLookup found =
             path == "/arm.urdf" ? lookup_static_file(options_.arm_urdf.parent_path(),

@@ -74,6 +74,7 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
             asio::post(io_, [this, job, owner, alive = std::weak_ptr<bool>(alive_)] {
               if (!alive.lock()) return;
               state_dirty_ = true;  // the telemetry's job fields changed
+              count_job(job);
               hub_.broadcast_job(job, owner);
             });
           },
@@ -234,12 +235,16 @@ void Server::serve_web(tcp::socket socket) {
   // Held by the session's upgrade callback: released when the session ends or is upgraded.
   std::shared_ptr<std::size_t> counted(http_sessions_.get(),
                                        [keep = http_sessions_](std::size_t* n) { --*n; });
-  HttpSession::Options options{config_.web.root, config_.arm.urdf, config_.limits.hello_timeout_s,
-                               WebAccess{}};
+  HttpSession::Options options;
+  options.root = config_.web.root;
+  options.arm_urdf = config_.arm.urdf;
+  options.request_timeout_s = config_.limits.hello_timeout_s;
   options.access.port = web_port();
   options.access.address = config_.web.address;
   options.access.allowed_hosts = config_.web.allowed_hosts;
   options.access.allowed_origins = config_.web.allowed_origins;
+  options.metrics = [this] { return metrics(); };
+  options.tokens = config_.tokens;
   // https and wss with the TCP port's certificate when listen.tls is set.
   std::weak_ptr<bool> alive = alive_;
   auto http = std::make_shared<HttpSession>(
@@ -273,9 +278,56 @@ void Server::on_backend_state(const BackendState& s) {
   state_ = s;
   state_dirty_ = true;
   engine_.on_state(s);
+  count_estop();
+}
+
+void Server::count_estop() {
+  // Seen at each servo frame and at each scrape: an e-stop engaged since the last is counted.
+  if (engine_.estopped() && !was_estopped_) ++estops_;
+  was_estopped_ = engine_.estopped();
+}
+
+void Server::count_job(const v1::Job& job) {
+  switch (job.state()) {
+    case v1::JOB_STATE_QUEUED:
+      ++jobs_submitted_;
+      break;
+    case v1::JOB_STATE_SUCCEEDED:
+    case v1::JOB_STATE_FAILED:
+    case v1::JOB_STATE_CANCELLED:
+    case v1::JOB_STATE_REJECTED:
+      ++jobs_finished_[v1::JobState_Name(job.state()).substr(10)];  // after "JOB_STATE_"
+      break;
+    default:
+      break;
+  }
+}
+
+GatewayMetrics Server::metrics() {
+  count_estop();
+  GatewayMetrics m;
+  m.jobs_finished = jobs_finished_;
+  m.jobs_submitted = jobs_submitted_;
+  m.estops = estops_;
+  m.estop_engaged = engine_.estopped();
+  m.queued_jobs = engine_.queued();
+  m.clients = hub_.peer_count();
+  m.http_connections = *http_sessions_;
+  m.telemetry_frames = telemetry_frames_;
+  m.backend_healthy = state_.healthy;
+  m.backend_fault = state_.fault;
+  m.link = state_.link;
+  const JobEngine::JournalStatus journal = engine_.journal_status();
+  m.journal_enabled = journal.space.has_value();
+  m.journal_accepting = !m.journal_enabled || journal.accepting;
+  m.journal_fault = journal.fault;
+  if (journal.space) m.journal_free_bytes = journal.space->free_bytes;
+  m.uptime_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+  return m;
 }
 
 WireFrame Server::telemetry_frame(std::uint64_t seq) {
+  ++telemetry_frames_;
   if (state_dirty_) build_telemetry();
   v1::Telemetry* t = telemetry_msg_.mutable_telemetry();
   t->set_seq(seq);

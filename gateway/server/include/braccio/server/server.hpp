@@ -19,8 +19,10 @@
 
 #include <boost/asio.hpp>
 #include <boost/asio/ssl.hpp>
+#include <chrono>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <memory>
 #include <string>
 
@@ -34,6 +36,7 @@
 #include "braccio/server/dispatcher.hpp"
 #include "braccio/server/hub.hpp"
 #include "braccio/server/memory_budget.hpp"
+#include "braccio/server/metrics.hpp"
 
 namespace braccio::gateway {
 
@@ -76,6 +79,11 @@ class Server {
   WireFrame telemetry_frame(std::uint64_t seq);
   void build_telemetry();
   void on_backend_state(const BackendState& state);
+  /// Counts a job's submission or end for /metrics.
+  void count_job(const v1::Job& job);
+  void count_estop();
+  /// The figures /metrics and /healthz show (metrics.hpp). On the io thread.
+  GatewayMetrics metrics();
 
   boost::asio::io_context& io_;
   Config config_;
@@ -98,6 +106,13 @@ class Server {
   std::shared_ptr<bool> alive_ = std::make_shared<bool>(true);
   // Web connections not (yet) upgraded, bounded by limits.max_connections as the peers are.
   std::shared_ptr<std::size_t> http_sessions_ = std::make_shared<std::size_t>(0);
+  // For /metrics, since start.
+  const std::chrono::steady_clock::time_point started_ = std::chrono::steady_clock::now();
+  std::map<std::string, std::uint64_t> jobs_finished_;
+  std::uint64_t jobs_submitted_ = 0;
+  std::uint64_t estops_ = 0;
+  bool was_estopped_ = false;
+  std::uint64_t telemetry_frames_ = 0;
 };
 
 }  // namespace braccio::gateway

@@ -51,6 +51,8 @@
 #include <string>
 #include <string_view>
 
+#include "braccio/server/auth.hpp"
+#include "braccio/server/metrics.hpp"
 #include "braccio/server/session_peer.hpp"
 #include "braccio/server/web_access.hpp"
 #include "braccio/server/web_stream.hpp"
@@ -123,6 +125,12 @@ struct HttpSessionOptions {
   std::filesystem::path arm_urdf;   // served as /arm.urdf
   double request_timeout_s = 10.0;  // to send a request's header and body (and handshake)
   WebAccess access;                 // who may ask (its tls is set from the stream)
+  // GET /metrics and /healthz (metrics.hpp) from this snapshot, called on the session's
+  // executor (the server's io thread); none: 404.
+  std::function<GatewayMetrics()> metrics;
+  // auth.tokens: /metrics and /healthz need one of them (any role) as a Bearer token; none
+  // configured (an open gateway, on the loopback): no token asked.
+  std::vector<AccessToken> tokens;
 };
 
 class HttpSession final : public std::enable_shared_from_this<HttpSession> {
@@ -138,6 +146,9 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
  private:
   boost::asio::awaitable<void> run();
   std::string peer_address();
+  /// GET /metrics or /healthz: the snapshot's text, or 401 without a token where one is due.
+  boost::beast::http::response<boost::beast::http::string_body> monitoring_response(
+      const HttpRequest& request, std::string_view path);
 
   WebStream stream_;
   Options options_;
