@@ -82,6 +82,11 @@ def write_enums(api_pb2: Path, out: Path) -> None:
 def version() -> str:
     """The project's version: CMakeLists.txt's project(... VERSION x.y.z), beside proto/."""
     cmake = proto_dir().parent / "CMakeLists.txt"
+    if not cmake.is_file():
+        raise SystemExit(
+            f"braccio: no {cmake} beside the proto directory for the project's version: build "
+            "from the repository's clients/python, or point BRACCIO_PROTO_DIR at its proto/"
+        )
     found = re.search(r"project\(\s*\w+\s+VERSION\s+([0-9][0-9.]*)", cmake.read_text())
     if not found:
         raise SystemExit(f"braccio: no project(... VERSION x.y.z) in {cmake}")

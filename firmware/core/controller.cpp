@@ -6,7 +6,7 @@ namespace fw {
 Controller::Controller(BlockSink sink, void* sink_context)
     : sink_(sink), sink_context_(sink_context) {
   for (uint8_t i = 0; i < kServoCount; ++i) commanded_[i] = kServoHomeCdeg[i];
-  calibration_hash_ = calibration_hash(offset_cdeg_);
+  calibration_hash_ = offsets_hash(offset_cdeg_);
 }
 
 uint8_t Controller::flags() const {
@@ -235,7 +235,7 @@ void Controller::set_calibration(const Message& message) {
   for (uint8_t i = 0; i < kServoCount; ++i) {
     offset_cdeg_[i] = static_cast<int16_t>(message.args[A::m1_offset_cdeg + i]);
   }
-  calibration_hash_ = calibration_hash(offset_cdeg_);
+  calibration_hash_ = offsets_hash(offset_cdeg_);
   const int32_t hash = static_cast<int32_t>(calibration_hash_);
   send(kMsg_calibration_set, &hash, calibration_set_args::kCount);
 }

@@ -22,6 +22,7 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <csignal>
@@ -201,7 +202,14 @@ v1::JobSpec trajectory_from_csv(const std::string& path, double speed, double ma
     try {
       v = cli::parse_numbers(line, path + ":" + std::to_string(number));
     } catch (const cli::UsageError& e) {
-      if (number == 1) continue;  // a header
+      // A header: the first line, whose first cell is not a number ("time_s,M1,..."); a first
+      // line of numbers with a typo is an error like any other.
+      const std::string first_cell = line.substr(0, line.find(','));
+      const bool header =
+          number == 1 && std::none_of(first_cell.begin(), first_cell.end(), [](char ch) {
+            return std::isdigit(static_cast<unsigned char>(ch));
+          });
+      if (header) continue;
       throw ClientError(std::string(e.what()) + " (the line: " + line + ")");
     }
     if (v.size() == 3) {
@@ -301,16 +309,20 @@ int main(int argc, char** argv) {
   pp->add_option("--place", place, "gripper centre at the release, X,Y,Z mm")->required();
   pp->add_option("--object", object, "ball, box or none")
       ->check(CLI::IsMember({"ball", "box", "none"}));
-  pp->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
-  pp->add_option("--approach", approach, "approach height, mm (0 = 60)");
+  pp->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)")
+      ->check(cli::finite_number());
+  pp->add_option("--approach", approach, "approach height, mm (0 = 60)")
+      ->check(cli::finite_number());
 
   auto* tr = app.add_subcommand("trajectory",
                                 "a path from a CSV: x_mm,y_mm,z_mm or time_s,M1..M6 per line");
   std::string csv;
   double max_speed = 0.0;
   tr->add_option("file", csv, "the CSV file")->required();
-  tr->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
-  tr->add_option("--max-speed", max_speed, "cap on the gripper's speed, mm/s");
+  tr->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)")
+      ->check(cli::finite_number());
+  tr->add_option("--max-speed", max_speed, "cap on the gripper's speed, mm/s")
+      ->check(cli::finite_number());
   v1::Interpolation interpolation = v1::INTERPOLATION_UNSPECIFIED;
   tr->add_option("--interpolation", interpolation,
                  "how joint waypoints are joined: cubic (the default), linear, or "
@@ -324,14 +336,21 @@ int main(int argc, char** argv) {
 
   auto* mv = app.add_subcommand("move", "move the servos to M1..M6 (servo degrees)");
   std::vector<double> servo;
-  mv->add_option("servo_deg", servo, "M1 M2 M3 M4 M5 M6")->required()->expected(6);
-  mv->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
+  mv->add_option("servo_deg", servo, "M1 M2 M3 M4 M5 M6")
+      ->required()
+      ->expected(6)
+      ->check(cli::finite_number());
+  mv->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)")
+      ->check(cli::finite_number());
 
   auto* hm = app.add_subcommand("home", "back to the home pose (straight up)");
-  hm->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
+  hm->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)")
+      ->check(cli::finite_number());
   auto* gr = app.add_subcommand("gripper", "open the gripper to OPENING mm between the pads");
   double opening = 0.0;
-  gr->add_option("opening_mm", opening, "0 (closed) to 90")->required();
+  gr->add_option("opening_mm", opening, "0 (closed) to 90")
+      ->required()
+      ->check(cli::finite_number());
 
   auto* pose = app.add_subcommand("pose", "named poses: save, list, go, delete");
   pose->require_subcommand(1);
@@ -341,7 +360,8 @@ int main(int argc, char** argv) {
   auto* pose_list = pose->add_subcommand("list", "the saved poses");
   auto* pose_go = pose->add_subcommand("go", "move to the pose saved as NAME (a joint move)");
   pose_go->add_option("name", pose_name)->required();
-  pose_go->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)");
+  pose_go->add_option("--speed", speed, "fraction of the servos' rated speed (0 = default)")
+      ->check(cli::finite_number());
   auto* pose_delete = pose->add_subcommand("delete", "forget the pose saved as NAME");
   pose_delete->add_option("name", pose_name)->required();
 
@@ -400,6 +420,7 @@ int main(int argc, char** argv) {
   cal->add_option("--speed", calibration.speed_fraction,
                   "fraction of the rated speed for each step")
       ->capture_default_str()
+      ->check(cli::finite_number())
       ->check(CLI::Range(0.01, 1.0));
 
   auto* fault = app.add_subcommand(
@@ -413,8 +434,12 @@ int main(int argc, char** argv) {
   auto* noise =
       fault->add_subcommand("noise", "the Mega's link corrupts and drops these fractions of bytes");
   double corrupt = 0.0, drop = 0.0;
-  noise->add_option("corrupt", corrupt, "fraction of bytes corrupted each way, 0..0.5")->required();
-  noise->add_option("drop", drop, "fraction of bytes dropped each way, 0..0.5")->required();
+  noise->add_option("corrupt", corrupt, "fraction of bytes corrupted each way, 0..0.5")
+      ->required()
+      ->check(cli::finite_number());
+  noise->add_option("drop", drop, "fraction of bytes dropped each way, 0..0.5")
+      ->required()
+      ->check(cli::finite_number());
   noise->add_option("ms", fault_ms, "for how long, ms (0 or none: until 'fault clear')");
   auto* stall = fault->add_subcommand("stall", "a servo of the twin stops where it is");
   std::string channel;
@@ -423,7 +448,9 @@ int main(int argc, char** argv) {
   std::string slip_object;
   double friction = 0.0;
   slip->add_option("object", slip_object, "a scene object (braccio info lists them)")->required();
-  slip->add_option("friction", friction, "the new friction coefficient, 0..1")->required();
+  slip->add_option("friction", friction, "the new friction coefficient, 0..1")
+      ->required()
+      ->check(cli::finite_number());
   auto* clear = fault->add_subcommand("clear", "every injected fault undone");
 
   app.footer(

@@ -50,7 +50,9 @@ class StepSource {
       return;
     }
     termios raw = saved_;
-    raw.c_lflag &= ~static_cast<tcflag_t>(ICANON | ECHO);
+    // ISIG off: Ctrl-C reaches the CLI as a key (quit, the terminal restored), not as the
+    // SIGINT the CLI's handler would take while a step is running.
+    raw.c_lflag &= ~static_cast<tcflag_t>(ICANON | ECHO | ISIG);
     raw.c_cc[VMIN] = 1;
     raw.c_cc[VTIME] = 0;
     tcsetattr(STDIN_FILENO, TCSANOW, &raw);
@@ -157,10 +159,8 @@ int calibrate(Client& c, const CalibrateOptions& options) {
     servo[i] = joints[i].home_servo_deg();
   }
   StepSource steps;
-  std::printf(
-      "calibrating %s (%s)\nto the home pose: every joint at 0 on the present "
-      "calibration\n",
-      w.backend_description().c_str(), v1::BackendKind_Name(w.backend()).c_str() + 13);
+  std::printf("calibrating %s\nto the home pose: every joint at 0 on the present calibration\n",
+              w.backend_description().c_str());
   if (auto failed = move_to(c, servo, options.speed_fraction)) {
     std::fprintf(stderr, "braccio: calibrate: the home pose: %s\n", failed->c_str());
     return 1;

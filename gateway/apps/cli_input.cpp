@@ -16,6 +16,19 @@ double parse_number(std::string_view text, const std::string& what) {
   return value;
 }
 
+CLI::Validator finite_number() {
+  return CLI::Validator(
+      [](std::string& value) -> std::string {
+        try {
+          parse_number(value, "");
+        } catch (const UsageError&) {
+          return "'" + value + "' is not a finite number";
+        }
+        return {};
+      },
+      "NUMBER");
+}
+
 std::vector<double> parse_numbers(std::string_view text, const std::string& what) {
   std::vector<double> out;
   for (std::size_t begin = 0;;) {

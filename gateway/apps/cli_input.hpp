@@ -20,6 +20,10 @@ class UsageError : public std::runtime_error {
 /// Throws UsageError "WHAT: 'TEXT' is not a number".
 double parse_number(std::string_view text, const std::string& what);
 
+/// For CLI11's numeric options: each value as parse_number takes it (CLI11's own conversion takes
+/// "nan", "inf" and "1e999").
+CLI::Validator finite_number();
+
 /// Comma-separated numbers, each as parse_number.
 std::vector<double> parse_numbers(std::string_view text, const std::string& what);
 

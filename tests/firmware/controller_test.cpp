@@ -186,7 +186,7 @@ TEST_F(ControllerTest, ACalibrationIsTakenWithItsHashAndRefusedPastItsBoundOrWit
   auto status = send({{kMsg_get_status}});
   ASSERT_EQ(status.size(), 1u);
   EXPECT_EQ(static_cast<uint32_t>(status[0].args[status_args::calibration_hash]),
-            calibration_hash(none))
+            offsets_hash(none))
       << "from boot, the URDF's arm";
   const int16_t offsets[kServoCount] = {150, -320, 40, 0, -5, 210};
   std::vector<int32_t> calibrate = {kMsg_set_calibration};
@@ -194,8 +194,8 @@ TEST_F(ControllerTest, ACalibrationIsTakenWithItsHashAndRefusedPastItsBoundOrWit
   auto replies = send({calibrate});
   ASSERT_EQ(replies.size(), 1u);
   EXPECT_EQ(replies[0].id, kMsg_calibration_set);
-  const uint32_t hash = calibration_hash(offsets);
-  EXPECT_NE(hash, calibration_hash(none));
+  const uint32_t hash = offsets_hash(offsets);
+  EXPECT_NE(hash, offsets_hash(none));
   EXPECT_EQ(static_cast<uint32_t>(replies[0].args[calibration_set_args::calibration_hash]), hash);
   status = send({{kMsg_get_status}});
   EXPECT_EQ(static_cast<uint32_t>(status[0].args[status_args::calibration_hash]), hash);
@@ -219,7 +219,7 @@ TEST_F(ControllerTest, ACalibrationIsTakenWithItsHashAndRefusedPastItsBoundOrWit
   replies = send({{kMsg_flush_queue}, {kMsg_set_calibration, 0, 0, 0, 0, 0, 0}});
   ASSERT_EQ(replies.size(), 1u);
   EXPECT_EQ(static_cast<uint32_t>(replies[0].args[calibration_set_args::calibration_hash]),
-            calibration_hash(none));
+            offsets_hash(none));
 }
 
 // The floor guard applies to the calibrated arm: with the shoulder's servo 3 degrees further

@@ -97,10 +97,11 @@ TEST(BringUpGuide, EveryShellBlockRunsInOrderOnTheEmulator) {
       braccio::testing::run_command("timeout 300 bash " + (dir / "guide.sh").string());
   std::printf("%s", output.c_str());  // what the guide's reader sees (ctest -V)
   EXPECT_EQ(status, 0) << "\n--- the gateway's log:\n" << read_file(dir / "arm-1/gateway.log");
-  // What the guide says each step shows.
-  for (const char* says :
-       {"link up, round trip", "calibrated +0.00", "written to " /* the calibration */,
-        "e-stop: SET", "ESTOP_ACTIVE", "e-stop: clear", "mm from the place point"}) {
+  // What the guide says each step shows. "calibrated +1.00": the firmware took M1's offset (one
+  // that had not would not be driven, and the jobs after it would fail).
+  for (const char* says : {"link up, round trip", "calibrated +0.00",
+                           "written to " /* the calibration */, "calibrated +1.00", "e-stop: SET",
+                           "ESTOP_ACTIVE", "e-stop: clear", "mm from the place point"}) {
     EXPECT_NE(output.find(says), std::string::npos) << "no '" << says << "' in:\n" << output;
   }
   std::filesystem::remove_all(dir);

@@ -55,6 +55,10 @@ TEST(BraccioCli, AMisspeltOptionOrSubcommandIsNamedWithTheOneMeant) {
                      "--prot is not an option of braccio: did you mean --port?");
   expect_usage_error("move 1 2", "servo_deg");
   expect_usage_error("move 90 90 90 90 90 73x", "servo_deg");
+  // CLI11's own conversion would take these: every numeric option is read as the points are.
+  expect_usage_error("move 90 90 90 90 90 73 --speed nan", "'nan' is not a finite number");
+  expect_usage_error("move 90 inf 90 90 90 73", "'inf' is not a finite number");
+  expect_usage_error("gripper 1e999", "'1e999' is not a finite number");
 }
 
 TEST(BraccioCli, ACsvCellThatIsNotANumberAndAFileThatCannotBeOpenedSayWhat) {
@@ -64,6 +68,12 @@ TEST(BraccioCli, ACsvCellThatIsNotANumberAndAFileThatCannotBeOpenedSayWhat) {
   Outcome o = braccio_cli("trajectory " + csv.string());
   EXPECT_EQ(o.status, 1) << o.output;
   EXPECT_NE(o.output.find(csv.string() + ":3: '120xyz' is not a number"), std::string::npos)
+      << o.output;
+  // A first line of numbers is no header: its typo is refused too.
+  std::ofstream(csv) << "0,90,90x,90,90,90,73\n1,90,90,90,90,90,73\n";
+  o = braccio_cli("trajectory " + csv.string());
+  EXPECT_EQ(o.status, 1) << o.output;
+  EXPECT_NE(o.output.find(csv.string() + ":1: '90x' is not a number"), std::string::npos)
       << o.output;
   std::filesystem::remove(csv);
   o = braccio_cli("trajectory /nonexistent/path.csv");

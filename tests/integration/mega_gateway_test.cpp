@@ -655,7 +655,7 @@ TEST(MegaGatewayCalibration, ACalibratedArmIsDrivenWithTheFirmwareJudgingByItsOf
 }
 
 TEST(MegaGatewayCalibration, AFirmwareThatRefusesTheArmsCalibrationIsNotDriven) {
-  // The gateway's URDF allows 25 degrees; the firmware was built from the project's (20).
+  // The gateway's URDF allows 30 degrees; the firmware was built from the project's (20).
   const CalibratedMegaConfig config("refused", "M3: 25", 30.0);
   GatewayProcess gateway(build_paths::gateway(), config.path());
   auto c = Client::connect("127.0.0.1", gateway.port(), "refused");

@@ -15,7 +15,7 @@ constexpr int16_t kMaxServoOffsetCdeg = BRACCIO_MAX_SERVO_OFFSET_CDEG;
 
 /// FNV-1a over the six offsets, each as two bytes, low byte first. All zero (the URDF's arm,
 /// the state at boot) has a hash too, so "no calibration sent" is one calibration among others.
-constexpr uint32_t calibration_hash(const int16_t* offset_cdeg) {
+constexpr uint32_t offsets_hash(const int16_t* offset_cdeg) {
   uint32_t hash = 2166136261u;
   for (uint8_t i = 0; i < kServoCount; ++i) {
     const uint16_t bits = static_cast<uint16_t>(offset_cdeg[i]);

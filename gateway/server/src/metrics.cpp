@@ -40,8 +40,9 @@ std::string prometheus_text(const GatewayMetrics& m) {
       .sample(static_cast<double>(m.estops));
   e.family("jobs_submitted_total", "counter", "Jobs accepted into the queue.")
       .sample(static_cast<double>(m.jobs_submitted));
+  // A rejected job is never queued (SubmitJobReply says why): not among these.
   e.family("jobs_finished_total", "counter", "Jobs that ended, by their final state.");
-  for (const char* state : {"SUCCEEDED", "FAILED", "CANCELLED", "REJECTED"}) {
+  for (const char* state : {"SUCCEEDED", "FAILED", "CANCELLED", "INTERRUPTED"}) {
     const auto found = m.jobs_finished.find(state);
     e.sample(found == m.jobs_finished.end() ? 0.0 : static_cast<double>(found->second),
              std::string("state=\"") + state + "\"");

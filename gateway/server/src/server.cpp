@@ -111,6 +111,7 @@ Server::Server(asio::io_context& io, const Config& config, const model::ArmModel
           "move the arm. Give auth.tokens ({name, role, sha256}; braccio-gateway --hash-token "
           "prints a token's sha256) or listen on 127.0.0.1");
   };
+  was_estopped_ = engine_.estopped();  // one restored from the journal is not a new one
   refuse_open(config.listen_address, "listen.address");
   if (drives_real_arm(config) && config.tokens.empty())
     spdlog::warn(
@@ -295,7 +296,7 @@ void Server::count_job(const v1::Job& job) {
     case v1::JOB_STATE_SUCCEEDED:
     case v1::JOB_STATE_FAILED:
     case v1::JOB_STATE_CANCELLED:
-    case v1::JOB_STATE_REJECTED:
+    case v1::JOB_STATE_INTERRUPTED:
       ++jobs_finished_[v1::JobState_Name(job.state()).substr(10)];  // after "JOB_STATE_"
       break;
     default:

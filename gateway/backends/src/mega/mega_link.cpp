@@ -47,7 +47,7 @@ MegaLink::MegaLink(const model::ArmModel& model, const MegaBackendConfig& config
     offsets_cdeg_[i] = static_cast<std::int32_t>(std::lround(model.servo_offsets_deg()[i] * 100.0));
     offsets[i] = static_cast<std::int16_t>(offsets_cdeg_[i]);
   }
-  calibration_hash_ = fw::calibration_hash(offsets.data());
+  calibration_hash_ = fw::offsets_hash(offsets.data());
 }
 
 MegaLink::~MegaLink() = default;
@@ -260,7 +260,7 @@ void MegaLink::on_identity(const fw::Message& m, double now) {
 void MegaLink::on_calibration_set(std::uint32_t firmware_hash, double now) {
   if (firmware_hash != calibration_hash_) {
     refuse(now, fmt::format("the firmware took the calibration with hash {:08x}, not the arm's "
-                            "{:08x} (a firmware built from another braccio.urdf?)",
+                            "{:08x}: it computes the hash otherwise than this gateway",
                             firmware_hash, calibration_hash_));
     return;
   }

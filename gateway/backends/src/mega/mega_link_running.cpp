@@ -141,8 +141,9 @@ void MegaLink::on_status(const fw::Message& m, double now) {
   const int flags = m.args[A::flags];
   if (const auto hash = static_cast<std::uint32_t>(m.args[A::calibration_hash]);
       hash != calibration_hash_) {
-    lose(now, fmt::format("the firmware's calibration hash is {:08x}, not the arm's {:08x} "
-                          "(another host calibrated it); not driven",
+    lose(now, fmt::format("the firmware's calibration hash is {:08x}, not the arm's {:08x} (it "
+                          "restarted, or another host calibrated it); reconnecting to give it "
+                          "the arm's again",
                           hash, calibration_hash_));
     return;
   }

@@ -18,8 +18,9 @@ namespace braccio::gateway {
 
 struct GatewayMetrics {
   std::map<std::string, std::uint64_t> jobs_finished;  // by final state: SUCCEEDED, FAILED, ...
-  std::uint64_t jobs_submitted = 0;                    // accepted into the queue
-  std::uint64_t estops = 0;                            // e-stops engaged since the gateway started
+  // (a job the gateway refused was never queued: not among them)
+  std::uint64_t jobs_submitted = 0;  // accepted into the queue
+  std::uint64_t estops = 0;          // e-stops engaged since the gateway started
   bool estop_engaged = false;
   std::size_t queued_jobs = 0;
   std::size_t clients = 0;             // API sessions, TCP and WebSocket
