@@ -37,7 +37,7 @@ target_link_libraries(braccio-gateway PRIVATE braccio::server braccio::backends 
                                               spdlog::spdlog)
 braccio_warnings(braccio-gateway)
 
-add_executable(braccio apps/braccio_cli.cpp apps/calibrate.cpp apps/cli_input.cpp
+add_executable(braccio apps/braccio_cli.cpp apps/calibrate.cpp apps/cli_csv.cpp apps/cli_input.cpp
                        apps/journal_replay.cpp)
 target_link_libraries(braccio PRIVATE braccio::client braccio::journal braccio::version CLI11::CLI11)
 braccio_warnings(braccio)
